@@ -12,5 +12,9 @@ TENSION = ("t_s", "element", "s_m", "tension_N")
 ENERGY = ("t_s", "kinetic_J", "strain_J", "gravity_J", "dissipated_J", "external_work_J")
 CONTACTS = ("t_s", "body", "normal_N", "friction_N", "gap_m", "s_m")
 EVENTS = ("body", "kind", "start_s", "end_s", "reversal")
+#: rotor pose of every vane at each output instant (written only when the
+#: scene has a traverse); the blade outline in the rotor frame, the rotor
+#: pivots and the traverse plane are in summary.json under "traverse".
+VANES = ("t_s", "rotor", "vane", "theta_rad", "pivot_x_m", "pivot_y_m", "pivot_z_m")
 
-__all__ = ["NODES", "TENSION", "ENERGY", "CONTACTS", "EVENTS"]
+__all__ = ["NODES", "TENSION", "ENERGY", "CONTACTS", "EVENTS", "VANES"]
