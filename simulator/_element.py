@@ -1,0 +1,299 @@
+"""Kernels of the 3D gradient-deficient ANCF cable element, vectorised over elements.
+
+Element coordinates ``e = [r_i, r'_i, r_j, r'_j]`` (12 numbers, stored as an
+array of shape ``(n_elements, 4, 3)``): nodal position [m] and slope
+``r' = dr/dx`` [-] at both nodes, ``x`` the reference (unstretched) arc
+length. Cubic Hermite interpolation ``r(x) = sum_k N_k(xi) e_k`` with
+``xi = x / l`` on each element of reference length ``l``::
+
+    N1 = 1 - 3 xi^2 + 2 xi^3      N2 = l (xi - 2 xi^2 + xi^3)
+    N3 = 3 xi^2 - 2 xi^3          N4 = l (xi^3 - xi^2)
+
+Strain measures (``a = r'``, ``b = r''``)
+
+- axial Green--Lagrange strain ``eps = (a.a - 1) / 2``;
+- curvature vector ``kappa = (a x b) / |a|^3`` (its norm is the curvature of the
+  centreline; the vector form keeps the bending law smooth at zero curvature,
+  where a Kelvin--Voigt rate of ``|kappa|`` would be undefined).
+
+Constitutive law (Kelvin--Voigt, linear elastic in the strain measures)::
+
+    N = EA eps + d_eps deps/dt          (axial force, 2nd Piola--Kirchhoff sense)
+    M = EI kappa + d_kappa dkappa/dt    (bending moment vector)
+
+and the virtual work of the internal forces is
+``dW = -int (N d(eps) + M . d(kappa)) dx``. The physical tension (force along
+the tangent) is ``N |a|``.
+
+Rates are *material* rates. For an axially moving (ALE) mesh with transport
+speed ``v`` (reference arc length per second) the material derivative of a
+field ``f(x, t)`` is ``df/dt = f_t + v f_x``; hence ``da/dt = S' ed + v S'' e``
+and ``db/dt = S'' ed + v S''' e``. With ``v = 0`` this is the plain Lagrangian
+element.
+
+Quadrature: Gauss--Legendre with :data:`GAUSS_POINTS` = 5 points per element
+for the elastic and damping forces (exact for the polynomial axial integrand
+of degree 8; the bending integrand is rational and integrated approximately),
+4 points for the constant matrices (exact: degree <= 6).
+
+All kernels are pure NumPy, vectorised over ``elements x Gauss points`` with
+no Python loop over elements.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["GAUSS_POINTS", "Basis", "shape_functions", "make_basis", "element_matrices",
+           "InternalForces", "internal_forces", "axial_force_at"]
+
+#: Gauss--Legendre points per element for elastic and damping forces.
+GAUSS_POINTS = 5
+
+_LEVI = np.zeros((3, 3, 3))
+for _i, _j, _k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
+    _LEVI[_i, _j, _k] = 1.0
+    _LEVI[_i, _k, _j] = -1.0
+
+
+def shape_functions(xi: np.ndarray, length: float) -> np.ndarray:
+    """Hermite shape functions and their x-derivatives at local stations `xi`.
+
+    Parameters
+    ----------
+    xi : ndarray of shape (k,)
+        Local coordinates in [0, 1].
+    length : float
+        Reference element length ``l`` [m].
+
+    Returns
+    -------
+    ndarray of shape (4, k, 4)
+        ``out[d, p, j]``: ``d``-th derivative with respect to ``x`` (d = 0..3)
+        of shape function ``j`` at station ``p``; units [1/m^d] for the
+        position functions and [m^(1-d)] for the slope functions.
+    """
+    xi = np.asarray(xi, dtype=float)
+    l = float(length)
+    o = np.ones_like(xi)
+    n0 = np.stack([1 - 3 * xi**2 + 2 * xi**3, l * (xi - 2 * xi**2 + xi**3),
+                   3 * xi**2 - 2 * xi**3, l * (xi**3 - xi**2)], axis=-1)
+    n1 = np.stack([(-6 * xi + 6 * xi**2) / l, 1 - 4 * xi + 3 * xi**2,
+                   (6 * xi - 6 * xi**2) / l, 3 * xi**2 - 2 * xi], axis=-1)
+    n2 = np.stack([(-6 + 12 * xi) / l**2, (-4 + 6 * xi) / l,
+                   (6 - 12 * xi) / l**2, (6 * xi - 2) / l], axis=-1)
+    n3 = np.stack([12 * o / l**3, 6 * o / l**2, -12 * o / l**3, 6 * o / l**2], axis=-1)
+    return np.stack([n0, n1, n2, n3])
+
+
+@dataclass(frozen=True)
+class Basis:
+    """Shape functions at the Gauss points of one element of length `length`.
+
+    Attributes
+    ----------
+    length : float
+        Reference element length ``l`` [m].
+    weights : ndarray of shape (g,)
+        Gauss weights times ``l`` [m] (integration over x).
+    n : ndarray of shape (4, g, 4)
+        Shape functions and x-derivatives, see :func:`shape_functions`.
+    """
+
+    length: float
+    weights: np.ndarray
+    n: np.ndarray
+
+
+def make_basis(length: float, n_points: int = GAUSS_POINTS) -> Basis:
+    """Gauss basis with `n_points` Gauss--Legendre points on an element."""
+    x, w = np.polynomial.legendre.leggauss(n_points)
+    xi = 0.5 * (x + 1.0)
+    return Basis(float(length), 0.5 * w * length, shape_functions(xi, length))
+
+
+def element_matrices(length: float, rho_a: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Constant 12x12 element matrices of the (ALE) inertia terms.
+
+    Parameters
+    ----------
+    length : float
+        Reference element length [m].
+    rho_a : float
+        Mass per unit reference length [kg/m].
+
+    Returns
+    -------
+    mass, g1, g2, p11 : ndarray of shape (12, 12)
+        ``mass = rhoA int S^T S dx`` (consistent mass),
+        ``g1 = rhoA int S^T S' dx``, ``g2 = rhoA int S^T S'' dx`` (ALE
+        convective terms) and ``p11 = rhoA int S'^T S' dx`` (ALE kinetic
+        energy), with ``S = [N1 I3, N2 I3, N3 I3, N4 I3]``.
+    """
+    b = make_basis(length, 4)
+    n0, n1, n2 = b.n[0], b.n[1], b.n[2]
+    eye = np.eye(3)
+
+    def block(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+        s = rho_a * np.einsum("g,gi,gj->ij", b.weights, p, q)
+        return np.einsum("ij,ab->iajb", s, eye).reshape(12, 12)
+
+    return block(n0, n0), block(n0, n1), block(n0, n2), block(n1, n1)
+
+
+@dataclass(frozen=True)
+class InternalForces:
+    """Internal (elastic + Kelvin--Voigt) forces of all elements.
+
+    Attributes
+    ----------
+    force : ndarray of shape (n_e, 12)
+        Generalised internal force ``Q_e`` [N, N m] (sign: acts on the nodes).
+    stiffness : ndarray of shape (n_e, 12, 12) or None
+        ``dQ_e/de`` (including the ALE material-rate terms), if asked for.
+    damping : ndarray of shape (n_e, 12, 12) or None
+        ``dQ_e/d(ed)``, if asked for.
+    strain_energy : float
+        ``int (EA eps^2 + EI |kappa|^2) / 2 dx`` [J].
+    dissipation : float
+        ``int (d_eps epsdot^2 + d_kappa |kappadot|^2) dx`` >= 0 [W].
+    """
+
+    force: np.ndarray
+    stiffness: np.ndarray | None
+    damping: np.ndarray | None
+    strain_energy: float
+    dissipation: float
+
+
+def _fields(e: np.ndarray, ed: np.ndarray, n: np.ndarray, speed: float):
+    a = np.einsum("gk,ekc->egc", n[1], e)
+    b = np.einsum("gk,ekc->egc", n[2], e)
+    u1 = np.einsum("gk,ekc->egc", n[1], ed)
+    u2 = np.einsum("gk,ekc->egc", n[2], ed)
+    if speed != 0.0:
+        u1 = u1 + speed * b
+        u2 = u2 + speed * np.einsum("gk,ekc->egc", n[3], e)
+    return a, b, u1, u2
+
+
+def internal_forces(e: np.ndarray, ed: np.ndarray, basis: Basis, *, ea: float, ei: float,
+                    d_axial: float, d_bending: float, speed: float = 0.0,
+                    jacobians: bool = False) -> InternalForces:
+    """Elastic and viscous generalised forces of all elements, with analytic tangents.
+
+    Parameters
+    ----------
+    e, ed : ndarray of shape (n_e, 4, 3)
+        Element coordinates and their time derivatives (at fixed mesh station).
+    basis : Basis
+        Gauss basis of the (uniform) element length.
+    ea : float
+        Axial stiffness EA [N].
+    ei : float
+        Bending stiffness EI [N m^2].
+    d_axial : float
+        Kelvin--Voigt axial coefficient ``d_eps`` [N s].
+    d_bending : float
+        Kelvin--Voigt bending coefficient ``d_kappa`` [N m^2 s].
+    speed : float
+        Axial transport speed ``v`` [m/s] (reference arc length per second).
+    jacobians : bool
+        Also return ``dQ/de`` and ``dQ/ded``.
+
+    Returns
+    -------
+    InternalForces
+    """
+    n, w = basis.n, basis.weights
+    a, b, u1, u2 = _fields(e, ed, n, speed)
+    aa = np.einsum("egc,egc->eg", a, a)
+    eps = 0.5 * (aa - 1.0)
+    epsd = np.einsum("egc,egc->eg", a, u1)
+    nax = ea * eps + d_axial * epsd
+
+    c = np.cross(a, b)
+    f = aa ** -1.5
+    fa = (-3.0 * f / aa)[..., None] * a                       # df/da
+    dc_da = np.einsum("ijk,egk->egij", _LEVI, b)               # dc_i/da_j
+    dc_db = np.einsum("ijk,egj->egik", _LEVI, a)               # dc_i/db_k
+    kap = c * f[..., None]
+    ja = dc_da * f[..., None, None] + c[..., :, None] * fa[..., None, :]
+    jb = dc_db * f[..., None, None]
+    kapd = np.einsum("egij,egj->egi", ja, u1) + np.einsum("egij,egj->egi", jb, u2)
+    mom = ei * kap + d_bending * kapd
+
+    f1 = -nax[..., None] * a - np.einsum("egij,egi->egj", ja, mom)
+    f2 = -np.einsum("egij,egi->egj", jb, mom)
+    force = (np.einsum("g,gk,egc->ekc", w, n[1], f1)
+             + np.einsum("g,gk,egc->ekc", w, n[2], f2)).reshape(len(e), 12)
+    strain = 0.5 * float(np.real(np.einsum("g,eg->", w, ea * eps**2 + ei * np.einsum("egi,egi->eg", kap, kap))))
+    diss = float(np.real(np.einsum("g,eg->", w, d_axial * epsd**2
+                                   + d_bending * np.einsum("egi,egi->eg", kapd, kapd))))
+    if not jacobians:
+        return InternalForces(force, None, None, strain, diss)
+
+    ne, ng = aa.shape
+    eye = np.eye(3)
+    # Hessian of kappa with respect to x = (a, b): h[e, g, i, p, q], p, q in 0..5
+    faa = (-3.0 * f / aa)[..., None, None] * eye + (15.0 * f / aa**2)[..., None, None] * (
+        a[..., :, None] * a[..., None, :])
+    h = np.zeros((ne, ng, 3, 6, 6))
+    h[..., :3, :3] = (c[..., :, None, None] * faa[..., None, :, :]
+                      + dc_da[..., :, :, None] * fa[..., None, None, :]
+                      + fa[..., None, :, None] * dc_da[..., :, None, :])
+    hab = fa[..., None, :, None] * dc_db[..., :, None, :] + f[..., None, None, None] * _LEVI
+    h[..., :3, 3:] = hab
+    h[..., 3:, :3] = np.swapaxes(hab, -1, -2)
+    jx = np.concatenate([ja, jb], axis=-1)                     # (ne, ng, 3, 6)
+    uu = np.concatenate([u1, u2], axis=-1)                     # (ne, ng, 6)
+    ex = np.concatenate([a, np.zeros_like(a)], axis=-1)        # d eps / dx
+
+    # dN/dx, dN/dU ; dM/dx, dM/dU
+    dn_dx = ea * ex + d_axial * np.concatenate([u1, np.zeros_like(u1)], axis=-1)
+    dn_du = d_axial * ex
+    dm_dx = ei * jx + d_bending * np.einsum("egipq,egp->egiq", h, uu)
+    dm_du = d_bending * jx
+    # F = -N ex - J^T M  (6-vector per point); derivatives (6 x 6)
+    exx = np.zeros((6, 6))
+    exx[:3, :3] = eye
+    df_dx = (-ex[..., :, None] * dn_dx[..., None, :] - nax[..., None, None] * exx
+             - np.einsum("egip,egiq->egpq", jx, dm_dx) - np.einsum("egi,egipq->egpq", mom, h))
+    df_du = -ex[..., :, None] * dn_du[..., None, :] - np.einsum("egip,egiq->egpq", jx, dm_du)
+
+    # chain rule to nodal coordinates: x = (S' e, S'' e); U = (S' ed + v S'' e, S'' ed + v S''' e)
+    df_dx = df_dx.reshape(ne, ng, 2, 3, 2, 3)
+    df_du = df_du.reshape(ne, ng, 2, 3, 2, 3)
+    bout = np.stack([n[1], n[2]], axis=1) * w[:, None, None]   # (g, 2, 4)
+    bx = np.stack([n[1], n[2]], axis=1)
+    stiff = np.einsum("gik,egiajb,gjm->ekamb", bout, df_dx, bx, optimize=True)
+    if speed != 0.0:
+        bq = speed * np.stack([n[2], n[3]], axis=1)
+        stiff = stiff + np.einsum("gik,egiajb,gjm->ekamb", bout, df_du, bq, optimize=True)
+    damp = np.einsum("gik,egiajb,gjm->ekamb", bout, df_du, bx, optimize=True)
+    return InternalForces(force, stiff.reshape(ne, 12, 12), damp.reshape(ne, 12, 12), strain, diss)
+
+
+def axial_force_at(e: np.ndarray, ed: np.ndarray, xi: np.ndarray, length: float, *, ea: float,
+                   d_axial: float, speed: float = 0.0) -> np.ndarray:
+    """Physical tension ``N |r'|`` [N] at local stations `xi` of every element.
+
+    Parameters
+    ----------
+    e, ed : ndarray of shape (n_e, 4, 3)
+    xi : ndarray of shape (k,)
+    length : float
+        Reference element length [m].
+
+    Returns
+    -------
+    ndarray of shape (n_e, k)
+        Axial force including the Kelvin--Voigt part [N].
+    """
+    n = shape_functions(np.asarray(xi, dtype=float), length)
+    a, b, u1, _ = _fields(e, ed, n, speed)
+    aa = np.einsum("egc,egc->eg", a, a)
+    nax = ea * 0.5 * (aa - 1.0) + d_axial * np.einsum("egc,egc->eg", a, u1)
+    return nax * np.sqrt(aa)
