@@ -12,9 +12,12 @@ length. Cubic Hermite interpolation ``r(x) = sum_k N_k(xi) e_k`` with
 Strain measures (``a = r'``, ``b = r''``)
 
 - axial Green--Lagrange strain ``eps = (a.a - 1) / 2``;
-- curvature vector ``kappa = (a x b) / |a|^3`` (its norm is the curvature of the
-  centreline; the vector form keeps the bending law smooth at zero curvature,
-  where a Kelvin--Voigt rate of ``|kappa|`` would be undefined).
+- material curvature vector ``kappa = (a x b) / |a|^2``: the rotation of the
+  tangent per unit *reference* arc length (``|kappa| = |a|`` times the
+  geometric curvature ``|a x b| / |a|^3``), as in Exudyn's cable and the
+  extensible elastica ``EI dtheta/ds = M``. The vector form keeps the bending
+  law smooth at zero curvature, where a Kelvin--Voigt rate of ``|kappa|``
+  would be undefined.
 
 Constitutive law (Kelvin--Voigt, linear elastic in the strain measures)::
 
@@ -51,6 +54,8 @@ __all__ = ["GAUSS_POINTS", "Basis", "shape_functions", "make_basis", "element_ma
 
 #: Gauss--Legendre points per element for elastic and damping forces.
 GAUSS_POINTS = 5
+#: kappa = (a x b) |a|^(2 _P): material curvature, rotation per reference length
+_P = -1.0
 
 _LEVI = np.zeros((3, 3, 3))
 for _i, _j, _k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
@@ -215,8 +220,8 @@ def internal_forces(e: np.ndarray, ed: np.ndarray, basis: Basis, *, ea: float, e
     nax = ea * eps + d_axial * epsd
 
     c = np.cross(a, b)
-    f = aa ** -1.5
-    fa = (-3.0 * f / aa)[..., None] * a                       # df/da
+    f = aa ** _P
+    fa = (2 * _P * f / aa)[..., None] * a                      # df/da
     dc_da = np.einsum("ijk,egk->egij", _LEVI, b)               # dc_i/da_j
     dc_db = np.einsum("ijk,egj->egik", _LEVI, a)               # dc_i/db_k
     kap = c * f[..., None]
@@ -238,7 +243,7 @@ def internal_forces(e: np.ndarray, ed: np.ndarray, basis: Basis, *, ea: float, e
     ne, ng = aa.shape
     eye = np.eye(3)
     # Hessian of kappa with respect to x = (a, b): h[e, g, i, p, q], p, q in 0..5
-    faa = (-3.0 * f / aa)[..., None, None] * eye + (15.0 * f / aa**2)[..., None, None] * (
+    faa = (2 * _P * f / aa)[..., None, None] * eye + (4 * _P * (_P - 1) * f / aa**2)[..., None, None] * (
         a[..., :, None] * a[..., None, :])
     h = np.zeros((ne, ng, 3, 6, 6))
     h[..., :3, :3] = (c[..., :, None, None] * faa[..., None, :, :]
