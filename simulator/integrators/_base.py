@@ -1,0 +1,247 @@
+"""Base class and options shared by every time integrator.
+
+The contract follows :class:`scipy.integrate.OdeSolver`:
+
+1. The constructor is ``Integrator(system, t0, q0, v0, *, t_bound, options)``
+   with a :class:`~simulator.MechanicalSystem`, the start time [s], consistent
+   initial coordinates and velocities of shape ``(n,)``, the end time [s] and
+   an :class:`IntegratorOptions`. It may evaluate the system (initial
+   accelerations) and counts that work.
+2. :meth:`Integrator.step` advances by one *accepted* step (rejected attempts
+   happen inside) and returns ``(success, message)``. It never steps past
+   ``t_bound``; ``status`` becomes ``"finished"`` on reaching it, ``"failed"``
+   when the step cannot be completed (step-size collapse, Newton failure at
+   the minimum step, solver-specific failure).
+3. After a step, ``t_old, q_old, v_old`` hold the start of that step and
+   ``t, q, v`` its end; :meth:`Integrator.dense` interpolates ``(q, v)`` at any
+   ``t_old <= t <= t`` for output sampling independent of the step.
+4. Subclasses implement ``_step_impl()`` (same return as ``step``) and either
+   keep ``a_old`` and ``a`` (true accelerations at both ends of the step, used by
+   the default quintic Hermite interpolant) or override ``_dense_impl``.
+5. Work counters: ``n_steps`` (accepted), ``n_rejected``, ``n_rhs`` (calls to
+   ``system.force`` or ``system.accelerations``), ``n_newton`` (Newton
+   iterations), ``n_jacobian`` (calls to ``system.jacobians``).
+
+Integrators never raise for numerical trouble; they report it. The driver
+(:func:`simulator.simulate`) also checks every accepted state for finiteness.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+
+from filwind import UserError
+
+from .._system import MechanicalSystem
+
+__all__ = ["Integrator", "IntegratorOptions"]
+
+
+@dataclass(frozen=True)
+class IntegratorOptions:
+    """Options of every integrator; each uses the fields that apply to it.
+
+    Attributes
+    ----------
+    step_s : float or None
+        Fixed-step methods (``rk4``; ``generalized-alpha`` with
+        ``fixed_step=True``): the step [s], required. Adaptive methods: the
+        first trial step [s]; ``None`` lets the method choose.
+    rtol, atol : float
+        Relative and absolute local error tolerances of the adaptive methods,
+        applied per coordinate in the weighted RMS norm
+        ``sqrt(mean((e / (atol + rtol |q|))^2))``. ``atol`` is in coordinate
+        units (m for positions, 1 for slopes). Also sets the Newton tolerance
+        of the implicit method.
+    max_step_s : float
+        Largest step [s] of the adaptive methods.
+    min_step_s : float
+        Smallest step [s] an adaptive method may take before it reports a
+        step-size collapse.
+    fixed_step : bool
+        ``generalized-alpha`` only: constant step ``step_s``, no error control
+        (a Newton failure then ends the run instead of shrinking the step).
+    spectral_radius : float
+        ``generalized-alpha`` only: high-frequency spectral radius
+        ``rho_inf`` in [0, 1]; 1 = no numerical dissipation (trapezoidal),
+        0 = asymptotic annihilation of the highest modes in one step.
+    newton_max_iter : int
+        ``generalized-alpha`` only: Newton iterations per step attempt.
+    jacobian_reuse : bool
+        ``generalized-alpha`` only: modified Newton that keeps the factorised
+        iteration matrix over iterations and steps while Newton converges
+        fast, re-evaluating the Jacobians only when it does not.
+    """
+
+    step_s: float | None = None
+    rtol: float = 1e-6
+    atol: float = 1e-9
+    max_step_s: float = math.inf
+    min_step_s: float = 1e-12
+    fixed_step: bool = False
+    spectral_radius: float = 0.8
+    newton_max_iter: int = 8
+    jacobian_reuse: bool = True
+
+    def __post_init__(self) -> None:
+        def bad(name: str, reason: str) -> UserError:
+            return UserError(reason, field=f"integrator.{name}", value=getattr(self, name))
+
+        if self.step_s is not None and not (isinstance(self.step_s, (int, float))
+                                            and math.isfinite(self.step_s) and self.step_s > 0):
+            raise bad("step_s", "must be a positive finite number of seconds or None")
+        if not 0.0 < self.rtol < 1.0:
+            raise bad("rtol", "must lie in (0, 1)")
+        if not (self.atol > 0.0 and math.isfinite(self.atol)):
+            raise bad("atol", "must be positive and finite")
+        if not self.max_step_s > 0.0:
+            raise bad("max_step_s", "must be positive")
+        if not (0.0 < self.min_step_s < self.max_step_s):
+            raise bad("min_step_s", "must be positive and below max_step_s")
+        if not 0.0 <= self.spectral_radius <= 1.0:
+            raise bad("spectral_radius", "must lie in [0, 1]")
+        if not (isinstance(self.newton_max_iter, int) and self.newton_max_iter >= 1):
+            raise bad("newton_max_iter", "must be an integer >= 1")
+        if self.fixed_step and self.step_s is None:
+            raise bad("step_s", "is required when integrator.fixed_step is true")
+
+
+class Integrator:
+    """Base of every time integrator (see the module docstring for the rules).
+
+    Parameters
+    ----------
+    system : MechanicalSystem
+        The model; only its protocol methods are used.
+    t0 : float
+        Start time [s].
+    q0, v0 : ndarray of shape (n,)
+        Initial coordinates and velocities, consistent with the constraints.
+    t_bound : float
+        End time [s]; the integrator never steps past it.
+    options : IntegratorOptions
+
+    Attributes
+    ----------
+    t, q, v : float, ndarray (n,), ndarray (n,)
+        Current (end of last accepted step) time [s] and state.
+    t_old, q_old, v_old : float, ndarray (n,), ndarray (n,)
+        Start of the last accepted step (``None`` before the first step).
+    h : float
+        Step [s] the next attempt will use (last one taken for fixed-step).
+    status : {"running", "finished", "failed"}
+    n_steps, n_rejected, n_rhs, n_newton, n_jacobian : int
+        Work counters (rule 5).
+    """
+
+    #: registry name
+    name: ClassVar[str] = ""
+    #: global order of accuracy in q on smooth problems
+    order: ClassVar[int] = 0
+    #: True when the step follows an error estimate (rtol/atol)
+    adaptive: ClassVar[bool] = False
+    #: True when the method uses Jacobians and can step beyond the explicit limit
+    implicit: ClassVar[bool] = False
+
+    def __init__(self, system: MechanicalSystem, t0: float, q0: np.ndarray, v0: np.ndarray, *,
+                 t_bound: float, options: IntegratorOptions) -> None:
+        if not isinstance(options, IntegratorOptions):
+            raise TypeError(f"options must be IntegratorOptions, got {type(options).__name__}")
+        q0 = np.array(q0, dtype=float)
+        v0 = np.array(v0, dtype=float)
+        if q0.shape != (system.n,) or v0.shape != (system.n,):
+            raise ValueError(f"q0 and v0 must have shape ({system.n},), got {q0.shape}, {v0.shape}")
+        if not (np.all(np.isfinite(q0)) and np.all(np.isfinite(v0))):
+            raise UserError("initial state is not finite", field="initial_state")
+        if not t_bound > t0:
+            raise ValueError(f"t_bound must exceed t0, got t0={t0}, t_bound={t_bound}")
+        self.system = system
+        self.options = options
+        self.t = float(t0)
+        self.q = q0
+        self.v = v0
+        self.t_bound = float(t_bound)
+        self.t_old: float | None = None
+        self.q_old: np.ndarray | None = None
+        self.v_old: np.ndarray | None = None
+        self.a: np.ndarray | None = None
+        self.a_old: np.ndarray | None = None
+        self.h = float(options.step_s) if options.step_s is not None else math.nan
+        self.status = "running"
+        self.n_steps = 0
+        self.n_rejected = 0
+        self.n_rhs = 0
+        self.n_newton = 0
+        self.n_jacobian = 0
+
+    # -- public state machine ------------------------------------------------------------
+    def step(self) -> tuple[bool, str]:
+        """Advance by one accepted step; return ``(success, message)``."""
+        if self.status != "running":
+            raise RuntimeError(f"{self.name}: step() called on a {self.status} integrator")
+        t_prev, q_prev, v_prev, a_prev = self.t, self.q, self.v, self.a
+        success, message = self._step_impl()
+        if not success:
+            self.status = "failed"
+            return False, message
+        self.t_old, self.q_old, self.v_old, self.a_old = t_prev, q_prev, v_prev, a_prev
+        self.n_steps += 1
+        if self.t >= self.t_bound:
+            self.t = self.t_bound
+            self.status = "finished"
+        return True, message
+
+    def dense(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """``(q, v)`` at ``t_old <= t <= t`` from the last step's interpolant."""
+        if self.t_old is None:
+            raise RuntimeError(f"{self.name}: dense() needs at least one step")
+        if t == self.t:
+            return self.q.copy(), self.v.copy()
+        if t == self.t_old:
+            return self.q_old.copy(), self.v_old.copy()
+        span = self.t - self.t_old
+        if not (self.t_old - 1e-12 * span <= t <= self.t + 1e-12 * span):
+            raise ValueError(f"t={t} outside the last step [{self.t_old}, {self.t}]")
+        return self._dense_impl(t)
+
+    # -- for subclasses ----------------------------------------------------------------
+    def _step_impl(self) -> tuple[bool, str]:
+        raise NotImplementedError
+
+    def _dense_impl(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Quintic Hermite in q through ``(q, v, a)`` at both ends; its derivative for v.
+
+        Interpolation error ``O(h^6)`` in q and ``O(h^5)`` in v, below the
+        local error of every method here.
+        """
+        h = self.t - self.t_old
+        s = (t - self.t_old) / h
+        s2, s3 = s * s, s * s * s
+        # quintic Hermite basis (value, first, second derivative at each end)
+        h00 = 1 - 10 * s3 + 15 * s3 * s - 6 * s3 * s2
+        h10 = s - 6 * s3 + 8 * s3 * s - 3 * s3 * s2
+        h20 = 0.5 * s2 - 1.5 * s3 + 1.5 * s3 * s - 0.5 * s3 * s2
+        h01 = 10 * s3 - 15 * s3 * s + 6 * s3 * s2
+        h11 = -4 * s3 + 7 * s3 * s - 3 * s3 * s2
+        h21 = 0.5 * s3 - s3 * s + 0.5 * s3 * s2
+        # derivatives with respect to s
+        d00 = -30 * s2 + 60 * s3 - 30 * s3 * s
+        d10 = 1 - 18 * s2 + 32 * s3 - 15 * s3 * s
+        d20 = s - 4.5 * s2 + 6 * s3 - 2.5 * s3 * s
+        d01 = 30 * s2 - 60 * s3 + 30 * s3 * s
+        d11 = -12 * s2 + 28 * s3 - 15 * s3 * s
+        d21 = 1.5 * s2 - 4 * s3 + 2.5 * s3 * s
+        q0, v0, a0, q1, v1, a1 = self.q_old, self.v_old, self.a_old, self.q, self.v, self.a
+        q = h00 * q0 + h * h10 * v0 + h * h * h20 * a0 + h01 * q1 + h * h11 * v1 + h * h * h21 * a1
+        v = (d00 * q0 + h * d10 * v0 + h * h * d20 * a0 + d01 * q1 + h * d11 * v1
+             + h * h * d21 * a1) / h
+        return q, v
+
+    def _accelerations(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """``system.accelerations`` with the evaluation counted."""
+        self.n_rhs += 1
+        return self.system.accelerations(t, q, v)
