@@ -1,0 +1,458 @@
+"""Steger-style sub-pixel ridge (line) points with pixel-integrated kernels.
+
+The filament is a thin line a few pixels wide, brighter or darker than the
+background. For every pixel of a region we fit a second-order Taylor model of
+the smoothed image from five Gaussian-derivative responses ``r, rx, ry, rxx,
+rxy, ryy``; the line normal is the Hessian eigenvector with the most negative
+eigenvalue (bright line), and the line point is where the first derivative
+along the normal vanishes (Steger 1998, see ``docs/tracking.md``).
+
+Model assumptions
+-----------------
+* The line profile across the filament is symmetric (bar or Gaussian shape,
+  convolved with the optics and motion blur); a nearby vane edge makes it
+  asymmetric, which :func:`correct_edge_bias` removes with a 1-D
+  bar-plus-step model.
+* Pixels integrate the scene over their area (box response), so the kernels
+  are Gaussian derivatives integrated over each pixel (differences of erf
+  and of Gaussians), which also makes the zeroth/second-order kernels sum to
+  exactly one/zero (no DC leak of the second derivative).
+* The background varies slowly: a linear gradient adds nothing to the second
+  derivatives and shifts a point by ``gradient / |r''|`` (~0.01 px for
+  2 counts/px on a 3 px line of 1000 counts).
+* Noise is white; the automatic threshold is five times the standard
+  deviation of the second-derivative response for that noise, estimated with
+  a median absolute deviation of neighbouring-pixel differences.
+
+Coordinates: ``x`` to the right (column), ``y`` down (row), pixel (0, 0) has
+its centre at (0, 0), as in :mod:`tracking.schema`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import ClassVar, Mapping
+
+import cv2
+import numpy as np
+from scipy.special import ndtr
+
+from filwind import UserError
+
+__all__ = [
+    "RidgePoints", "RidgeDetector", "StegerDetector", "DETECTORS",
+    "sigma_for_width", "integrated_kernels", "detect_ridges", "choose_polarity",
+    "correct_edge_bias", "edge_bias", "POLARITIES",
+]
+
+POLARITIES = ("auto", "bright", "dark")
+_SQRT12 = math.sqrt(12.0)
+_INV_SQRT_2PI = 1.0 / math.sqrt(2.0 * math.pi)
+
+
+def sigma_for_width(width_px: float, *, blur_px: float = 0.0) -> float:
+    """Smoothing scale for a line of full width `width_px` plus motion blur.
+
+    Steger's condition for a bar profile is ``sigma >= w / (2 sqrt 3)``; we
+    use the Fiji rule ``w_eff / (2 sqrt 3) + 0.5`` with ``w_eff = width +
+    blur`` (the blur length perpendicular to the filament broadens the
+    profile into a flat top; a scale set for the unblurred width loses
+    detections at 8 px blur).
+
+    Parameters
+    ----------
+    width_px : float
+        Expected filament width in the image, px (> 0).
+    blur_px : float
+        Motion-blur length perpendicular to the filament during one exposure,
+        px (>= 0).
+
+    Returns
+    -------
+    float
+        sigma in px.
+    """
+    if not (width_px > 0 and math.isfinite(width_px)):
+        raise UserError("must be a positive number of pixels", field="width_px", value=width_px)
+    if not (blur_px >= 0 and math.isfinite(blur_px)):
+        raise UserError("must be a non-negative number of pixels", field="blur_px", value=blur_px)
+    return (width_px + blur_px) / (2.0 * math.sqrt(3.0)) + 0.5
+
+
+@lru_cache(maxsize=32)
+def integrated_kernels(sigma: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Pixel-integrated Gaussian kernels of order 0, 1, 2 for ``cv2.sepFilter2D``.
+
+    ``k_n[m] = integral over [m - 1/2, m + 1/2] of G^(n)(-u) du`` for offsets
+    ``m = -R..R``, ``R = ceil(4 sigma)``, i.e. ready for correlation (OpenCV
+    filters correlate). ``k0`` sums to 1 (up to the 4-sigma tail, renormalised),
+    ``k2`` sums to exactly 0.
+
+    Parameters
+    ----------
+    sigma : float
+        Gaussian scale, px.
+
+    Returns
+    -------
+    k0, k1, k2 : ndarray, shape (2R+1,), float32
+    """
+    radius = int(math.ceil(4.0 * sigma))
+    m = np.arange(-radius, radius + 1, dtype=float)
+    hi, lo = (m + 0.5) / sigma, (m - 0.5) / sigma
+    gauss = lambda z: np.exp(-0.5 * z * z) * _INV_SQRT_2PI / sigma  # noqa: E731
+    k0 = ndtr(hi) - ndtr(lo)
+    k0 /= k0.sum()
+    k1 = gauss(hi) - gauss(lo)  # integral of G' over the pixel
+    k2 = (-hi * gauss(hi) - (-lo * gauss(lo))) / sigma  # integral of G''
+    k2 -= k2.mean()  # the exact integral telescopes to ~0; remove the tail residue
+    # correlation kernel = convolution kernel mirrored: odd kernel changes sign
+    return k0.astype(np.float32), (-k1).astype(np.float32), k2.astype(np.float32)
+
+
+def _responses(image: np.ndarray, sigma: float) -> tuple[np.ndarray, ...]:
+    """Smoothed image and its derivatives ``r, rx, ry, rxx, rxy, ryy`` (float32)."""
+    k0, k1, k2 = integrated_kernels(float(sigma))
+    f = lambda kx, ky: cv2.sepFilter2D(image, cv2.CV_32F, kx, ky,  # noqa: E731
+                                        borderType=cv2.BORDER_REFLECT)
+    return f(k0, k0), f(k1, k0), f(k0, k1), f(k2, k0), f(k1, k1), f(k0, k2)
+
+
+def _noise_sigma(image: np.ndarray) -> float:
+    """Robust white-noise standard deviation from horizontal pixel differences."""
+    d = np.diff(image[:, ::1].astype(np.float32), axis=1).ravel()
+    if d.size == 0:
+        return 0.0
+    med = np.median(d)
+    return float(1.4826 * np.median(np.abs(d - med)) / math.sqrt(2.0))
+
+
+def _noise_threshold(noise_sigma: float, sigma: float) -> float:
+    """Five standard deviations of ``r_nn`` for white noise of `noise_sigma`."""
+    return 5.0 * noise_sigma * math.sqrt(3.0 / (16.0 * math.pi)) / sigma**3
+
+
+@lru_cache(maxsize=1)
+def _width_table() -> tuple[np.ndarray, np.ndarray]:
+    """``f(z) = -2 z phi(z) / (2 Phi(z) - 1)``, increasing from -1 to 0 (z = h/s)."""
+    z = np.linspace(1e-3, 12.0, 4000)
+    f = -2.0 * z * np.exp(-0.5 * z * z) * _INV_SQRT_2PI / (2.0 * ndtr(z) - 1.0)
+    return f, z
+
+
+@dataclass(frozen=True)
+class RidgePoints:
+    """Sub-pixel line points of one image (or region), unordered.
+
+    Attributes
+    ----------
+    x, y : ndarray, shape (n,)
+        Point position, px (x column, y row; pixel centres at integers).
+    nx, ny : ndarray, shape (n,)
+        Unit normal of the line at the point (sign arbitrary).
+    width : ndarray, shape (n,)
+        Equivalent bar width, px: the full width of a bar profile that,
+        blurred by the smoothing scale (and `psf_px`), gives the measured
+        ratio of second derivative to contrast. Includes motion blur and
+        any PSF not given.
+    strength : ndarray, shape (n,)
+        Bar contrast above the local background (mean of both sides at
+        ``+-(width/2 + 2.5 s)``), counts; positive for the detected polarity.
+    response : ndarray, shape (n,)
+        ``-lambda``: the second derivative across the line, counts/px^2,
+        positive.
+    polarity : str
+        ``"bright"`` or ``"dark"``.
+    sigma : float
+        Smoothing scale used, px.
+    threshold : float
+        Response threshold used, counts/px^2.
+    """
+
+    x: np.ndarray
+    y: np.ndarray
+    nx: np.ndarray
+    ny: np.ndarray
+    width: np.ndarray
+    strength: np.ndarray
+    response: np.ndarray
+    polarity: str
+    sigma: float
+    threshold: float
+
+    def __len__(self) -> int:
+        return int(self.x.size)
+
+    def shifted(self, dx: float, dy: float) -> "RidgePoints":
+        """The same points with `dx`, `dy` px added (region -> frame coordinates)."""
+        return RidgePoints(self.x + dx, self.y + dy, self.nx, self.ny, self.width,
+                           self.strength, self.response, self.polarity, self.sigma,
+                           self.threshold)
+
+    def subset(self, keep: np.ndarray) -> "RidgePoints":
+        """The points where boolean/int index `keep` selects."""
+        return RidgePoints(self.x[keep], self.y[keep], self.nx[keep], self.ny[keep],
+                           self.width[keep], self.strength[keep], self.response[keep],
+                           self.polarity, self.sigma, self.threshold)
+
+    @staticmethod
+    def concatenate(parts: "list[RidgePoints]", *, polarity: str, sigma: float,
+                    threshold: float) -> "RidgePoints":
+        """Join point sets found in several regions of one frame."""
+        cols = ("x", "y", "nx", "ny", "width", "strength", "response")
+        if not parts:
+            empty = np.empty(0)
+            return RidgePoints(*(empty for _ in cols), polarity, sigma, threshold)
+        return RidgePoints(*(np.concatenate([getattr(p, c) for p in parts]) for c in cols),
+                           polarity, sigma, threshold)
+
+
+def _bilinear(img: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Bilinear samples of `img` at float positions (clamped to the image)."""
+    h, w = img.shape
+    x = np.clip(x, 0.0, w - 1.000001)
+    y = np.clip(y, 0.0, h - 1.000001)
+    x0 = x.astype(np.intp)
+    y0 = y.astype(np.intp)
+    fx, fy = x - x0, y - y0
+    return ((img[y0, x0] * (1 - fx) + img[y0, x0 + 1] * fx) * (1 - fy)
+            + (img[y0 + 1, x0] * (1 - fx) + img[y0 + 1, x0 + 1] * fx) * fy)
+
+
+def _points(image: np.ndarray, *, sigma: float, polarity: str, threshold: float | None,
+            noise_sigma: float | None, psf_px: float, width_px: float,
+            mask: np.ndarray | None) -> tuple[RidgePoints, float]:
+    """Steger points of one polarity; returns the points and their summed response."""
+    img = np.ascontiguousarray(image, dtype=np.float32)
+    r, rx, ry, rxx, rxy, ryy = _responses(img, sigma)
+    if polarity == "dark":
+        r, rx, ry, rxx, rxy, ryy = -r, -rx, -ry, -rxx, -rxy, -ryy
+    half_diff = 0.5 * (rxx - ryy)
+    root = np.sqrt(half_diff * half_diff + rxy * rxy)
+    lam = 0.5 * (rxx + ryy) - root  # most negative eigenvalue
+    if threshold is None:
+        ns = _noise_sigma(img) if noise_sigma is None else noise_sigma
+        thr = _noise_threshold(ns, sigma)
+        neg = -lam[lam < 0]
+        if neg.size:
+            thr = max(thr, 0.1 * float(np.percentile(neg, 99.9)))
+    else:
+        thr = float(threshold)
+    cand = lam < -thr
+    if mask is not None:
+        cand &= ~mask
+    # keep a 1-px frame so that neighbours exist for sampling
+    cand[:1, :] = cand[-1:, :] = False
+    cand[:, :1] = cand[:, -1:] = False
+    iy, ix = np.nonzero(cand)
+    if iy.size == 0:
+        return RidgePoints.concatenate([], polarity=polarity, sigma=sigma, threshold=thr), 0.0
+    a, b, c = rxx[iy, ix], rxy[iy, ix], ryy[iy, ix]
+    lm = lam[iy, ix]
+    # eigenvector of the larger eigenvalue at angle phi; the normal is perpendicular
+    phi = 0.5 * np.arctan2(2.0 * b, a - c)
+    nx, ny = -np.sin(phi), np.cos(phi)
+    t = -(rx[iy, ix] * nx + ry[iy, ix] * ny) / lm
+    near = np.abs(t) <= 1.0
+    iy, ix, nx, ny, t, lm = (v[near] for v in (iy, ix, nx, ny, t, lm))
+    # width and contrast from the ratio r''/contrast of a blurred bar
+    s2 = sigma * sigma + psf_px * psf_px + 1.0 / 6.0
+    s = math.sqrt(s2)
+    reach = 0.5 * width_px + 2.5 * s
+    x0, y0 = ix + t * nx, iy + t * ny
+    centre = _bilinear(r, x0, y0)
+    bg = 0.5 * (_bilinear(r, x0 + reach * nx, y0 + reach * ny)
+                + _bilinear(r, x0 - reach * nx, y0 - reach * ny))
+    contrast = centre - bg
+    ratio = np.full(contrast.shape, -1.0)
+    pos = contrast > 0
+    ratio[pos] = lm[pos] * s2 / contrast[pos]
+    ftab, ztab = _width_table()
+    z = np.interp(np.clip(ratio, ftab[0], ftab[-1]), ftab, ztab)
+    # Taylor residual: for a profile with r''''/r'' = -(3 - z^2)/s^2 at its
+    # centre the second-order step returns t = a + k a^3 for a true offset a,
+    # k = (3 - z^2) / (3 s^2); inverting it to first order removes the
+    # fractional-position dependent error (0.027 px at a = 0.45 otherwise).
+    t = t - (3.0 - z * z) / (3.0 * s2) * t**3
+    px, py = t * nx, t * ny
+    inside = (np.abs(px) <= 0.5 + 1e-4) & (np.abs(py) <= 0.5 + 1e-4)  # ties: both pixels
+    iy, ix, nx, ny, px, py, lm, z, contrast = (
+        v[inside] for v in (iy, ix, nx, ny, px, py, lm, z, contrast))
+    x = ix + px
+    y = iy + py
+    width = 2.0 * z * s
+    strength = np.maximum(contrast, 0.0) / (2.0 * ndtr(z) - 1.0)
+    pts = RidgePoints(x.astype(float), y.astype(float), nx.astype(float), ny.astype(float),
+                      width.astype(float), strength.astype(float), (-lm).astype(float),
+                      polarity, float(sigma), float(thr))
+    return pts, float(np.sum(-lm))
+
+
+def choose_polarity(image: np.ndarray, *, sigma: float, mask: np.ndarray | None = None,
+                    width_px: float = 3.0) -> str:
+    """``"bright"`` or ``"dark"``: the polarity with the larger summed line response.
+
+    Both polarities are detected with the automatic threshold; the one whose
+    accepted points carry more total ``|lambda|`` wins. A bright step edge
+    gives responses of both signs of equal size, so vane edges do not bias
+    the choice much; mask the vanes (`mask`) if they are much stronger than
+    the filament, or pass the polarity explicitly.
+    """
+    totals = {}
+    for pol in ("bright", "dark"):
+        _, totals[pol] = _points(image, sigma=sigma, polarity=pol, threshold=None,
+                                 noise_sigma=None, psf_px=0.0, width_px=width_px, mask=mask)
+    return "bright" if totals["bright"] >= totals["dark"] else "dark"
+
+
+def detect_ridges(image: np.ndarray, *, sigma: float, polarity: str = "auto",
+                  threshold: float | None = None, noise_sigma: float | None = None,
+                  psf_px: float = 0.0, width_px: float = 3.0,
+                  mask: np.ndarray | None = None) -> RidgePoints:
+    """Sub-pixel line points of `image` (Steger with pixel-integrated kernels).
+
+    Parameters
+    ----------
+    image : ndarray, shape (h, w)
+        Grey values (any integer or float dtype), counts.
+    sigma : float
+        Smoothing scale, px; see :func:`sigma_for_width`.
+    polarity : {"auto", "bright", "dark"}
+        Line brighter or darker than the background; ``"auto"`` picks it with
+        :func:`choose_polarity` (decide once per footage, not per frame).
+    threshold : float, optional
+        Minimum second-derivative response ``-lambda``, counts/px^2. Default:
+        ``max(5 sd of the noise response, 0.1 x 99.9th percentile)``.
+    noise_sigma : float, optional
+        Noise standard deviation, counts; estimated from `image` if omitted.
+    psf_px : float
+        Known optical blur sigma, px, removed from the width estimate.
+    width_px : float
+        Expected width, px; sets where the background is sampled.
+    mask : ndarray of bool, shape (h, w), optional
+        Pixels whose points are rejected (e.g. vanes dilated by ``sigma + 1``).
+
+    Returns
+    -------
+    RidgePoints
+    """
+    if polarity not in POLARITIES:
+        raise UserError(f"must be one of {POLARITIES}", field="polarity", value=polarity)
+    if image.ndim != 2:
+        raise UserError("image must be 2-D (grey)", field="image", value=image.shape)
+    if polarity == "auto":
+        polarity = choose_polarity(image, sigma=sigma, mask=mask, width_px=width_px)
+    pts, _ = _points(image, sigma=sigma, polarity=polarity, threshold=threshold,
+                     noise_sigma=noise_sigma, psf_px=psf_px, width_px=width_px, mask=mask)
+    return pts
+
+
+def edge_bias(distance_px: np.ndarray, *, width_px: np.ndarray, edge_ratio: np.ndarray,
+              sigma: float, psf_px: float = 0.0) -> np.ndarray:
+    """Shift of a Steger point towards a parallel step edge, px (1-D model).
+
+    The profile along the normal is a bar of full width `width_px` and
+    contrast 1 centred at 0 plus a step of height `edge_ratio` (edge contrast
+    / line contrast, signed in the detected polarity; > 0 pulls towards the
+    edge) starting at `distance_px`, both blurred by ``s^2 = sigma^2 + psf^2
+    + 1/6`` (smoothing, optics, pixel integration of image and kernel). The
+    Steger point is the zero of the smoothed first derivative near 0, found
+    by Newton's method. Assumes the edge is locally parallel to the line.
+
+    Returns
+    -------
+    ndarray
+        Signed shift, px, positive towards the edge.
+    """
+    s = math.sqrt(sigma * sigma + psf_px * psf_px + 1.0 / 6.0)
+    h = 0.5 * np.asarray(width_px, dtype=float)
+    d = np.asarray(distance_px, dtype=float)
+    q = np.asarray(edge_ratio, dtype=float)
+    g = lambda z: np.exp(-0.5 * z * z) * _INV_SQRT_2PI / s  # noqa: E731  Gaussian of u/s
+    u = np.zeros(np.broadcast(d, h, q).shape)
+    for _ in range(8):
+        a, b, e = (u + h) / s, (u - h) / s, (u - d) / s
+        f1 = g(a) - g(b) + q * g(e)  # derivative of the smoothed profile
+        f2 = (-a * g(a) + b * g(b) - q * e * g(e)) / s
+        u = u - f1 / np.where(np.abs(f2) > 1e-12, f2, -1e-12)
+        u = np.clip(u, -h, h)
+    return u
+
+
+def correct_edge_bias(points: RidgePoints, *, edge_distance_px: np.ndarray,
+                      edge_dir: tuple[np.ndarray, np.ndarray], edge_ratio: np.ndarray,
+                      psf_px: float = 0.0) -> RidgePoints:
+    """Remove the pull of a nearby step edge (vane) from line points.
+
+    Parameters
+    ----------
+    points : RidgePoints
+    edge_distance_px : ndarray, shape (n,)
+        Distance from each measured point to the edge, px (inf = no edge).
+    edge_dir : (ndarray, ndarray), each shape (n,)
+        Unit vector from each point towards the edge.
+    edge_ratio : ndarray, shape (n,)
+        Edge step contrast divided by line contrast, signed as in
+        :func:`edge_bias`.
+
+    Returns
+    -------
+    RidgePoints
+        Points moved back by the modelled bias along the edge direction
+        (two fixed-point passes: the model distance is from the true centre).
+    """
+    near = np.isfinite(edge_distance_px)
+    if not near.any():
+        return points
+    d = np.asarray(edge_distance_px, dtype=float)[near]
+    w = points.width[near]
+    q = np.asarray(edge_ratio, dtype=float)[near]
+    bias = np.zeros_like(d)
+    for _ in range(2):
+        bias = edge_bias(d + bias, width_px=w, edge_ratio=q, sigma=points.sigma, psf_px=psf_px)
+    ex, ey = edge_dir[0][near], edge_dir[1][near]
+    x, y = points.x.copy(), points.y.copy()
+    x[near] -= bias * ex
+    y[near] -= bias * ey
+    return RidgePoints(x, y, points.nx, points.ny, points.width, points.strength,
+                       points.response, points.polarity, points.sigma, points.threshold)
+
+
+class RidgeDetector:
+    """Base class of line-point detectors (registry :data:`DETECTORS`).
+
+    A detector is built once per footage with its options and called per
+    region: ``detector(image, mask=...) -> RidgePoints``.
+    """
+
+    name: ClassVar[str] = ""
+
+    def __init__(self, *, sigma: float, polarity: str, threshold: float | None,
+                 psf_px: float, width_px: float) -> None:
+        if polarity not in ("bright", "dark"):
+            raise UserError("a detector needs a decided polarity", field="polarity",
+                            value=polarity)
+        self.sigma, self.polarity, self.threshold = sigma, polarity, threshold
+        self.psf_px, self.width_px = psf_px, width_px
+
+    def __call__(self, image: np.ndarray, *, mask: np.ndarray | None = None,
+                 noise_sigma: float | None = None) -> RidgePoints:
+        raise NotImplementedError
+
+
+class StegerDetector(RidgeDetector):
+    """Steger's detector with pixel-integrated kernels (:func:`detect_ridges`)."""
+
+    name = "steger"
+
+    def __call__(self, image: np.ndarray, *, mask: np.ndarray | None = None,
+                 noise_sigma: float | None = None) -> RidgePoints:
+        return detect_ridges(image, sigma=self.sigma, polarity=self.polarity,
+                             threshold=self.threshold, noise_sigma=noise_sigma,
+                             psf_px=self.psf_px, width_px=self.width_px, mask=mask)
+
+
+#: name -> detector class
+DETECTORS: Mapping[str, type[RidgeDetector]] = {StegerDetector.name: StegerDetector}
