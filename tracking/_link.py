@@ -1,0 +1,312 @@
+"""Link ridge points into one ordered filament centreline and smooth it.
+
+Steps, per frame:
+
+1. **Chains.** Points closer than `link_px` whose normals agree within
+   `max_turn_deg` are neighbours; each connected component is reduced to the
+   longest path of its minimum spanning tree (the tree diameter), which
+   orders the points and drops side branches (noise points, duplicates on
+   pixel-boundary ties).
+2. **Gap bridging.** Chain ends are joined greedily, shortest first, when the
+   gap is at most `max_gap_px` and the joining vector deviates from both end
+   tangents by at most `max_turn_deg` (a filament under tension does not
+   kink inside a gap). The longest joined chain is the filament; the rest
+   are rejected (counted).
+3. **Smoothing spline.** ``x(s), y(s)`` are least-squares cubic splines in
+   the chord length ``s`` with a knot every `knot_px`; points farther than
+   ``max(k sd, 0.5 px)`` from the fit are outliers and the fit is repeated
+   once without them. The curve is resampled at stations every `station_px`
+   of true arc length.
+
+Orientation: the polyline runs from its end with the smaller ``x`` (or the
+smaller ``y`` when the curve spans more rows than columns), so that ``s_px``
+grows the same way in every frame.
+
+Assumptions: one filament per frame; it neither crosses itself nor turns by
+more than `max_turn_deg` between neighbouring points; the spline's knot
+spacing is longer than the noise correlation length (about 2 sigma) and
+shorter than the radius of curvature of the filament.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.interpolate import LSQUnivariateSpline
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components, dijkstra, minimum_spanning_tree
+from scipy.spatial import cKDTree
+
+from filwind import UserError
+
+from ._ridge import RidgePoints
+
+__all__ = ["LinkOptions", "Centreline", "link_centreline", "order_chains"]
+
+
+@dataclass(frozen=True)
+class LinkOptions:
+    """Options of :func:`link_centreline` (lengths in px).
+
+    Attributes
+    ----------
+    link_px : float
+        Neighbour distance of ridge points (> 1: points of adjacent pixels).
+    max_turn_deg : float
+        Largest normal/tangent disagreement between linked points or across a
+        bridged gap, degrees.
+    max_gap_px : float
+        Largest gap bridged between chain ends (occlusion by a vane, dropouts).
+    min_points : int
+        Fewest points of a filament; fewer means ``no_filament``.
+    knot_px : float
+        Knot spacing of the smoothing spline along arc length.
+    station_px : float
+        Spacing of the output stations along the spline.
+    outlier_sd : float
+        Residual, in robust standard deviations, beyond which a point is an
+        outlier.
+    """
+
+    link_px: float = 1.9
+    max_turn_deg: float = 30.0
+    max_gap_px: float = 24.0
+    min_points: int = 20
+    knot_px: float = 20.0
+    station_px: float = 4.0
+    outlier_sd: float = 4.0
+
+    def __post_init__(self) -> None:
+        for name in ("link_px", "max_turn_deg", "knot_px", "station_px", "outlier_sd"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and value > 0 and math.isfinite(value)):
+                raise UserError("must be a positive number", field=name, value=value)
+        if not (self.max_gap_px >= 0 and math.isfinite(self.max_gap_px)):
+            raise UserError("must be a non-negative number", field="max_gap_px",
+                            value=self.max_gap_px)
+        if not (isinstance(self.min_points, int) and self.min_points >= 4):
+            raise UserError("must be an integer >= 4", field="min_points", value=self.min_points)
+
+
+@dataclass(frozen=True)
+class Centreline:
+    """The filament of one frame: ordered points and the smoothed curve.
+
+    Attributes
+    ----------
+    points : RidgePoints
+        The ordered ridge points kept (outliers removed), shape (n,).
+    fit_x, fit_y : ndarray, shape (n,)
+        The spline at each kept point (same order).
+    s : ndarray, shape (m,)
+        Arc length of the stations from the start of the curve, px.
+    x, y : ndarray, shape (m,)
+        Stations on the spline, px.
+    width, strength : ndarray, shape (m,)
+        Mean width (px) and contrast (counts) of the points nearest each station.
+    residual_sd : float
+        Robust standard deviation of the point residuals across the curve, px.
+    n_rejected : int
+        Points not in the filament (other chains, side branches, outliers).
+    """
+
+    points: RidgePoints
+    fit_x: np.ndarray
+    fit_y: np.ndarray
+    s: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    width: np.ndarray
+    strength: np.ndarray
+    residual_sd: float
+    n_rejected: int
+
+
+def order_chains(points: RidgePoints, *, link_px: float, max_turn_deg: float) -> list[np.ndarray]:
+    """Ordered index chains, one per connected group of compatible points.
+
+    Returns
+    -------
+    list of ndarray of int
+        Each chain's point indices in order along the curve, longest first.
+    """
+    n = len(points)
+    if n == 0:
+        return []
+    xy = np.column_stack([points.x, points.y])
+    tree = cKDTree(xy)
+    pairs = tree.query_pairs(link_px, output_type="ndarray")
+    if pairs.size:
+        i, j = pairs[:, 0], pairs[:, 1]
+        cosang = np.abs(points.nx[i] * points.nx[j] + points.ny[i] * points.ny[j])
+        ok = cosang >= math.cos(math.radians(max_turn_deg))
+        i, j = i[ok], j[ok]
+        dist = np.hypot(xy[i, 0] - xy[j, 0], xy[i, 1] - xy[j, 1]) + 1e-9
+    else:
+        i = j = np.empty(0, dtype=np.intp)
+        dist = np.empty(0)
+    graph = coo_matrix((dist, (i, j)), shape=(n, n)).tocsr()
+    mst = minimum_spanning_tree(graph)
+    mst = (mst + mst.T).tocsr()
+    ncomp, labels = connected_components(mst, directed=False)
+    sizes = np.bincount(labels, minlength=ncomp)
+    comps = np.flatnonzero(sizes >= 3)  # pairs and single points are noise
+    if comps.size == 0:
+        return []
+    starts = np.array([np.flatnonzero(labels == c)[0] for c in comps])
+    far = _farthest(mst, starts, labels, comps)[0]
+    ends, pred = _farthest(mst, far, labels, comps)
+    chains = []
+    for k in range(comps.size):
+        path = [ends[k]]
+        while path[-1] != far[k]:
+            path.append(pred[k, path[-1]])
+        chains.append(np.array(path[::-1], dtype=np.intp))
+    chains.sort(key=len, reverse=True)
+    return chains
+
+
+def _farthest(tree, starts: np.ndarray, labels: np.ndarray, comps: np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """Per component, the node farthest along the tree from its start node."""
+    dist, pred = dijkstra(tree, directed=False, indices=starts, return_predecessors=True)
+    dist[~np.isfinite(dist)] = -1.0
+    return np.argmax(dist, axis=1), pred
+
+
+def _end_state(xy: np.ndarray, chain: np.ndarray, at_end: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Position and outward unit tangent (from up to 6 points) of a chain end."""
+    k = min(len(chain), 6)
+    seg = chain[-k:] if at_end else chain[:k][::-1]
+    p = xy[seg[-1]]
+    d = p - xy[seg[0]]
+    norm = float(np.hypot(*d))
+    return p, (d / norm if norm > 0 else d)
+
+
+def _bridge(xy: np.ndarray, chains: list[np.ndarray], *, max_gap_px: float,
+            max_turn_deg: float) -> list[np.ndarray]:
+    """Join chain ends greedily (shortest admissible gap first)."""
+    chains = [c for c in chains if len(c) >= 2]
+    cos_max = math.cos(math.radians(max_turn_deg))
+    while len(chains) > 1:
+        best = None
+        for a in range(len(chains)):
+            for b in range(len(chains)):
+                if a == b:
+                    continue
+                # chain a's tail to chain b's head, allowing either to be reversed
+                for ra in (False, True):
+                    for rb in (False, True):
+                        ca = chains[a][::-1] if ra else chains[a]
+                        cb = chains[b][::-1] if rb else chains[b]
+                        pa, ta = _end_state(xy, ca, True)
+                        pb, tb = _end_state(xy, cb, False)
+                        v = pb - pa
+                        gap = float(np.hypot(*v))
+                        if gap > max_gap_px or (best is not None and gap >= best[0]):
+                            continue
+                        u = v / gap if gap > 0 else ta
+                        if len(ca) >= 3 and np.dot(u, ta) < cos_max:
+                            continue
+                        if len(cb) >= 3 and np.dot(u, -tb) < cos_max:
+                            continue
+                        best = (gap, a, b, ca, cb)
+        if best is None:
+            break
+        _, a, b, ca, cb = best
+        joined = np.concatenate([ca, cb])
+        chains = [c for k, c in enumerate(chains) if k not in (a, b)] + [joined]
+    chains.sort(key=len, reverse=True)
+    return chains
+
+
+def _fit(s: np.ndarray, v: np.ndarray, knot_px: float) -> LSQUnivariateSpline:
+    n_int = max(int(math.floor((s[-1] - s[0]) / knot_px)) - 1, 0)
+    knots = np.linspace(s[0], s[-1], n_int + 2)[1:-1]
+    return LSQUnivariateSpline(s, v, knots, k=3)
+
+
+def _chord(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(x), np.diff(y)))])
+    # coincident points (ties) would make s non-increasing; nudge them apart
+    return s + np.arange(s.size) * 1e-6
+
+
+def link_centreline(points: RidgePoints, *, options: LinkOptions = LinkOptions()
+                    ) -> Centreline | None:
+    """Order, bridge, smooth and resample the filament of one frame.
+
+    Parameters
+    ----------
+    points : RidgePoints
+        Unordered line points of the frame (frame coordinates, px).
+    options : LinkOptions
+
+    Returns
+    -------
+    Centreline or None
+        None when no chain of at least ``options.min_points`` points exists
+        (the frame is ``no_filament``).
+    """
+    chains = order_chains(points, link_px=options.link_px, max_turn_deg=options.max_turn_deg)
+    xy = np.column_stack([points.x, points.y])
+    chains = _bridge(xy, chains, max_gap_px=options.max_gap_px, max_turn_deg=options.max_turn_deg)
+    if not chains or len(chains[0]) < options.min_points:
+        return None
+    idx = chains[0]
+    span = np.ptp(xy[idx], axis=0)
+    axis = 0 if span[0] >= span[1] else 1
+    if xy[idx[-1], axis] < xy[idx[0], axis]:
+        idx = idx[::-1]
+    keep = np.ones(idx.size, dtype=bool)
+    for _ in range(2):
+        sel = idx[keep]
+        s = _chord(points.x[sel], points.y[sel])
+        sx, sy = _fit(s, points.x[sel], options.knot_px), _fit(s, points.y[sel], options.knot_px)
+        s_all = np.interp(np.arange(idx.size), np.flatnonzero(keep), s)
+        rx = points.x[idx] - sx(s_all)
+        ry = points.y[idx] - sy(s_all)
+        # residual across the curve (the along-curve part is the parametrisation)
+        res = _perp(rx, ry, sx.derivative()(s_all), sy.derivative()(s_all))
+        sd = 1.4826 * float(np.median(np.abs(res[keep])))
+        new_keep = np.abs(res) <= max(options.outlier_sd * sd, 0.5)
+        if np.array_equal(new_keep, keep) or new_keep.sum() < options.min_points:
+            break
+        keep = new_keep
+    sel = idx[keep]
+    s = _chord(points.x[sel], points.y[sel])
+    sx, sy = _fit(s, points.x[sel], options.knot_px), _fit(s, points.y[sel], options.knot_px)
+    # true arc length of the spline on a fine grid, then equal stations
+    fine = np.linspace(s[0], s[-1], max(int((s[-1] - s[0]) * 4), 2))
+    fx, fy = sx(fine), sy(fine)
+    arc = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(fx), np.diff(fy)))])
+    st = np.arange(0.0, arc[-1] + 1e-9, options.station_px)
+    u = np.interp(st, arc, fine)
+    # per-station width and contrast: mean over the points nearest each station
+    pos = np.interp(s, fine, arc)
+    bins = np.clip(np.rint(pos / options.station_px).astype(int), 0, st.size - 1)
+    width = _binned_mean(points.width[sel], bins, st.size)
+    strength = _binned_mean(points.strength[sel], bins, st.size)
+    res_final = _perp(points.x[sel] - sx(s), points.y[sel] - sy(s), sx.derivative()(s),
+                      sy.derivative()(s))
+    return Centreline(points=points.subset(sel), fit_x=sx(s), fit_y=sy(s), s=st, x=sx(u),
+                      y=sy(u), width=width, strength=strength,
+                      residual_sd=1.4826 * float(np.median(np.abs(res_final))),
+                      n_rejected=len(points) - sel.size)
+
+
+def _perp(rx, ry, tx, ty):
+    tn = np.hypot(tx, ty)
+    return (rx * ty - ry * tx) / np.where(tn > 0, tn, 1.0)
+
+
+def _binned_mean(values: np.ndarray, bins: np.ndarray, n: int) -> np.ndarray:
+    """Mean of `values` per bin; empty bins take the nearest filled bin."""
+    count = np.bincount(bins, minlength=n)
+    total = np.bincount(bins, weights=values, minlength=n)
+    filled = np.flatnonzero(count)
+    out = total[filled] / count[filled]
+    return np.interp(np.arange(n), filled, out) if filled.size else np.full(n, np.nan)
