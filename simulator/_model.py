@@ -247,9 +247,16 @@ class FilamentModel:
             self._solver = spla.splu(kkt)
         else:
             self._solver = spla.splu(self.mass)
-        self.components = tuple(components)
-        for comp in self.components:
+        self.components: tuple[ForceComponent, ...] = ()
+        self.add_components(components)
+
+    def add_components(self, components: Sequence[ForceComponent]) -> None:
+        """Bind and append force components (done once, at assembly)."""
+        for comp in components:
+            if not isinstance(comp, ForceComponent):
+                raise TypeError(f"components must be ForceComponent instances, got {type(comp).__name__}")
             comp.bind(self)
+        self.components = self.components + tuple(components)
 
     # ------------------------------------------------------------------ helpers
     def _prescribed(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
