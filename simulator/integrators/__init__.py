@@ -21,12 +21,16 @@ from __future__ import annotations
 from filwind import UserError
 
 from ._base import Integrator, IntegratorOptions
+from ._galpha import GeneralizedAlpha
 from ._rk4 import RK4
+from ._scipy import DOP853, RK45
 
-__all__ = ["Integrator", "IntegratorOptions", "INTEGRATORS", "get_integrator", "RK4"]
+__all__ = ["Integrator", "IntegratorOptions", "INTEGRATORS", "get_integrator",
+           "GeneralizedAlpha", "RK4", "RK45", "DOP853"]
 
-#: name -> integrator class
-INTEGRATORS: dict[str, type[Integrator]] = {cls.name: cls for cls in (RK4,)}
+#: name -> integrator class (the first is the default)
+INTEGRATORS: dict[str, type[Integrator]] = {
+    cls.name: cls for cls in (GeneralizedAlpha, RK4, RK45, DOP853)}
 
 
 def get_integrator(name: str | type[Integrator]) -> type[Integrator]:

@@ -1,0 +1,274 @@
+"""Generalised-alpha (Chung-Hulbert, Arnold-Bruls form) with Newton and step-size control."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from ._base import Integrator
+
+__all__ = ["GeneralizedAlpha", "galpha_coefficients"]
+
+
+def galpha_coefficients(rho_inf: float) -> tuple[float, float, float, float]:
+    """``(alpha_m, alpha_f, gamma, beta)`` of Chung & Hulbert (1993) for ``rho_inf``.
+
+    ``alpha_m = (2 rho - 1)/(rho + 1)``, ``alpha_f = rho/(rho + 1)``,
+    ``gamma = 1/2 - alpha_m + alpha_f``, ``beta = (1 - alpha_m + alpha_f)^2 / 4``:
+    second order, unconditionally stable for linear systems, with spectral
+    radius ``rho_inf`` as ``omega h -> infinity``.
+    """
+    am = (2.0 * rho_inf - 1.0) / (rho_inf + 1.0)
+    af = rho_inf / (rho_inf + 1.0)
+    gamma = 0.5 - am + af
+    beta = 0.25 * (gamma + 0.5) ** 2
+    return am, af, gamma, beta
+
+
+class GeneralizedAlpha(Integrator):
+    """Implicit second-order generalised-alpha for ``M qdd + Phi_q^T lam = Q``, ``Phi = 0``.
+
+    Arnold & Bruls (2007) form: with the pseudo-acceleration ``a``,
+
+    ``q1 = q0 + h v0 + h^2 (1/2 - beta) a0 + h^2 beta a1``,
+    ``v1 = v0 + h (1 - gamma) a0 + h gamma a1``,
+    ``(1 - alpha_m) a1 + alpha_m a0 = (1 - alpha_f) qdd1 + alpha_f qdd0``,
+
+    and the equations of motion hold exactly at ``t1`` for the true
+    acceleration ``qdd1``, which (with ``lam1``) is the Newton unknown.
+
+    Constraints are kept as index-3 position equations ``Phi(t1, q1) = 0``,
+    the constraint row scaled by ``1 / (h^2 beta')`` so the iteration matrix
+    stays well conditioned as ``h -> 0`` (Bottasso, Bauchau & Cardona 2007).
+    Positions then satisfy the constraints to the Newton tolerance at every
+    step; velocities satisfy them only to ``O(h^2)`` (no Baumgarte terms are
+    used by this method, so ``system.baumgarte`` is ignored).
+
+    Newton: iteration matrix
+
+    ``[[M - beta' K - gamma' D, Phi_q^T], [Phi_q, 0]]``, ``K = dQ/dq``,
+    ``D = dQ/dv``, ``beta' = h^2 beta (1-alpha_f)/(1-alpha_m)``,
+    ``gamma' = h gamma (1-alpha_f)/(1-alpha_m)``,
+
+    from the system's analytic sparse Jacobians, factorised by SuperLU (the
+    ANCF matrices are banded, so fill-in stays banded). The geometric
+    stiffness of the constraint forces ``(Phi_q^T lam)_q`` is neglected (it
+    only slows convergence). Modified Newton (``jacobian_reuse``) keeps the
+    factorisation across iterations and steps and re-evaluates the Jacobians
+    when Newton fails or needed more than 3 iterations; the matrix is
+    re-factorised whenever ``h`` changes. Convergence is judged on the
+    position increment in the weighted RMS norm with the estimated rate
+    (``rate / (1 - rate) |dq| < tol_N``, ``tol_N = max(10 eps / rtol,
+    min(0.03, sqrt(rtol)))`` as in scipy's Radau), so the Newton error stays
+    a small fraction of the local error tolerance.
+
+    Step-size control (unless ``fixed_step``): the local position error is
+    estimated as ``h^2 |beta - 1/6| (a1 - a0)`` (Zienkiewicz & Xie 1991 for
+    Newmark-type updates, applied to the pseudo-accelerations), measured in
+    the weighted RMS norm with ``rtol`` and ``atol``; the next step is
+    ``h err^(-1/3)`` with safety 0.9, limited to a factor 0.2..2, small
+    increases (< 25 %) skipped to keep the factorisation. A Newton failure
+    halves the step (after one retry with fresh Jacobians); below
+    ``min_step_s`` the step fails. Assumption: after a step change the
+    pseudo-acceleration history is kept as is, which costs a local
+    first-order error that the controller absorbs (no variable-step
+    correction of the alpha coefficients).
+
+    References
+    ----------
+    Chung J., Hulbert G. M. (1993), J. Appl. Mech. 60:371-375.
+    Arnold M., Bruls O. (2007), Multibody Syst. Dyn. 18:185-202.
+    """
+
+    name = "generalized-alpha"
+    order = 2
+    adaptive = True
+    implicit = True
+
+    def __init__(self, system, t0, q0, v0, *, t_bound, options) -> None:
+        super().__init__(system, t0, q0, v0, t_bound=t_bound, options=options)
+        self.adaptive = not options.fixed_step
+        self.alpha_m, self.alpha_f, self.gamma, self.beta = galpha_coefficients(
+            options.spectral_radius)
+        self._m = system.n_constraints
+        self._M = sp.csc_matrix(system.mass)
+        self.a = self._accelerations(self.t, self.q, self.v)
+        self._abar = self.a.copy()
+        self._lam = self._initial_multipliers()
+        self._newton_tol = max(10 * np.finfo(float).eps / options.rtol,
+                               min(0.03, options.rtol ** 0.5))
+        self._t0 = self.t
+        self._jac = None          # (K, D) last evaluated
+        self._jac_fresh = False   # evaluated for the current step attempt
+        self._lu = None
+        self._lu_h = math.nan
+        self._G_lu = None
+        if options.step_s is not None:
+            self.h = min(float(options.step_s), options.max_step_s)
+        else:
+            self.h = self._initial_step()
+
+    # -- set-up -------------------------------------------------------------------------
+    def _initial_multipliers(self) -> np.ndarray:
+        if self._m == 0:
+            return np.zeros(0)
+        G = sp.csc_matrix(self.system.constraint_jacobian(self.t, self.q))
+        self.n_rhs += 1
+        resid = self.system.force(self.t, self.q, self.v) - self._M @ self.a
+        return spla.spsolve(sp.csc_matrix(G @ G.T), G @ resid).reshape(self._m)
+
+    def _initial_step(self) -> float:
+        """``h`` whose constant-acceleration position change is about ``sqrt(tol)`` scaled.
+
+        Hairer-style estimate ``h0 = 0.1 sqrt(2 / |qdd|_w)`` capped at 1 % of
+        the interval; the controller corrects it within a few steps.
+        """
+        span = self.t_bound - self.t
+        d = self._norm(self.a, self.q, self.q)
+        h = 0.01 * span if d == 0.0 else min(0.01 * span, 0.1 * math.sqrt(2.0 / d))
+        return float(min(max(h, self.options.min_step_s), self.options.max_step_s))
+
+    def _norm(self, x: np.ndarray, q0: np.ndarray, q1: np.ndarray) -> float:
+        scale = self.options.atol + self.options.rtol * np.maximum(np.abs(q0), np.abs(q1))
+        return float(np.sqrt(np.mean((x / scale) ** 2))) if x.size else 0.0
+
+    # -- linear algebra ---------------------------------------------------------------
+    def _evaluate_jacobians(self, t: float, q: np.ndarray, v: np.ndarray) -> None:
+        K, D = self.system.jacobians(t, q, v)
+        self.n_jacobian += 1
+        self._jac = (sp.csc_matrix(K), sp.csc_matrix(D))
+        self._jac_fresh = True
+        self._lu = None
+
+    def _factorize(self, h: float, t: float, q: np.ndarray) -> bool:
+        K, D = self._jac
+        c = (1.0 - self.alpha_f) / (1.0 - self.alpha_m)
+        bp, gp = h * h * self.beta * c, h * self.gamma * c
+        S = self._M - bp * K - gp * D
+        if self._m:
+            G = sp.csc_matrix(self.system.constraint_jacobian(t, q))
+            S = sp.bmat([[S, G.T], [G, None]], format="csc")
+        try:
+            self._lu = spla.splu(sp.csc_matrix(S))
+        except RuntimeError:  # exactly singular
+            self._lu = None
+            return False
+        self._lu_h = h
+        return True
+
+    # -- one step ----------------------------------------------------------------------
+    def _step_impl(self) -> tuple[bool, str]:
+        opts = self.options
+        if self._jac is None or not opts.jacobian_reuse:
+            self._evaluate_jacobians(self.t, self.q, self.v)
+        else:
+            self._jac_fresh = False
+        while True:
+            if self.adaptive:
+                h = min(self.h, self.t_bound - self.t)
+                t1 = self.t_bound if self.t_bound - (self.t + h) < 1e-9 * h else self.t + h
+            else:
+                t1 = self._t0 + (self.n_steps + 1) * self.h
+                if t1 > self.t_bound - 1e-9 * self.h:
+                    t1 = self.t_bound
+            h = t1 - self.t
+            ok, n_iter, state = self._newton(h, t1)
+            if not ok:
+                if not self._jac_fresh:
+                    self._evaluate_jacobians(self.t, self.q, self.v)
+                    continue
+                if not self.adaptive:
+                    return False, (f"Newton did not converge in {opts.newton_max_iter} iterations "
+                                   f"with the fixed step h = {h:.3g} s; reduce integrator.step_s "
+                                   f"or use the adaptive mode")
+                self.n_rejected += 1
+                self.h = 0.5 * h
+                if self.h < opts.min_step_s:
+                    return False, (f"Newton failed to converge at the minimum step "
+                                   f"integrator.min_step_s = {opts.min_step_s:.3g} s")
+                continue
+            q1, v1, qdd1, abar1, lam1 = state
+            if self.adaptive:
+                err = self._norm(h * h * abs(self.beta - 1.0 / 6.0) * (abar1 - self._abar),
+                                 self.q, q1)
+                factor = 2.0 if err == 0.0 else min(2.0, max(0.2, 0.9 * err ** (-1.0 / 3.0)))
+                if err > 1.0:
+                    self.n_rejected += 1
+                    self.h = h * factor
+                    if self.h < opts.min_step_s:
+                        return False, (f"step-size collapse: error control asks for "
+                                       f"h = {self.h:.3g} s below integrator.min_step_s = "
+                                       f"{opts.min_step_s:.3g} s")
+                    continue
+                if 1.0 <= factor < 1.25 or n_iter > 3:
+                    factor = min(factor, 1.0)
+                if t1 < self.t_bound:  # keep the controller's step, not the clipped last one
+                    self.h = min(h * factor, opts.max_step_s)
+            break
+        self.t, self.q, self.v, self.a = t1, q1, v1, qdd1
+        self._abar, self._lam = abar1, lam1
+        if n_iter > 3:
+            self._jac = None  # slow convergence: fresh Jacobians at the next step
+        return True, ""
+
+    def _newton(self, h: float, t1: float):
+        """Solve for ``(qdd1, lam1)``; return ``(converged, iterations, state)``."""
+        am, af, gamma, beta = self.alpha_m, self.alpha_f, self.gamma, self.beta
+        opts, sysm, m, n = self.options, self.system, self._m, self.system.n
+        c = (1.0 - af) / (1.0 - am)
+        bp, gp = h * h * beta * c, h * gamma * c
+        a0, qdd0 = self._abar, self.a
+        c0 = (af * qdd0 - am * a0) / (1.0 - am)
+        q_star = self.q + h * self.v + h * h * ((0.5 - beta) * a0 + beta * c0)
+        v_star = self.v + h * ((1.0 - gamma) * a0 + gamma * c0)
+        x = qdd0.copy()
+        lam = self._lam.copy()
+        rhs = np.empty(n + m)
+        dq_old = None
+        try:
+            for k in range(opts.newton_max_iter):
+                q1 = q_star + bp * x
+                v1 = v_star + gp * x
+                if not opts.jacobian_reuse and k > 0:
+                    self._evaluate_jacobians(t1, q1, v1)
+                if self._lu is None or self._lu_h != h:
+                    if not self._factorize(h, t1, q1):
+                        return False, k, None
+                self.n_newton += 1
+                self.n_rhs += 1
+                r = self._M @ x - sysm.force(t1, q1, v1)
+                if m:
+                    G = sysm.constraint_jacobian(t1, q1)
+                    r = r + G.T @ lam
+                    rhs[n:] = -sysm.constraint(t1, q1) / bp
+                rhs[:n] = -r
+                if not np.all(np.isfinite(rhs)):
+                    return False, k + 1, None
+                dx = self._lu.solve(rhs)
+                x += dx[:n]
+                if m:
+                    lam += dx[n:]
+                dq = self._norm(bp * dx[:n], self.q, q1)
+                if not math.isfinite(dq):
+                    return False, k + 1, None
+                if dq == 0.0 or (k == 0 and dq < self._newton_tol):
+                    break
+                if dq_old is not None:
+                    rate = dq / dq_old
+                    if rate >= 1.0 or rate ** (opts.newton_max_iter - k) / (1 - rate) * dq \
+                            > self._newton_tol:
+                        return False, k + 1, None
+                    if rate / (1.0 - rate) * dq < self._newton_tol:
+                        break
+                dq_old = dq
+            else:
+                return False, opts.newton_max_iter, None
+        except FloatingPointError:
+            return False, k + 1, None
+        q1 = q_star + bp * x
+        v1 = v_star + gp * x
+        abar1 = c0 + c * x
+        return True, k + 1, (q1, v1, x, abar1, lam)

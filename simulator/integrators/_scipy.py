@@ -1,0 +1,93 @@
+"""Adaptive explicit Runge-Kutta pairs: scipy's solver classes driving our right-hand side."""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+import numpy as np
+from scipy.integrate import DOP853 as _ScipyDOP853
+from scipy.integrate import RK45 as _ScipyRK45
+
+from ._base import Integrator
+
+__all__ = ["RK45", "DOP853"]
+
+
+class _ScipyRungeKutta(Integrator):
+    """Run a :class:`scipy.integrate.OdeSolver` on ``y = (q, v)``, ``y' = (v, a)``.
+
+    ``a`` comes from ``system.accelerations`` (Baumgarte form for kept
+    constraints). Error control is scipy's: the embedded estimate in the
+    weighted RMS norm with ``rtol``, ``atol`` over q and v alike (``atol``
+    therefore also bounds velocity errors, in m/s). The first trial step is
+    ``step_s`` or scipy's estimate. Rejected attempts are counted from the
+    evaluations each step used (``n_stages`` per attempt). Dense output is
+    scipy's continuous extension (4th order for RK45, 7th for DOP853; DOP853
+    spends 3 extra evaluations per step that is sampled).
+    """
+
+    adaptive = True
+    _solver_class: ClassVar[type]
+
+    def __init__(self, system, t0, q0, v0, *, t_bound, options) -> None:
+        super().__init__(system, t0, q0, v0, t_bound=t_bound, options=options)
+        n = system.n
+        accelerations = system.accelerations
+        ydot = np.empty(2 * n)
+
+        def fun(t, y):
+            self.n_rhs += 1
+            ydot[:n] = y[n:]
+            ydot[n:] = accelerations(t, y[:n], y[n:])
+            return ydot.copy()
+
+        first = options.step_s if options.step_s is not None else None
+        self._solver = self._solver_class(
+            fun, self.t, np.concatenate([self.q, self.v]), self.t_bound,
+            rtol=options.rtol, atol=options.atol, max_step=options.max_step_s,
+            first_step=None if first is None else min(first, self.t_bound - self.t))
+        self._dense = None
+        self._min_step = options.min_step_s
+
+    def _step_impl(self) -> tuple[bool, str]:
+        solver = self._solver
+        before = self.n_rhs
+        message = solver.step()
+        attempts = max(1, (self.n_rhs - before) // solver.n_stages)
+        self.n_rejected += attempts - 1
+        if solver.status == "failed":
+            return False, f"{message} (step {solver.h_abs:.3g} s)"
+        if solver.step_size is not None and solver.step_size < self._min_step \
+                and solver.t < self.t_bound:
+            return False, (f"step-size collapse: h = {solver.step_size:.3g} s below "
+                           f"integrator.min_step_s = {self._min_step:.3g} s")
+        n = self.system.n
+        self.t = solver.t
+        self.q = solver.y[:n].copy()
+        self.v = solver.y[n:].copy()
+        self.h = solver.h_abs
+        self._dense = None
+        return True, ""
+
+    def _dense_impl(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        if self._dense is None:
+            self._dense = self._solver.dense_output()
+        y = self._dense(t)
+        n = self.system.n
+        return y[:n], y[n:]
+
+
+class RK45(_ScipyRungeKutta):
+    """Adaptive Dormand-Prince 5(4) (scipy ``RK45``), 6 evaluations per attempt."""
+
+    name = "rk45"
+    order = 5
+    _solver_class = _ScipyRK45
+
+
+class DOP853(_ScipyRungeKutta):
+    """Adaptive Dormand-Prince 8(5,3) (scipy ``DOP853``), 12 evaluations per attempt."""
+
+    name = "dop853"
+    order = 8
+    _solver_class = _ScipyDOP853
