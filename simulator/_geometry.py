@@ -1,0 +1,306 @@
+"""Closest points between cubic ANCF cable elements and body geometry.
+
+A gradient-deficient ANCF cable element carries ``e = [r_i, r'_i, r_j, r'_j]``
+(positions [m] and slopes ``dr/dx`` [-]) and interpolates
+``r(xi) = N1 r_i + N2 r'_i + N3 r_j + N4 r'_j`` on ``xi = x / l`` in [0, 1]
+with the cubic Hermite functions of :func:`hermite_basis` (physics.md §2.1).
+Arrays of elements have shape ``(n_el, 4, 3)`` in that order.
+
+Contact is detected along the element, not at the nodes: for every element
+whose bounding box overlaps the body's, the parameter ``xi`` of the point
+nearest to the body is found by sampling (to pick the right basin) and a
+safeguarded Newton iteration on ``g(xi) = |r(xi) - c(r(xi))|^2``, where
+``c(p)`` is the point of the body nearest to ``p``. Bodies are *targets*:
+:class:`PointTarget`, :class:`SegmentsTarget` (a polyline, or the axis of a
+cylinder), :class:`ArcTarget`. A target knows its nearest point to any query
+point and the projector on its tangent space there (used for the Newton
+curvature); a body's thickness (edge or cylinder radius) is handled by the
+caller as an offset of the distance.
+
+Broad phase: the element lies in the convex hull of its four Bézier control
+points ``r_i, r_i + l r'_i / 3, r_j - l r'_j / 3, r_j``, so their bounding box
+bounds it; elements whose box does not overlap the body's box (inflated by the
+contact radii) cost no narrow-phase work.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = [
+    "hermite_basis", "evaluate_elements", "element_aabbs", "boxes_overlap",
+    "PointTarget", "SegmentsTarget", "ArcTarget", "ClosestPoints", "closest_on_elements",
+]
+
+
+def hermite_basis(xi: np.ndarray, l: np.ndarray | float):
+    """Cubic Hermite shape functions and their ``xi``-derivatives.
+
+    Parameters
+    ----------
+    xi : ndarray of shape (k,)
+        Element parameters in [0, 1].
+    l : float or ndarray of shape (k,)
+        Element lengths [m] (scale the slope functions N2, N4).
+
+    Returns
+    -------
+    N, dN, ddN : ndarray of shape (k, 4)
+        ``N``, ``dN/dxi`` and ``d2N/dxi2``; ``dr/dx = (dN/dxi) e / l``.
+    """
+    xi = np.asarray(xi, dtype=float)
+    l = np.broadcast_to(np.asarray(l, dtype=float), xi.shape)
+    x2, x3 = xi * xi, xi * xi * xi
+    N = np.stack([1 - 3 * x2 + 2 * x3, l * (xi - 2 * x2 + x3), 3 * x2 - 2 * x3, l * (x3 - x2)], -1)
+    dN = np.stack([-6 * xi + 6 * x2, l * (1 - 4 * xi + 3 * x2), 6 * xi - 6 * x2, l * (3 * x2 - 2 * xi)], -1)
+    ddN = np.stack([-6 + 12 * xi, l * (-4 + 6 * xi), 6 - 12 * xi, l * (6 * xi - 2)], -1)
+    return N, dN, ddN
+
+
+def evaluate_elements(E: np.ndarray, l, xi: np.ndarray, *, derivatives: int = 0):
+    """Positions (and ``xi``-derivatives) on elements.
+
+    Parameters
+    ----------
+    E : ndarray of shape (k, 4, 3)
+        Element coordinates, one row per query.
+    l : float or ndarray of shape (k,)
+        Element lengths [m].
+    xi : ndarray of shape (k,)
+    derivatives : {0, 1, 2}
+
+    Returns
+    -------
+    tuple of ndarray of shape (k, 3)
+        ``r`` and, if asked, ``dr/dxi`` [m] and ``d2r/dxi2`` [m].
+    """
+    N, dN, ddN = hermite_basis(xi, l)
+    out = [np.einsum("ka,kai->ki", N, E)]
+    if derivatives >= 1:
+        out.append(np.einsum("ka,kai->ki", dN, E))
+    if derivatives >= 2:
+        out.append(np.einsum("ka,kai->ki", ddN, E))
+    return tuple(out)
+
+
+def element_aabbs(E: np.ndarray, l) -> tuple[np.ndarray, np.ndarray]:
+    """Axis-aligned boxes ``(lo, hi)``, each ``(n_el, 3)`` [m], containing each element."""
+    l = np.asarray(l, dtype=float).reshape(-1, 1) if np.ndim(l) else float(l)
+    b1 = E[:, 0] + l * E[:, 1] / 3.0
+    b2 = E[:, 2] - l * E[:, 3] / 3.0
+    pts = np.stack([E[:, 0], b1, b2, E[:, 2]], axis=1)
+    return pts.min(axis=1), pts.max(axis=1)
+
+
+def boxes_overlap(lo: np.ndarray, hi: np.ndarray, body_lo: np.ndarray, body_hi: np.ndarray,
+                  pad: float) -> np.ndarray:
+    """Mask ``(n_el,)`` of element boxes overlapping the body box inflated by `pad` [m]."""
+    return np.all((lo <= body_hi + pad) & (hi >= body_lo - pad), axis=1)
+
+
+class PointTarget:
+    """A single point ``p`` (3,) [m]."""
+
+    def __init__(self, p) -> None:
+        self.p = np.asarray(p, dtype=float).reshape(3)
+
+    def aabb(self):
+        return self.p.copy(), self.p.copy()
+
+    def nearest(self, P: np.ndarray):
+        """Nearest target points ``C`` (k, 3), tangent projectors (k, 3, 3), parameters (k,)."""
+        k = len(P)
+        return np.broadcast_to(self.p, (k, 3)).copy(), np.zeros((k, 3, 3)), np.zeros(k)
+
+
+class SegmentsTarget:
+    """A polyline (or a set of segments) ``A[m] -> B[m]``, each (m, 3) [m].
+
+    The parameter returned by :meth:`nearest` is the arc length along the
+    polyline [m] from ``A[0]`` (segments taken in order).
+    """
+
+    def __init__(self, A, B) -> None:
+        self.A = np.atleast_2d(np.asarray(A, dtype=float))
+        self.B = np.atleast_2d(np.asarray(B, dtype=float))
+        self.D = self.B - self.A
+        self.len2 = np.einsum("mi,mi->m", self.D, self.D)
+        if np.any(self.len2 <= 0):
+            raise ValueError("segments must have positive length")
+        self.length = np.sqrt(self.len2)
+        self.s0 = np.concatenate([[0.0], np.cumsum(self.length)[:-1]])
+
+    @classmethod
+    def polyline(cls, points) -> "SegmentsTarget":
+        points = np.asarray(points, dtype=float)
+        return cls(points[:-1], points[1:])
+
+    def aabb(self):
+        pts = np.concatenate([self.A, self.B])
+        return pts.min(axis=0), pts.max(axis=0)
+
+    def nearest(self, P: np.ndarray):
+        rel = P[:, None, :] - self.A[None]                                 # (k, m, 3)
+        s = np.clip(np.einsum("kmi,mi->km", rel, self.D) / self.len2, 0.0, 1.0)
+        C = self.A[None] + s[..., None] * self.D[None]
+        d2 = np.einsum("kmi,kmi->km", P[:, None] - C, P[:, None] - C)
+        j = np.argmin(d2, axis=1)
+        idx = np.arange(len(P))
+        s_j = s[idx, j]
+        t = self.D[j] / self.length[j, None]
+        interior = ((s_j > 0.0) & (s_j < 1.0))[:, None, None]
+        T = np.where(interior, np.einsum("ki,kj->kij", t, t), 0.0)
+        return C[idx, j], T, self.s0[j] + s_j * self.length[j]
+
+
+class ArcTarget:
+    """A circular arc: ``centre + radius (cos a e1 + sin a e2)``, ``a`` in [a0, a1].
+
+    Parameters
+    ----------
+    centre : (3,) [m]
+    radius : float [m]
+    e1, e2 : (3,)
+        Orthonormal in-plane axes.
+    a0, a1 : float
+        Angle range [rad], ``a0 < a1``.
+    """
+
+    def __init__(self, centre, radius: float, e1, e2, a0: float, a1: float) -> None:
+        self.c = np.asarray(centre, dtype=float).reshape(3)
+        self.R = float(radius)
+        self.e1 = np.asarray(e1, dtype=float).reshape(3)
+        self.e2 = np.asarray(e2, dtype=float).reshape(3)
+        if not (self.R > 0 and a1 > a0):
+            raise ValueError("arc needs radius > 0 and a1 > a0")
+        self.a0, self.a1 = float(a0), float(a1)
+
+    def _point(self, a):
+        return self.c + self.R * (np.cos(a)[..., None] * self.e1 + np.sin(a)[..., None] * self.e2)
+
+    def aabb(self):
+        a = np.linspace(self.a0, self.a1, 65)
+        pts = self._point(a)
+        # the chord polygon lies inside the arc's hull up to the sagitta of one step
+        sag = self.R * (1 - np.cos(0.5 * (self.a1 - self.a0) / 64))
+        return pts.min(axis=0) - sag, pts.max(axis=0) + sag
+
+    def nearest(self, P: np.ndarray):
+        rel = P - self.c
+        a = np.arctan2(rel @ self.e2, rel @ self.e1)
+        mid = 0.5 * (self.a0 + self.a1)
+        a = mid + (a - mid + np.pi) % (2 * np.pi) - np.pi                 # nearest branch
+        inside = (a >= self.a0) & (a <= self.a1)
+        # outside the angle range the nearest point is the nearer of the two ends
+        e0, e1p = self._point(np.full(len(P), self.a0)), self._point(np.full(len(P), self.a1))
+        d0 = np.einsum("ki,ki->k", P - e0, P - e0)
+        d1 = np.einsum("ki,ki->k", P - e1p, P - e1p)
+        ends = np.where(d0 <= d1, self.a0, self.a1)
+        a = np.where(inside, a, ends)
+        C = self._point(a)
+        t = -np.sin(a)[:, None] * self.e1 + np.cos(a)[:, None] * self.e2
+        T = np.where(inside[:, None, None], np.einsum("ki,kj->kij", t, t), 0.0)
+        return C, T, self.R * (a - self.a0)
+
+
+@dataclass(frozen=True)
+class ClosestPoints:
+    """Nearest points between elements and a target (one per queried element).
+
+    Attributes
+    ----------
+    element : ndarray of shape (k,)
+        0-based element indices queried (those passing the broad phase).
+    xi : ndarray of shape (k,)
+        Element parameter of the nearest filament point.
+    r : ndarray of shape (k, 3)
+        Nearest filament point [m].
+    c : ndarray of shape (k, 3)
+        Nearest target point [m].
+    dist : ndarray of shape (k,)
+        ``|r - c|`` [m].
+    param : ndarray of shape (k,)
+        Target parameter at ``c`` (arc length along a polyline/arc [m]).
+    """
+
+    element: np.ndarray
+    xi: np.ndarray
+    r: np.ndarray
+    c: np.ndarray
+    dist: np.ndarray
+    param: np.ndarray
+
+
+def closest_on_elements(E: np.ndarray, l, target, *, elements: np.ndarray | None = None,
+                        n_samples: int = 9, n_newton: int = 8, tol: float = 1e-12) -> ClosestPoints:
+    """Nearest point of each element to `target`.
+
+    Parameters
+    ----------
+    E : ndarray of shape (n_el, 4, 3)
+        Element coordinates.
+    l : float or ndarray of shape (n_el,)
+        Element lengths [m].
+    target : PointTarget, SegmentsTarget or ArcTarget
+    elements : ndarray of int, optional
+        Subset of elements to query (from the broad phase); all by default.
+    n_samples : int
+        Uniform samples of ``xi`` that pick the basin of the global minimum;
+        the Newton iteration is confined to the sample interval around the
+        best sample, so a minimum narrower than ``1/(n_samples-1)`` could be
+        missed (elements are near-straight; 9 samples is ample).
+    n_newton : int
+        Maximum Newton iterations.
+    tol : float
+        Stop when the ``xi`` update is below `tol`.
+
+    Returns
+    -------
+    ClosestPoints
+    """
+    idx = np.arange(len(E)) if elements is None else np.asarray(elements, dtype=int)
+    Ek = E[idx]
+    lk = np.broadcast_to(np.asarray(l, dtype=float), (len(E),))[idx]
+    k = len(idx)
+    if k == 0:
+        z = np.zeros(0)
+        return ClosestPoints(idx, z, np.zeros((0, 3)), np.zeros((0, 3)), z, z)
+    grid = np.linspace(0.0, 1.0, n_samples)
+    Es = np.repeat(Ek, n_samples, axis=0)
+    ls = np.repeat(lk, n_samples)
+    (rs,) = evaluate_elements(Es, ls, np.tile(grid, k))
+    cs, _, _ = target.nearest(rs)
+    d2 = np.einsum("ki,ki->k", rs - cs, rs - cs).reshape(k, n_samples)
+    # refine the two lowest sampled local minima of each element (an element can
+    # have two basins of nearly equal depth) and keep the better
+    pad = np.pad(d2, ((0, 0), (1, 1)), constant_values=np.inf)
+    local = (d2 <= pad[:, :-2]) & (d2 <= pad[:, 2:])
+    order = np.argsort(np.where(local, d2, np.inf), axis=1)[:, :2]
+    second_ok = local[np.arange(k), order[:, 1]]
+    order[:, 1] = np.where(second_ok, order[:, 1], order[:, 0])
+    Ek = np.concatenate([Ek, Ek])
+    lk = np.concatenate([lk, lk])
+    xi = grid[np.concatenate([order[:, 0], order[:, 1]])]
+    h = 1.0 / (n_samples - 1)
+    lo, hi = np.clip(xi - h, 0.0, 1.0), np.clip(xi + h, 0.0, 1.0)
+    for _ in range(n_newton):
+        r, r1, r2 = evaluate_elements(Ek, lk, xi, derivatives=2)
+        c, T, _ = target.nearest(r)
+        d = r - c
+        g1 = np.einsum("ki,ki->k", d, r1)
+        Pr1 = r1 - np.einsum("kij,kj->ki", T, r1)
+        g2 = np.einsum("ki,ki->k", r1, Pr1) + np.einsum("ki,ki->k", d, r2)
+        g2 = np.where(g2 > 1e-30, g2, np.einsum("ki,ki->k", r1, r1) + 1e-30)
+        step = -g1 / g2
+        new = np.clip(xi + step, lo, hi)
+        done = np.max(np.abs(new - xi)) < tol
+        xi = new
+        if done:
+            break
+    r, = evaluate_elements(Ek, lk, xi)
+    c, _, param = target.nearest(r)
+    dist = np.sqrt(np.einsum("ki,ki->k", r - c, r - c))
+    pick = np.where(dist[k:] < dist[:k], np.arange(k) + k, np.arange(k))
+    return ClosestPoints(idx, xi[pick], r[pick], c[pick], dist[pick], param[pick])
