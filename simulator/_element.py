@@ -225,7 +225,10 @@ def internal_forces(e: np.ndarray, ed: np.ndarray, basis: Basis, *, ea: float, e
     dc_da = np.einsum("ijk,egk->egij", _LEVI, b)               # dc_i/da_j
     dc_db = np.einsum("ijk,egj->egik", _LEVI, a)               # dc_i/db_k
     kap = c * f[..., None]
-    ja = dc_da * f[..., None, None] + c[..., :, None] * fa[..., None, :]
+    # objective variation: d(kappa) - d(theta) x kappa, d(theta) = a x da / |a|^2, which
+    # for kappa . a = 0 adds a kappa^T / |a|^2 to the a-block (no effect on elastic forces)
+    ja = (dc_da * f[..., None, None] + c[..., :, None] * fa[..., None, :]
+          + a[..., :, None] * kap[..., None, :] / aa[..., None, None])
     jb = dc_db * f[..., None, None]
     kapd = np.einsum("egij,egj->egi", ja, u1) + np.einsum("egij,egj->egi", jb, u2)
     mom = ei * kap + d_bending * kapd
@@ -242,7 +245,7 @@ def internal_forces(e: np.ndarray, ed: np.ndarray, basis: Basis, *, ea: float, e
 
     ne, ng = aa.shape
     eye = np.eye(3)
-    # Hessian of kappa with respect to x = (a, b): h[e, g, i, p, q], p, q in 0..5
+    # h[e, g, i, p, q] = d J[i, p] / d x_q, x = (a, b): Hessian of kappa plus the objective term
     faa = (2 * _P * f / aa)[..., None, None] * eye + (4 * _P * (_P - 1) * f / aa**2)[..., None, None] * (
         a[..., :, None] * a[..., None, :])
     h = np.zeros((ne, ng, 3, 6, 6))
@@ -252,6 +255,14 @@ def internal_forces(e: np.ndarray, ed: np.ndarray, basis: Basis, *, ea: float, e
     hab = fa[..., None, :, None] * dc_db[..., :, None, :] + f[..., None, None, None] * _LEVI
     h[..., :3, 3:] = hab
     h[..., 3:, :3] = np.swapaxes(hab, -1, -2)
+    # derivative of the objective term E[i, p] = a_i kappa_p / |a|^2 (a-block columns p)
+    jk_a = ja - a[..., :, None] * kap[..., None, :] / aa[..., None, None]   # d kappa / da
+    inv = (1.0 / aa)[..., None, None, None]
+    h[..., :3, :3] += inv * (eye[None, None, :, None, :] * kap[..., None, :, None]
+                             + a[..., :, None, None] * jk_a[..., None, :, :]
+                             - 2.0 * a[..., :, None, None] * kap[..., None, :, None] * a[..., None, None, :]
+                             / aa[..., None, None, None])
+    h[..., :3, 3:] += inv * a[..., :, None, None] * jb[..., None, :, :]
     jx = np.concatenate([ja, jb], axis=-1)                     # (ne, ng, 3, 6)
     uu = np.concatenate([u1, u2], axis=-1)                     # (ne, ng, 6)
     ex = np.concatenate([a, np.zeros_like(a)], axis=-1)        # d eps / dx

@@ -423,17 +423,30 @@ class FilamentModel:
             diss += p.get("dissipated", 0.0)
             ext += p.get("external", 0.0)
         if self._moving:
-            full = self._full_force(t, x, xd)
-            qdd = self._solve(t, q, v, full)
-            _, vel, acc = self._prescribed(t)
-            xdd = np.empty(self.n_full)
-            if self.n_constraints:
-                xdd[:] = qdd
-            else:
-                xdd[self.free], xdd[self.kinematic] = qdd, acc
-            reaction = (self.mass_full @ xdd)[self.kinematic] - full[self.kinematic]
-            ext += float(reaction @ vel)
+            ext += float(self.reaction_forces(t, q, v) @ self._prescribed(t)[1])
         return {"dissipated": float(diss), "external": float(ext)}
+
+    def reaction_forces(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Support reactions ``R = (M xdd - Q)`` at the kinematic coordinates.
+
+        Returns
+        -------
+        ndarray of shape (len(model.kinematic),)
+            Generalised force [N, N m] the restraints and prescribed motions
+            exert on the filament, in the order of :attr:`kinematic` (full
+            coordinate indices). At rest, the position entries of an end node
+            are the end tension vector (more accurate than the ANCF axial force
+            next to a support).
+        """
+        x, xd = self.full_state(t, q, v)
+        full = self._full_force(t, x, xd)
+        qdd = self._solve(t, q, v, full)
+        xdd = np.empty(self.n_full)
+        if self.n_constraints:
+            xdd[:] = qdd
+        else:
+            xdd[self.free], xdd[self.kinematic] = qdd, self._prescribed(t)[2]
+        return (self.mass_full @ xdd)[self.kinematic] - full[self.kinematic]
 
     def energy(self, t: float, q: np.ndarray, v: np.ndarray) -> Mapping[str, float]:
         """Kinetic (material in the span), strain and gravity potential energy [J]."""
