@@ -88,16 +88,21 @@ def _time_mean(f: np.ndarray, t: np.ndarray) -> float:
 
 
 def _energies(m, c, t):
-    """Time averages psi_mm, psi_cc, psi_mc (Sprague & Geers notation)."""
-    return _time_mean(m * m, t), _time_mean(c * c, t), _time_mean(m * c, t)
+    """Time averages psi_mm, psi_cc (Sprague & Geers notation)."""
+    return _time_mean(m * m, t), _time_mean(c * c, t)
 
 
-def _phase_from_energies(psi_mm: float, psi_cc: float, psi_mc: float) -> float:
-    """(1/pi) arccos of the normalised cross-energy, clipped to [-1, 1]."""
+def _phase_error(m, c, t, psi_mm: float, psi_cc: float) -> float:
+    """(1/pi) arccos(psi_mc / sqrt(psi_mm psi_cc)), evaluated stably.
+
+    With unit-energy series m^ = m/sqrt(psi_mm), c^ = c/sqrt(psi_cc),
+    <(m^ - c^)^2> = 2 - 2 cos(phi), so phi = 2 arcsin(sqrt(<(m^ - c^)^2>)/2):
+    unlike arccos near 1 this keeps full precision for small phase errors.
+    """
     if psi_mm == 0.0 or psi_cc == 0.0:
         raise ValueError("phase error undefined: a series is identically zero")
-    cos_phi = psi_mc / np.sqrt(psi_mm * psi_cc)
-    return float(np.arccos(np.clip(cos_phi, -1.0, 1.0)) / np.pi)
+    d2 = max(_time_mean((m / np.sqrt(psi_mm) - c / np.sqrt(psi_cc)) ** 2, t), 0.0)
+    return float(2.0 * np.arcsin(min(1.0, np.sqrt(d2) / 2.0)) / np.pi)
 
 
 # ---------------------------------------------------------------------------
@@ -190,7 +195,9 @@ def sprague_geers(reference, comparison, *, t_s=None) -> SpragueGeers:
     -----
     psi_mm = <m^2>, psi_cc = <c^2>, psi_mc = <m c> (trapezoid time averages).
     This is the 2004 phase error; the 1984 Geers form sqrt(1 - cos) is not
-    interchangeable with it.
+    interchangeable with it. P is evaluated through the equivalent
+    2 arcsin(|m^ - c^|/2) form (m^, c^ scaled to unit energy), which keeps
+    full precision for small phase errors where arccos loses half the digits.
 
     References
     ----------
@@ -200,8 +207,8 @@ def sprague_geers(reference, comparison, *, t_s=None) -> SpragueGeers:
     for response histories. Engineering with Computers 23, 295-309.
     """
     m, c, t = _pair(reference, comparison, t_s)
-    psi_mm, psi_cc, psi_mc = _energies(m, c, t)
-    p_err = _phase_from_energies(psi_mm, psi_cc, psi_mc)
+    psi_mm, psi_cc = _energies(m, c, t)
+    p_err = _phase_error(m, c, t, psi_mm, psi_cc)
     m_err = float(np.sqrt(psi_cc / psi_mm) - 1.0)
     return SpragueGeers(M=m_err, P=p_err, C=float(np.hypot(m_err, p_err)))
 
@@ -245,8 +252,8 @@ def russell(reference, comparison, *, t_s=None) -> Russell:
     Proc. 68th Shock and Vibration Symposium, 175-198.
     """
     m, c, t = _pair(reference, comparison, t_s)
-    psi_mm, psi_cc, psi_mc = _energies(m, c, t)
-    rp = _phase_from_energies(psi_mm, psi_cc, psi_mc)
+    psi_mm, psi_cc = _energies(m, c, t)
+    rp = _phase_error(m, c, t, psi_mm, psi_cc)
     m_r = (psi_cc - psi_mm) / np.sqrt(psi_cc * psi_mm)
     rm = float(np.sign(m_r) * np.log10(1.0 + abs(m_r)))
     return Russell(RM=rm, RP=rp, RC=float(np.sqrt(np.pi / 4.0 * (rm * rm + rp * rp))))

@@ -32,7 +32,11 @@ UNIT_SUFFIXES = ("m_s2", "m_s", "rad_s2", "rad_s", "N_m", "kg_m", "mm", "um", "m
 
 INTERPOLATIONS = ("cubic", "linear")
 
-_OVERLAP_TOL = 1e-9  # relative tolerance on spans before an overlap counts as partial
+
+
+def _excluded_steps(s: _Series, t0: float, t1: float) -> float:
+    """How many of its own median sampling steps of `s` fall outside [t0, t1]."""
+    return ((t0 - s.t[0]) + (s.t[-1] - t1)) / float(np.median(np.diff(s.t)))
 
 
 @dataclass(frozen=True)
@@ -344,22 +348,28 @@ def score(reference, comparison, *, metrics: Sequence[str | Metric] | None = Non
     notes: list[str] = []
     frac_ref = (t1 - t0) / (ref.t[-1] - ref.t[0])
     frac_cmp = (t1 - t0) / (cmp.t[-1] - cmp.t[0])
-    if min(frac_ref, frac_cmp) < 1.0 - _OVERLAP_TOL:
+    # partial: a series loses more than one of its own sampling steps
+    partial = max(_excluded_steps(ref, t0, t1), _excluded_steps(cmp, t0, t1)) > 1.0 + 1e-9
+    if partial:
         notes.append(f"partial time overlap: scored {t0:.6g}..{t1:.6g} s, "
                      f"{100 * frac_ref:.1f} % of reference and {100 * frac_cmp:.1f} % of comparison")
         warnings.warn(notes[-1], UserWarning, stacklevel=2)
 
     in_ref = (ref.t >= t0) & (ref.t <= t1)
     in_cmp = (cmp.t >= t0) & (cmp.t <= t1)
-    shared = (dt_s is None and in_ref.sum() == in_cmp.sum()
+    shared = (dt_s is None and in_ref.sum() == in_cmp.sum() >= 2
               and np.allclose(ref.t[in_ref], cmp.t[in_cmp], rtol=0.0, atol=1e-12 * max(1.0, abs(t1))))
     f_ref, f_cmp = _interpolant(ref, interpolation), _interpolant(cmp, interpolation)
     if shared:
         t, m, c, method = ref.t[in_ref], ref.v[in_ref], cmp.v[in_cmp], "none"
+        step = float(np.median(np.diff(t)))
     else:
         step = dt_s if dt_s is not None else min(np.median(np.diff(ref.t)), np.median(np.diff(cmp.t)))
         t = _grid(t0, t1, step)
         m, c, method = f_ref(t), f_cmp(t), interpolation
+    if t.size < 2:
+        raise UserError(f"the time overlap {t0:.6g}..{t1:.6g} s is shorter than one sampling step",
+                        file=cmp.label, field="t_s")
     values: dict[str, dict[str, float]] = {}
     options: dict[str, dict[str, object]] = {}
     errors: dict[str, str] = {}
@@ -387,7 +397,7 @@ def score(reference, comparison, *, metrics: Sequence[str | Metric] | None = Non
     notes.extend(f"{name} undefined: {why}" for name, why in errors.items())
     if not values:
         status = "failed"
-    elif errors or min(frac_ref, frac_cmp) < 1.0 - _OVERLAP_TOL:
+    elif errors or partial:
         status = "partial"
     else:
         status = "ok"
@@ -395,6 +405,6 @@ def score(reference, comparison, *, metrics: Sequence[str | Metric] | None = Non
                   comparison_label=cmp.label, reference_column=ref.column, comparison_column=cmp.column,
                   t_start_s=float(t0), t_end_s=float(t1), overlap_reference=float(frac_ref),
                   overlap_comparison=float(frac_cmp), n_samples=int(t.size),
-                  dt_s=float(np.median(np.diff(t))), interpolation=method, values=values, options=options,
+                  dt_s=float(step), interpolation=method, values=values, options=options,
                   errors=errors, iso=iso_rating, n_iso_samples=n_iso, status=status,
                   message="; ".join(notes), n_metrics_evaluated=len(values))
