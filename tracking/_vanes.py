@@ -36,6 +36,7 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+from scipy.interpolate import CubicSpline
 
 from filwind import UserError
 
@@ -304,17 +305,21 @@ def fit_angle(t_s: np.ndarray, theta_rad: np.ndarray, theta_err_rad: np.ndarray,
     return AngleFit(t[ok], np.unwrap(th[ok]), er[ok], float(window_s))
 
 
-def blade_gap(blade: Blade, theta: float, x: np.ndarray, y: np.ndarray, *,
+def blade_gap(blade: Blade, theta: float, s: np.ndarray, x: np.ndarray, y: np.ndarray, *,
               radius_px: float) -> tuple[float, float, float]:
-    """Gap between the blade outline and a filament polyline.
+    """Gap between the blade outline and a filament curve given by stations.
+
+    The stations are interpolated with a cubic spline in arc length and the
+    minimum is refined at 0.05 px spacing around the nearest station, so the
+    gap does not step with the station spacing.
 
     Parameters
     ----------
     blade : Blade
     theta : float
         Blade angle, rad.
-    x, y : ndarray, shape (m,)
-        Filament stations, px.
+    s, x, y : ndarray, shape (m,)
+        Filament stations: arc length and position, px.
     radius_px : float
         Filament radius, px (subtracted: contact is surface touching).
 
@@ -329,6 +334,14 @@ def blade_gap(blade: Blade, theta: float, x: np.ndarray, y: np.ndarray, *,
         return math.nan, math.nan, math.nan
     d, bx, by = blade.signed_distance(theta, x, y)
     k = int(np.argmin(d))
+    if len(x) >= 4:
+        lo, hi = max(k - 3, 0), min(k + 4, len(x))
+        cs = CubicSpline(s, np.column_stack([x, y]))
+        fine = np.arange(s[max(k - 1, 0)], s[min(k + 1, len(s) - 1)] + 1e-9, 0.05)
+        if lo < hi and fine.size:
+            fx, fy = cs(fine).T
+            d, bx, by = blade.signed_distance(theta, fx, fy)
+            k = int(np.argmin(d))
     return float(d[k] - radius_px), float(bx[k]), float(by[k])
 
 
@@ -347,11 +360,14 @@ def contact_events(vane: int, t_s: np.ndarray, gap_px: np.ndarray, gap_err_px: n
     """Sub-frame contact start/end times from zero crossings of a fitted gap.
 
     For every change of ``gap <= 0`` between consecutive measured frames, a
-    polynomial (degree 1; 2 with five or more points) is fitted by weighted
-    least squares to up to `n_fit` consecutive frames on the free side
-    (``gap > 0``) and extrapolated to zero. Only the free side is used
-    because in contact the gap of a filament riding on a vane stays at zero
-    rather than continuing its trend. The standard error is
+    polynomial (degree 1; 2 with four or more points) is fitted by weighted
+    least squares and solved for zero. When the gap on the contact side keeps
+    falling (by more than 3 standard errors over the frames used: the blade
+    overlaps the filament in the image) the fit takes
+    ``max(2, n_fit // 2)`` frames on each side and interpolates; otherwise
+    (a filament riding on the vane, gap pinned near zero) it uses up to
+    `n_fit` frames on the free side (``gap > 0``) and extrapolates. The
+    standard error is
     ``sd(g(t*)) / |g'(t*)|`` from the fit covariance (scaled by the residual
     scatter when that exceeds the stated errors).
 
@@ -384,17 +400,25 @@ def contact_events(vane: int, t_s: np.ndarray, gap_px: np.ndarray, gap_err_px: n
             idx = np.arange(k, max(k - n_fit, -1), -1)
         else:
             idx = np.arange(k + 1, min(k + 1 + n_fit, t.size))
-        free = idx[~contact[idx]]
         stop = np.flatnonzero(contact[idx])
-        if stop.size:
-            free = idx[:stop[0]]
+        free = idx[:stop[0]] if stop.size else idx
+        # contact side: usable when the gap keeps falling (the blade overlaps
+        # the filament) rather than sitting at zero on a vane that pushes
+        side = max(2, n_fit // 2)
+        cidx = np.arange(k + 1, min(k + 1 + side, t.size)) if start else \
+            np.arange(k, max(k - side, -1), -1)
+        stop = np.flatnonzero(~contact[cidx])
+        cidx = cidx[:stop[0]] if stop.size else cidx
+        if cidx.size >= 2 and g[cidx[-1]] - g[cidx[0]] < -3.0 * math.hypot(ge[cidx[0]],
+                                                                           ge[cidx[-1]]):
+            free = np.concatenate([free[:side], cidx])
         lo, hi = t[k], t[k + 1]
         dt = hi - lo
         t_mid, t_half = 0.5 * (lo + hi), 0.5 * dt
         if free.size < 2:
             events.append(ContactEvent(vane, kind, t_mid, t_half))
             continue
-        deg = 2 if free.size >= 5 else 1
+        deg = 2 if free.size >= 4 else 1
         tau = (t[free] - t_mid) / dt
         w = 1.0 / ge[free]
         A = np.vander(tau, deg + 1, increasing=True)

@@ -1,0 +1,610 @@
+"""``track(footage, options=...)``: centreline and vanes for every frame.
+
+Work is split into chunks of consecutive frames (``chunk_frames``) that are
+processed independently, in parallel worker processes, and written to
+``<out>/.track-chunks/`` as soon as each is done; an interrupted run resumes
+with the chunks that are missing. Inside a chunk each frame predicts its
+search region from the previous frame (a band of ``roi_margin_px`` around the
+previous centreline; the blade angle extrapolated from the last two
+measurements); the first frame of a chunk, and any frame after a lost
+filament, searches the whole frame (or the sidecar ``roi_px``). Because
+chunk boundaries are fixed by the options, results do not depend on the
+number of workers or on an interruption.
+
+Per frame (``status``): ``dropped``/``corrupt`` come from the reader (with
+its reason); ``no_filament`` when no chain of ``link.min_points`` points is
+found; otherwise ``ok``.
+
+After all chunks: per vane, a local quadratic ``theta(t)`` over
+``+-angle_window_frames`` frames; per frame, the gap between the blade at the
+fitted angle and the frame's centreline stations (:func:`tracking._vanes.blade_gap`);
+contact transitions from zero crossings of the fitted gap.
+
+Vanes are detected only when blades are given (``options.blades``) *and* the
+footage does not say ``vanes_in_view = false``; otherwise no vane work at all.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import multiprocessing as mp
+import os
+import shutil
+import time
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Callable
+
+import cv2
+import numpy as np
+import pandas as pd
+
+from filwind import UserError
+from filwind._io import read_table, write_json, write_table
+
+from . import schema
+from ._footage import FrameSequence, open_footage
+from ._link import Centreline, LinkOptions, link_centreline
+from ._ridge import DETECTORS, POLARITIES, RidgePoints, choose_polarity, correct_edge_bias, sigma_for_width
+from ._vanes import Blade, blade_gap, contact_events, fit_angle, measure_blade
+
+__all__ = ["TrackOptions", "TrackResult", "track"]
+
+CHUNK_DIR = ".track-chunks"
+
+
+@dataclass(frozen=True)
+class TrackOptions:
+    """Options of :func:`track` (lengths in px).
+
+    Attributes
+    ----------
+    filament_width_px : float
+        Expected filament width in the image (sets sigma; its half is the
+        filament radius in the gap).
+    blur_px : float
+        Motion blur across the filament during one exposure (sets sigma).
+    sigma_px : float or None
+        Smoothing scale; None = :func:`tracking._ridge.sigma_for_width`.
+    polarity : {"auto", "bright", "dark"} or None
+        None takes the footage's (sidecar) polarity; ``"auto"`` decides once
+        from the first good frame.
+    threshold : float or None
+        Ridge response threshold, counts/px^2 (None = automatic).
+    psf_px : float
+        Known optical blur sigma, removed from the width estimate.
+    detector : str
+        Ridge detector registry name (:data:`tracking._ridge.DETECTORS`).
+    link : LinkOptions
+    blades : tuple of Blade
+        Vane blades to track (empty = no vane detection).
+    roi_margin_px : float
+        Half width of the band searched around the previous centreline.
+    edge_correction : bool
+        Correct the pull of a blade edge on nearby centreline points; points
+        on or within ``sigma + 1.5`` px of a blade are always masked.
+    angle_window_frames : int
+        Half window of the local angle fit, frames.
+    event_fit_frames : int
+        Free-side frames used for each contact time.
+    vane_search_deg : float
+        Coarse search half range around the kinematic guess, degrees.
+    chunk_frames : int
+        Frames per chunk (unit of parallel work and of resumption).
+    workers : int
+        Worker processes (1 = in-process).
+    """
+
+    filament_width_px: float = 3.0
+    blur_px: float = 0.0
+    sigma_px: float | None = None
+    polarity: str | None = None
+    threshold: float | None = None
+    psf_px: float = 0.0
+    detector: str = "steger"
+    link: LinkOptions = LinkOptions()
+    blades: tuple[Blade, ...] = ()
+    roi_margin_px: float = 10.0
+    edge_correction: bool = True
+    angle_window_frames: int = 8
+    event_fit_frames: int = 4
+    vane_search_deg: float = 20.0
+    chunk_frames: int = 400
+    workers: int = 1
+
+    def __post_init__(self) -> None:
+        if self.polarity is not None and self.polarity not in POLARITIES:
+            raise UserError(f"must be one of {POLARITIES}", field="polarity", value=self.polarity)
+        if self.detector not in DETECTORS:
+            raise UserError(f"unknown detector; known: {sorted(DETECTORS)}", field="detector",
+                            value=self.detector)
+        for name in ("chunk_frames", "workers", "angle_window_frames", "event_fit_frames"):
+            v = getattr(self, name)
+            if not (isinstance(v, int) and v >= 1):
+                raise UserError("must be an integer >= 1", field=name, value=v)
+        if self.event_fit_frames < 2:
+            raise UserError("must be >= 2", field="event_fit_frames", value=self.event_fit_frames)
+        if not self.roi_margin_px > 0:
+            raise UserError("must be > 0", field="roi_margin_px", value=self.roi_margin_px)
+        sigma_for_width(self.filament_width_px, blur_px=self.blur_px)  # validates both
+
+    @property
+    def sigma(self) -> float:
+        """The smoothing scale used, px."""
+        if self.sigma_px is not None:
+            return float(self.sigma_px)
+        return sigma_for_width(self.filament_width_px, blur_px=self.blur_px)
+
+    def fingerprint(self, footage: FrameSequence) -> str:
+        """Hash of everything that changes the per-frame results."""
+        opts = asdict(replace(self, workers=1))
+        key = json.dumps({"opts": opts, "footage": str(footage.path), "n": len(footage),
+                          "fps": footage.fps_hz, "t0": footage.t0_s}, sort_keys=True, default=str)
+        return hashlib.sha256(key.encode()).hexdigest()[:16]
+
+
+@dataclass(frozen=True)
+class TrackResult:
+    """Result of :func:`track`.
+
+    Attributes
+    ----------
+    centreline, vanes, frames, events : DataFrame
+        Tables in the :mod:`tracking.schema` columns (``frames`` has an extra
+        ``reason`` column).
+    status : str
+        ``"ok"``, ``"partial"`` (some chunks failed; their frames are
+        missing from the tables) or ``"failed"``.
+    message : str
+    polarity : str
+        Filament polarity used.
+    sigma_px : float
+    n_frames, n_ok, n_no_filament, n_dropped, n_corrupt : int
+        Frame counts by status.
+    n_chunks, n_chunks_resumed : int
+        Chunks in the run and chunks taken from an earlier, interrupted run.
+    decode_s, detect_s, vanes_s, wall_s : float
+        Time spent decoding frames, finding/linking the filament, measuring
+        blades (summed over workers), and the wall time of the call.
+    """
+
+    centreline: pd.DataFrame
+    vanes: pd.DataFrame
+    frames: pd.DataFrame
+    events: pd.DataFrame
+    status: str
+    message: str
+    polarity: str
+    sigma_px: float
+    n_frames: int
+    n_ok: int
+    n_no_filament: int
+    n_dropped: int
+    n_corrupt: int
+    n_chunks: int
+    n_chunks_resumed: int
+    decode_s: float
+    detect_s: float
+    vanes_s: float
+    wall_s: float
+    counters: dict = field(default_factory=dict)
+
+
+# -- per-frame work ----------------------------------------------------------------------
+
+class _FrameTracker:
+    """State carried from frame to frame inside one chunk."""
+
+    def __init__(self, options: TrackOptions, *, polarity: str, shape: tuple[int, int],
+                 roi: tuple[int, int, int, int] | None, blades: tuple[Blade, ...]) -> None:
+        self.o = options
+        self.sigma = options.sigma
+        self.detector = DETECTORS[options.detector](
+            sigma=self.sigma, polarity=polarity, threshold=options.threshold,
+            psf_px=options.psf_px, width_px=options.filament_width_px)
+        self.shape = shape
+        self.roi = roi or (0, 0, shape[1], shape[0])
+        self.blades = blades
+        self.prev: Centreline | None = None
+        self.prev_theta: dict[int, list[tuple[float, float]]] = {b.vane: [] for b in blades}
+        self.pad = int(math.ceil(4.0 * self.sigma)) + 2
+
+    # vanes ---------------------------------------------------------------------------
+    def _guess(self, image: np.ndarray, blade: Blade, t: float) -> float:
+        hist = self.prev_theta[blade.vane]
+        if len(hist) >= 2:
+            (t1, a1), (t2, a2) = hist[-2], hist[-1]
+            return a2 + (a2 - a1) / (t2 - t1) * (t - t2)
+        if hist:
+            return hist[-1][1] + blade.omega_rad_s * (t - hist[-1][0])
+        return _coarse_angle(image, blade, blade.predict(t), math.radians(self.o.vane_search_deg))
+
+    def vanes(self, image: np.ndarray, t: float) -> list[tuple[Blade, object]]:
+        out = []
+        for blade in self.blades:
+            guess = self._guess(image, blade, t)
+            pose = measure_blade(image, blade, guess)
+            hist = self.prev_theta[blade.vane]
+            if pose.status == "ok":
+                hist.append((t, pose.theta_rad))
+                del hist[:-2]
+            else:
+                hist.clear()
+            out.append((blade, pose))
+        return out
+
+    # filament ------------------------------------------------------------------------
+    def _boxes(self) -> list[tuple[int, int, int, int]]:
+        """Regions to search: bands around the previous centreline, else the ROI."""
+        x0, y0, w, h = self.roi
+        full = [(x0, y0, x0 + w, y0 + h)]
+        if self.prev is None:
+            return full
+        m = self.o.roi_margin_px + self.pad
+        xs, ys = self.prev.x, self.prev.y
+        step = max(int(48 // self.o.link.station_px), 2)
+        boxes = []
+        for k in range(0, xs.size - 1, step):
+            sx, sy = xs[k:k + step + 1], ys[k:k + step + 1]
+            bx0 = max(int(math.floor(sx.min() - m)), x0)
+            by0 = max(int(math.floor(sy.min() - m)), y0)
+            bx1 = min(int(math.ceil(sx.max() + m)) + 1, x0 + w)
+            by1 = min(int(math.ceil(sy.max() + m)) + 1, y0 + h)
+            if bx1 - bx0 > 2 * self.pad and by1 - by0 > 2 * self.pad:
+                boxes.append((bx0, by0, bx1, by1))
+        # one box when it costs little more than the pieces (fewer filter calls)
+        if boxes:
+            ux0, uy0 = min(b[0] for b in boxes), min(b[1] for b in boxes)
+            ux1, uy1 = max(b[2] for b in boxes), max(b[3] for b in boxes)
+            if (ux1 - ux0) * (uy1 - uy0) <= 1.5 * sum((b[2] - b[0]) * (b[3] - b[1]) for b in boxes):
+                return [(ux0, uy0, ux1, uy1)]
+        return boxes or full
+
+    def filament(self, image: np.ndarray, poses: list) -> Centreline | None:
+        mask = None
+        active = [(b, p) for b, p in poses if p.status == "ok"]
+        if active:
+            mask = np.zeros(self.shape, dtype=bool)
+            for blade, pose in active:
+                mask |= blade.mask(pose.theta_rad, self.shape, grow_px=self.sigma + 1.5)
+        parts = []
+        for bx0, by0, bx1, by1 in self._boxes():
+            sub = image[by0:by1, bx0:bx1]
+            msk = None if mask is None else mask[by0:by1, bx0:bx1]
+            pts = self.detector(sub, mask=msk)
+            parts.append(pts.shifted(bx0, by0))
+        pts = RidgePoints.concatenate(parts, polarity=self.detector.polarity, sigma=self.sigma,
+                                      threshold=parts[0].threshold if parts else 0.0)
+        if len(parts) > 1 and len(pts):  # overlapping boxes: one point per pixel
+            key = np.rint(pts.x).astype(np.int64) * 1_000_003 + np.rint(pts.y).astype(np.int64)
+            _, first = np.unique(key, return_index=True)
+            pts = pts.subset(np.sort(first))
+        if active and self.o.edge_correction and len(pts):
+            pts = self._correct(pts, active)
+        line = link_centreline(pts, options=self.o.link)
+        self.prev = line
+        return line
+
+    def _correct(self, pts: RidgePoints, active: list) -> RidgePoints:
+        reach = 0.5 * self.o.filament_width_px + 3.0 * self.sigma + 2.0
+        best_d = np.full(len(pts), np.inf)
+        ex, ey, ratio = np.zeros(len(pts)), np.zeros(len(pts)), np.zeros(len(pts))
+        line_c = float(np.median(pts.strength)) if len(pts) else 1.0
+        sign = 1.0 if pts.polarity == "bright" else -1.0
+        for blade, pose in active:
+            d, bx, by = blade.signed_distance(pose.theta_rad, pts.x, pts.y)
+            near = (d > 0) & (d < reach) & (d < best_d)
+            if not near.any():
+                continue
+            best_d[near] = d[near]
+            ex[near] = (bx[near] - pts.x[near]) / d[near]
+            ey[near] = (by[near] - pts.y[near]) / d[near]
+            ratio[near] = sign * pose.contrast / max(line_c, 1e-9)
+        return correct_edge_bias(pts, edge_distance_px=best_d, edge_dir=(ex, ey),
+                                 edge_ratio=ratio, psf_px=self.o.psf_px)
+
+
+def _coarse_angle(image: np.ndarray, blade: Blade, guess: float, span: float) -> float:
+    """Angle within ``guess +- span`` whose blade axis differs most from its sides."""
+    r = np.linspace(blade.r_inner_px + 2, blade.r_outer_px - 2, 24)
+    step = 0.5 * blade.half_width_px / blade.r_outer_px
+    cand = guess + np.arange(-span, span + 1e-12, step)
+    img = np.ascontiguousarray(image, dtype=np.float32)
+    h, w = img.shape
+
+    def sample(angles, offset):
+        x = blade.pivot_x_px + r[None, :] * np.cos(angles[:, None]) - offset * np.sin(angles[:, None])
+        y = blade.pivot_y_px + r[None, :] * np.sin(angles[:, None]) + offset * np.cos(angles[:, None])
+        ok = (x >= 0) & (x <= w - 1) & (y >= 0) & (y <= h - 1)
+        v = cv2.remap(img, x.astype(np.float32), y.astype(np.float32), cv2.INTER_LINEAR)
+        return np.where(ok, v, np.nan)
+
+    off = 2.0 * blade.half_width_px + 3.0
+    on = sample(cand, 0.0)
+    side = 0.5 * (sample(cand, off) + sample(cand, -off))
+    with np.errstate(invalid="ignore"):
+        score = np.nanmedian(np.abs(on - side), axis=1)
+    if not np.isfinite(score).any():
+        return guess
+    return float(cand[int(np.nanargmax(score))])
+
+
+# -- chunks -----------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class _ChunkSpec:
+    index: int
+    start: int
+    stop: int
+    path: str
+    sidecar: str | None
+    fps_hz: float
+    polarity: str
+    options: TrackOptions
+    blades: tuple[Blade, ...]
+    out: str
+
+
+def _chunk_files(out: Path, index: int) -> dict[str, Path]:
+    base = out / CHUNK_DIR
+    return {k: base / f"{k}_{index:06d}.parquet" for k in ("centreline", "frames", "poses")} | {
+        "done": base / f"done_{index:06d}.json"}
+
+
+def _run_chunk(spec: _ChunkSpec) -> dict:
+    """Track frames ``start..stop-1`` and persist the chunk (worker entry point)."""
+    cv2.setNumThreads(1)
+    seq = open_footage(spec.path, sidecar=spec.sidecar, fps_hz=spec.fps_hz)
+    tracker = _FrameTracker(spec.options, polarity=spec.polarity, shape=seq.shape, roi=seq.roi,
+                            blades=spec.blades)
+    cl_rows: list[tuple] = []
+    fr_rows: list[tuple] = []
+    po_rows: list[tuple] = []
+    t_dec = t_det = t_van = 0.0
+    tic = time.perf_counter()
+    for fr in seq.iter_frames(start=spec.start, stop=spec.stop):
+        t_dec += time.perf_counter() - tic
+        if fr.status != "ok":
+            fr_rows.append((fr.index, fr.t_s, fr.status, 0, fr.reason))
+            tracker.prev = None
+            tic = time.perf_counter()
+            continue
+        img = fr.image
+        t0 = time.perf_counter()
+        poses = tracker.vanes(img, fr.t_s) if spec.blades else []
+        t1 = time.perf_counter()
+        line = tracker.filament(img, poses)
+        t_det += time.perf_counter() - t1
+        t_van += t1 - t0
+        for blade, pose in poses:
+            po_rows.append((fr.index, fr.t_s, blade.vane, pose.theta_rad, pose.theta_err_rad,
+                            pose.contrast, pose.status))
+        if line is None:
+            fr_rows.append((fr.index, fr.t_s, "no_filament", 0, "no chain of enough line points"))
+        else:
+            n = line.s.size
+            fr_rows.append((fr.index, fr.t_s, "ok", n, ""))
+            cl_rows.append((np.full(n, fr.index), np.full(n, fr.t_s), np.arange(n), line.s,
+                            line.x, line.y, line.width, line.strength,
+                            np.full(n, line.residual_sd)))
+        tic = time.perf_counter()
+    seq.close()
+    files = _chunk_files(Path(spec.out), spec.index)
+    cols = ("frame", "t_s", "point", "s_px", "x_px", "y_px", "width_px", "strength", "residual_px")
+    if cl_rows:
+        cl = pd.DataFrame({c: np.concatenate([r[i] for r in cl_rows]) for i, c in enumerate(cols)})
+    else:
+        cl = pd.DataFrame({c: np.empty(0) for c in cols})
+    cl = cl.astype({"frame": "int64", "point": "int64"})
+    fr_df = pd.DataFrame(fr_rows, columns=["frame", "t_s", "status", "n_points", "reason"]).astype(
+        {"frame": "int64", "n_points": "int64"})
+    po = pd.DataFrame(po_rows, columns=["frame", "t_s", "vane", "theta_rad", "theta_err_rad",
+                                        "contrast", "status"]).astype({"frame": "int64"})
+    write_table(cl, files["centreline"])
+    write_table(fr_df, files["frames"])
+    write_table(po, files["poses"])
+    stats = {"index": spec.index, "start": spec.start, "stop": spec.stop, "decode_s": t_dec,
+             "detect_s": t_det, "vanes_s": t_van}
+    write_json(stats, files["done"])  # written last: the chunk counts as done
+    return stats
+
+
+# -- global stage -----------------------------------------------------------------------
+
+def _to_metres(calibration, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    if calibration is None or len(x) == 0:
+        return np.full(len(x), np.nan), np.full(len(y), np.nan)
+    xm, ym = calibration.to_metres(np.asarray(x, float), np.asarray(y, float))
+    return np.asarray(xm, float), np.asarray(ym, float)
+
+
+def _vane_tables(poses: pd.DataFrame, centreline: pd.DataFrame, options: TrackOptions,
+                 fps_hz: float, calibration) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Fitted angles, gaps and contact events for every blade."""
+    radius = 0.5 * options.filament_width_px
+    by_frame = {f: g for f, g in centreline.groupby("frame", sort=False)} if len(centreline) else {}
+    rows, events = [], []
+    window = options.angle_window_frames / fps_hz
+    for blade in options.blades:
+        p = poses[poses["vane"] == blade.vane].sort_values("frame")
+        ok = p["status"] == "ok"
+        fit = fit_angle(p["t_s"].to_numpy()[ok.to_numpy()], p["theta_rad"].to_numpy()[ok.to_numpy()],
+                        p["theta_err_rad"].to_numpy()[ok.to_numpy()], window_s=window)
+        t_all, g_all, ge_all = [], [], []
+        for frame, t in zip(p["frame"].to_numpy(), p["t_s"].to_numpy()):
+            theta, _, th_err = fit(t) if fit.t_s.size else (math.nan, math.nan, math.nan)
+            st = by_frame.get(frame)
+            if st is None or not math.isfinite(theta):
+                gap, bx, by = math.nan, math.nan, math.nan
+            else:
+                gap, bx, by = blade_gap(blade, theta, st["s_px"].to_numpy(), st["x_px"].to_numpy(),
+                                        st["y_px"].to_numpy(),
+                                        radius_px=radius)
+            r = math.hypot(bx - blade.pivot_x_px, by - blade.pivot_y_px) if math.isfinite(bx) else 0.0
+            res = float(st["residual_px"].iloc[0]) if st is not None else math.nan
+            gerr = math.hypot(th_err * r, res / math.sqrt(2.0)) if math.isfinite(gap) else math.nan
+            rows.append((frame, t, blade.vane, theta, bx, by, gap, gap <= 0 if math.isfinite(gap)
+                         else False))
+            t_all.append(t), g_all.append(gap), ge_all.append(gerr)
+        events += contact_events(blade.vane, np.array(t_all), np.array(g_all), np.array(ge_all),
+                                 n_fit=options.event_fit_frames)
+    vanes = pd.DataFrame(rows, columns=["frame", "t_s", "vane", "theta_rad", "x_px", "y_px",
+                                        "gap_px", "contact"])
+    vanes = vanes.astype({"frame": "int64", "vane": "int64", "contact": bool})
+    gm = _gap_metres(calibration, vanes)
+    vanes.insert(7, "gap_m", gm)
+    ev = pd.DataFrame([(e.vane, e.kind, e.t_s, e.t_err_s) for e in events],
+                      columns=list(schema.EVENTS)).astype({"vane": "int64"})
+    return vanes[list(schema.VANES)], ev.sort_values(["t_s", "vane"], kind="stable").reset_index(drop=True)
+
+
+def _gap_metres(calibration, vanes: pd.DataFrame) -> np.ndarray:
+    """Gap in metres from the local scale at the blade point (NaN without calibration)."""
+    if calibration is None or vanes.empty:
+        return np.full(len(vanes), np.nan)
+    x, y = vanes["x_px"].to_numpy(), vanes["y_px"].to_numpy()
+    x0, y0 = _to_metres(calibration, x, y)
+    x1, y1 = _to_metres(calibration, x + 1.0, y)
+    return vanes["gap_px"].to_numpy() * np.hypot(x1 - x0, y1 - y0)
+
+
+def _decide_polarity(footage: FrameSequence, options: TrackOptions) -> str:
+    pol = options.polarity or footage.polarity or "auto"
+    if pol != "auto":
+        return pol
+    for fr in footage.iter_frames(stop=min(len(footage), 50)):
+        if fr.status == "ok":
+            return choose_polarity(fr.image, sigma=options.sigma, width_px=options.filament_width_px)
+    return "bright"
+
+
+def track(footage: FrameSequence, *, options: TrackOptions = TrackOptions(),
+          out_dir: str | os.PathLike | None = None,
+          progress: Callable[[int, int], None] | None = None) -> TrackResult:
+    """Track the filament centreline (and vanes) in every frame of `footage`.
+
+    Parameters
+    ----------
+    footage : FrameSequence
+        From :func:`tracking.open_footage`.
+    options : TrackOptions
+    out_dir : path-like, optional
+        Where chunk results are persisted (``<out_dir>/.track-chunks``); a
+        later call with the same footage and options resumes from them. The
+        final tables are *not* written here; see :func:`tracking.write_track`.
+        Without it a temporary folder is used and removed.
+    progress : callable ``(chunks_done, chunks_total)``, optional
+
+    Returns
+    -------
+    TrackResult
+    """
+    wall0 = time.perf_counter()
+    polarity = _decide_polarity(footage, options)
+    vanes_on = bool(options.blades) and bool(getattr(footage, "vanes_in_view", True))
+    blades = options.blades if vanes_on else ()
+    tmp = None
+    if out_dir is None:
+        import tempfile
+        tmp = tempfile.mkdtemp(prefix="filwind-track-")
+        out = Path(tmp)
+    else:
+        out = Path(out_dir)
+    chunk_root = out / CHUNK_DIR
+    chunk_root.mkdir(parents=True, exist_ok=True)
+    fp = options.fingerprint(footage) + polarity
+    manifest = chunk_root / "manifest.json"
+    if manifest.exists() and json.loads(manifest.read_text()).get("fingerprint") != fp:
+        shutil.rmtree(chunk_root)  # results of other options or footage: start over
+        chunk_root.mkdir(parents=True)
+    write_json({"fingerprint": fp, "footage": str(footage.path)}, manifest)
+    n = len(footage)
+    cf = options.chunk_frames
+    specs = [_ChunkSpec(i, s, min(s + cf, n), str(footage.path),
+                        None if footage.sidecar is None else str(footage.sidecar), footage.fps_hz,
+                        polarity, options, blades, str(out))
+             for i, s in enumerate(range(0, n, cf))]
+    todo = [s for s in specs if not _chunk_files(out, s.index)["done"].exists()]
+    resumed = len(specs) - len(todo)
+    failures: list[str] = []
+    done = resumed
+    if progress:
+        progress(done, len(specs))
+    if options.workers > 1 and len(todo) > 1:
+        ctx = mp.get_context("fork")
+        with ctx.Pool(min(options.workers, len(todo))) as pool:
+            for res in pool.imap_unordered(_safe_chunk, todo):
+                done += 1
+                if "error" in res:
+                    failures.append(res["error"])
+                if progress:
+                    progress(done, len(specs))
+    else:
+        for spec in todo:
+            res = _safe_chunk(spec)
+            done += 1
+            if "error" in res:
+                failures.append(res["error"])
+            if progress:
+                progress(done, len(specs))
+    # gather
+    parts = {"centreline": [], "frames": [], "poses": []}
+    dec = det = van = 0.0
+    for spec in specs:
+        files = _chunk_files(out, spec.index)
+        if not files["done"].exists():
+            continue
+        stats = json.loads(files["done"].read_text())
+        dec, det, van = dec + stats["decode_s"], det + stats["detect_s"], van + stats["vanes_s"]
+        for k in parts:
+            parts[k].append(read_table(files[k]))
+    cat = lambda k: pd.concat(parts[k], ignore_index=True) if parts[k] else None  # noqa: E731
+    cl, frames, poses = cat("centreline"), cat("frames"), cat("poses")
+    if frames is None:
+        frames = pd.DataFrame(columns=["frame", "t_s", "status", "n_points", "reason"])
+        cl = pd.DataFrame(columns=["frame", "t_s", "point", "s_px", "x_px", "y_px", "width_px",
+                                   "strength", "residual_px"])
+        poses = pd.DataFrame(columns=["frame", "t_s", "vane", "theta_rad", "theta_err_rad",
+                                      "contrast", "status"])
+    xm, ym = _to_metres(footage.calibration, cl["x_px"].to_numpy(float), cl["y_px"].to_numpy(float))
+    centreline = cl.assign(x_m=xm, y_m=ym)[list(schema.CENTRELINE)]
+    if blades:
+        vanes, events = _vane_tables(poses, cl, replace(options, blades=blades), footage.fps_hz,
+                                     footage.calibration)
+    else:
+        vanes = pd.DataFrame({c: pd.Series(dtype=float) for c in schema.VANES})
+        events = pd.DataFrame({c: pd.Series(dtype=float) for c in schema.EVENTS})
+    counts = frames["status"].value_counts().to_dict() if len(frames) else {}
+    notes = []
+    if options.blades and not vanes_on:
+        notes.append("footage says vanes_in_view = false: no vane detection")
+    if footage.calibration is None:
+        notes.append("no calibration: x_m, y_m, gap_m are NaN")
+    if failures:
+        status = "partial" if len(failures) < len(specs) else "failed"
+        notes.insert(0, f"{len(failures)} chunk(s) failed: {failures[0]}")
+    else:
+        status = "ok"
+    if tmp is not None:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return TrackResult(
+        centreline=centreline, vanes=vanes, frames=frames.sort_values("frame").reset_index(drop=True),
+        events=events, status=status, message="; ".join(notes), polarity=polarity,
+        sigma_px=options.sigma, n_frames=n, n_ok=int(counts.get("ok", 0)),
+        n_no_filament=int(counts.get("no_filament", 0)), n_dropped=int(counts.get("dropped", 0)),
+        n_corrupt=int(counts.get("corrupt", 0)), n_chunks=len(specs), n_chunks_resumed=resumed,
+        decode_s=dec, detect_s=det, vanes_s=van, wall_s=time.perf_counter() - wall0,
+        counters={"vanes_detected": bool(blades), "n_events": int(len(events))})
+
+
+def _safe_chunk(spec: _ChunkSpec) -> dict:
+    """Run one chunk; a failure is reported, not raised (the run keeps the rest)."""
+    try:
+        return _run_chunk(spec)
+    except UserError as err:
+        return {"error": f"chunk {spec.index} (frames {spec.start}-{spec.stop - 1}): {err}"}
+    except Exception as err:  # noqa: BLE001 - a bad chunk must not lose the others
+        return {"error": f"chunk {spec.index} (frames {spec.start}-{spec.stop - 1}): "
+                         f"{type(err).__name__}: {err}"}
