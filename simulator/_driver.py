@@ -49,7 +49,8 @@ def simulate(system: MechanicalSystem, *, t_end_s: float, output_dt_s: float,
              integrator: str | type[Integrator] = "generalized-alpha",
              step_s: float | None = None, rtol: float | None = None, atol: float | None = None,
              options: IntegratorOptions | None = None, max_wall_s: float | None = None,
-             progress: bool = False, recorder: Recorder | None = None) -> SimulationResult:
+             progress: bool = False, recorder: Recorder | None = None,
+             energy: bool = True) -> SimulationResult:
     """Integrate `system` from ``t = 0`` to `t_end_s` and sample it at fixed instants.
 
     Parameters
@@ -78,6 +79,11 @@ def simulate(system: MechanicalSystem, *, t_end_s: float, output_dt_s: float,
     recorder : callable, optional
         ``recorder(t, q, v)`` at each output instant (components record
         contact rows with it).
+    energy : bool
+        Energy bookkeeping (below). ``False`` skips every ``system.power`` and
+        ``system.energy`` call, for timing runs that measure only the
+        integration; the energy arrays of the result are then NaN (declared
+        "not computed", ``energy_drift()`` is NaN).
 
     Returns
     -------
@@ -109,7 +115,7 @@ def simulate(system: MechanicalSystem, *, t_end_s: float, output_dt_s: float,
         opts = dataclasses.replace(opts, **overrides)
     t_out = output_times(float(t_end_s), float(output_dt_s))
     q0, v0 = system.initial_state()
-    rec = _Recording(system, recorder)
+    rec = _Recording(system, recorder, energy=bool(energy))
 
     start = time.perf_counter()
     solver = cls(system, 0.0, q0, v0, t_bound=float(t_end_s), options=opts)
@@ -166,36 +172,44 @@ def _progress_bar(progress: bool, total: float):
                 bar_format="{l_bar}{bar}| {n:.4g}/{total:.4g} s [{elapsed}<{remaining}]")
 
 
+_NO_ENERGY = {"kinetic": math.nan, "strain": math.nan, "gravity": math.nan}
+
+
 class _Recording:
     """Output rows and the running work integrals of one run."""
 
-    def __init__(self, system: MechanicalSystem, recorder: Recorder | None) -> None:
+    def __init__(self, system: MechanicalSystem, recorder: Recorder | None, *,
+                 energy: bool) -> None:
         self.system = system
         self.recorder = recorder
+        self.energy = energy
         self.rows: list[tuple] = []
         self.w_diss = 0.0
         self.w_ext = 0.0
         self.p_old = (0.0, 0.0)
 
     def _power(self, t: float, q: np.ndarray, v: np.ndarray) -> tuple[float, float]:
+        if not self.energy:
+            return math.nan, math.nan
         p = self.system.power(t, q, v)
         return float(p.get("dissipated", 0.0)), float(p.get("external", 0.0))
 
     def _row(self, t: float, q: np.ndarray, v: np.ndarray, w_diss: float, w_ext: float) -> tuple:
-        e = self.system.energy(t, q, v)
+        e = self.system.energy(t, q, v) if self.energy else _NO_ENERGY
         if self.system.n_constraints:
             viol = float(np.max(np.abs(self.system.constraint(t, q))))
         else:
             viol = 0.0
         row = (t, q, v, float(e.get("kinetic", 0.0)), float(e.get("strain", 0.0)),
                float(e.get("gravity", 0.0)), w_diss, w_ext, viol)
-        if not all(math.isfinite(x) for x in row[3:]):
+        if self.energy and not all(math.isfinite(x) for x in row[3:]):
             raise FloatingPointError(f"non-finite energy or constraint at t = {t:.6g} s")
         return row
 
     def first(self, t: float, q: np.ndarray, v: np.ndarray) -> None:
         self.p_old = self._power(t, q, v)
-        self.rows.append(self._row(t, q.copy(), v.copy(), 0.0, 0.0))
+        w0 = 0.0 if self.energy else math.nan
+        self.rows.append(self._row(t, q.copy(), v.copy(), w0, w0))
         if self.recorder is not None:
             self.recorder(t, q, v)
 

@@ -166,3 +166,22 @@ def test_constraint_violation_recorded_for_constrained_systems():
     assert res.max_constraint_violation > 0.0
     assert simulate(oscillator(), t_end_s=0.1, output_dt_s=0.1, integrator="rk4",
                     step_s=0.01).max_constraint_violation == 0.0
+
+
+def test_energy_off_skips_bookkeeping_without_changing_the_trajectory():
+    calls = {"power": 0}
+    system = forced_oscillator()
+    power = system.power
+
+    def counted(t, q, v):
+        calls["power"] += 1
+        return power(t, q, v)
+
+    system.power = counted
+    on = simulate(system, t_end_s=0.5, output_dt_s=0.05, integrator="rk4", step_s=1e-2)
+    n_on = calls["power"]
+    off = simulate(system, t_end_s=0.5, output_dt_s=0.05, integrator="rk4", step_s=1e-2,
+                   energy=False)
+    assert calls["power"] == n_on and n_on > on.steps
+    assert np.array_equal(on.q, off.q)
+    assert np.all(np.isnan(off.kinetic_J)) and np.isnan(off.energy_drift())
