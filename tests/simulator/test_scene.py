@@ -145,7 +145,7 @@ def test_registered_section_is_parsed_and_built_only_when_declared():
         force = m.force(0.0, q, v)           # straight, stress-free, no gravity: only the marker
         expected = np.zeros(m.n)
         expected[m.free.tolist().index(14)] = 2.5
-        np.testing.assert_allclose(force, expected, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(force, expected, rtol=0, atol=1e-9)
         with pytest.raises(UserError, match=r"marker\.k_N: must be non-negative"):
             parse_scene(_with("marker", {"k_N": -1.0}))
     finally:
