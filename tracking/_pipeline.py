@@ -50,7 +50,7 @@ from ._link import Centreline, LinkOptions, link_centreline
 from ._ridge import DETECTORS, POLARITIES, RidgePoints, choose_polarity, correct_edge_bias, sigma_for_width
 from ._vanes import Blade, blade_gap, contact_events, fit_angle, measure_blade
 
-__all__ = ["TrackOptions", "TrackResult", "track"]
+__all__ = ["TrackOptions", "TrackResult", "track", "write_track", "discard_chunks"]
 
 CHUNK_DIR = ".track-chunks"
 
@@ -414,10 +414,11 @@ def _run_chunk(spec: _ChunkSpec) -> dict:
 # -- global stage -----------------------------------------------------------------------
 
 def _to_metres(calibration, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Reference-plane coordinates, m (``Calibration.pixels_to_plane``); NaN without one."""
     if calibration is None or len(x) == 0:
         return np.full(len(x), np.nan), np.full(len(y), np.nan)
-    xm, ym = calibration.to_metres(np.asarray(x, float), np.asarray(y, float))
-    return np.asarray(xm, float), np.asarray(ym, float)
+    uv = calibration.pixels_to_plane(np.column_stack([x, y]).astype(float))
+    return uv[:, 0], uv[:, 1]
 
 
 def _vane_tables(poses: pd.DataFrame, centreline: pd.DataFrame, options: TrackOptions,
@@ -461,13 +462,14 @@ def _vane_tables(poses: pd.DataFrame, centreline: pd.DataFrame, options: TrackOp
 
 
 def _gap_metres(calibration, vanes: pd.DataFrame) -> np.ndarray:
-    """Gap in metres from the local scale at the blade point (NaN without calibration)."""
-    if calibration is None or vanes.empty:
-        return np.full(len(vanes), np.nan)
-    x, y = vanes["x_px"].to_numpy(), vanes["y_px"].to_numpy()
-    x0, y0 = _to_metres(calibration, x, y)
-    x1, y1 = _to_metres(calibration, x + 1.0, y)
-    return vanes["gap_px"].to_numpy() * np.hypot(x1 - x0, y1 - y0)
+    """Gap in metres with the local scale at the blade point (NaN without calibration)."""
+    ok = np.isfinite(vanes["x_px"].to_numpy(float)) if len(vanes) else np.zeros(0, bool)
+    out = np.full(len(vanes), np.nan)
+    if calibration is None or not ok.any():
+        return out
+    xy = vanes[["x_px", "y_px"]].to_numpy(float)[ok]
+    out[ok] = vanes["gap_px"].to_numpy(float)[ok] * calibration.metres_per_pixel(xy)
+    return out
 
 
 def _decide_polarity(footage: FrameSequence, options: TrackOptions) -> str:
@@ -608,3 +610,59 @@ def _safe_chunk(spec: _ChunkSpec) -> dict:
     except Exception as err:  # noqa: BLE001 - a bad chunk must not lose the others
         return {"error": f"chunk {spec.index} (frames {spec.start}-{spec.stop - 1}): "
                          f"{type(err).__name__}: {err}"}
+
+
+def discard_chunks(out_dir: str | os.PathLike) -> None:
+    """Forget the persisted chunks of an earlier run in `out_dir` (start over)."""
+    shutil.rmtree(Path(out_dir) / CHUNK_DIR, ignore_errors=True)
+
+
+def write_track(result: TrackResult, out_dir: str | os.PathLike, *, footage: FrameSequence,
+                options: TrackOptions, fmt: str = "parquet", qa_frames: int = 8) -> list[Path]:
+    """Write the tables, ``summary.json`` and QA pictures of a run, atomically.
+
+    Files: ``centreline``, ``vanes``, ``frames``, ``events`` (Parquet or CSV),
+    ``summary.json`` (counts, status, timings, options, footage metadata,
+    conventions) and ``qa/`` (see :mod:`tracking._qa`). When the run is
+    ``ok`` the persisted chunks are removed; otherwise they stay so that a
+    rerun only redoes the failed chunks.
+
+    Returns
+    -------
+    list of Path
+    """
+    from ._qa import write_qa
+
+    out = Path(out_dir)
+    written = [write_table(getattr(result, name), out / name, fmt=fmt)
+               for name in ("centreline", "vanes", "frames", "events")]
+    if qa_frames > 0:
+        written += write_qa(footage, out, centreline=result.centreline, vanes=result.vanes,
+                            frames=result.frames, events=result.events,
+                            blades=options.blades if result.counters.get("vanes_detected") else (),
+                            n_samples=qa_frames)
+    summary = {
+        "status": result.status, "message": result.message,
+        "fingerprint": options.fingerprint(footage),
+        "n_frames": result.n_frames, "n_ok": result.n_ok, "n_no_filament": result.n_no_filament,
+        "n_dropped": result.n_dropped, "n_corrupt": result.n_corrupt,
+        "n_events": int(len(result.events)), "n_chunks": result.n_chunks,
+        "n_chunks_resumed": result.n_chunks_resumed, "polarity": result.polarity,
+        "sigma_px": result.sigma_px, "vanes_detected": result.counters.get("vanes_detected"),
+        "timing_s": {"decode": result.decode_s, "detect": result.detect_s,
+                     "vanes": result.vanes_s, "wall": result.wall_s},
+        "conventions": {
+            "coordinates": "x_px right, y_px down, pixel (0, 0) centre at (0, 0)",
+            "t_s": "mid-exposure time relative to the trigger",
+            "gap_px": "signed distance blade outline -> nearest filament station minus "
+                      "filament_width_px/2; > 0 apart, <= 0 contact",
+            "event_kinds": ["contact_start", "contact_end"],
+            "n_points": "stations of the smoothed centreline in the frame",
+        },
+        "options": asdict(options),
+        "footage": footage.describe(),
+    }
+    written.append(write_json(summary, out / "summary.json"))
+    if result.status == "ok":
+        discard_chunks(out)
+    return written
