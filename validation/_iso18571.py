@@ -12,8 +12,9 @@ shift, a cell-by-cell DTW over a dense N x N cost matrix), this module uses:
 
 * **phase**: the correlation of every trial shift at once from prefix sums
   and one FFT cross-correlation; the best few candidates (within 1e-9 of the
-  maximum) are re-evaluated directly so the documented tie rule (smallest
-  shift, left before right, strictly greater wins) is applied to exact values;
+  maximum) are re-evaluated with ``numpy.corrcoef``, as the reference
+  implementation does, so the documented tie rule (smallest shift, left
+  before right, strictly greater wins) decides between the same numbers;
 * **magnitude**: a row-by-row DTW over the Sakoe–Chiba band only. Within a
   row the recursion D_j = c_j + min(m_j, D_{j-1}), m_j = min(D^{i-1}_j,
   D^{i-1}_{j-1}), has the closed form D_j = C_j + min_{k<=j}(m_k - C_{k-1})
@@ -179,9 +180,15 @@ def _corridor(ref: np.ndarray, cmp: np.ndarray, prm: ISO18571Parameters) -> floa
 
 
 def _pearson_direct(x: np.ndarray, y: np.ndarray) -> float:
-    xc, yc = x - x.mean(), y - y.mean()
-    den = math.sqrt(float(np.dot(xc, xc)) * float(np.dot(yc, yc)))
-    return float(np.dot(xc, yc)) / den if den > 0.0 else -math.inf
+    """Pearson correlation as ``numpy.corrcoef`` computes it (clipped to [-1, 1]).
+
+    Mathematically tied shifts (a periodic signal correlates exactly 1 at
+    every whole period) must tie numerically too for the smallest-shift rule
+    to apply; the clipping of ``corrcoef`` does that at rho = 1.
+    """
+    if np.ptp(x) == 0.0 or np.ptp(y) == 0.0:
+        return -math.inf
+    return float(np.corrcoef(x, y)[0, 1])
 
 
 def _overlap(ref: np.ndarray, cmp: np.ndarray, lag: int) -> tuple[np.ndarray, np.ndarray]:
