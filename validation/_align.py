@@ -291,7 +291,7 @@ def _pearson(x: np.ndarray, y: np.ndarray) -> float:
 
 def align_xcorr(t_cam: np.ndarray, y_cam: np.ndarray, t_sim: np.ndarray, y_sim: np.ndarray,
                 *, exposure_s: float = 0.0, max_lag_s: float | None = None,
-                min_overlap: float = 0.5, min_correlation: float = 0.5,
+                min_overlap: float = 0.5, min_correlation: float = 0.8,
                 ambiguity: float = 0.9, max_gap_s: float | None = None) -> Alignment:
     """Offset ``a`` in ``t_sim = a + t_cam`` by sub-sample cross-correlation.
 
@@ -316,7 +316,8 @@ def align_xcorr(t_cam: np.ndarray, y_cam: np.ndarray, t_sim: np.ndarray, y_sim: 
         Minimum fraction of the camera samples that must overlap the
         simulation at the estimated lag.
     min_correlation : float
-        Minimum peak Pearson correlation.
+        Minimum peak Pearson correlation; below it the footage and the model
+        do not share enough signal for a trustworthy lag.
     ambiguity : float
         A second local correlation maximum above ``ambiguity * peak`` makes
         the estimate ambiguous (failure).

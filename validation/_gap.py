@@ -308,8 +308,8 @@ def handover_frames(vanes: pd.DataFrame, *, frames: pd.DataFrame | None = None,
                                        "t_first_contact_s", "n_gap_frames", "t_gap_s"])
 
 
-def fitted_gaps(events: pd.DataFrame, *, release_kind: str = "release",
-                engage_kind: str = "engage", file: str | None = None) -> pd.DataFrame:
+def fitted_gaps(events: pd.DataFrame, *, release_kind: str = "contact_end",
+                engage_kind: str = "contact_start", file: str | None = None) -> pd.DataFrame:
     """Single-reversal gaps from the tracker's fitted contact events.
 
     Parameters

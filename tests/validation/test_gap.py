@@ -135,7 +135,7 @@ def test_handover_frames_and_fitted_events():
     with pytest.raises(UserError, match="vanes.parquet: contact"):
         handover_frames(vanes.drop(columns="contact"), file="vanes.parquet")
 
-    ev = pd.DataFrame({"vane": ["A", "B", "B", "A"], "kind": ["release", "engage", "release", "engage"],
+    ev = pd.DataFrame({"vane": ["A", "B", "B", "A"], "kind": ["contact_end", "contact_start", "contact_end", "contact_start"],
                        "t_s": [0.0100, 0.01021, 0.0300, 0.03020],
                        "t_err_s": [3e-6, 4e-6, 3e-6, 4e-6]})
     fg = fitted_gaps(ev)

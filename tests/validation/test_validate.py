@@ -1,0 +1,216 @@
+"""validate(), the report and `filwind validate` on synthetic folders with known truth."""
+
+import json
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+from scipy.signal import butter, sosfiltfilt
+
+from filwind import UserError
+from filwind._io import write_json, write_table
+from filwind.cli import main
+from validation._camera import fit_similarity
+from validation._validate import station_positions, validate
+
+FPS = 4000.0
+T_F = 1 / FPS
+L = 0.1                      # filament span [m]
+N_NODES = 11
+PERIOD = 5.3137e-3           # handover period, incommensurate with the frame period
+
+
+def smooth(seed, t, fc):
+    rng = np.random.default_rng(seed)
+    sos = butter(4, fc * 2 * (t[1] - t[0]), output="sos")
+    x = sosfiltfilt(sos, rng.standard_normal(t.size))
+    return x / x.std()
+
+
+def shape(t, seed=1):
+    """Smooth random amplitudes f(t), g(t) [m] of y = f x/L + g sin(pi x/L)."""
+    return 4e-3 * smooth(seed, t, 300.0), 1e-3 * smooth(seed + 1, t, 300.0)
+
+
+def filament(t):
+    """Node positions (nt, n, 3) and slopes r' of the filament y(x, t)."""
+    f, g = shape(t)
+    x = np.linspace(0, L, N_NODES)
+    y = f[:, None] * x / L + g[:, None] * np.sin(np.pi * x / L)
+    dy = f[:, None] / L + g[:, None] * np.pi / L * np.cos(np.pi * x / L)
+    r = np.stack([np.broadcast_to(x, y.shape), y, np.zeros_like(y)], -1)
+    rx = np.stack([np.ones_like(y), dy, np.zeros_like(y)], -1)
+    return r, rx
+
+
+def clearance(t, gap_s, start=1.0e-3):
+    """Signed gaps [m] of vanes A and B: a handover every PERIOD (A releases in even
+    periods); the releasing vane recedes and the engaging one approaches at 4 m/s,
+    so the gap without contact lasts `gap_s`; linear through every zero."""
+    k = np.floor((t - start) / PERIOD)
+    phi = t - start - k * PERIOD
+    g_rel = np.minimum(4.0 * phi, 2e-3)
+    g_eng = np.maximum.reduce([4.0 * (gap_s - phi), 4.0 * (phi - PERIOD), np.full_like(phi, -1e-4)])
+    even = k % 2 == 0
+    return np.where(even, g_rel, g_eng), np.where(even, g_eng, g_rel)
+
+
+CAMERA = fit_similarity(np.array([[0.0, -0.02, 0], [0.1, -0.02, 0], [0.1, 0.02, 0], [0.0, 0.02, 0]]),
+                        np.array([[40.0, 500.0], [1040.0, 500.0], [1040.0, 100.0], [40.0, 100.0]]),
+                        u_px=0.1)
+
+
+def make_sim(path, *, gap_s=210e-6, t_end=0.06, dt=10e-6):
+    t = np.arange(0, t_end + dt / 2, dt)
+    r, rx = filament(t)
+    nodes = pd.DataFrame({"t_s": np.repeat(t, N_NODES), "node": np.tile(np.arange(1, N_NODES + 1), t.size),
+                          "x_m": r[..., 0].ravel(), "y_m": r[..., 1].ravel(), "z_m": r[..., 2].ravel(),
+                          "rx_x": rx[..., 0].ravel(), "rx_y": rx[..., 1].ravel(), "rx_z": rx[..., 2].ravel()})
+    ga, gb = clearance(t, gap_s)
+    rows = [pd.DataFrame({"t_s": t, "body": name, "normal_N": 1e4 * np.maximum(-g, 0), "friction_N": 0.0,
+                          "gap_m": g, "s_m": 0.05}) for name, g in (("vane_A", ga), ("vane_B", gb))]
+    write_table(nodes, path / "nodes")
+    write_table(pd.concat(rows, ignore_index=True), path / "contacts")
+    write_json({"status": "finished", "model": {"element_length_m": L / (N_NODES - 1)}}, path / "summary.json")
+    return path
+
+
+def make_track(path, *, offset_s, gap_s, n_frames=200, noise_px=0.1, seed=5, t0_cam=0.0):
+    """Footage of the same filament seen at t_sim = t_cam + offset, with its own handover gap."""
+    rng = np.random.default_rng(seed)
+    t_cam = t0_cam + np.arange(n_frames) * T_F
+    t_sim = t_cam + offset_s
+    # dense truth, sampled at the frame instants by exact interpolation of the same smooth signals
+    t_dense = np.arange(0, 0.06 + 5e-6, 10e-6)
+    f, g = shape(t_dense)
+    s = np.linspace(0, L, 40)
+    rows, vrows, erows = [], [], []
+    for i, (tc, ts) in enumerate(zip(t_cam, t_sim)):
+        y = np.interp(ts, t_dense, f) * s / L + np.interp(ts, t_dense, g) * np.sin(np.pi * s / L)
+        px = CAMERA.world_to_pixels(np.column_stack([s, y, 0 * s])) + noise_px * rng.standard_normal((s.size, 2))
+        rows.append(pd.DataFrame({"frame": i, "t_s": tc, "point": np.arange(s.size), "s_px": s * 1e4,
+                                  "x_px": px[:, 0], "y_px": px[:, 1], "x_m": s, "y_m": y,
+                                  "width_px": 2.0, "strength": 1.0}))
+    ga, gb = clearance(t_sim, gap_s)
+    for vane, g in (("A", ga), ("B", gb)):
+        vrows.append(pd.DataFrame({"frame": np.arange(n_frames), "t_s": t_cam, "vane": vane, "theta_rad": 0.0,
+                                   "x_px": 0.0, "y_px": 0.0, "gap_px": g / CAMERA.metres_per_pixel,
+                                   "gap_m": g, "contact": g <= 0}))
+    # fitted events: exact crossings with 3 us errors
+    k = np.arange(-2, 40)
+    t0 = 1.0e-3 + k * PERIOD - offset_s
+    inside = (t0 > t_cam[0] + 2 * T_F) & (t0 + gap_s < t_cam[-1] - 2 * T_F)
+    for kk, tr in zip(k[inside], t0[inside]):
+        rel, eng = ("A", "B") if kk % 2 == 0 else ("B", "A")
+        erows += [(rel, "contact_end", tr + 3e-6 * rng.standard_normal(), 3e-6),
+                  (eng, "contact_start", tr + gap_s + 3e-6 * rng.standard_normal(), 3e-6)]
+    write_table(pd.concat(rows, ignore_index=True), path / "centreline")
+    write_table(pd.concat(vrows, ignore_index=True), path / "vanes")
+    write_table(pd.DataFrame({"frame": np.arange(n_frames), "t_s": t_cam, "status": "ok", "n_points": 40}),
+                path / "frames")
+    write_table(pd.DataFrame(erows, columns=["vane", "kind", "t_s", "t_err_s"]), path / "events")
+    write_json({"fps_hz": FPS, "exposure_s": 0.0}, path / "summary.json")
+    return path
+
+
+@pytest.fixture(scope="module")
+def folders(tmp_path_factory):
+    root = tmp_path_factory.mktemp("val")
+    sim = make_sim(root / "sim")
+    track = make_track(root / "track", offset_s=2.3456e-3, gap_s=240e-6)
+    return sim, track
+
+
+def test_station_positions_of_a_straight_line():
+    line = np.array([[0.0, 1.0], [10.0, 6.0]])
+    w = station_positions([line, line[::-1], np.array([[0.0, 0.0], [1.0, 0.0]])], [2.0, 8.0], axis=0)
+    assert np.allclose(w[:2], [[2.0, 5.0], [2.0, 5.0]])
+    assert np.isnan(w[2]).all()
+
+
+def test_validate_recovers_offset_positions_and_gap(folders):
+    sim, track = folders
+    # handovers recur every 5.31 ms: event matching is ambiguous beyond half of that
+    wide = validate(sim, track, camera=CAMERA, max_lag_s=4e-3)
+    assert next(x for x in wide.alignments if x.method == "events").status == "ambiguous"
+    v = validate(sim, track, camera=CAMERA, max_lag_s=2.5e-3)
+    assert v, v.message
+    a = v.alignment
+    assert abs(a.offset_s - 2.3456e-3) < max(4 * a.u_offset_s, 0.2e-6)
+    ev = next(x for x in v.alignments if x.method == "events")
+    # event alignment uses engagement instants: its own gap differs by 30 us
+    assert abs(ev.offset_s - (2.3456e-3 - 30e-6)) < 4 * ev.u_offset_s + 1e-7
+    st = [c for c in v.comparisons if c.name.startswith("station")]
+    assert len(st) == 3
+    for c in st:
+        rms = np.sqrt(np.nanmean(c.error ** 2))
+        # tracked noise 0.1 px per point, interpolated between points
+        assert rms < 0.2, (c.name, rms)
+        assert c.scores is not None and c.scores.values["nrmse"]["nrmse"] < 0.01
+    # the counting estimator on footage sees the footage's own 240 us gap
+    cnt = v.gap_estimates["counting"]
+    assert abs(cnt.duration_s - 240e-6) < 3 * cnt.u_duration_s
+    fit = v.gap_estimates["fitted"]
+    assert abs(fit.duration_s - 240e-6) < 3 * fit.u_duration_s
+    # simulated: 210 us, seen through a camera with no exposure and zero threshold
+    sv = v.statements[0]
+    assert sv.S == pytest.approx(210e-6, abs=0.5e-6)
+    assert sv.E == pytest.approx(sv.S - cnt.duration_s)
+    fitted_statement = v.statements[1]
+    assert fitted_statement.E == pytest.approx(-30e-6, abs=3 * fitted_statement.u_val)
+    assert fitted_statement.resolved            # 30 us difference against ~1 us uncertainty
+
+
+def test_validate_reports_no_overlap_and_bad_tables(folders, tmp_path):
+    sim, track = folders
+    far = make_track(tmp_path / "far", offset_s=-10.0, gap_s=240e-6, n_frames=40, t0_cam=10.0)
+    v = validate(sim, far, camera=CAMERA, max_lag_s=4e-3)
+    assert not v and v.alignment.status == "no_overlap"
+    assert "centreline" in v.message and "nodes" in v.message
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    pd.read_parquet(track / "centreline.parquet").drop(columns="y_px").to_parquet(bad / "centreline.parquet")
+    with pytest.raises(UserError, match=r"centreline.parquet.*y_px"):
+        validate(sim, bad, camera=CAMERA)
+    nan_sim = tmp_path / "nansim"
+    nan_sim.mkdir()
+    nodes = pd.read_parquet(sim / "nodes.parquet")
+    nodes.loc[7, "y_m"] = np.nan
+    nodes.to_parquet(nan_sim / "nodes.parquet")
+    with pytest.raises(UserError, match=r"nodes.parquet: y_m: 1 NaN"):
+        validate(nan_sim, track, camera=CAMERA)
+    mm = tmp_path / "mm"
+    mm.mkdir()
+    nodes = pd.read_parquet(sim / "nodes.parquet")
+    nodes[["x_m", "y_m", "z_m"]] *= 1000 * 2
+    nodes.to_parquet(mm / "nodes.parquet")
+    with pytest.raises(UserError, match="millimetres"):
+        validate(mm, track, camera=CAMERA)
+
+
+def test_cli_writes_report_scores_and_tables(folders, tmp_path):
+    sim, track = folders
+    cam = tmp_path / "camera.toml"
+    world = [[0.0, -0.02, 0.0], [0.1, -0.02, 0.0], [0.1, 0.02, 0.0], [0.0, 0.02, 0.0]]
+    px = [[40.0, 500.0], [1040.0, 500.0], [1040.0, 100.0], [40.0, 100.0]]
+    cam.write_text(f"[fiducials]\nworld_m = {world}\nimage_px = {px}\nu_px = 0.1\n")
+    wp = tmp_path / "wp.csv"
+    pd.DataFrame({"integrator": ["rk4"] * 3, "median_wall_s": [0.1, 0.2, 0.4],
+                  "gap_error_s": [1e-5, 2e-6, 4e-7]}).to_csv(wp, index=False)
+    out = tmp_path / "out"
+    rc = main(["validate", "--sim", str(sim), "--track", str(track), "--out", str(out),
+               "--camera", str(cam), "--max-lag", "0.0025", "--work-precision", str(wp)])
+    assert rc == 0
+    html = (out / "report.html").read_text()
+    # stations, error, gap timeline, work-precision
+    assert html.count("data:image/png;base64,") == 4 and "V&amp;V 20" in html
+    scores = json.loads((out / "scores.json").read_text())
+    assert scores["alignment"]["offset_s"] == pytest.approx(2.3456e-3, abs=1e-6)
+    for name in ("alignment.csv", "comparisons.csv", "scores.csv", "gap_simulated.csv",
+                 "gap_footage.csv", "gap_estimates.csv", "vv20.csv", "series_station_1.csv",
+                 "work_precision.csv"):
+        assert (out / name).exists(), name
+    # a user mistake is one line and exit code 2
+    assert main(["validate", "--sim", str(tmp_path / "nope"), "--track", str(track), "--out",
+                 str(out), "--camera", str(cam)]) == 2

@@ -1,0 +1,66 @@
+"""``filwind validate --sim DIR --track DIR --out DIR [--camera camera.toml]``.
+
+Aligns a ``filwind simulate`` folder with a ``filwind track`` folder, applies
+the camera to the simulation, scores every compared quantity, states V&V 20
+for the reversing gap, and writes ``report.html``, ``scores.json`` and CSV
+tables into ``--out``. Exit codes: 0 validated; 1 the comparison could not be
+made (e.g. the clocks cannot be aligned; the report says why); 2 bad input.
+
+The camera file is either a fiducial file (``[fiducials]`` with ``world_m``
+and ``image_px``, see :func:`validation.load_camera`) or, without
+``--camera``, the ``camera.toml`` of the tracking folder.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from filwind import UserError
+
+__all__ = ["configure", "run"]
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    from ._align import ALIGNERS
+    from ._gap import DETECTIONS
+
+    parser.add_argument("--sim", required=True, help="filwind simulate output folder")
+    parser.add_argument("--track", required=True, help="filwind track output folder")
+    parser.add_argument("--out", required=True, help="report folder")
+    parser.add_argument("--camera", help="camera/fiducial TOML (default: TRACK/camera.toml)")
+    parser.add_argument("--align", choices=sorted(ALIGNERS), default="xcorr",
+                        help="alignment used (the others are reported as cross-checks)")
+    parser.add_argument("--max-lag", type=float, default=None, metavar="S",
+                        help="bound on the clock offset [s]; below half the reversal period")
+    parser.add_argument("--threshold-px", type=float, default=0.0,
+                        help="clearance the tracker needs to call a frame a gap frame [px]")
+    parser.add_argument("--detection", choices=sorted(DETECTIONS), default="centre",
+                        help="gap-frame rule for the exposure correction of the counting estimator")
+    parser.add_argument("--exposure", type=float, default=None, metavar="S",
+                        help="exposure time [s] (default: footage metadata)")
+    parser.add_argument("--fps", type=float, default=None, help="frame rate [Hz] (default: metadata)")
+    parser.add_argument("--work-precision", default=None, metavar="CSV",
+                        help="work-precision CSV to show what run time buys what accuracy")
+
+
+def run(args: argparse.Namespace) -> int:
+    from ._camera import load_camera
+    from ._report import write_report
+    from ._validate import validate
+
+    cam_path = Path(args.camera) if args.camera else Path(args.track) / "camera.toml"
+    if not cam_path.exists():
+        raise UserError("camera file not found (give --camera)", file=cam_path)
+    camera = load_camera(cam_path)
+    v = validate(args.sim, args.track, camera=camera, align=args.align, max_lag_s=args.max_lag,
+                 threshold_px=args.threshold_px, detection=args.detection,
+                 exposure_s=args.exposure, fps_hz=args.fps)
+    path = write_report(v, args.out, work_precision=args.work_precision)
+    a = v.alignment
+    print(f"{v.status}: offset {a.offset_s * 1e6:.2f} +- {a.u_offset_s * 1e6:.2f} us ({a.method})")
+    for s in v.statements:
+        print(f"  {s.quantity}: S = {s.S * 1e6:.1f} us, D = {s.D * 1e6:.1f} us, "
+              f"E = {s.E * 1e6:+.1f} +- {s.k * s.u_val * 1e6:.1f} us")
+    print(f"report: {path}")
+    return 0 if v else 1
