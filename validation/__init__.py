@@ -11,6 +11,15 @@ from ._uncertainty import (GridConvergence, InputUncertainty, ValidationStatemen
                            experimental_uncertainty, grid_convergence,
                            input_uncertainty_from_samples, input_uncertainty_from_sensitivities,
                            validation_statement)
+from ._align import (ALIGNERS, Aligner, Alignment, AlignmentData, EventAligner, EventDriftAligner,
+                     XcorrAligner, align_events, align_xcorr, resample)
+from ._camera import (SimilarityCamera, exposed_signal, fit_similarity, frames_in_intervals,
+                      load_camera, project, umeyama, visible_intervals)
+from ._gap import (DETECTIONS, GapEstimate, SimulatedGaps, camera_gaps, count_gap, fitted_gaps,
+                   handover_frames, pool_fitted, rayleigh_p, simulated_gaps)
+from ._validate import (Comparison, SimulationRecord, TrackRecord, Validation, read_simulation,
+                        read_track, station_positions, validate)
+from ._report import read_work_precision, write_report
 
 __all__: list[str] = [
     # agreement metrics (validation._metrics, validation._iso18571)
@@ -25,4 +34,13 @@ __all__: list[str] = [
     "GridConvergence", "grid_convergence", "InputUncertainty", "input_uncertainty_from_sensitivities",
     "input_uncertainty_from_samples", "experimental_uncertainty", "ValidationStatement",
     "validation_statement",
+    # alignment, camera model, reversing gap, validate and report (part B)
+    "ALIGNERS", "Aligner", "Alignment", "AlignmentData", "XcorrAligner", "EventAligner",
+    "EventDriftAligner", "align_xcorr", "align_events", "resample",
+    "SimilarityCamera", "umeyama", "fit_similarity", "load_camera", "project", "exposed_signal",
+    "visible_intervals", "frames_in_intervals",
+    "GapEstimate", "SimulatedGaps", "DETECTIONS", "simulated_gaps", "camera_gaps", "handover_frames",
+    "fitted_gaps", "count_gap", "pool_fitted", "rayleigh_p",
+    "Validation", "Comparison", "SimulationRecord", "TrackRecord", "validate", "read_simulation",
+    "read_track", "station_positions", "write_report", "read_work_precision",
 ]
