@@ -26,6 +26,7 @@ from __future__ import annotations
 import math
 import os
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -34,7 +35,7 @@ from filwind._schema import load_toml
 
 from ._align import _clean, _Exposed, exposed_signal
 
-__all__ = ["SimilarityCamera", "umeyama", "fit_similarity", "load_camera", "project",
+__all__ = ["SimilarityCamera", "umeyama", "fit_similarity", "load_camera", "project", "image_scale",
            "exposed_signal", "visible_intervals", "frames_in_intervals"]
 
 
@@ -234,10 +235,12 @@ def fit_similarity(world_m: np.ndarray, image_px: np.ndarray, *, axes: tuple[int
                             residual_rms_px=math.sqrt(ssr / n), n_fiducials=n)
 
 
-def load_camera(path: str | os.PathLike) -> SimilarityCamera:
-    """Read a fiducial file and fit the camera on it.
+def load_camera(path: str | os.PathLike):
+    """Read the camera that maps simulation world coordinates into the image.
 
-    The TOML file has one table::
+    Two kinds of file:
+
+    * a fiducial file, fitted here with :func:`fit_similarity`::
 
         [fiducials]
         world_m = [[x, y, z], ...]   # simulation world coordinates [m]
@@ -246,16 +249,28 @@ def load_camera(path: str | os.PathLike) -> SimilarityCamera:
         u_px = 0.2                   # optional: known localisation uncertainty [px]
         mirrored = true              # optional: force the handedness
 
+    * a tracking calibration (TOML or JSON with a ``kind`` key: ``scale``,
+      ``homography``, ``pinhole``; :func:`tracking.calibration.load_calibration`).
+
     Raises
     ------
     UserError
         Naming the file and key for a missing table, a bad shape or value.
     """
+    path = Path(path)
+    if path.suffix == ".json":
+        from tracking.calibration import load_calibration
+
+        return load_calibration(path)
     raw = load_toml(path)
     fid = raw.get("fiducials")
+    if fid is None and "kind" in raw:
+        from tracking.calibration import load_calibration
+
+        return load_calibration(path)
     if not isinstance(fid, dict):
-        raise UserError("needs a [fiducials] table with world_m and image_px", file=path,
-                        field="fiducials")
+        raise UserError("needs a [fiducials] table with world_m and image_px, or a tracking "
+                        "calibration (kind = ...)", file=path, field="fiducials")
     unknown = set(fid) - {"world_m", "image_px", "axes", "u_px", "mirrored"}
     if unknown:
         raise UserError("unknown key(s)", file=path, field=f"fiducials.{sorted(unknown)[0]}")
@@ -282,13 +297,38 @@ def load_camera(path: str | os.PathLike) -> SimilarityCamera:
 def project(camera, xyz: np.ndarray) -> np.ndarray:
     """Image positions (n, 2) [px] of world points (n, 3) [m] through `camera`.
 
-    `camera` is any object with ``world_to_pixels`` (a tracking
-    ``CameraModel`` or a :class:`SimilarityCamera`).
+    `camera` is a :class:`SimilarityCamera` (``world_to_pixels``) or a tracking
+    calibration (``ScaleCalibration``, ``HomographyCalibration``,
+    ``CameraModel``: ``project``).
     """
-    if not hasattr(camera, "world_to_pixels"):
-        raise UserError("camera must provide world_to_pixels(xyz)", field="camera",
-                        value=type(camera).__name__)
-    return np.asarray(camera.world_to_pixels(np.asarray(xyz, dtype=float)), dtype=float)
+    xyz = np.asarray(xyz, dtype=float)
+    for method in ("world_to_pixels", "project"):
+        fn = getattr(camera, method, None)
+        if callable(fn):
+            return np.asarray(fn(xyz), dtype=float)
+    raise UserError("camera must provide world_to_pixels(xyz) or project(xyz)", field="camera",
+                    value=type(camera).__name__)
+
+
+def image_scale(camera, xyz: np.ndarray) -> float:
+    """Metres per pixel [m/px] of `camera` near world point `xyz` (3,)."""
+    xyz = np.asarray(xyz, dtype=float)
+    mpp = getattr(camera, "metres_per_pixel", None)
+    if callable(mpp):
+        return float(np.mean(mpp(project(camera, xyz[None, :]))))
+    if mpp is not None:
+        return float(mpp)
+    p0 = project(camera, xyz[None, :])[0]
+    scales = []
+    for k in range(3):
+        d = np.zeros(3)
+        d[k] = 1e-3
+        moved = float(np.linalg.norm(project(camera, (xyz + d)[None, :])[0] - p0))
+        if moved > 1e-9:
+            scales.append(1e-3 / moved)
+    if not scales:
+        raise UserError("camera maps the scene to a point", field="camera")
+    return float(np.median(scales))
 
 
 def visible_intervals(t: np.ndarray, clearance: np.ndarray, *, exposure_s: float,

@@ -6,9 +6,11 @@ for the reversing gap, and writes ``report.html``, ``scores.json`` and CSV
 tables into ``--out``. Exit codes: 0 validated; 1 the comparison could not be
 made (e.g. the clocks cannot be aligned; the report says why); 2 bad input.
 
-The camera file is either a fiducial file (``[fiducials]`` with ``world_m``
-and ``image_px``, see :func:`validation.load_camera`) or, without
-``--camera``, the ``camera.toml`` of the tracking folder.
+The camera file is a fiducial file (``[fiducials]`` with ``world_m`` and
+``image_px``) or a tracking calibration (``kind = ...``), see
+:func:`validation.load_camera`. Without ``--camera`` the footage calibration
+recorded in the tracking folder's ``summary.json`` is used; that assumes its
+world frame is the simulation's.
 """
 
 from __future__ import annotations
@@ -28,7 +30,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--sim", required=True, help="filwind simulate output folder")
     parser.add_argument("--track", required=True, help="filwind track output folder")
     parser.add_argument("--out", required=True, help="report folder")
-    parser.add_argument("--camera", help="camera/fiducial TOML (default: TRACK/camera.toml)")
+    parser.add_argument("--camera", help="fiducial TOML or tracking calibration (default: the "
+                        "footage calibration in TRACK/summary.json)")
     parser.add_argument("--align", choices=sorted(ALIGNERS), default="xcorr",
                         help="alignment used (the others are reported as cross-checks)")
     parser.add_argument("--max-lag", type=float, default=None, metavar="S",
@@ -44,15 +47,31 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="work-precision CSV to show what run time buys what accuracy")
 
 
+def _footage_calibration(summary: Path):
+    import json
+
+    from tracking.calibration import CALIBRATIONS
+
+    cal = None
+    if summary.exists():
+        cal = (json.loads(summary.read_text()).get("footage") or {}).get("calibration")
+    if not isinstance(cal, dict) or cal.get("kind") not in CALIBRATIONS:
+        raise UserError("no footage calibration recorded; give --camera", file=summary,
+                        field="footage.calibration")
+    return CALIBRATIONS[cal["kind"]].from_dict(cal, file=summary)
+
+
 def run(args: argparse.Namespace) -> int:
     from ._camera import load_camera
     from ._report import write_report
     from ._validate import validate
 
-    cam_path = Path(args.camera) if args.camera else Path(args.track) / "camera.toml"
-    if not cam_path.exists():
-        raise UserError("camera file not found (give --camera)", file=cam_path)
-    camera = load_camera(cam_path)
+    if args.camera:
+        if not Path(args.camera).exists():
+            raise UserError("camera file not found", file=args.camera)
+        camera = load_camera(args.camera)
+    else:
+        camera = _footage_calibration(Path(args.track) / "summary.json")
     v = validate(args.sim, args.track, camera=camera, align=args.align, max_lag_s=args.max_lag,
                  threshold_px=args.threshold_px, detection=args.detection,
                  exposure_s=args.exposure, fps_hz=args.fps)

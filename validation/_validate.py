@@ -43,7 +43,7 @@ from filwind import UserError
 from filwind._io import read_table
 
 from ._align import ALIGNERS, Alignment, AlignmentData, align_events
-from ._camera import exposed_signal, project
+from ._camera import exposed_signal, image_scale, project
 from ._gap import (DETECTIONS, GapEstimate, SimulatedGaps, camera_gaps, count_gap, fitted_gaps,
                    handover_frames, pool_fitted, simulated_gaps)
 from ._scores import Scores, score
@@ -127,8 +127,9 @@ def read_simulation(sim_dir: str | os.PathLike) -> SimulationRecord:
 def read_track(track_dir: str | os.PathLike) -> TrackRecord:
     """Read ``centreline`` (required), ``vanes``, ``frames``, ``events`` and metadata.
 
-    Metadata (``fps_hz``, ``exposure_s``) come from ``summary.json`` (or
-    ``footage.json``) in the folder when present.
+    Metadata (``fps_hz``, ``exposure_s``, the footage calibration) come from
+    ``summary.json`` (top level or its ``footage`` entry, as ``filwind track``
+    writes it) when present.
     """
     from tracking import schema as trk
 
@@ -136,9 +137,8 @@ def read_track(track_dir: str | os.PathLike) -> TrackRecord:
     if not p.is_dir():
         raise UserError("tracking output folder not found", file=p)
     meta: dict = {}
-    for name in ("summary.json", "footage.json"):
-        if (p / name).exists():
-            meta.update(json.loads((p / name).read_text()))
+    if (p / "summary.json").exists():
+        meta = json.loads((p / "summary.json").read_text())
     cl = read_table(p / "centreline", columns=("frame", "t_s", "point", "x_px", "y_px"))
     cfile = next(p.glob("centreline.*"))
     if cl.empty:
@@ -359,34 +359,19 @@ def _statement_dict(s: ValidationStatement) -> dict:
 # the validation
 # --------------------------------------------------------------------------
 
-def _image_scale(camera, xyz: np.ndarray) -> float:
-    """Metres per pixel near world point `xyz` (mean over two directions)."""
-    if hasattr(camera, "metres_per_pixel"):
-        return float(camera.metres_per_pixel)
-    p0 = project(camera, xyz[None, :])[0]
-    scales = []
-    for k in range(3):
-        d = np.zeros(3)
-        d[k] = 1e-3
-        moved = float(np.linalg.norm(project(camera, (xyz + d)[None, :])[0] - p0))
-        if moved > 1e-9:
-            scales.append(1e-3 / moved)
-    if not scales:
-        raise UserError("camera maps the scene to a point", field="camera")
-    return float(np.median(scales))
-
-
 def _frame_timing(track: TrackRecord, fps_hz, exposure_s):
     t = np.unique(track.centreline["t_s"].to_numpy(float))
     if track.frames is not None:
         t = np.unique(track.frames["t_s"].to_numpy(float))
-    fps = fps_hz or track.meta.get("fps_hz")
+    foot = track.meta.get("footage") or {}
+    fps = fps_hz or track.meta.get("fps_hz") or foot.get("fps_hz")
     if fps is None:
         if t.size < 2:
             raise UserError("cannot infer the frame rate from one frame; give fps_hz",
                             file=track.path, field="fps_hz")
         fps = 1.0 / float(np.median(np.diff(t)))
-    exp = exposure_s if exposure_s is not None else track.meta.get("exposure_s")
+    exp = exposure_s if exposure_s is not None else track.meta.get("exposure_s",
+                                                                   foot.get("exposure_s"))
     return t, float(fps), float(exp or 0.0), exp is not None
 
 
@@ -494,7 +479,7 @@ def validate(sim_dir: str | os.PathLike, track_dir: str | os.PathLike, *, camera
     el = (sim.summary.get("model") or {}).get("element_length_m")
     t_sim, pts = _hermite_points(sim.nodes, el)
     px = project(camera, pts.reshape(-1, 3)).reshape(pts.shape[0], pts.shape[1], 2)
-    scale = _image_scale(camera, pts[0].mean(0))
+    scale = image_scale(camera, pts[0].mean(0))
 
     cl = track.centreline.sort_values(["frame", "point"])
     n_nan = int((~np.isfinite(cl[["x_px", "y_px"]].to_numpy(float))).any(1).sum())

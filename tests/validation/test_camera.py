@@ -109,3 +109,19 @@ def test_visible_interval_of_a_parabolic_clearance(exposure):
     frames = np.arange(0, 0.008, 2.5e-4) + 1e-5
     assert frames_in_intervals(frames, iv)[0] == np.count_nonzero(
         (frames >= iv[0, 0]) & (frames <= iv[0, 1]))
+
+
+def test_tracking_calibration_as_camera(tmp_path):
+    from tracking.calibration import ScaleCalibration, save_calibration
+
+    from validation._camera import image_scale
+
+    cal = ScaleCalibration.from_mm_per_px(0.07, origin_px=(10.0, 20.0))
+    path = save_calibration(cal, tmp_path / "cal.toml")
+    cam = load_camera(path)
+    xyz = np.array([[0.01, 0.02, 0.0], [0.03, -0.01, 0.0]])
+    assert np.allclose(project(cam, xyz), cal.project(xyz))
+    assert image_scale(cam, xyz[0]) == pytest.approx(0.07e-3, rel=1e-9)
+    # two image points 7 mm apart in the plane are 100 px apart
+    assert np.linalg.norm(np.diff(project(cam, np.array([[0, 0, 0], [0.007, 0, 0]])), axis=0)) \
+        == pytest.approx(100.0)
