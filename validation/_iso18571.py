@@ -265,31 +265,39 @@ def _dtw_warp(x: np.ndarray, y: np.ndarray, radius: int, *, block: int = 512) ->
     b_idx = np.arange(width)
     m_row0 = np.full(width, np.inf)
     m_row0[w] = 0.0
+    buf = np.empty(width)
     for i0 in range(0, n, block):
         i1 = min(n, i0 + block)
-        rows = np.arange(i0, i1)[:, None]
-        j = rows - w + b_idx
-        valid = (j >= 0) & (j < n)
         cost = (x[i0:i1, None] - windows[i0:i1]) ** 2
-        cost[~valid] = 0.0
+        edge = i0 < w or i1 + w > n
+        if edge:  # cells off the grid cost nothing and stay unreachable (inf)
+            j = np.arange(i0, i1)[:, None] - w + b_idx
+            cost[(j < 0) | (j >= n)] = 0.0
+            tail = j >= n
         csum = np.cumsum(cost, axis=1)
-        cprev = csum - cost
-        tail = ~valid & (j >= n)  # right of the grid: forced to inf after the scan
+        cprev = np.subtract(csum, cost, out=cost)
         for r in range(i1 - i0):
             i = i0 + r
-            m = m_row0 if i == 0 else np.minimum(D[i - 1, 1:], D[i - 1, :width])
-            row = csum[r] + np.minimum.accumulate(m - cprev[r])
-            if i + w >= n:
+            if i == 0:
+                buf[:] = m_row0
+            else:
+                np.minimum(D[i - 1, 1:], D[i - 1, :width], out=buf)
+            np.subtract(buf, cprev[r], out=buf)
+            np.minimum.accumulate(buf, out=buf)
+            row = D[i, :width]
+            np.add(buf, csum[r], out=row)
+            if edge and i + w >= n:
                 row[tail[r]] = np.inf
-            D[i, :width] = row
+    # backtracking on the flat array with Python floats (.item) is the fast path
+    flat, stride = D.ravel(), width + 1
     inf = math.inf
     i = jj = n - 1
     path_i, path_j = [i], [jj]
     while i or jj:
-        b = jj - i + w
-        v = D[i - 1, b + 1] if i > 0 else inf
-        h = D[i, b - 1] if b > 0 else inf
-        g = D[i - 1, b] if i > 0 else inf
+        k = i * stride + jj - i + w          # flat index of (i, jj)
+        v = flat.item(k - stride + 1) if i > 0 else inf
+        h = flat.item(k - 1) if jj - i + w > 0 else inf
+        g = flat.item(k - stride) if i > 0 else inf
         if v == inf and h == inf and g == inf:
             raise ValueError("DTW backtracking found no admissible predecessor")
         if v <= h and v <= g:
