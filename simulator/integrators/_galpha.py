@@ -234,7 +234,7 @@ class GeneralizedAlpha(Integrator):
                 v1 = v_star + gp * x
                 if not opts.jacobian_reuse and k > 0:
                     self._evaluate_jacobians(t1, q1, v1)
-                if self._lu is None or self._lu_h != h:
+                if self._lu is None or abs(self._lu_h - h) > 1e-6 * h:  # round-off in h: reuse
                     if not self._factorize(h, t1, q1):
                         return False, k, None
                 self.n_newton += 1
