@@ -15,8 +15,9 @@ Steps, per frame:
 3. **Smoothing spline.** ``x(s), y(s)`` are least-squares cubic splines in
    the chord length ``s`` with a knot every `knot_px`; points farther than
    ``max(k sd, 0.5 px)`` from the fit are outliers and the fit is repeated
-   once without them. The curve is resampled at stations every `station_px`
-   of true arc length.
+   once without them. The points are then moved back by the curvature bias
+   of the smoothing (``(sigma^2 + psf^2) kappa / 2``) and fitted again. The
+   curve is resampled at stations every `station_px` of true arc length.
 
 Orientation: the polyline runs from its end with the smaller ``x`` (or the
 smaller ``y`` when the curve spans more rows than columns), so that ``s_px``
@@ -68,6 +69,12 @@ class LinkOptions:
     outlier_sd : float
         Residual, in robust standard deviations, beyond which a point is an
         outlier.
+    curvature_correction : bool
+        Remove the curvature bias of the ridge points before the final fit:
+        a curved line smoothed by a Gaussian of variance ``S = sigma^2 +
+        psf^2`` peaks ``S kappa / 2`` towards its centre of curvature
+        (measured coefficient within 3 % of this on rendered sine curves);
+        ``kappa`` is taken from the first spline fit.
     """
 
     link_px: float = 1.9
@@ -77,6 +84,7 @@ class LinkOptions:
     knot_px: float = 20.0
     station_px: float = 4.0
     outlier_sd: float = 4.0
+    curvature_correction: bool = True
 
     def __post_init__(self) -> None:
         for name in ("link_px", "max_turn_deg", "knot_px", "station_px", "outlier_sd"):
@@ -235,8 +243,8 @@ def _chord(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     return s + np.arange(s.size) * 1e-6
 
 
-def link_centreline(points: RidgePoints, *, options: LinkOptions = LinkOptions()
-                    ) -> Centreline | None:
+def link_centreline(points: RidgePoints, *, options: LinkOptions = LinkOptions(),
+                    psf_px: float = 0.0) -> Centreline | None:
     """Order, bridge, smooth and resample the filament of one frame.
 
     Parameters
@@ -244,6 +252,8 @@ def link_centreline(points: RidgePoints, *, options: LinkOptions = LinkOptions()
     points : RidgePoints
         Unordered line points of the frame (frame coordinates, px).
     options : LinkOptions
+    psf_px : float
+        Optical blur sigma, px, if known (adds to the curvature bias).
 
     Returns
     -------
@@ -277,8 +287,23 @@ def link_centreline(points: RidgePoints, *, options: LinkOptions = LinkOptions()
             break
         keep = new_keep
     sel = idx[keep]
-    s = _chord(points.x[sel], points.y[sel])
-    sx, sy = _fit(s, points.x[sel], options.knot_px), _fit(s, points.y[sel], options.knot_px)
+    kept = points.subset(sel)
+    s = _chord(kept.x, kept.y)
+    sx, sy = _fit(s, kept.x, options.knot_px), _fit(s, kept.y, options.knot_px)
+    if options.curvature_correction:
+        # a curved ridge smoothed by a Gaussian of variance S moves by S kappa / 2
+        # towards its centre of curvature (S = sigma^2 + psf^2); move it back
+        c = 0.5 * (points.sigma ** 2 + psf_px ** 2)
+        dx, dy = sx.derivative()(s), sy.derivative()(s)
+        ddx, ddy = sx.derivative(2)(s), sy.derivative(2)(s)
+        t2 = np.maximum(dx * dx + dy * dy, 1e-12)
+        # curvature vector: the part of the second derivative normal to the tangent
+        proj = (ddx * dx + ddy * dy) / t2
+        kx, ky = (ddx - proj * dx) / t2, (ddy - proj * dy) / t2
+        kept = RidgePoints(kept.x - c * kx, kept.y - c * ky, kept.nx, kept.ny, kept.width,
+                           kept.strength, kept.response, kept.polarity, kept.sigma,
+                           kept.threshold)
+        sx, sy = _fit(s, kept.x, options.knot_px), _fit(s, kept.y, options.knot_px)
     # true arc length of the spline on a fine grid, then equal stations
     fine = np.linspace(s[0], s[-1], max(int((s[-1] - s[0]) * 4), 2))
     fx, fy = sx(fine), sy(fine)
@@ -288,11 +313,10 @@ def link_centreline(points: RidgePoints, *, options: LinkOptions = LinkOptions()
     # per-station width and contrast: mean over the points nearest each station
     pos = np.interp(s, fine, arc)
     bins = np.clip(np.rint(pos / options.station_px).astype(int), 0, st.size - 1)
-    width = _binned_mean(points.width[sel], bins, st.size)
-    strength = _binned_mean(points.strength[sel], bins, st.size)
-    res_final = _perp(points.x[sel] - sx(s), points.y[sel] - sy(s), sx.derivative()(s),
-                      sy.derivative()(s))
-    return Centreline(points=points.subset(sel), fit_x=sx(s), fit_y=sy(s), s=st, x=sx(u),
+    width = _binned_mean(kept.width, bins, st.size)
+    strength = _binned_mean(kept.strength, bins, st.size)
+    res_final = _perp(kept.x - sx(s), kept.y - sy(s), sx.derivative()(s), sy.derivative()(s))
+    return Centreline(points=kept, fit_x=sx(s), fit_y=sy(s), s=st, x=sx(u),
                       y=sy(u), width=width, strength=strength,
                       residual_sd=1.4826 * float(np.median(np.abs(res_final))),
                       n_rejected=len(points) - sel.size)

@@ -283,7 +283,7 @@ class _FrameTracker:
             pts = pts.subset(np.sort(first))
         if active and self.o.edge_correction and len(pts):
             pts = self._correct(pts, active)
-        line = link_centreline(pts, options=self.o.link)
+        line = link_centreline(pts, options=self.o.link, psf_px=self.o.psf_px)
         self.prev = line
         return line
 

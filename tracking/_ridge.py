@@ -37,6 +37,7 @@ from typing import ClassVar, Mapping
 
 import cv2
 import numpy as np
+from scipy.spatial import cKDTree
 from scipy.special import ndtr
 
 from filwind import UserError
@@ -277,11 +278,26 @@ def _points(image: np.ndarray, *, sigma: float, polarity: str, threshold: float 
     # fractional-position dependent error (0.027 px at a = 0.45 otherwise).
     t = t - (3.0 - z * z) / (3.0 * s2) * t**3
     px, py = t * nx, t * ny
-    inside = (np.abs(px) <= 0.5 + 1e-4) & (np.abs(py) <= 0.5 + 1e-4)  # ties: both pixels
+    # a little slack so that a line on a pixel boundary is not lost when the
+    # correction leaves both neighbours just outside; the duplicates this
+    # admits (two pixels, one line point) are removed below
+    inside = (np.abs(px) <= 0.55) & (np.abs(py) <= 0.55)
     iy, ix, nx, ny, px, py, lm, z, contrast = (
         v[inside] for v in (iy, ix, nx, ny, px, py, lm, z, contrast))
     x = ix + px
     y = iy + py
+    over = (np.abs(px) > 0.5) | (np.abs(py) > 0.5)
+    if over.any():
+        tree = cKDTree(np.column_stack([x, y]))
+        pairs = tree.query_pairs(0.2, output_type="ndarray")
+        if pairs.size:
+            off = np.maximum(np.abs(px), np.abs(py))
+            a, b = pairs[:, 0], pairs[:, 1]
+            drop = np.where(off[a] > off[b], a, b)
+            keep = np.ones(x.size, dtype=bool)
+            keep[drop[over[drop]]] = False
+            iy, ix, nx, ny, lm, z, contrast, x, y = (
+                v[keep] for v in (iy, ix, nx, ny, lm, z, contrast, x, y))
     width = 2.0 * z * s
     strength = np.maximum(contrast, 0.0) / (2.0 * ndtr(z) - 1.0)
     pts = RidgePoints(x.astype(float), y.astype(float), nx.astype(float), ny.astype(float),

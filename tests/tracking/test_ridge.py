@@ -1,0 +1,187 @@
+"""Steger ridge points against rendered ground truth (tracking.synthetic)."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from _track_scenes import Truth, interior, render, renderer, sine_curve, straight_line
+from filwind import UserError
+from tracking._ridge import (DETECTORS, correct_edge_bias, detect_ridges, edge_bias,
+                             integrated_kernels, sigma_for_width, _responses)
+from tracking.synthetic import Optics, Renderer, SceneGeometry
+
+SHAPE = (256, 256)
+SIGMA = sigma_for_width(3.0)
+
+
+def _errors(poly, rend, seeds, *, sigma=SIGMA, **kw):
+    truth = Truth(poly)
+    errs, comp, fracs = [], [], []
+    for seed in seeds:
+        pts = detect_ridges(render(rend, poly, rng=np.random.default_rng(seed)), sigma=sigma, **kw)
+        sel = interior(pts.x, pts.y, SHAPE)
+        errs.append(truth.signed(pts.x[sel], pts.y[sel]))
+        comp.append(truth.completeness(pts.x, pts.y, region=(12, 12, 243, 243)))
+        fracs.append(pts.y[sel] % 1.0)
+    return np.concatenate(errs), min(comp), np.concatenate(fracs), pts
+
+
+def test_kernels_sum_and_differentiate_exactly():
+    k0, k1, k2 = integrated_kernels(1.4)
+    assert abs(k0.sum() - 1) < 1e-6 and abs(k2.sum()) < 1e-6
+    np.testing.assert_allclose(k1, -k1[::-1], atol=1e-7)
+    yy, xx = np.mgrid[0:64, 0:64].astype(np.float32)
+    # constant level: no second-derivative leak (sampled 4-sigma kernels leak ~0.4)
+    r = _responses(np.full((64, 64), 1000, np.float32), 1.4)
+    assert np.abs(r[3][20:44, 20:44]).max() < 2e-3
+    # quadratic 0.1 x^2 + 0.05 y: r_xx = 0.2, r_y = 0.05, r_xy = 0 (pixel integration is exact
+    # for quadratics up to the box variance, which only shifts r)
+    r = _responses((0.1 * (xx - 32) ** 2 + 0.05 * yy).astype(np.float32), 1.4)
+    np.testing.assert_allclose(r[3][20:44, 20:44], 0.2, rtol=2e-3)
+    np.testing.assert_allclose(r[2][20:44, 20:44], 0.05, rtol=2e-3)
+    assert np.abs(r[4][20:44, 20:44]).max() < 1e-3
+
+
+def test_sigma_rule_and_bad_input():
+    assert sigma_for_width(3.0) == pytest.approx(3 / (2 * math.sqrt(3)) + 0.5)
+    assert sigma_for_width(3.0, blur_px=8.0) == pytest.approx(11 / (2 * math.sqrt(3)) + 0.5)
+    with pytest.raises(UserError, match="width_px"):
+        sigma_for_width(0.0)
+    with pytest.raises(UserError, match="polarity"):
+        detect_ridges(np.zeros((16, 16)), sigma=1.0, polarity="grey")
+
+
+def test_snr10_curved_line_accuracy_and_completeness():
+    """Target (512^2 bench): RMS <= 0.06 px per point; here 256^2, 3 seeds, same bound."""
+    err, comp, _, pts = _errors(sine_curve(), renderer(snr=10), (1, 2, 3))
+    assert np.sqrt(np.mean(err ** 2)) <= 0.06
+    assert abs(err.mean()) <= 0.01
+    assert comp >= 0.99
+    assert pts.polarity == "bright"  # chosen automatically
+
+
+def _physical_line(y0, *, size=128, oversample=8):
+    """Noise-free straight line with the PSF applied *before* pixel integration.
+
+    The Renderer is run on an `oversample`-times finer grid (width, PSF scaled)
+    and block-averaged, as a camera integrates the optical image over each
+    pixel. (At native resolution the Renderer blurs the already pixel-averaged
+    coverage, which leaves a +-0.016 px phase-dependent error of its own.)
+    """
+    s = oversample
+    rend = Renderer((size * s, size * s), width_px=3.0 * s, optics=Optics(psf_sigma_px=0.7 * s),
+                    bit_depth=16)
+    yy = (y0 + 0.5) * s - 0.5
+    line = np.array([[-20.0, yy], [size * s + 20.0, yy]])
+    img = rend.clean(lambda t: SceneGeometry(filaments=(line,)), 0.0)
+    return img.reshape(size, s, size, s).mean(axis=(1, 3))
+
+
+def test_noise_free_floor_and_no_pixel_locking():
+    # noise-free: a straight line swept through all sub-pixel phases; the cubic
+    # Taylor-residual correction keeps every phase within 0.005 px (0.027 without it)
+    worst = 0.0
+    for y0 in 50.0 + np.linspace(0, 1, 11)[:-1]:
+        pts = detect_ridges(_physical_line(y0), sigma=SIGMA)
+        sel = (pts.x > 12) & (pts.x < 115)
+        assert sel.sum() >= 100  # also on the pixel boundary (y0 = 50.5)
+        worst = max(worst, np.abs(pts.y[sel] - y0).max())
+    assert worst <= 0.005
+    # noisy gently sloped line: fractional positions uniform (KS), errors independent of phase
+    poly = straight_line(slope=0.13)
+    err, _, frac, _ = _errors(poly, renderer(snr=10), range(4))
+    assert stats.kstest(frac, "uniform").pvalue > 0.01
+    bins = np.digitize(frac, np.linspace(0, 1, 6)[1:-1])
+    means = np.array([err[bins == b].mean() for b in range(5)])
+    assert np.abs(means).max() <= 0.015
+
+
+def test_dark_filament_detected_automatically():
+    rend = renderer(snr=10, polarity="dark", background=1800.0)
+    err, comp, _, pts = _errors(sine_curve(), rend, (4, 5))
+    assert pts.polarity == "dark"
+    assert np.sqrt(np.mean(err ** 2)) <= 0.06 and comp >= 0.99
+
+
+def test_background_gradient_does_not_bias():
+    err, comp, _, _ = _errors(sine_curve(), renderer(snr=10, gradient=(2.0, 1.0)), (1, 2))
+    assert np.sqrt(np.mean(err ** 2)) <= 0.06 and abs(err.mean()) <= 0.01 and comp >= 0.99
+
+
+def test_eight_bit_matches_sixteen_bit():
+    poly = sine_curve()
+    e16, _, _, _ = _errors(poly, renderer(snr=10, bit_depth=16), (7, 8))
+    e8, c8, _, pts = _errors(poly, renderer(snr=10, bit_depth=8, background=40.0,
+                                            contrast=120.0), (7, 8))
+    r16, r8 = np.sqrt(np.mean(e16 ** 2)), np.sqrt(np.mean(e8 ** 2))
+    assert abs(r8 - r16) <= 0.01 and c8 >= 0.99
+    assert np.median(pts.strength) == pytest.approx(120 * 0.8, rel=0.15)  # PSF lowers the peak
+
+
+def test_motion_blur_needs_sigma_from_blurred_width():
+    """8 px blur across a horizontal filament moving down at 8 px per exposure."""
+    rend = renderer(snr=10, exposure_s=1.0, subsamples=33)
+    base = straight_line(y0=128.3)
+
+    def geometry(t):
+        return SceneGeometry(filaments=(base + [0.0, 8.0 * t],))
+
+    truth = Truth(base)  # mid-exposure position (t = 0)
+    res = {}
+    for name, sigma in (("w", SIGMA), ("w+L", sigma_for_width(3.0, blur_px=8.0))):
+        errs, comp = [], []
+        for seed in (1, 2):
+            img = render(rend, None, rng=np.random.default_rng(seed), geometry_at=geometry)
+            pts = detect_ridges(img, sigma=sigma, width_px=11.0)
+            sel = interior(pts.x, pts.y, SHAPE)
+            errs.append(truth.signed(pts.x[sel], pts.y[sel]))
+            comp.append(truth.completeness(pts.x, pts.y, region=(12, 12, 243, 243)))
+        e = np.concatenate(errs)
+        res[name] = (np.sqrt(np.mean(e ** 2)), abs(e.mean()), min(comp))
+    rms, bias, comp = res["w+L"]
+    # the blur spreads the contrast over 11 px: peak SNR 10 * 3 / 11 = 2.7; the noise
+    # term of the error is ~0.5 / SNR px (vision.md, CRLB over the smoothing length)
+    assert comp >= 0.99 and rms <= 0.5 / (10 * 3 / 11) and bias <= 0.05
+    assert res["w"][2] < comp  # the control: sigma for the unblurred width loses points
+
+
+def test_vane_edge_bias_is_corrected():
+    """A bright vane edge parallel to the filament, 3 px from its centreline."""
+    y0 = 120.4
+    poly = straight_line(y0=y0)
+    edge = y0 + 3.0
+    vane = np.array([[-5.0, edge], [261.0, edge], [261.0, 300.0], [-5.0, 300.0]])
+    rend = renderer(snr=10)
+    raw, fixed = [], []
+    for seed in range(3):
+        img = render(rend, poly, rng=np.random.default_rng(seed), vanes=[vane])
+        pts = detect_ridges(img, sigma=SIGMA, polarity="bright")
+        sel = interior(pts.x, pts.y, SHAPE) & (np.abs(pts.y - y0) < 1.5)
+        pts = pts.subset(sel)
+        d = edge - pts.y
+        out = correct_edge_bias(pts, edge_distance_px=d, edge_dir=(np.zeros(len(pts)),
+                                                                   np.ones(len(pts))),
+                                edge_ratio=np.full(len(pts), 600.0 / 1200.0), psf_px=0.7)
+        raw.append(pts.y - y0)
+        fixed.append(out.y - y0)
+    raw, fixed = np.concatenate(raw), np.concatenate(fixed)
+    assert raw.mean() >= 0.06  # the pull towards the edge exists (~+0.1 px)
+    assert abs(fixed.mean()) <= 0.05  # issue target after correction
+    # the model vanishes far from the edge and is monotonic towards it
+    b = edge_bias(np.array([3.0, 5.0, 12.0]), width_px=3.0, edge_ratio=0.5, sigma=SIGMA)
+    assert b[0] > b[1] > abs(b[2]) and abs(b[2]) < 1e-4
+
+
+def test_width_estimate_with_known_psf():
+    _, _, _, pts = _errors(sine_curve(), renderer(snr=10), (3,), psf_px=0.7)
+    assert np.median(pts.width) == pytest.approx(3.0, abs=0.25)
+    assert np.median(pts.strength) == pytest.approx(1200.0, rel=0.1)
+
+
+def test_registry_builds_steger():
+    det = DETECTORS["steger"](sigma=SIGMA, polarity="bright", threshold=None, psf_px=0.0,
+                              width_px=3.0)
+    img = render(renderer(snr=10), sine_curve(), rng=np.random.default_rng(11))
+    assert len(det(img)) == len(detect_ridges(img, sigma=SIGMA, polarity="bright"))
