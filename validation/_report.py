@@ -99,7 +99,7 @@ def _fig_image(v: Validation) -> str | None:
                    color=f"C{j}")
     ax[0].set_xlabel("simulation time [ms]")
     ax[0].set_ylabel(f"traverse position {'yx'[axis]}_px [px]")
-    ax[0].set_title("stations, image coordinates (footage on the aligned clock)")
+    ax[0].set_title("image coordinates (footage on the aligned clock)", fontsize=10)
     ax[0].legend(fontsize=8)
     scale = v.camera["metres_per_pixel"]
     for j in range(len(v.stations_px)):
@@ -111,7 +111,7 @@ def _fig_image(v: Validation) -> str | None:
                    label=f"station {j + 1}")
     ax[1].set_xlabel("simulation time [ms]")
     ax[1].set_ylabel("traverse displacement [mm]")
-    ax[1].set_title(f"physical coordinates ({scale * 1e6:.2f} um/px, about the footage mean)")
+    ax[1].set_title(f"physical coordinates ({scale * 1e6:.2f} um/px, about the footage mean)", fontsize=10)
     ax[1].legend(fontsize=8)
     return _png(fig)
 
@@ -119,20 +119,24 @@ def _fig_image(v: Validation) -> str | None:
 def _fig_error(v: Validation) -> str | None:
     import matplotlib.pyplot as plt
 
-    comps = [c for c in v.comparisons if c.unit == "px"]
-    if not comps:
+    groups = [(u, [c for c in v.comparisons if c.unit == u]) for u in ("px", "rad", "m")]
+    groups = [(u, cs) for u, cs in groups if cs]
+    if not groups:
         return None
-    fig, ax = plt.subplots(figsize=(11, 3.2))
-    for j, c in enumerate(comps):
-        ax.plot(c.t_cam_s * 1e3, c.error, "-", lw=0.8, label=c.name, color=f"C{j}")
-    ax.axhline(0, color="0.5", lw=0.5)
-    ax.set_xlabel("camera time [ms]")
-    ax.set_ylabel("simulated - measured [px]")
-    sec = ax.secondary_yaxis("right", functions=(lambda p: p * v.camera["metres_per_pixel"] * 1e3,
-                                                 lambda m: m / (v.camera["metres_per_pixel"] * 1e3)))
-    sec.set_ylabel("[mm]")
-    ax.set_title("error against time (camera model applied to the simulation)")
-    ax.legend(fontsize=8, ncol=len(comps))
+    fig, axes = plt.subplots(len(groups), 1, figsize=(11, 2.8 * len(groups)), squeeze=False)
+    mpp = v.camera["metres_per_pixel"]
+    for ax, (unit, comps) in zip(axes[:, 0], groups):
+        for j, c in enumerate(comps):
+            ax.plot(c.t_cam_s * 1e3, c.error, "-", lw=0.8, label=c.name, color=f"C{j}")
+        ax.axhline(0, color="0.5", lw=0.5)
+        ax.set_ylabel(f"simulated - measured [{unit}]")
+        if unit == "px":
+            sec = ax.secondary_yaxis("right", functions=(lambda p: p * mpp * 1e3,
+                                                         lambda m: m / (mpp * 1e3)))
+            sec.set_ylabel("[mm]")
+        ax.legend(fontsize=8, ncol=len(comps))
+    axes[0, 0].set_title("error against time (camera model applied to the simulation)")
+    axes[-1, 0].set_xlabel("camera time [ms]")
     return _png(fig)
 
 

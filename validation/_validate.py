@@ -66,6 +66,7 @@ class SimulationRecord:
     nodes: pd.DataFrame
     contacts: pd.DataFrame | None
     tension: pd.DataFrame | None
+    vanes: pd.DataFrame | None
 
 
 @dataclass(frozen=True)
@@ -95,7 +96,7 @@ def _check_finite(df: pd.DataFrame, cols: Sequence[str], file: Path) -> None:
 
 
 def read_simulation(sim_dir: str | os.PathLike) -> SimulationRecord:
-    """Read ``nodes`` (required), ``contacts``, ``tension`` and ``summary.json``.
+    """Read ``nodes`` (required), ``contacts``, ``tension``, ``vanes`` and ``summary.json``.
 
     Raises
     ------
@@ -121,7 +122,11 @@ def read_simulation(sim_dir: str | os.PathLike) -> SimulationRecord:
 
     contacts = _optional(p, "contacts", ("t_s", "body", "normal_N"))
     tension = _optional(p, "tension", tuple(sim_schema.TENSION))
-    return SimulationRecord(p, summary, nodes, contacts, tension)
+    vanes = _optional(p, "vanes", tuple(sim_schema.VANES))
+    if vanes is not None:
+        _check_finite(vanes, ("t_s", "theta_rad", "pivot_x_m", "pivot_y_m", "pivot_z_m"),
+                      next(p.glob("vanes.*")))
+    return SimulationRecord(p, summary, nodes, contacts, tension, vanes)
 
 
 def read_track(track_dir: str | os.PathLike) -> TrackRecord:
@@ -558,6 +563,7 @@ def validate(sim_dir: str | os.PathLike, track_dir: str | os.PathLike, *, camera
         sim_j = exposed_signal(t_sim, w_sim[:, j], t_on_sim, exposure_s=exp)
         comparisons.append(_compare(f"station_{j + 1}", "px", t_cam, w_cam[:, j], sim_j, scale,
                                     metrics, where=f"station {j + 1} at {'xy'[station_axis]}_px = {s:.1f}"))
+    comparisons += _vane_comparisons(sim, track, camera, alignment, exp, metrics)
     if gaps is not None and track.vanes is not None and "gap_m" in track.vanes.columns \
             and np.isfinite(gaps.clearance_m).sum() > 4:
         g = track.vanes.groupby("frame")[["t_s", "gap_m"]].agg({"t_s": "first", "gap_m": "min"})
@@ -646,6 +652,61 @@ def _compare(name, unit, t, measured, simulated, scale, metrics, *, where) -> Co
     if sc.message:
         msg += f"; {sc.message}"
     return Comparison(name, unit, t, measured, simulated, scale, sc, status, msg)
+
+
+def _wrap(a: np.ndarray) -> np.ndarray:
+    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
+
+
+def _vane_image_angles(vanes: pd.DataFrame, camera) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Per simulated vane ``rotor+vane``: times [s] and blade-axis angle in the image [rad].
+
+    The blade axis of rotor angle ``phi`` is the world direction ``(cos phi,
+    sin phi, 0)`` from the pivot (winder frame, rotor axes along ``z``); its
+    image angle is measured from image +x toward +y, the tracker's convention.
+    """
+    out = {}
+    for (rotor, vane), g in vanes.groupby(["rotor", "vane"], sort=True):
+        g = g.sort_values("t_s")
+        phi = g["theta_rad"].to_numpy(float)
+        P = g[["pivot_x_m", "pivot_y_m", "pivot_z_m"]].to_numpy(float)
+        tip = P + 0.02 * np.column_stack([np.cos(phi), np.sin(phi), np.zeros_like(phi)])
+        d = project(camera, tip) - project(camera, P)
+        out[f"{rotor}{vane}"] = (g["t_s"].to_numpy(float), np.unwrap(np.arctan2(d[:, 1], d[:, 0])))
+    return out
+
+
+def _vane_comparisons(sim: SimulationRecord, track: TrackRecord, camera, alignment, exposure_s,
+                      metrics) -> list[Comparison]:
+    """Each tracked vane's angle against the simulated vane it matches best (circular RMS)."""
+    if sim.vanes is None or track.vanes is None or "theta_rad" not in track.vanes.columns:
+        return []
+    sims = _vane_image_angles(sim.vanes, camera)
+    out = []
+    for vane, g in track.vanes.groupby("vane", sort=True):
+        g = g.sort_values("t_s")
+        t = g["t_s"].to_numpy(float)
+        th = g["theta_rad"].to_numpy(float)
+        ok = np.isfinite(th)
+        if ok.sum() < 8:
+            continue
+        best = None
+        for name, (ts, ang) in sims.items():
+            model = exposed_signal(ts, ang, alignment.to_sim_time(t), exposure_s=exposure_s)
+            d = _wrap(model - th)
+            good = ok & np.isfinite(d)
+            if good.sum() >= 8:
+                rms = float(np.sqrt(np.mean(d[good] ** 2)))
+                if best is None or rms < best[0]:
+                    best = (rms, name, model)
+        if best is None:
+            continue
+        _, name, model = best
+        # unwrap the footage angle onto the model branch so both are continuous
+        meas = model - _wrap(model - th)
+        out.append(_compare(f"vane_{vane}", "rad", t, meas, model, math.nan, metrics,
+                            where=f"tracked vane {vane} against simulated vane {name}"))
+    return out
 
 
 def _release_phases(ho: pd.DataFrame, fitted: pd.DataFrame) -> np.ndarray | None:

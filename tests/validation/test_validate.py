@@ -56,6 +56,11 @@ def clearance(t, gap_s, start=1.0e-3):
     return np.where(even, g_rel, g_eng), np.where(even, g_eng, g_rel)
 
 
+def vane_angles(t):
+    """Rotor angles [rad] of the single vane of rotors A (clockwise) and B."""
+    return 0.3 - 50.0 * t, 2.0 + 50.0 * t
+
+
 CAMERA = fit_similarity(np.array([[0.0, -0.02, 0], [0.1, -0.02, 0], [0.1, 0.02, 0], [0.0, 0.02, 0]]),
                         np.array([[40.0, 500.0], [1040.0, 500.0], [1040.0, 100.0], [40.0, 100.0]]),
                         u_px=0.1)
@@ -72,6 +77,11 @@ def make_sim(path, *, gap_s=210e-6, t_end=0.06, dt=10e-6):
                           "gap_m": g, "s_m": 0.05}) for name, g in (("vane_A", ga), ("vane_B", gb))]
     write_table(nodes, path / "nodes")
     write_table(pd.concat(rows, ignore_index=True), path / "contacts")
+    pa, pb = vane_angles(t)
+    write_table(pd.concat([pd.DataFrame({"t_s": t, "rotor": rotor, "vane": 1, "theta_rad": phi,
+                                         "pivot_x_m": px_, "pivot_y_m": 0.03, "pivot_z_m": 0.0})
+                           for rotor, phi, px_ in (("A", pa, 0.04), ("B", pb, 0.06))], ignore_index=True),
+                path / "vanes")
     write_json({"status": "finished", "model": {"element_length_m": L / (N_NODES - 1)}}, path / "summary.json")
     return path
 
@@ -93,8 +103,11 @@ def make_track(path, *, offset_s, gap_s, n_frames=200, noise_px=0.1, seed=5, t0_
                                   "x_px": px[:, 0], "y_px": px[:, 1], "x_m": s, "y_m": y,
                                   "width_px": 2.0, "strength": 1.0}))
     ga, gb = clearance(t_sim, gap_s)
-    for vane, g in (("A", ga), ("B", gb)):
-        vrows.append(pd.DataFrame({"frame": np.arange(n_frames), "t_s": t_cam, "vane": vane, "theta_rad": 0.0,
+    # the camera mirrors world y (image y down) without rotation: image angle = -rotor angle
+    pa, pb = vane_angles(t_sim)
+    for vane, g, th in (("A", ga, -pa), ("B", gb, -pb)):
+        vrows.append(pd.DataFrame({"frame": np.arange(n_frames), "t_s": t_cam, "vane": vane,
+                                   "theta_rad": np.angle(np.exp(1j * th)),
                                    "x_px": 0.0, "y_px": 0.0, "gap_px": g / CAMERA.metres_per_pixel,
                                    "gap_m": g, "contact": g <= 0}))
     # fitted events: exact crossings with 3 us errors
@@ -148,6 +161,12 @@ def test_validate_recovers_offset_positions_and_gap(folders):
         # tracked noise 0.1 px per point, interpolated between points
         assert rms < 0.2, (c.name, rms)
         assert c.scores is not None and c.scores.values["nrmse"]["nrmse"] < 0.01
+    vanes = {c.name: c for c in v.comparisons if c.name.startswith("vane_")}
+    assert set(vanes) == {"vane_A", "vane_B"}
+    assert "simulated vane A1" in vanes["vane_A"].message
+    for c in vanes.values():
+        # offset error ~0.2 us at 50 rad/s: 1e-5 rad
+        assert np.sqrt(np.mean(c.error ** 2)) < 1e-4
     # the counting estimator on footage sees the footage's own 240 us gap
     cnt = v.gap_estimates["counting"]
     assert abs(cnt.duration_s - 240e-6) < 3 * cnt.u_duration_s
