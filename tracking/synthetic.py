@@ -55,13 +55,18 @@ Image model (every assumption)
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
-from typing import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Mapping
 
 import cv2
 import numpy as np
 
 from filwind import UserError
+from filwind._schema import (REQUIRED, Field, check_unknown, load_toml, nonnegative, one_of,
+                             parse_section, positive, vector)
+
+from ._footage import _bits
 
 __all__ = [
     "SceneGeometry", "Optics", "Photometry", "Noise", "Renderer", "render_frame",
@@ -392,6 +397,7 @@ def polygon_coverage(polygon: np.ndarray, shape: tuple[int, int]
 # -- frame renderer ------------------------------------------------------------------
 
 GeometryAt = Callable[[float], SceneGeometry]
+PROFILES = ("vanes", "triangular", "smooth")
 
 
 class Renderer:
@@ -549,3 +555,574 @@ def render_frame(geometry_at: GeometryAt, t_s: float, *, shape: tuple[int, int],
     renderer = Renderer(shape, width_px=width_px, optics=optics, photometry=photometry,
                         noise=noise, bit_depth=bit_depth)
     return renderer.render(geometry_at, t_s, rng=rng)
+
+
+# -- parametric scene ------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class VaneBlade:
+    """A straight rigid blade rotating about a pivot (image plane, pixels).
+
+    Attributes
+    ----------
+    pivot_px : (2,) float
+        Rotation centre ``(x, y)`` [px] (may lie outside the image).
+    omega_rad_s : float
+        Signed angular speed [rad/s]; positive turns from +x toward +y, i.e.
+        clockwise on screen (image y points down).
+    hub_px, tip_px : float
+        Radii of the blade's inner and outer ends [px].
+    half_width_px : float
+        Half the blade width [px].
+    tip_bevel_px : float
+        The trailing side is shorter than the leading side by this [px]: a
+        chamfered tip, so that the tip end clears the rail once the filament
+        has slid off the leading tip corner.
+    theta0_rad : float
+        Blade angle at t = 0 [rad] (direction pivot -> tip, from +x toward +y).
+
+    Notes
+    -----
+    The *leading edge* is the long side facing the direction of rotation; it
+    is the side that pushes the filament. The outline is the convex
+    quadrilateral hub/tip on the leading side, tip - bevel/hub on the other.
+    """
+
+    pivot_px: tuple[float, float]
+    omega_rad_s: float
+    hub_px: float
+    tip_px: float
+    half_width_px: float
+    tip_bevel_px: float = 0.0
+    theta0_rad: float = 0.0
+
+    def theta(self, t_s: float | np.ndarray) -> float | np.ndarray:
+        return self.theta0_rad + self.omega_rad_s * np.asarray(t_s, float)
+
+    def frame(self, theta: float) -> tuple[np.ndarray, np.ndarray]:
+        """Unit blade direction ``d`` and leading-edge normal ``n`` at angle `theta`."""
+        d = np.array([math.cos(theta), math.sin(theta)])
+        s = 1.0 if self.omega_rad_s >= 0 else -1.0
+        return d, s * np.array([-d[1], d[0]])
+
+    def outline(self, theta: float) -> np.ndarray:
+        """Blade outline (convex quadrilateral), shape (4, 2) [px]."""
+        d, n = self.frame(theta)
+        p = np.asarray(self.pivot_px, float)
+        h = self.half_width_px
+        return np.array([p + self.hub_px * d + h * n, p + self.tip_px * d + h * n,
+                         p + (self.tip_px - self.tip_bevel_px) * d - h * n,
+                         p + self.hub_px * d - h * n])
+
+    def leading_edge(self, theta: float) -> tuple[np.ndarray, np.ndarray]:
+        """End points (hub, tip) of the leading edge, each (2,) [px]."""
+        d, n = self.frame(theta)
+        p = np.asarray(self.pivot_px, float) + self.half_width_px * n
+        return p + self.hub_px * d, p + self.tip_px * d
+
+
+def _point_segment(q: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple[float, np.ndarray, float]:
+    """Distance from `q` to segment ab, the nearest point, and its parameter in [0, 1]."""
+    ab = b - a
+    f = float(np.clip((q - a) @ ab / (ab @ ab), 0.0, 1.0))
+    near = a + f * ab
+    return float(np.hypot(*(q - near))), near, f
+
+
+def _inside_convex(q: np.ndarray, poly: np.ndarray) -> bool:
+    e = np.roll(poly, -1, axis=0) - poly
+    r = q - poly
+    cross = e[:, 0] * r[:, 1] - e[:, 1] * r[:, 0]
+    return bool(np.all(cross > 0) or np.all(cross < 0))
+
+
+def _roots(f: Callable[[float], float], lo: float, hi: float, n: int = 720) -> list[float]:
+    from scipy.optimize import brentq
+
+    xs = np.linspace(lo, hi, n + 1)
+    ys = np.array([f(x) for x in xs])
+    out = []
+    for i in np.nonzero(np.sign(ys[:-1]) * np.sign(ys[1:]) <= 0)[0]:
+        if ys[i] == 0.0:
+            out.append(float(xs[i]))
+        elif ys[i + 1] != 0.0:
+            out.append(float(brentq(f, xs[i], xs[i + 1], xtol=1e-15, rtol=1e-15)))
+    return out
+
+
+class ParametricScene:
+    """A reversal of the filament by two vanes, as seen by the camera (pixels).
+
+    The filament centreline is the smooth curve ``x(y) = x_c + b u + c
+    (sqrt(u^2 + rho^2) - rho)``, ``u = y - y_rail``, through its *rail point*
+    ``(x_c(t), y_rail)`` (where the vanes push it), with straight legs towards
+    the fixed upper guide point and towards a lower end that follows the rail
+    point by ``bottom_follow``; ``rho`` is the bend length [px].
+
+    Kinematics of the rail point ``x_c(t)``, ``profile = "vanes"`` (the
+    handover): vane A pushes it with its leading edge (the rail point stays at
+    ``w/2`` from the edge line: touching) until it slides off A's tip at
+    ``release_s``; it then flies free at its release velocity for
+    ``no_contact_s`` and is reversed abruptly by vane B's impact, which pushes
+    it back from ``release_s + no_contact_s`` until it slides off B's tip (then
+    it flies free again). Vane phases are solved from these two times, so the
+    contact transitions are exact by construction. (A decelerating free flight
+    is not offered: a rigid vane A would catch up with it again.)
+
+    ``profile = "triangular"`` or ``"smooth"`` prescribe ``x_c(t)`` without
+    vanes: constant speed ``speed_px_s`` toward ``reverse_x_px`` and back,
+    reversing at ``release_s``; abruptly, or (smooth) with constant
+    deceleration over ``reversal_s``, peaking at ``reverse_x_px - v T / 4``.
+
+    Ground truth definitions (also in ``truth/summary.json``):
+    ``gap_px`` is the distance from the filament's rail point to the vane's
+    outline minus ``w/2`` (0 while touching, negative inside the blade);
+    ``x_px, y_px`` of a vane row is the outline point nearest the rail point;
+    ``theta_rad`` the blade direction (pivot to tip, from +x toward +y);
+    centreline points are the exposure-midpoint geometry.
+
+    Parameters
+    ----------
+    shape : (height, width)
+    width_px : float
+        Filament full width [px].
+    rail_y_px : float
+        Image row of the traverse line (rail) [px].
+    guide_px : (2,) float
+        Upper guide point (usually above the image) [px].
+    bottom_y_px : float
+        Row of the lower end of the drawn filament [px].
+    bottom_follow : float
+        Fraction of the rail-point displacement (from the guide's x) that the
+        lower end follows.
+    bend_px : float
+        Bend length ``rho`` of the apex [px] (> 0).
+    vanes : (VaneBlade, VaneBlade) or ()
+        Vane A (releases) and vane B (catches); their ``theta0_rad`` is
+        replaced by the solved phase. Empty for prescribed profiles.
+    release_s, no_contact_s : float
+        Release time by A (reversal time for prescribed profiles) and length
+        of the unguided interval [s].
+    profile : {"vanes", "triangular", "smooth"}
+    reverse_x_px, speed_px_s, reversal_s : float
+        Prescribed profiles only: reversal column [px], traverse speed
+        [px/s], smooth reversal duration [s].
+    vanes_visible : bool
+        Render the blades (the truth is computed either way).
+    """
+
+    def __init__(self, shape: tuple[int, int], *, width_px: float, rail_y_px: float,
+                 guide_px: tuple[float, float], bottom_y_px: float, bottom_follow: float,
+                 bend_px: float, vanes: tuple[VaneBlade, ...], release_s: float,
+                 no_contact_s: float, profile: str = "vanes", reverse_x_px: float = 400.0,
+                 speed_px_s: float = 32000.0, reversal_s: float = 5e-4,
+                 vanes_visible: bool = True) -> None:
+        if profile not in PROFILES:
+            raise UserError(f"must be one of {list(PROFILES)}", field="traverse.profile",
+                            value=profile)
+        if not no_contact_s > 0:
+            raise UserError("must be positive", field="traverse.no_contact_s", value=no_contact_s)
+        if not bend_px > 0:
+            raise UserError("must be positive", field="filament.bend_px", value=bend_px)
+        if profile == "vanes" and len(vanes) != 2:
+            raise UserError("exactly two vanes (A then B)", field="vane", value=len(vanes))
+        if profile != "vanes" and not (speed_px_s > 0 and reversal_s > 0):
+            raise UserError("speed_px_s and reversal_s must be positive", field="traverse.speed_px_s",
+                            value=(speed_px_s, reversal_s))
+        self.shape = shape
+        self.width_px = float(width_px)
+        self.rail_y = float(rail_y_px)
+        self.guide = np.asarray(guide_px, float)
+        self.bottom_y = float(bottom_y_px)
+        self.follow = float(bottom_follow)
+        self.bend = float(bend_px)
+        self.profile = profile
+        self.vanes_visible = vanes_visible
+        self.t_release = float(release_s)
+        self.t_catch = float(release_s + no_contact_s)
+        self._lead = self.width_px / 2
+        self.reverse_x, self.speed, self.reversal_s = reverse_x_px, speed_px_s, reversal_s
+        self.vanes: tuple[VaneBlade, ...] = ()
+        if profile != "vanes":
+            return
+        a = self._phase_release(vanes[0])
+        self._x_r = self._contact_x(a, self.t_release)
+        eps = 1e-7
+        self._v_r = (self._contact_x(a, self.t_release) - self._contact_x(a, self.t_release - eps)) / eps
+        b = self._phase_catch(vanes[1], self._free(self.t_catch))
+        self.vanes = (a, b)
+        self.t_b_end = self._release_after(b, self.t_catch)
+        if math.isfinite(self.t_b_end):
+            self._x_be = self._contact_x(b, self.t_b_end)
+            self._v_be = (self._x_be - self._contact_x(b, self.t_b_end - eps)) / eps
+
+    # -- kinematics ---------------------------------------------------------------
+    def _contact_x(self, vane: VaneBlade, t: float) -> float:
+        """x of the rail point kept at w/2 ahead of the vane's leading edge at time t."""
+        d, n = vane.frame(float(vane.theta(t)))
+        p = np.asarray(vane.pivot_px) + vane.half_width_px * n
+        if abs(n[0]) < 1e-12:
+            return math.nan
+        return float(p[0] + (self._lead - n[1] * (self.rail_y - p[1])) / n[0])
+
+    def _contact_radius(self, vane: VaneBlade, t: float, x: float) -> float:
+        d, n = vane.frame(float(vane.theta(t)))
+        return float((np.array([x, self.rail_y]) - np.asarray(vane.pivot_px)) @ d)
+
+    def _phase_release(self, vane: VaneBlade) -> VaneBlade:
+        """Vane A's phase: its tip corner holds the rail point exactly at ``release_s``."""
+        lead = vane.half_width_px + self._lead
+        px, py = vane.pivot_px
+        s = 1.0 if vane.omega_rad_s >= 0 else -1.0
+
+        def f(theta):  # y of the rail-point position when it sits at A's tip
+            return py + vane.tip_px * math.sin(theta) + lead * s * math.cos(theta) - self.rail_y
+
+        for theta in _roots(f, -math.pi, math.pi):
+            cand = VaneBlade(vane.pivot_px, vane.omega_rad_s, vane.hub_px, vane.tip_px,
+                             vane.half_width_px, vane.tip_bevel_px,
+                             theta - vane.omega_rad_s * self.t_release)
+            dt = 1e-3 / max(abs(vane.omega_rad_s), 1e-9)
+            earlier = self.t_release - dt
+            x = self._contact_x(cand, earlier)
+            if math.isfinite(x) and vane.hub_px < self._contact_radius(cand, earlier, x) < vane.tip_px:
+                return cand
+        raise UserError("vane A cannot hold the filament on the rail at its tip: check its pivot, "
+                        "tip radius and sense of rotation", field="vane[0].pivot_px",
+                        value=list(vane.pivot_px))
+
+    def _edge_gap(self, vane: VaneBlade, t: float, x: float) -> tuple[float, np.ndarray]:
+        """Gap [px] from the rail point to the blade outline, and the nearest outline point.
+
+        ``distance - w/2``; negative (minus the depth) when the rail point lies
+        inside the blade rectangle.
+        """
+        poly = vane.outline(float(vane.theta(t)))
+        q = np.array([x, self.rail_y])
+        best, near = math.inf, poly[0]
+        for a, b in zip(poly, np.roll(poly, -1, axis=0)):
+            dist, pt, _ = _point_segment(q, a, b)
+            if dist < best:
+                best, near = dist, pt
+        return (-best if _inside_convex(q, poly) else best) - self._lead, near
+
+    def _phase_catch(self, vane: VaneBlade, catch_x: float) -> VaneBlade:
+        """Vane B's phase: its leading edge reaches the rail point at ``t_catch``."""
+        q = np.array([catch_x, self.rail_y])
+        lead = vane.half_width_px + self._lead
+        rel = q - np.asarray(vane.pivot_px)
+        s = 1.0 if vane.omega_rad_s >= 0 else -1.0
+
+        def g(theta):
+            return s * (-math.sin(theta) * rel[0] + math.cos(theta) * rel[1]) - lead
+
+        for theta in _roots(g, -math.pi, math.pi):
+            cand = VaneBlade(vane.pivot_px, vane.omega_rad_s, vane.hub_px, vane.tip_px,
+                             vane.half_width_px, vane.tip_bevel_px,
+                             theta - vane.omega_rad_s * self.t_catch)
+            radius = self._contact_radius(cand, self.t_catch, catch_x)
+            dt = 1e-3 / max(abs(vane.omega_rad_s), 1e-9)
+            before = g(theta - vane.omega_rad_s * dt)
+            if vane.hub_px < radius < vane.tip_px and before > 0:
+                return cand
+        raise UserError("vane B cannot reach the filament at the catch time: check its pivot, "
+                        "radii and sense of rotation", field="vane[1].pivot_px",
+                        value=list(vane.pivot_px))
+
+    def _release_after(self, vane: VaneBlade, t_start: float) -> float:
+        """First time after `t_start` when the rail point leaves the vane's edge span."""
+        from scipy.optimize import brentq
+
+        period = 2 * math.pi / max(abs(vane.omega_rad_s), 1e-9)
+
+        def out(t):
+            x = self._contact_x(vane, t)
+            if not math.isfinite(x):
+                return -1.0
+            r = self._contact_radius(vane, t, x)
+            return min(r - vane.hub_px, vane.tip_px - r)
+
+        ts = t_start + np.linspace(0.0, 0.5 * period, 2001)[1:]
+        vals = [out(t) for t in ts]
+        prev_t = t_start
+        for t, v in zip(ts, vals):
+            if v <= 0:
+                return float(brentq(out, prev_t, t, xtol=1e-15)) if prev_t > t_start else float(t)
+            prev_t = t
+        return math.inf
+
+    def _free(self, t: float) -> float:
+        return self._x_r + self._v_r * (t - self.t_release)
+
+    def rail_x(self, t: float) -> float:
+        """Rail-point x ``x_c(t)`` [px]."""
+        if self.profile != "vanes":
+            dt = abs(t - self.t_release)
+            if self.profile == "smooth" and dt < 0.5 * self.reversal_s:
+                return self.reverse_x - self.speed * (0.25 * self.reversal_s + dt * dt / self.reversal_s)
+            return self.reverse_x - self.speed * dt
+        if t <= self.t_release:
+            return self._contact_x(self.vanes[0], t)
+        if t < self.t_catch:
+            return self._free(t)
+        if t <= self.t_b_end:
+            return self._contact_x(self.vanes[1], t)
+        return self._x_be + self._v_be * (t - self.t_b_end)
+
+    def in_contact(self, t: float) -> tuple[bool, ...]:
+        """Whether vane A and vane B touch the filament at `t` (empty without vanes)."""
+        if not self.vanes:
+            return ()
+        return t <= self.t_release, self.t_catch <= t <= self.t_b_end
+
+    # -- geometry -------------------------------------------------------------------
+    def _y_samples(self) -> np.ndarray:
+        near = np.arange(-8 * self.bend, 8 * self.bend + 1e-9, 0.25) + self.rail_y
+        top = min(self.guide[1], -2.0)
+        far = np.arange(top, self.bottom_y + 1e-9, 2.0)
+        return np.unique(np.concatenate([far, near[(near > top) & (near < self.bottom_y)],
+                                         [self.rail_y, self.bottom_y]]))
+
+    def centreline(self, t: float, y: np.ndarray | None = None) -> np.ndarray:
+        """Filament centreline at time `t`, shape (n, 2) [px], top to bottom."""
+        y = self._y_samples() if y is None else y
+        xc = self.rail_x(t)
+        s1 = (xc - self.guide[0]) / (self.rail_y - self.guide[1])
+        xb = self.guide[0] + self.follow * (xc - self.guide[0])
+        s2 = (xb - xc) / (self.bottom_y - self.rail_y)
+        b, c = 0.5 * (s1 + s2), 0.5 * (s2 - s1)
+        u = y - self.rail_y
+        x = xc + b * u + c * (np.sqrt(u * u + self.bend ** 2) - self.bend)
+        return np.column_stack([x, y])
+
+    def geometry(self, t_s: float) -> SceneGeometry:
+        vanes = tuple(v.outline(float(v.theta(t_s))) for v in self.vanes) if self.vanes_visible else ()
+        return SceneGeometry(filaments=(self.centreline(t_s),), vanes=vanes)
+
+    def vane_truth(self, t_s: float) -> list[dict]:
+        """One row per vane: theta_rad, nearest edge point, gap_px, contact."""
+        x = self.rail_x(t_s)
+        rows = []
+        for k, (vane, touching) in enumerate(zip(self.vanes, self.in_contact(t_s))):
+            gap, near = self._edge_gap(vane, t_s, x)
+            if touching:
+                gap = 0.0 if abs(gap) < 1e-6 else gap
+            rows.append({"vane": k, "theta_rad": float(vane.theta(t_s)), "x_px": float(near[0]),
+                         "y_px": float(near[1]), "gap_px": float(gap), "contact": bool(touching)})
+        return rows
+
+    def events(self) -> list[dict]:
+        """Exact contact transitions: vane, kind, t_s (``t_err_s`` 0)."""
+        if not self.vanes:
+            return []
+        out = [{"vane": 0, "kind": "contact_end", "t_s": self.t_release, "t_err_s": 0.0},
+               {"vane": 1, "kind": "contact_start", "t_s": self.t_catch, "t_err_s": 0.0}]
+        if math.isfinite(self.t_b_end):
+            out.append({"vane": 1, "kind": "contact_end", "t_s": self.t_b_end, "t_err_s": 0.0})
+        return out
+
+    def check(self, t_first: float, t_last: float) -> None:
+        """Refuse a scene whose vanes do not do what the schedule says inside the window."""
+        if not self.vanes:
+            return
+        ts = np.linspace(t_first, t_last, 4001)
+        a, b = self.vanes
+        for t in ts[ts <= self.t_release]:
+            x = self._contact_x(a, t)
+            r = self._contact_radius(a, t, x) if math.isfinite(x) else math.nan
+            if not a.hub_px <= r <= a.tip_px + 1e-9:
+                raise UserError(f"vane A does not reach the rail point at t = {t:.6g} s; start "
+                                "later (camera.t0_s) or lengthen the blade", field="vane[0].tip_px",
+                                value=a.tip_px)
+        for t in ts[ts > self.t_release]:
+            gap, _ = self._edge_gap(a, t, self.rail_x(t))
+            if gap < -1e-9:
+                raise UserError(f"vane A overlaps the filament at t = {t:.6g} s (gap {gap:.3g} px) "
+                                "after releasing it; increase tip_bevel_px or move its pivot",
+                                field="vane[0].tip_bevel_px", value=a.tip_bevel_px)
+        for t in ts[ts < self.t_catch]:
+            gap, _ = self._edge_gap(b, t, self.rail_x(t))
+            if gap < -1e-9:
+                raise UserError(f"vane B touches the filament already at t = {t:.6g} s, before "
+                                "the catch; move its pivot", field="vane[1].pivot_px",
+                                value=list(b.pivot_px))
+
+
+# -- scene files -------------------------------------------------------------------------
+
+def _count(x: int) -> str | None:
+    return None if x >= 1 else "must be >= 1"
+
+
+CAMERA_FIELDS = (
+    Field("width_px", int, 512, _count, "frame width [px]"),
+    Field("height_px", int, 512, _count, "frame height [px]"),
+    Field("fps_hz", float, 4000.0, positive, "frame rate [Hz]"),
+    Field("n_frames", int, 40, _count, "number of frames"),
+    Field("t0_s", float, -0.002, None, "mid-exposure time of frame 0 [s]"),
+    Field("exposure_s", float, 1e-4, nonnegative, "exposure time [s]"),
+    Field("subsamples", int, 4, _count, "instants per exposure (motion blur)"),
+    Field("psf_sigma_px", float, 0.7, nonnegative, "Gaussian PSF sigma [px]"),
+    Field("bit_depth", int, 12, _bits, "output bits"),
+    Field("pixel_size_m", float, 1e-4, positive, "object-side pixel size [m] (parametric scenes)"),
+)
+PHOTOMETRY_FIELDS = (
+    Field("background_dn", float, 400.0, nonnegative, "background level [DN]"),
+    Field("contrast_dn", float, 1200.0, positive, "filament contrast [DN]"),
+    Field("polarity", str, "bright", one_of("bright", "dark"), "filament brighter or darker"),
+    Field("gradient_dn_per_px", list, [0.0, 0.0], vector(2), "background gradient [DN/px]"),
+    Field("vignetting", float, 0.0, lambda v: None if 0 <= v < 1 else "must lie in [0, 1)",
+          "corner fall-off"),
+    Field("vane_contrast_dn", float, 600.0, None, "signed vane contrast [DN]"),
+)
+NOISE_FIELDS = (
+    Field("snr", float, None, positive, "contrast / noise std at the background (sets read noise)"),
+    Field("read_noise_dn", float, None, nonnegative, "read noise std [DN]"),
+    Field("gain_e_per_dn", float, 0.0, nonnegative, "electrons per DN (0: no shot noise)"),
+    Field("shot", str, "normal", one_of("normal", "poisson"), "shot-noise law"),
+    Field("seed", int, 0, None, "noise seed"),
+)
+FILAMENT_FIELDS = (
+    Field("width_px", float, 3.0, positive, "filament full width [px]"),
+    Field("guide_px", list, [256.0, -200.0], vector(2), "upper guide point [px]"),
+    Field("rail_y_px", float, 256.0, None, "rail (traverse line) row [px]"),
+    Field("bottom_y_px", float, 700.0, None, "lower end row [px]"),
+    Field("bottom_follow", float, 0.5, None, "fraction of the rail displacement the lower end follows"),
+    Field("bend_px", float, 4.0, positive, "apex bend length [px]"),
+)
+TRAVERSE_FIELDS = (
+    Field("release_s", float, 0.0, None, "vane A releases the filament [s]"),
+    Field("no_contact_s", float, 2.1e-4, positive, "unguided interval [s]"),
+    Field("profile", str, "vanes", one_of(*PROFILES), "vane handover or prescribed motion"),
+    Field("reverse_x_px", float, 400.0, None, "prescribed profiles: reversal column [px]"),
+    Field("speed_px_s", float, 32000.0, positive, "prescribed profiles: traverse speed [px/s]"),
+    Field("reversal_s", float, 5e-4, positive, "smooth profile: reversal duration [s]"),
+    Field("vanes_visible", bool, True, None, "render the blades"),
+)
+VANE_FIELDS = (
+    Field("pivot_px", list, REQUIRED, vector(2), "rotation centre [px]"),
+    Field("omega_rad_s", float, REQUIRED, lambda v: None if v != 0 else "must be non-zero",
+          "signed angular speed (+: clockwise on screen) [rad/s]"),
+    Field("hub_px", float, 60.0, nonnegative, "inner blade radius [px]"),
+    Field("tip_px", float, 600.0, positive, "blade tip radius [px]"),
+    Field("half_width_px", float, 6.0, positive, "half blade width [px]"),
+    Field("tip_bevel_px", float, 30.0, nonnegative, "trailing side shorter by [px]"),
+)
+DEFAULT_VANES = ({"pivot_px": [140.0, 800.0], "omega_rad_s": 49.6},
+                 {"pivot_px": [240.0, 800.0], "omega_rad_s": -49.6})
+SIMULATION_FIELDS = (
+    Field("folder", str, REQUIRED, None, "simulation output folder (relative to the scene file)"),
+    Field("calibration", str, REQUIRED, None, "camera: calibration TOML/JSON (any kind)"),
+    Field("time_offset_s", float, 0.0, None, "simulation time = frame time + offset [s]"),
+    Field("filament_width_px", float, 3.0, positive, "drawn filament width [px]"),
+    Field("vane_width_px", float, 8.0, positive, "drawn blade width [px]"),
+)
+OUTPUT_FIELDS = (
+    Field("format", str, "tiff", one_of(*("tiff", "png", "tiff-stack", "avi", "hxlink")),
+          "footage container"),
+    Field("truth_spacing_px", float, 1.0, positive, "arc-length spacing of truth points [px]"),
+    Field("shot", str, "synthetic", None, "shot name (HXLink file names)"),
+    Field("hxlink_layout", str, "original", one_of("original", "batchconv2"), "HXLink header layout"),
+)
+SECTIONS = {"camera": CAMERA_FIELDS, "photometry": PHOTOMETRY_FIELDS, "noise": NOISE_FIELDS,
+            "filament": FILAMENT_FIELDS, "traverse": TRAVERSE_FIELDS, "simulation": SIMULATION_FIELDS,
+            "output": OUTPUT_FIELDS}
+
+
+@dataclass(frozen=True)
+class SceneConfig:
+    """A validated scene file: every section with defaults filled.
+
+    Attributes
+    ----------
+    sections : dict
+        ``camera``, ``photometry``, ``noise``, ``filament``, ``traverse``,
+        ``output`` and, for a simulation scene, ``simulation``.
+    vanes : tuple of dict
+        The ``[[vane]]`` entries (two for a parametric scene).
+    file : Path or None
+    """
+
+    sections: dict
+    vanes: tuple
+    file: Path | None = None
+
+    @property
+    def is_simulation(self) -> bool:
+        return self.sections.get("simulation") is not None
+
+
+def parse_scene(data: Mapping[str, Any], *, file: Any = None) -> SceneConfig:
+    """Validate a scene mapping (as read from TOML); unknown keys are errors."""
+    check_unknown(data, [*SECTIONS, "vane"], where="", file=file)
+    sections = {name: parse_section(data.get(name), fields, where=name, file=file)
+                for name, fields in SECTIONS.items() if name != "simulation"}
+    sections["simulation"] = (parse_section(data["simulation"], SIMULATION_FIELDS,
+                                            where="simulation", file=file)
+                              if "simulation" in data else None)
+    noise = sections["noise"]
+    if noise["snr"] is not None and noise["read_noise_dn"] is not None:
+        raise UserError("give snr or read_noise_dn, not both", file=file, field="noise.snr")
+    raw_vanes = data.get("vane", list(DEFAULT_VANES) if "simulation" not in data else [])
+    if not isinstance(raw_vanes, list):
+        raise UserError("must be an array of tables [[vane]]", file=file, field="vane")
+    vanes = tuple(parse_section(v, VANE_FIELDS, where=f"vane[{i}]", file=file)
+                  for i, v in enumerate(raw_vanes))
+    if "simulation" not in data and len(vanes) != 2:
+        raise UserError("a parametric scene needs exactly two [[vane]] tables (A, then B)",
+                        file=file, field="vane", value=len(vanes))
+    return SceneConfig(sections=sections, vanes=vanes, file=None if file is None else Path(file))
+
+
+def load_scene(path: str | Path) -> SceneConfig:
+    """Read and validate a scene TOML (see ``docs/tracking.md`` for every key)."""
+    return parse_scene(load_toml(path), file=path)
+
+
+def renderer_for(config: SceneConfig) -> tuple[Renderer, np.random.Generator]:
+    """The :class:`Renderer` and seeded generator a scene file describes."""
+    cam, ph, nz = (config.sections[k] for k in ("camera", "photometry", "noise"))
+    photometry = Photometry(background_dn=ph["background_dn"], contrast_dn=ph["contrast_dn"],
+                            polarity=ph["polarity"],
+                            gradient_dn_per_px=tuple(float(v) for v in ph["gradient_dn_per_px"]),
+                            vignetting=ph["vignetting"], vane_contrast_dn=ph["vane_contrast_dn"])
+    gain = nz["gain_e_per_dn"] or None
+    if nz["snr"] is not None:
+        noise = Noise.for_snr(nz["snr"], photometry=photometry, gain_e_per_dn=gain, shot=nz["shot"])
+    else:
+        noise = Noise(gain_e_per_dn=gain, read_noise_dn=nz["read_noise_dn"] or 0.0, shot=nz["shot"])
+    optics = Optics(psf_sigma_px=cam["psf_sigma_px"], exposure_s=cam["exposure_s"],
+                    subsamples=cam["subsamples"])
+    sim = config.sections["simulation"]
+    width = sim["filament_width_px"] if sim else config.sections["filament"]["width_px"]
+    renderer = Renderer((cam["height_px"], cam["width_px"]), width_px=width, optics=optics,
+                        photometry=photometry, noise=noise, bit_depth=cam["bit_depth"])
+    return renderer, np.random.default_rng(nz["seed"])
+
+
+def parametric_scene(config: SceneConfig) -> ParametricScene:
+    """Build the :class:`ParametricScene` of a scene file and check it over its frames."""
+    cam, fil, tr = (config.sections[k] for k in ("camera", "filament", "traverse"))
+    vanes = tuple(VaneBlade(pivot_px=tuple(map(float, v["pivot_px"])), omega_rad_s=v["omega_rad_s"],
+                            hub_px=v["hub_px"], tip_px=v["tip_px"], half_width_px=v["half_width_px"],
+                            tip_bevel_px=v["tip_bevel_px"])
+                  for v in config.vanes)
+    for i, v in enumerate(vanes):
+        if not v.tip_px > v.hub_px:
+            raise UserError("tip_px must exceed hub_px", file=config.file, field=f"vane[{i}].tip_px",
+                            value=v.tip_px)
+    try:
+        scene = ParametricScene((cam["height_px"], cam["width_px"]), width_px=fil["width_px"],
+                                rail_y_px=fil["rail_y_px"], guide_px=tuple(fil["guide_px"]),
+                                bottom_y_px=fil["bottom_y_px"], bottom_follow=fil["bottom_follow"],
+                                bend_px=fil["bend_px"], vanes=vanes, release_s=tr["release_s"],
+                                no_contact_s=tr["no_contact_s"], profile=tr["profile"],
+                                reverse_x_px=tr["reverse_x_px"], speed_px_s=tr["speed_px_s"],
+                                reversal_s=tr["reversal_s"],
+                                vanes_visible=tr["vanes_visible"])
+        half = 0.5 * cam["exposure_s"]
+        scene.check(cam["t0_s"] - half, cam["t0_s"] + (cam["n_frames"] - 1) / cam["fps_hz"] + half)
+    except UserError as err:
+        raise UserError(err.reason, file=config.file, field=err.field,
+                        value=err.value if err.has_value else None) from err
+    return scene
