@@ -39,18 +39,21 @@ for the elastic and damping forces (exact for the polynomial axial integrand
 of degree 8; the bending integrand is rational and integrated approximately),
 4 points for the constant matrices (exact: degree <= 6).
 
-All kernels are pure NumPy, vectorised over ``elements x Gauss points`` with
-no Python loop over elements.
+The force/tangent kernel is compiled with numba (:func:`internal_forces`);
+its pure-NumPy twin :func:`internal_forces_numpy`, vectorised over
+``elements x Gauss points``, is the reference the tests hold it to (and
+accepts complex input for complex-step derivative checks).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 __all__ = ["GAUSS_POINTS", "Basis", "shape_functions", "make_basis", "element_matrices",
-           "InternalForces", "internal_forces", "axial_force_at"]
+           "InternalForces", "internal_forces", "internal_forces_numpy", "axial_force_at"]
 
 #: Gauss--Legendre points per element for elastic and damping forces.
 GAUSS_POINTS = 5
@@ -189,6 +192,31 @@ def internal_forces(e: np.ndarray, ed: np.ndarray, basis: Basis, *, ea: float, e
                     jacobians: bool = False) -> InternalForces:
     """Elastic and viscous generalised forces of all elements, with analytic tangents.
 
+    Compiled (numba) kernel; same parameters and results as its NumPy twin
+    :func:`internal_forces_numpy`, which the tests hold it to.
+    """
+    e = np.ascontiguousarray(e, dtype=np.float64)
+    ed = np.ascontiguousarray(ed, dtype=np.float64)
+    ne = e.shape[0]
+    force = np.zeros((ne, 12))
+    if jacobians:
+        stiff, damp = np.zeros((ne, 12, 12)), np.zeros((ne, 12, 12))
+    else:
+        stiff = damp = np.zeros((0, 12, 12))
+    strain, diss = _kernel(e, ed, basis.n, basis.weights, float(ea), float(ei), float(d_axial),
+                           float(d_bending), float(speed), bool(jacobians), force, stiff, damp)
+    return InternalForces(force, stiff if jacobians else None, damp if jacobians else None,
+                          float(strain), float(diss))
+
+
+def internal_forces_numpy(e: np.ndarray, ed: np.ndarray, basis: Basis, *, ea: float, ei: float,
+                          d_axial: float, d_bending: float, speed: float = 0.0,
+                          jacobians: bool = False) -> InternalForces:
+    """Elastic and viscous generalised forces of all elements, with analytic tangents.
+
+    Pure NumPy reference (vectorised over elements x Gauss points; accepts
+    complex input for complex-step checks).
+
     Parameters
     ----------
     e, ed : ndarray of shape (n_e, 4, 3)
@@ -290,6 +318,158 @@ def internal_forces(e: np.ndarray, ed: np.ndarray, basis: Basis, *, ea: float, e
         stiff = stiff + np.einsum("gik,egiajb,gjm->ekamb", bout, df_du, bq, optimize=True)
     damp = np.einsum("gik,egiajb,gjm->ekamb", bout, df_du, bx, optimize=True)
     return InternalForces(force, stiff.reshape(ne, 12, 12), damp.reshape(ne, 12, 12), strain, diss)
+
+
+@numba.njit(cache=True)
+def _kernel(e, ed, n, w, ea, ei, da, db, speed, jac, force, stiff, damp):  # pragma: no cover - jitted
+    """Compiled twin of :func:`internal_forces_numpy`; writes into the output arrays."""
+    ne = e.shape[0]
+    ng = w.shape[0]
+    p = _P
+    strain = 0.0
+    diss = 0.0
+    a = np.empty(3)
+    b = np.empty(3)
+    u1 = np.empty(3)
+    u2 = np.empty(3)
+    c = np.empty(3)
+    kap = np.empty(3)
+    fa = np.empty(3)
+    dca = np.empty((3, 3))
+    dcb = np.empty((3, 3))
+    jx = np.empty((3, 6))
+    kapd = np.empty(3)
+    mom = np.empty(3)
+    f1 = np.empty(6)
+    h = np.zeros((3, 6, 6))
+    uu = np.empty(6)
+    ex = np.zeros(6)
+    dndx = np.empty(6)
+    dmdx = np.empty((3, 6))
+    dfdx = np.empty((6, 6))
+    dfdu = np.empty((6, 6))
+    for el in range(ne):
+        for g in range(ng):
+            for i in range(3):
+                a[i] = 0.0
+                b[i] = 0.0
+                u1[i] = 0.0
+                u2[i] = 0.0
+                for k in range(4):
+                    a[i] += n[1, g, k] * e[el, k, i]
+                    b[i] += n[2, g, k] * e[el, k, i]
+                    u1[i] += n[1, g, k] * ed[el, k, i]
+                    u2[i] += n[2, g, k] * ed[el, k, i] + speed * n[3, g, k] * e[el, k, i]
+                u1[i] += speed * b[i]
+            aa = a[0] * a[0] + a[1] * a[1] + a[2] * a[2]
+            eps = 0.5 * (aa - 1.0)
+            epsd = a[0] * u1[0] + a[1] * u1[1] + a[2] * u1[2]
+            nax = ea * eps + da * epsd
+            c[0] = a[1] * b[2] - a[2] * b[1]
+            c[1] = a[2] * b[0] - a[0] * b[2]
+            c[2] = a[0] * b[1] - a[1] * b[0]
+            f = aa ** p
+            for i in range(3):
+                fa[i] = 2.0 * p * f / aa * a[i]
+                kap[i] = c[i] * f
+            # dc_i/da_j = eps_ijk b_k ; dc_i/db_k = eps_ijk a_j
+            dca[0, 0] = 0.0
+            dca[0, 1] = b[2]
+            dca[0, 2] = -b[1]
+            dca[1, 0] = -b[2]
+            dca[1, 1] = 0.0
+            dca[1, 2] = b[0]
+            dca[2, 0] = b[1]
+            dca[2, 1] = -b[0]
+            dca[2, 2] = 0.0
+            dcb[0, 0] = 0.0
+            dcb[0, 1] = -a[2]
+            dcb[0, 2] = a[1]
+            dcb[1, 0] = a[2]
+            dcb[1, 1] = 0.0
+            dcb[1, 2] = -a[0]
+            dcb[2, 0] = -a[1]
+            dcb[2, 1] = a[0]
+            dcb[2, 2] = 0.0
+            for i in range(3):
+                for j in range(3):
+                    jx[i, j] = dca[i, j] * f + c[i] * fa[j] + a[i] * kap[j] / aa
+                    jx[i, 3 + j] = dcb[i, j] * f
+            for i in range(3):
+                s = 0.0
+                for q in range(3):
+                    s += jx[i, q] * u1[q] + jx[i, 3 + q] * u2[q]
+                kapd[i] = s
+                mom[i] = ei * kap[i] + db * s
+            for q in range(6):
+                s = 0.0
+                for i in range(3):
+                    s -= jx[i, q] * mom[i]
+                f1[q] = s
+            for q in range(3):
+                f1[q] -= nax * a[q]
+            wg = w[g]
+            for k in range(4):
+                for q in range(3):
+                    force[el, 3 * k + q] += wg * (n[1, g, k] * f1[q] + n[2, g, k] * f1[3 + q])
+            kk = kap[0] * kap[0] + kap[1] * kap[1] + kap[2] * kap[2]
+            kd2 = kapd[0] * kapd[0] + kapd[1] * kapd[1] + kapd[2] * kapd[2]
+            strain += wg * 0.5 * (ea * eps * eps + ei * kk)
+            diss += wg * (da * epsd * epsd + db * kd2)
+            if not jac:
+                continue
+            # h[i, p, q] = d J[i, p] / d x_q
+            c1 = 2.0 * p * f / aa
+            c2 = 4.0 * p * (p - 1.0) * f / (aa * aa)
+            for i in range(3):
+                for j in range(3):
+                    for q in range(3):
+                        faa = c2 * a[j] * a[q] + (c1 if j == q else 0.0)
+                        hv = c[i] * faa + dca[i, j] * fa[q] + fa[j] * dca[i, q]
+                        hv += ((kap[j] if i == q else 0.0) + a[i] * (dca[j, q] * f + c[j] * fa[q])
+                               - 2.0 * a[i] * kap[j] * a[q] / aa) / aa
+                        h[i, j, q] = hv
+                        lev = _LEVI[i, j, q]
+                        h[i, j, 3 + q] = fa[j] * dcb[i, q] + f * lev + a[i] * jx[j, 3 + q] / aa
+                        h[i, 3 + j, q] = fa[q] * dcb[i, j] + f * _LEVI[i, q, j]
+                        h[i, 3 + j, 3 + q] = 0.0
+            for q in range(3):
+                uu[q] = u1[q]
+                uu[3 + q] = u2[q]
+                ex[q] = a[q]
+                dndx[q] = ea * a[q] + da * u1[q]
+                dndx[3 + q] = 0.0
+            for i in range(3):
+                for q in range(6):
+                    s = 0.0
+                    for pp in range(6):
+                        s += h[i, pp, q] * uu[pp]
+                    dmdx[i, q] = ei * jx[i, q] + db * s
+            for pp in range(6):
+                for q in range(6):
+                    s = -ex[pp] * dndx[q]
+                    su = -ex[pp] * da * ex[q]
+                    for i in range(3):
+                        s -= jx[i, pp] * dmdx[i, q] + mom[i] * h[i, pp, q]
+                        su -= jx[i, pp] * db * jx[i, q]
+                    if pp == q and pp < 3:
+                        s -= nax
+                    dfdx[pp, q] = s
+                    dfdu[pp, q] = su
+            for k in range(4):
+                for ii in range(2):
+                    bo = wg * n[1 + ii, g, k]
+                    for m in range(4):
+                        for jj in range(2):
+                            bx = n[1 + jj, g, m]
+                            bq = speed * n[2 + jj, g, m]
+                            for r in range(3):
+                                for s3 in range(3):
+                                    dx = dfdx[3 * ii + r, 3 * jj + s3]
+                                    du = dfdu[3 * ii + r, 3 * jj + s3]
+                                    stiff[el, 3 * k + r, 3 * m + s3] += bo * (dx * bx + du * bq)
+                                    damp[el, 3 * k + r, 3 * m + s3] += bo * du * bx
+    return strain, diss
 
 
 def axial_force_at(e: np.ndarray, ed: np.ndarray, xi: np.ndarray, length: float, *, ea: float,

@@ -148,11 +148,6 @@ class Restraint:
     def indices(self) -> np.ndarray:
         return 6 * self.node + np.asarray(self.coords, dtype=int)
 
-    def motion(self, t: float, x0: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(value, velocity, acceleration) of the restrained coordinates at `t`."""
-        val = x0[self.indices()]
-        return val, np.zeros_like(val), np.zeros_like(val)
-
 
 @dataclass(frozen=True)
 class HarmonicMotion:
@@ -178,11 +173,3 @@ class HarmonicMotion:
 
     def indices(self) -> np.ndarray:
         return 6 * self.node + np.asarray(self.coords, dtype=int)
-
-    def motion(self, t: float, x0: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        a = np.asarray(self.amplitude_m)
-        w = 2 * np.pi * np.asarray(self.frequency_hz)
-        ph = np.asarray(self.phase_rad)
-        arg = w * t + ph
-        val = x0[self.indices()] + a * (np.sin(arg) - np.sin(ph))
-        return val, a * w * np.cos(arg), -a * w**2 * np.sin(arg)

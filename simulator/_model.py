@@ -210,6 +210,13 @@ class FilamentModel:
         mask[self.kinematic] = False
         self.free = np.flatnonzero(mask)
         self._moving = bool(self.motions)
+        zeros = [np.zeros(len(r.coords)) for r in self.restraints]
+        self._kin_base = self.x0[self.kinematic].copy()
+        self._kin_harmonic = tuple(
+            np.concatenate(zeros + [np.asarray(getattr(m, name), float) for m in self.motions])
+            if len(self.kinematic) else np.zeros(0)
+            for name in ("amplitude_m", "frequency_hz", "phase_rad"))
+        self._kin_harmonic = (self._kin_harmonic[0], 2 * np.pi * self._kin_harmonic[1], self._kin_harmonic[2])
 
         # constant matrices
         me, g1e, g2e, p11e = element_matrices(self.element_length_m, self.rho_a_kg_m)
@@ -260,11 +267,15 @@ class FilamentModel:
 
     # ------------------------------------------------------------------ helpers
     def _prescribed(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        parts = [spec.motion(t, self.x0) for spec in self.restraints + self.motions]
-        if not parts:
-            z = np.zeros(0)
-            return z, z, z
-        return tuple(np.concatenate([p[i] for p in parts]) for i in range(3))  # type: ignore[return-value]
+        """(value, velocity, acceleration) of all kinematic coordinates at `t`.
+
+        Restraints are harmonic motions of zero amplitude; the closed form is
+        the one documented in :class:`HarmonicMotion`, evaluated for all at once.
+        """
+        amp, w, ph = self._kin_harmonic
+        arg = w * t + ph
+        sin = np.sin(arg)
+        return self._kin_base + amp * (sin - np.sin(ph)), amp * w * np.cos(arg), -amp * w**2 * sin
 
     def full_state(self, t: float, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Full coordinates ``(x, xd)``, shape ``(6 n_nodes,)``, from the integrator state."""

@@ -3,8 +3,9 @@
 import numpy as np
 import pytest
 
-from simulator._element import (axial_force_at, element_matrices, internal_forces, make_basis,
+from simulator._element import (axial_force_at, element_matrices, make_basis,
                                 shape_functions)
+from simulator._element import internal_forces_numpy as internal_forces
 
 KW = dict(ea=50.0, ei=0.7, d_axial=0.3, d_bending=0.2)
 L_EL = 0.3
@@ -136,3 +137,21 @@ def test_uniform_stretch_and_circular_arc_closed_forms():
     u = internal_forces(arc, z, make_basis(L_EL, 9), ea=0.0, ei=ei, d_axial=0, d_bending=0).strain_energy
     # the cubic Hermite arc is accurate to O((l/R)^4)
     assert u == pytest.approx(ei * L_EL / (2 * radius**2), rel=2e-3)
+
+
+@pytest.mark.parametrize("speed,jac", [(0.0, True), (2.3, True), (2.3, False)])
+def test_compiled_kernel_matches_numpy_twin(speed, jac):
+    from simulator._element import internal_forces as compiled
+    rng = np.random.default_rng(9)
+    e, ed = _random_elements(rng, ne=7)
+    b = make_basis(L_EL)
+    got = compiled(e, ed, b, speed=speed, jacobians=jac, **KW)
+    ref = internal_forces(e, ed, b, speed=speed, jacobians=jac, **KW)
+    np.testing.assert_allclose(got.force, ref.force, rtol=0, atol=1e-13 * abs(ref.force).max())
+    assert got.strain_energy == pytest.approx(ref.strain_energy, rel=1e-13)
+    assert got.dissipation == pytest.approx(ref.dissipation, rel=1e-13)
+    if jac:
+        np.testing.assert_allclose(got.stiffness, ref.stiffness, rtol=0, atol=1e-13 * abs(ref.stiffness).max())
+        np.testing.assert_allclose(got.damping, ref.damping, rtol=0, atol=1e-13 * abs(ref.damping).max())
+    else:
+        assert got.stiffness is None and got.damping is None
