@@ -47,7 +47,8 @@ from filwind._io import read_table, write_json, write_table
 from . import schema
 from ._footage import FrameSequence, open_footage
 from ._link import Centreline, LinkOptions, link_centreline
-from ._ridge import DETECTORS, POLARITIES, RidgePoints, choose_polarity, correct_edge_bias, sigma_for_width
+from ._ridge import (DETECTORS, POLARITIES, RidgePoints, choose_polarity, correct_edge_bias,
+                     edge_bias, sigma_for_width)
 from ._vanes import Blade, blade_gap, contact_events, fit_angle, measure_blade
 
 __all__ = ["TrackOptions", "TrackResult", "track", "write_track", "discard_chunks"]
@@ -303,7 +304,8 @@ class _FrameTracker:
             ey[near] = (by[near] - pts.y[near]) / d[near]
             ratio[near] = sign * pose.contrast / max(line_c, 1e-9)
         return correct_edge_bias(pts, edge_distance_px=best_d, edge_dir=(ex, ey),
-                                 edge_ratio=ratio, psf_px=self.o.psf_px)
+                                 edge_ratio=ratio, width_px=self.o.filament_width_px,
+                                 psf_px=self.o.psf_px)
 
 
 def _coarse_angle(image: np.ndarray, blade: Blade, guess: float, span: float) -> float:
@@ -522,6 +524,9 @@ def track(footage: FrameSequence, *, options: TrackOptions = TrackOptions(),
         shutil.rmtree(chunk_root)  # results of other options or footage: start over
         chunk_root.mkdir(parents=True)
     write_json({"fingerprint": fp, "footage": str(footage.path)}, manifest)
+    if blades and options.edge_correction:  # build the edge model once, before forking
+        edge_bias(np.array([options.filament_width_px]), width_px=options.filament_width_px,
+                  edge_ratio=np.array([0.5]), sigma=options.sigma, psf_px=options.psf_px)
     n = len(footage)
     cf = options.chunk_frames
     specs = [_ChunkSpec(i, s, min(s + cf, n), str(footage.path),

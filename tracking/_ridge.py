@@ -11,8 +11,8 @@ Model assumptions
 -----------------
 * The line profile across the filament is symmetric (bar or Gaussian shape,
   convolved with the optics and motion blur); a nearby vane edge makes it
-  asymmetric, which :func:`correct_edge_bias` removes with a 1-D
-  bar-plus-step model.
+  asymmetric, which :func:`correct_edge_bias` removes with the shift this
+  detector shows on an exact 1-D bar-plus-step profile.
 * Pixels integrate the scene over their area (box response), so the kernels
   are Gaussian derivatives integrated over each pixel (differences of erf
   and of Gaussians), which also makes the zeroth/second-order kernels sum to
@@ -365,41 +365,84 @@ def detect_ridges(image: np.ndarray, *, sigma: float, polarity: str = "auto",
     return pts
 
 
-def edge_bias(distance_px: np.ndarray, *, width_px: np.ndarray, edge_ratio: np.ndarray,
-              sigma: float, psf_px: float = 0.0) -> np.ndarray:
-    """Shift of a Steger point towards a parallel step edge, px (1-D model).
+def _pixel_step(yc: np.ndarray, edge: float, psf: float) -> np.ndarray:
+    """Pixel-integrated unit step at `edge` (bright for y > edge) blurred by `psf`."""
+    sp = max(psf, 0.02)
+    psi = lambda z: z * ndtr(z) + np.exp(-0.5 * z * z) * _INV_SQRT_2PI  # noqa: E731  int Phi
+    return sp * (psi((yc + 0.5 - edge) / sp) - psi((yc - 0.5 - edge) / sp))
 
-    The profile along the normal is a bar of full width `width_px` and
-    contrast 1 centred at 0 plus a step of height `edge_ratio` (edge contrast
-    / line contrast, signed in the detected polarity; > 0 pulls towards the
-    edge) starting at `distance_px`, both blurred by ``s^2 = sigma^2 + psf^2
-    + 1/6`` (smoothing, optics, pixel integration of image and kernel). The
-    Steger point is the zero of the smoothed first derivative near 0, found
-    by Newton's method. Assumes the edge is locally parallel to the line.
+
+_TABLE_D = np.arange(0.0, 10.01, 0.25)
+_TABLE_Q = np.linspace(-1.5, 1.5, 13)
+_PHASES = np.arange(4) / 4.0
+
+
+@lru_cache(maxsize=8)
+def _edge_bias_table(sigma: float, width_px: float, psf_px: float) -> np.ndarray:
+    """Mean detector shift, shape (len(_TABLE_D), len(_TABLE_Q)), px towards the edge.
+
+    Computed by running this module's detector on exact 1-D profiles: a bar
+    of width `width_px` (contrast 1000) and a step of ``q * 1000`` at
+    ``width/2 + D`` from its centre (so ``D`` is the clear gap between the
+    filament surface and the edge), both blurred by a Gaussian PSF *before*
+    pixel integration, averaged over four sub-pixel phases.
+    """
+    rows = 2 * int(math.ceil(10.0 + 6.0 * sigma)) + 16
+    yc = np.arange(rows, dtype=float)
+    out = np.zeros((_TABLE_D.size, _TABLE_Q.size))
+    h = 0.5 * width_px
+    for i, gap in enumerate(_TABLE_D):
+        for j, q in enumerate(_TABLE_Q):
+            shifts = []
+            for ph in _PHASES:
+                c = rows / 2.0 - 8.0 + ph
+                prof = 1000.0 * (_pixel_step(yc, c - h, psf_px) - _pixel_step(yc, c + h, psf_px)
+                                 + q * _pixel_step(yc, c + h + gap, psf_px))
+                img = np.repeat(prof[:, None], 4 * int(math.ceil(4 * sigma)) + 3, axis=1)
+                pts, _ = _points(img, sigma=sigma, polarity="bright", threshold=1e-6,
+                                 noise_sigma=0.0, psf_px=psf_px, width_px=width_px, mask=None)
+                near = np.abs(pts.y - c) < 1.0
+                shifts.append(float(np.median(pts.y[near] - c)) if near.any() else 0.0)
+            out[i, j] = np.mean(shifts)
+    return out
+
+
+def edge_bias(distance_px: np.ndarray, *, width_px: float, edge_ratio: np.ndarray,
+              sigma: float, psf_px: float = 0.0) -> np.ndarray:
+    """Shift of a line point towards a parallel step edge, px.
+
+    The profile across the line is a bar of full width `width_px` and
+    contrast 1 plus a step of height `edge_ratio` (edge contrast / line
+    contrast, signed in the detected polarity; > 0 pulls towards the edge) at
+    `distance_px` from the line centre, blurred by a Gaussian PSF `psf_px`
+    before pixel integration. The shift is what this detector returns on that
+    profile (a table computed once per ``sigma, width, psf``, interpolated
+    bilinearly; zero beyond 10 px of clear gap or outside ``|q| <= 1.5``,
+    where it is below 0.01 px or the model does not apply). Assumes the edge
+    is locally parallel to the line and straight over the smoothing length.
 
     Returns
     -------
     ndarray
         Signed shift, px, positive towards the edge.
     """
-    s = math.sqrt(sigma * sigma + psf_px * psf_px + 1.0 / 6.0)
-    h = 0.5 * np.asarray(width_px, dtype=float)
-    d = np.asarray(distance_px, dtype=float)
+    table = _edge_bias_table(float(sigma), float(width_px), float(psf_px))
+    gap = np.asarray(distance_px, dtype=float) - 0.5 * width_px
     q = np.asarray(edge_ratio, dtype=float)
-    g = lambda z: np.exp(-0.5 * z * z) * _INV_SQRT_2PI / s  # noqa: E731  Gaussian of u/s
-    u = np.zeros(np.broadcast(d, h, q).shape)
-    for _ in range(8):
-        a, b, e = (u + h) / s, (u - h) / s, (u - d) / s
-        f1 = g(a) - g(b) + q * g(e)  # derivative of the smoothed profile
-        f2 = (-a * g(a) + b * g(b) - q * e * g(e)) / s
-        u = u - f1 / np.where(np.abs(f2) > 1e-12, f2, -1e-12)
-        u = np.clip(u, -h, h)
-    return u
+    gi = np.clip((gap - _TABLE_D[0]) / (_TABLE_D[1] - _TABLE_D[0]), 0, _TABLE_D.size - 1)
+    qi = np.clip((q - _TABLE_Q[0]) / (_TABLE_Q[1] - _TABLE_Q[0]), 0, _TABLE_Q.size - 1)
+    i0 = np.minimum(gi.astype(int), _TABLE_D.size - 2)
+    j0 = np.minimum(qi.astype(int), _TABLE_Q.size - 2)
+    fi, fj = gi - i0, qi - j0
+    val = ((table[i0, j0] * (1 - fj) + table[i0, j0 + 1] * fj) * (1 - fi)
+           + (table[i0 + 1, j0] * (1 - fj) + table[i0 + 1, j0 + 1] * fj) * fi)
+    inside = (gap >= 0) & (gap <= _TABLE_D[-1]) & (np.abs(q) <= _TABLE_Q[-1])
+    return np.where(inside, val, 0.0)
 
 
 def correct_edge_bias(points: RidgePoints, *, edge_distance_px: np.ndarray,
                       edge_dir: tuple[np.ndarray, np.ndarray], edge_ratio: np.ndarray,
-                      psf_px: float = 0.0) -> RidgePoints:
+                      width_px: float, psf_px: float = 0.0) -> RidgePoints:
     """Remove the pull of a nearby step edge (vane) from line points.
 
     Parameters
@@ -412,22 +455,27 @@ def correct_edge_bias(points: RidgePoints, *, edge_distance_px: np.ndarray,
     edge_ratio : ndarray, shape (n,)
         Edge step contrast divided by line contrast, signed as in
         :func:`edge_bias`.
+    width_px : float
+        Nominal filament width (the measured width is itself disturbed by
+        the edge).
+    psf_px : float
+        Optical blur sigma, px.
 
     Returns
     -------
     RidgePoints
-        Points moved back by the modelled bias along the edge direction
+        Points moved back by the modelled shift along the edge direction
         (two fixed-point passes: the model distance is from the true centre).
     """
     near = np.isfinite(edge_distance_px)
     if not near.any():
         return points
     d = np.asarray(edge_distance_px, dtype=float)[near]
-    w = points.width[near]
     q = np.asarray(edge_ratio, dtype=float)[near]
     bias = np.zeros_like(d)
     for _ in range(2):
-        bias = edge_bias(d + bias, width_px=w, edge_ratio=q, sigma=points.sigma, psf_px=psf_px)
+        bias = edge_bias(d + bias, width_px=width_px, edge_ratio=q, sigma=points.sigma,
+                         psf_px=psf_px)
     ex, ey = edge_dir[0][near], edge_dir[1][near]
     x, y = points.x.copy(), points.y.copy()
     x[near] -= bias * ex

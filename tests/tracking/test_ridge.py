@@ -163,15 +163,18 @@ def test_vane_edge_bias_is_corrected():
         d = edge - pts.y
         out = correct_edge_bias(pts, edge_distance_px=d, edge_dir=(np.zeros(len(pts)),
                                                                    np.ones(len(pts))),
-                                edge_ratio=np.full(len(pts), 600.0 / 1200.0), psf_px=0.7)
+                                edge_ratio=np.full(len(pts), 600.0 / 1200.0), width_px=3.0,
+                                psf_px=0.7)
         raw.append(pts.y - y0)
         fixed.append(out.y - y0)
     raw, fixed = np.concatenate(raw), np.concatenate(fixed)
-    assert raw.mean() >= 0.06  # the pull towards the edge exists (~+0.1 px)
+    assert raw.mean() >= 0.06  # the pull towards the edge exists (+0.09 px here)
     assert abs(fixed.mean()) <= 0.05  # issue target after correction
-    # the model vanishes far from the edge and is monotonic towards it
-    b = edge_bias(np.array([3.0, 5.0, 12.0]), width_px=3.0, edge_ratio=0.5, sigma=SIGMA)
-    assert b[0] > b[1] > abs(b[2]) and abs(b[2]) < 1e-4
+    # the modelled shift falls off with distance, vanishes past 10 px of clear gap,
+    # and changes sign with the edge polarity
+    b = edge_bias(np.array([3.0, 5.0, 14.0]), width_px=3.0, edge_ratio=0.5, sigma=SIGMA)
+    assert b[0] > 5 * abs(b[1]) and b[2] == 0.0
+    assert edge_bias(np.array([3.0]), width_px=3.0, edge_ratio=-0.5, sigma=SIGMA)[0] < -0.05
 
 
 def test_width_estimate_with_known_psf():
