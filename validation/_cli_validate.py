@@ -43,6 +43,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--exposure", type=float, default=None, metavar="S",
                         help="exposure time [s] (default: footage metadata)")
     parser.add_argument("--fps", type=float, default=None, help="frame rate [Hz] (default: metadata)")
+    parser.add_argument("--refine", type=int, choices=(1, 2), default=0, metavar="LEVELS",
+                        help="re-run the scene at 1 or 2 coarser time resolutions for u_num (GCI)")
     parser.add_argument("--work-precision", default=None, metavar="CSV",
                         help="work-precision CSV to show what run time buys what accuracy")
 
@@ -64,7 +66,7 @@ def _footage_calibration(summary: Path):
 def run(args: argparse.Namespace) -> int:
     from ._camera import load_camera
     from ._report import write_report
-    from ._validate import validate
+    from ._validate import refinement_runs, validate
 
     if args.camera:
         if not Path(args.camera).exists():
@@ -72,9 +74,16 @@ def run(args: argparse.Namespace) -> int:
         camera = load_camera(args.camera)
     else:
         camera = _footage_calibration(Path(args.track) / "summary.json")
+    runs = []
+    if args.refine:
+        runs, note = refinement_runs(args.sim, Path(args.out) / "refinement", levels=args.refine,
+                                     progress=print)
+        print(note)
+        if len(runs) < 2:
+            runs = []
     v = validate(args.sim, args.track, camera=camera, align=args.align, max_lag_s=args.max_lag,
                  threshold_px=args.threshold_px, detection=args.detection,
-                 exposure_s=args.exposure, fps_hz=args.fps)
+                 exposure_s=args.exposure, fps_hz=args.fps, refinement=runs)
     path = write_report(v, args.out, work_precision=args.work_precision)
     a = v.alignment
     print(f"{v.status}: offset {a.offset_s * 1e6:.2f} +- {a.u_offset_s * 1e6:.2f} us ({a.method})")

@@ -126,7 +126,7 @@ class SimulatedGaps:
 
 def _crossing(t0, t1, g0, g1):
     """Instant in [t0, t1] where contact ends/starts: the gap's zero, else the midpoint."""
-    if np.isfinite(g0) and np.isfinite(g1) and g0 != g1 and (g0 <= 0) != (g1 <= 0):
+    if np.isfinite(g0) and np.isfinite(g1) and g0 != g1 and min(g0, g1) <= 0 <= max(g0, g1):
         return t0 + (0.0 - g0) * (t1 - t0) / (g1 - g0)
     return 0.5 * (t0 + t1)
 

@@ -50,7 +50,7 @@ from ._scores import Scores, score
 from ._uncertainty import GridConvergence, ValidationStatement, grid_convergence, validation_statement
 
 __all__ = ["Validation", "Comparison", "validate", "station_positions", "SimulationRecord",
-           "TrackRecord", "read_simulation", "read_track"]
+           "TrackRecord", "read_simulation", "read_track", "refinement_runs"]
 
 
 # --------------------------------------------------------------------------
@@ -783,3 +783,81 @@ def _refinement(runs, *, bodies, exposure_s, threshold_m, frame_period_s) -> dic
         out[key] = {"phi": phi, "p": gc.p, "phi_ext": gc.phi_ext, "gci_fine": gc.gci_fine,
                     "u_num": u, "status": gc.status, "message": gc.message, "source": how.strip()}
     return out
+
+
+def _drop_none(obj):
+    """The resolved scene without its unset (None) options, as a scene file would be."""
+    if isinstance(obj, dict):
+        return {k: _drop_none(v) for k, v in obj.items() if v is not None}
+    if isinstance(obj, list):
+        return [_drop_none(v) for v in obj]
+    return obj
+
+
+def refinement_runs(sim_dir: str | os.PathLike, out_dir: str | os.PathLike, *, levels: int = 2,
+                    progress=None) -> tuple[list[tuple[float, Path]], str]:
+    """Re-run the scene of `sim_dir` at coarser time resolution for the GCI.
+
+    The scene is taken from ``summary.json`` (``scene``, fully resolved) and
+    re-simulated with the refinement parameter multiplied by ``r`` per level:
+    the step ``step_s`` (``r = 2``) for a fixed-step integrator (``rk4`` or
+    ``fixed_step = true``), else the relative tolerance ``rtol`` (``r = 10``;
+    a convergence check rather than a true h^p study, see validation.md 3.3).
+    Coarser runs cost less than the original.
+
+    Parameters
+    ----------
+    sim_dir : path
+        A finished ``filwind simulate`` folder.
+    out_dir : path
+        Where the runs go (``out_dir/refine_1``, ...).
+    levels : int
+        Number of coarser runs (1 or 2).
+    progress : callable, optional
+        ``progress(text)`` for one line per run.
+
+    Returns
+    -------
+    runs : list of (h, Path)
+        ``(h, folder)`` finest first, starting with `sim_dir`; a run that
+        fails stops the sequence.
+    message : str
+        What was run, and why it stopped early if it did.
+    """
+    from simulator._outputs import write_outputs
+    from simulator._scene import parse_scene, simulate_scene
+
+    if levels not in (1, 2):
+        raise UserError("must be 1 or 2", field="levels", value=levels)
+    src = Path(sim_dir)
+    summary_path = src / "summary.json"
+    if not summary_path.exists():
+        raise UserError("needs summary.json with the resolved scene", file=summary_path)
+    resolved = json.loads(summary_path.read_text()).get("scene")
+    if not isinstance(resolved, dict) or "integrator" not in resolved:
+        raise UserError("no resolved scene in the summary", file=summary_path, field="scene")
+    integ = dict(resolved["integrator"])
+    fixed = integ.get("name") == "rk4" or bool(integ.get("fixed_step"))
+    key, ratio = ("step_s", 2.0) if fixed else ("rtol", 10.0)
+    if integ.get(key) is None:
+        raise UserError(f"integrator has no {key} to refine", file=summary_path,
+                        field=f"scene.integrator.{key}")
+    h0 = float(integ[key])
+    runs: list[tuple[float, Path]] = [(h0, src)]
+    notes = [f"refinement parameter {key}, ratio {ratio:g}"]
+    for k in range(1, levels + 1):
+        h = h0 * ratio ** k
+        raw = _drop_none(json.loads(json.dumps(resolved)))
+        raw["integrator"][key] = h
+        scene = parse_scene(raw, file=summary_path)
+        run = simulate_scene(scene)
+        dest = Path(out_dir) / f"refine_{k}"
+        write_outputs(dest, run.model, run.result, scene.resolved, recorder=run.recorder)
+        if progress:
+            progress(f"refinement run {k}: {key} = {h:.3g}: {run.result.status}, "
+                     f"{run.result.wall_s:.2f} s")
+        if run.result.status != "finished":
+            notes.append(f"{key} = {h:.3g} failed ({run.result.message})")
+            break
+        runs.append((h, dest))
+    return runs, "; ".join(notes)

@@ -2,6 +2,7 @@
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -233,3 +234,38 @@ def test_cli_writes_report_scores_and_tables(folders, tmp_path):
     # a user mistake is one line and exit code 2
     assert main(["validate", "--sim", str(tmp_path / "nope"), "--track", str(track), "--out",
                  str(out), "--camera", str(cam)]) == 2
+
+
+def test_refinement_gci_gives_u_num(folders, tmp_path):
+    sim, track = folders
+    # gap converging as 210 us + c h^2 (c h1^2 = 4 us): observed order 2, extrapolated 210 us
+    runs = [(h, make_sim(tmp_path / f"h{h}", gap_s=210e-6 + 4e-6 * h ** 2)) for h in (1.0, 2.0, 4.0)]
+    v = validate(runs[0][1], track, camera=CAMERA, max_lag_s=2.5e-3, refinement=runs)
+    num = v.numerical["gap_contact_s"]
+    assert num["p"] == pytest.approx(2.0, abs=0.05)
+    assert num["phi_ext"] == pytest.approx(210e-6, abs=0.3e-6)
+    st = next(s for s in v.statements if "contact to contact" in s.quantity)
+    assert st.u_num == pytest.approx(num["u_num"]) and st.u_num > 0
+    assert "GCI" in st.sources["u_num"]
+    with pytest.raises(UserError, match="refinement"):
+        validate(sim, track, camera=CAMERA, max_lag_s=2.5e-3, refinement=runs[:1])
+
+
+def test_refinement_runs_rerun_the_scene_coarser(tmp_path):
+    from simulator._outputs import write_outputs
+    from simulator._scene import parse_scene, simulate_scene
+
+    from filwind._schema import load_toml
+    from validation._validate import read_simulation, refinement_runs
+
+    raw = load_toml(Path(__file__).parents[2] / "data_samples" / "scenes" / "taut_string.toml")
+    raw["scene"]["t_end_s"] = 0.02
+    scene = parse_scene(raw)
+    run = simulate_scene(scene)
+    write_outputs(tmp_path / "fine", run.model, run.result, scene.resolved, recorder=run.recorder)
+    runs, msg = refinement_runs(tmp_path / "fine", tmp_path / "ref", levels=1)
+    assert [h for h, _ in runs] == pytest.approx([1e-6, 1e-5]) and "rtol" in msg
+    fine, coarse = read_simulation(runs[0][1]).nodes, read_simulation(runs[1][1]).nodes
+    assert len(fine) == len(coarse)
+    # same scene, looser tolerance: the mid-node deflection agrees to well below the 1 mm pluck
+    assert np.abs(fine["y_m"].to_numpy() - coarse["y_m"].to_numpy()).max() < 1e-5
