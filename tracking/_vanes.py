@@ -360,8 +360,9 @@ def contact_events(vane: int, t_s: np.ndarray, gap_px: np.ndarray, gap_err_px: n
     """Sub-frame contact start/end times from zero crossings of a fitted gap.
 
     For every change of ``gap <= 0`` between consecutive measured frames, a
-    polynomial (degree 1; 2 with four or more points) is fitted by weighted
-    least squares and solved for zero. When the gap on the contact side keeps
+    polynomial (degree 2 when interpolating with four or more points or
+    extrapolating with six or more, else 1) is fitted by weighted least
+    squares and solved for zero. When the gap on the contact side keeps
     falling (by more than 3 standard errors over the frames used: the blade
     overlaps the filament in the image) the fit takes
     ``max(2, n_fit // 2)`` frames on each side and interpolates; otherwise
@@ -409,8 +410,9 @@ def contact_events(vane: int, t_s: np.ndarray, gap_px: np.ndarray, gap_err_px: n
             np.arange(k, max(k - side, -1), -1)
         stop = np.flatnonzero(~contact[cidx])
         cidx = cidx[:stop[0]] if stop.size else cidx
-        if cidx.size >= 2 and g[cidx[-1]] - g[cidx[0]] < -3.0 * math.hypot(ge[cidx[0]],
-                                                                           ge[cidx[-1]]):
+        two_sided = bool(cidx.size >= 2 and g[cidx[-1]] - g[cidx[0]] < -3.0 * math.hypot(
+            ge[cidx[0]], ge[cidx[-1]]))
+        if two_sided:
             free = np.concatenate([free[:side], cidx])
         lo, hi = t[k], t[k + 1]
         dt = hi - lo
@@ -418,7 +420,7 @@ def contact_events(vane: int, t_s: np.ndarray, gap_px: np.ndarray, gap_err_px: n
         if free.size < 2:
             events.append(ContactEvent(vane, kind, t_mid, t_half))
             continue
-        deg = 2 if free.size >= 4 else 1
+        deg = 2 if free.size >= (4 if two_sided else 6) else 1  # extrapolate with lines
         tau = (t[free] - t_mid) / dt
         w = 1.0 / ge[free]
         A = np.vander(tau, deg + 1, increasing=True)

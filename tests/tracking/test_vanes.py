@@ -1,0 +1,115 @@
+"""Vane angle, gap and sub-frame contact times."""
+
+import math
+
+import numpy as np
+import pytest
+
+from _track_scenes import render, renderer, straight_line
+from filwind import UserError
+from tracking._vanes import Blade, blade_gap, contact_events, fit_angle, measure_blade
+
+BLADE = Blade(vane=1, pivot_x_px=20.0, pivot_y_px=240.0, r_inner_px=40.0, r_outer_px=230.0,
+              half_width_px=6.0)
+
+
+def test_signed_distance_of_the_blade_outline():
+    b = Blade(vane=2, pivot_x_px=0.0, pivot_y_px=0.0, r_inner_px=10.0, r_outer_px=50.0,
+              half_width_px=4.0)
+    x = np.array([30.0, 30.0, 60.0, 53.0, 5.0, 30.0])
+    y = np.array([10.0, 1.0, 0.0, 8.0, 0.0, -4.0])
+    d, bx, by = b.signed_distance(0.0, x, y)
+    np.testing.assert_allclose(d, [6.0, -3.0, 10.0, 5.0, 5.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(np.c_[bx, by][:3], [[30, 4], [30, 4], [50, 0]], atol=1e-12)
+    # rotating points and blade together changes nothing
+    th = 0.7
+    c, s = math.cos(th), math.sin(th)
+    d2, _, _ = b.signed_distance(th, c * x - s * y, s * x + c * y)
+    np.testing.assert_allclose(d2, d, atol=1e-12)
+    with pytest.raises(UserError, match="r_inner_px"):
+        Blade(vane=3, pivot_x_px=0, pivot_y_px=0, r_inner_px=5, r_outer_px=5, half_width_px=1)
+
+
+def test_blade_angle_per_frame_at_snr10():
+    """Vane SNR 5 (600 DN on 120 DN noise); with a filament crossing the blade."""
+    rng = np.random.default_rng(3)
+    rend = renderer(snr=10)
+    line = straight_line(y0=120.0, slope=0.04)
+    errs, stated = [], []
+    for _ in range(8):
+        th = -math.radians(rng.uniform(45, 65))
+        img = render(rend, line, rng=rng, vanes=[BLADE.corners(th)])
+        pose = measure_blade(img, BLADE, th + math.radians(rng.uniform(-2, 2)))
+        assert pose.status == "ok" and pose.n_arcs >= 100
+        assert pose.contrast == pytest.approx(600.0, rel=0.05)
+        errs.append(pose.theta_rad - th)
+        stated.append(pose.theta_err_rad)
+    rms = math.sqrt(np.mean(np.square(errs)))
+    assert math.degrees(rms) <= 0.06  # ~0.2 px at the tip (r = 230 px)
+    assert 0.3 <= rms / math.sqrt(np.mean(np.square(stated))) <= 3.0  # honest error bars
+    assert measure_blade(img, BLADE, math.radians(90)).status == "not_visible"
+
+
+def test_angle_fit_recovers_constant_rotation():
+    rng = np.random.default_rng(4)
+    t = np.arange(40) / 4000.0
+    omega = 120.0  # rad/s
+    theta = 0.3 + omega * t + rng.normal(0, 4e-4, t.size)
+    fit = fit_angle(t, theta, np.full(t.size, 4e-4), window_s=8 / 4000.0)
+    val, slope, err = fit(0.00501)
+    assert val == pytest.approx(0.3 + omega * 0.00501, abs=4 * err)
+    assert err < 4e-4  # pooling over the window beats one frame
+    assert slope == pytest.approx(omega, rel=0.02)
+
+
+def _events(gap, t, noise, rng):
+    g = gap(t) + rng.normal(0, noise, t.size)
+    return contact_events(1, t, g, np.full(t.size, noise), n_fit=4)
+
+
+def test_contact_time_overlapping_blade_and_pushing_blade():
+    """Target: RMS <= 0.05 frame. Gap noise 0.03 px, gap speed 1.5 px/frame."""
+    rng = np.random.default_rng(5)
+    fps = 4000.0
+    t = np.arange(60) / fps
+    err_cross, err_push, stated = [], [], []
+    for _ in range(20):
+        t1 = rng.uniform(15, 20) / fps
+        t2 = t1 + rng.uniform(15, 25) / fps
+        v = 1.5 * fps  # px/s
+        # blade sweeps across the filament (overlap): gap keeps falling, then rises
+        cross = lambda tt: np.where(tt < 0.5 * (t1 + t2), v * (t1 - tt), v * (tt - t2))  # noqa: E731
+        ev = _events(cross, t, 0.03, rng)
+        assert [e.kind for e in ev] == ["contact_start", "contact_end"]
+        err_cross += [(ev[0].t_s - t1) * fps, (ev[1].t_s - t2) * fps]
+        stated += [ev[0].t_err_s * fps, ev[1].t_err_s * fps]
+        # filament riding on the vane: gap pinned at zero while in contact
+        push = lambda tt: np.where((tt > t1) & (tt < t2), 0.0,  # noqa: E731
+                                   np.where(tt <= t1, v * (t1 - tt), v * (tt - t2)) + 0.0)
+        g = push(t) + rng.normal(0, 0.03, t.size)
+        g[(t > t1) & (t < t2)] = -np.abs(g[(t > t1) & (t < t2)])  # in contact: <= 0
+        ev = contact_events(1, t, g, np.full(t.size, 0.03), n_fit=4)
+        assert [e.kind for e in ev] == ["contact_start", "contact_end"]
+        err_push += [(ev[0].t_s - t1) * fps, (ev[1].t_s - t2) * fps]
+    assert math.sqrt(np.mean(np.square(err_cross))) <= 0.05
+    assert math.sqrt(np.mean(np.square(err_push))) <= 0.05
+    rms, typical = math.sqrt(np.mean(np.square(err_cross))), np.median(stated)
+    assert 0.3 <= rms / typical <= 3.0
+
+
+def test_gap_of_a_filament_curve_is_refined_between_stations():
+    blade = Blade(vane=1, pivot_x_px=100.0, pivot_y_px=200.0, r_inner_px=10.0,
+                  r_outer_px=95.5, half_width_px=5.0)
+    s = np.arange(0.0, 200.0, 4.0)  # stations 4 px apart on the line y = 100
+    x, y = s, np.full(s.size, 100.0)
+    # blade pointing up (theta = -pi/2): tip edge at y = 104.5, 4.5 px below the line
+    gap, bx, by = blade_gap(blade, -math.pi / 2, s, x + 1.3, y, radius_px=1.5)
+    assert gap == pytest.approx(4.5 - 1.5, abs=1e-6)
+    assert by == pytest.approx(104.5) and abs(bx - 100.0) <= 5.0
+    # tilted: the nearest blade point is a tip corner, between two stations
+    theta = -math.pi / 2 + 0.1
+    gap, bx, by = blade_gap(blade, theta, s, x + 1.3, y, radius_px=1.5)
+    corner = blade.corners(theta)
+    k = int(np.argmin(corner[:, 1]))
+    assert (bx, by) == pytest.approx(tuple(corner[k]), abs=1e-9)
+    assert gap == pytest.approx(corner[k, 1] - 100.0 - 1.5, abs=1e-3)
