@@ -217,6 +217,8 @@ class FilamentModel:
             if len(self.kinematic) else np.zeros(0)
             for name in ("amplitude_m", "frequency_hz", "phase_rad"))
         self._kin_harmonic = (self._kin_harmonic[0], 2 * np.pi * self._kin_harmonic[1], self._kin_harmonic[2])
+        self._kin_sin0 = np.sin(self._kin_harmonic[2])
+        self._kin_cache: tuple = (None, None)   # last (t, motion): several calls per evaluation
 
         # constant matrices
         me, g1e, g2e, p11e = element_matrices(self.element_length_m, self.rho_a_kg_m)
@@ -229,7 +231,7 @@ class FilamentModel:
             return sp.csc_matrix((vals, (rows, cols)), shape=(self.n_full, self.n_full))
 
         self.mass_full = assemble(me)
-        self._g1, self._g2, self._p11 = assemble(g1e), assemble(g2e), assemble(p11e)
+        self._g1, self._p11 = assemble(g1e), assemble(p11e)
         self.gravity = gravity
         self._qg = (gravity.nodal_load(self.n_nodes, self.element_length_m, self.rho_a_kg_m)
                     if gravity is not None else np.zeros(self.n_full))
@@ -245,7 +247,7 @@ class FilamentModel:
         self._keep = keep
         self._pattern = _Pattern(rows, cols, reduced, self.n)
         self.mass = self.mass_full[keep][:, keep].tocsc()
-        self._m_fk = self.mass_full[self.free][:, self.kinematic].tocsc()
+        self._m_fk = self.mass_full[self.free][:, self.kinematic].toarray()
         self._phi_q = sp.csc_matrix((np.ones(len(self.kinematic)), (np.arange(len(self.kinematic)),
                                                                     self.kinematic)),
                                     shape=(len(self.kinematic), self.n_full))
@@ -272,10 +274,14 @@ class FilamentModel:
         Restraints are harmonic motions of zero amplitude; the closed form is
         the one documented in :class:`HarmonicMotion`, evaluated for all at once.
         """
+        if t == self._kin_cache[0]:
+            return self._kin_cache[1]
         amp, w, ph = self._kin_harmonic
         arg = w * t + ph
         sin = np.sin(arg)
-        return self._kin_base + amp * (sin - np.sin(ph)), amp * w * np.cos(arg), -amp * w**2 * sin
+        out = (self._kin_base + amp * (sin - self._kin_sin0), amp * w * np.cos(arg), -amp * w**2 * sin)
+        self._kin_cache = (t, out)
+        return out
 
     def full_state(self, t: float, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Full coordinates ``(x, xd)``, shape ``(6 n_nodes,)``, from the integrator state."""
@@ -308,12 +314,15 @@ class FilamentModel:
     def _full_force(self, t: float, x: np.ndarray, xd: np.ndarray, *, internal_only: bool = False):
         speed, accel = self.transport(t)
         res = self._internal(x, xd, speed, False)
-        q_int = self._assemble_vector(res.force)
         if internal_only:
-            return q_int
-        total = q_int + self._qg
+            return self._assemble_vector(res.force)
+        elem = res.force
         if speed != 0.0 or accel != 0.0:
-            total -= 2.0 * speed * (self._g1 @ xd) + accel * (self._g1 @ x) + speed**2 * (self._g2 @ x)
+            # ALE inertia, element by element: -(2 v G1 xd + vdot G1 x + v^2 G2 x)
+            e = x[self.element_coordinates]
+            ed = xd[self.element_coordinates]
+            elem = elem - (2.0 * speed) * (ed @ self._g1e.T) - e @ (accel * self._g1e + speed**2 * self._g2e).T
+        total = self._assemble_vector(elem) + self._qg
         for comp in self.components:
             comp.add_force(t, x, xd, total)
         return total
@@ -321,7 +330,7 @@ class FilamentModel:
     def _reduced_force(self, t: float, full: np.ndarray) -> np.ndarray:
         out = self._reduce(full)
         if self._moving and not self.n_constraints:
-            out = out - self._m_fk @ self._prescribed(t)[2]
+            out = out - self._m_fk @ self._prescribed(t)[2]  # dense (n_free, n_kinematic)
         return out
 
     # --------------------------------------------------------- MechanicalSystem
