@@ -71,6 +71,10 @@ from ._footage import _bits
 __all__ = [
     "SceneGeometry", "Optics", "Photometry", "Noise", "Renderer", "render_frame",
     "line_coverage", "polygon_coverage", "pixel_cdf", "noise_std",
+    "VaneBlade", "ParametricScene", "SimulationScene", "PROFILES",
+    "SceneConfig", "parse_scene", "load_scene", "renderer_for", "parametric_scene",
+    "FootageWriter", "FOOTAGE_WRITERS", "hxlink_header", "SynthResult", "write_synthetic",
+    "synthesize", "example_scene_toml",
 ]
 
 
@@ -83,7 +87,9 @@ class SceneGeometry:
     filaments : tuple of ndarray of shape (n_i, 2)
         Centreline polylines ``(x_px, y_px)``, ordered along the filament.
     vanes : tuple of ndarray of shape (m_j, 2)
-        Convex blade outlines ``(x_px, y_px)``, vertices in order.
+        Convex blade outlines ``(x_px, y_px)``, vertices in order; a
+        non-convex blade is given as several convex parts (their union is
+        rendered, overlaps are not counted twice).
     """
 
     filaments: tuple[np.ndarray, ...] = ()
@@ -475,12 +481,15 @@ class Renderer:
                                              segment_px=self.segment_px)
                     sub[idx] = np.maximum(sub[idx], cov)
                 fil += sub.reshape(canvas) * wgt
-            for poly in geom.vanes:
-                got = polygon_coverage(np.asarray(poly, float) + shift, canvas)
-                if got is not None:
-                    (y0, x0), patch = got
-                    view = van[y0:y0 + patch.shape[0], x0:x0 + patch.shape[1]]
-                    view += patch * wgt
+            if geom.vanes:
+                sub = np.zeros(canvas, np.float32)
+                for poly in geom.vanes:  # union of (possibly overlapping) convex parts
+                    got = polygon_coverage(np.asarray(poly, float) + shift, canvas)
+                    if got is not None:
+                        (y0, x0), patch = got
+                        view = sub[y0:y0 + patch.shape[0], x0:x0 + patch.shape[1]]
+                        np.maximum(view, patch, out=view)
+                van += sub * wgt
         if pad:
             sigma = self.optics.psf_sigma_px
             fil = cv2.GaussianBlur(fil, (0, 0), sigma, borderType=cv2.BORDER_CONSTANT)
@@ -921,6 +930,30 @@ class ParametricScene:
             out.append({"vane": 1, "kind": "contact_end", "t_s": self.t_b_end, "t_err_s": 0.0})
         return out
 
+    def events_between(self, t_first: float, t_last: float, fps_hz: float) -> list[dict]:
+        """The exact events inside ``[t_first, t_last]`` [s]."""
+        return [e for e in self.events() if t_first <= e["t_s"] <= t_last]
+
+    def describe(self) -> dict:
+        """Parameters and truth definitions (for ``truth/summary.json``)."""
+        return {
+            "kind": "parametric", "profile": self.profile, "width_px": self.width_px,
+            "rail_y_px": self.rail_y, "guide_px": self.guide.tolist(), "bottom_y_px": self.bottom_y,
+            "bottom_follow": self.follow, "bend_px": self.bend, "release_s": self.t_release,
+            "catch_s": self.t_catch if self.vanes else None,
+            "vanes": [{"vane": k, "pivot_px": list(v.pivot_px), "omega_rad_s": v.omega_rad_s,
+                       "hub_px": v.hub_px, "tip_px": v.tip_px, "half_width_px": v.half_width_px,
+                       "tip_bevel_px": v.tip_bevel_px, "theta0_rad": v.theta0_rad}
+                      for k, v in enumerate(self.vanes)],
+            "definitions": {
+                "centreline": "exposure-midpoint geometry, resampled along arc length",
+                "gap_px": "distance from the rail point (centreline at rail_y_px) to the blade "
+                          "outline minus width_px/2; 0 touching, negative inside the blade",
+                "vane_x_px_y_px": "blade outline point nearest the rail point",
+                "theta_rad": "blade direction pivot->tip, from +x toward +y (image, y down)",
+                "events": "exact contact_start/contact_end times (t_err_s = 0)"},
+        }
+
     def check(self, t_first: float, t_last: float) -> None:
         """Refuse a scene whose vanes do not do what the schedule says inside the window."""
         if not self.vanes:
@@ -1115,7 +1148,8 @@ def parametric_scene(config: SceneConfig) -> ParametricScene:
         scene = ParametricScene((cam["height_px"], cam["width_px"]), width_px=fil["width_px"],
                                 rail_y_px=fil["rail_y_px"], guide_px=tuple(fil["guide_px"]),
                                 bottom_y_px=fil["bottom_y_px"], bottom_follow=fil["bottom_follow"],
-                                bend_px=fil["bend_px"], vanes=vanes, release_s=tr["release_s"],
+                                bend_px=fil["bend_px"],
+                                vanes=vanes if tr["profile"] == "vanes" else (), release_s=tr["release_s"],
                                 no_contact_s=tr["no_contact_s"], profile=tr["profile"],
                                 reverse_x_px=tr["reverse_x_px"], speed_px_s=tr["speed_px_s"],
                                 reversal_s=tr["reversal_s"],
@@ -1123,6 +1157,689 @@ def parametric_scene(config: SceneConfig) -> ParametricScene:
         half = 0.5 * cam["exposure_s"]
         scene.check(cam["t0_s"] - half, cam["t0_s"] + (cam["n_frames"] - 1) / cam["fps_hz"] + half)
     except UserError as err:
-        raise UserError(err.reason, file=config.file, field=err.field,
-                        value=err.value if err.has_value else None) from err
+        raise _in_file(err, config.file) from err
     return scene
+
+
+def _in_file(err: UserError, file: Path | None) -> UserError:
+    """The same error, naming the scene file when it names no file itself."""
+    if err.file is not None or file is None:
+        return err
+    if err.has_value:
+        return UserError(err.reason, file=file, field=err.field, value=err.value)
+    return UserError(err.reason, file=file, field=err.field)
+
+
+# -- footage from a simulation ---------------------------------------------------------
+
+def _hermite(p0, m0, p1, m1, length, xi):
+    """Cubic Hermite points between two ANCF nodes; xi (k,) in [0, 1] -> (k, 3)."""
+    xi = xi[:, None]
+    h00 = 2 * xi**3 - 3 * xi**2 + 1
+    h10 = xi**3 - 2 * xi**2 + xi
+    h01 = -2 * xi**3 + 3 * xi**2
+    h11 = xi**3 - xi**2
+    return h00 * p0 + h10 * length * m0 + h01 * p1 + h11 * length * m1
+
+
+def _densify(points: np.ndarray, step: float) -> np.ndarray:
+    return _resample(np.asarray(points, float), step)
+
+
+class SimulationScene:
+    """Geometry of a ``filwind simulate`` output folder seen through a camera.
+
+    Parameters
+    ----------
+    folder : path-like
+        Simulation output: ``nodes`` table (``simulator.schema.NODES``),
+        ``summary.json`` (``model.element_length_m``; ``traverse`` for vanes)
+        and optionally the ``vanes`` table (``simulator.schema.VANES``).
+    calibration : tracking.calibration.Calibration
+        Projects world points [m] to pixels (any kind with ``project``).
+    shape : (height, width)
+    width_px, vane_width_px : float
+        Drawn filament and blade widths [px].
+    time_offset_s : float
+        Simulation time = frame time + offset [s].
+
+    Notes
+    -----
+    * The centreline between two output nodes is the ANCF cubic Hermite
+      curve of their positions and slopes ``r'`` over the reference length
+      between them (``element_length_m`` times the node-number difference),
+      sampled at about one point per pixel after projection.
+    * Between output instants positions, slopes and vane angles are
+      interpolated linearly in time; frames outside the simulated interval
+      are refused.
+    * A blade is its rotor-frame outline (``summary.json["traverse"]``)
+      placed at the recorded vane angle, projected, and drawn as a thick
+      polyline of ``vane_width_px``. Without a vanes table or a
+      ``traverse`` description no vanes are drawn or reported.
+    * Vane truth is image geometry: ``gap_px`` is the smallest distance
+      between the projected blade polyline and the projected centreline
+      (both densified to 0.25 px) minus half of each drawn width; events are
+      its sign changes located by linear interpolation on a grid of ten
+      instants per frame (``t_err_s`` is that grid step).
+    """
+
+    def __init__(self, folder: str | Path, *, calibration: Any, shape: tuple[int, int],
+                 width_px: float, vane_width_px: float, time_offset_s: float = 0.0) -> None:
+        import json
+
+        from filwind._io import read_table
+
+        self.folder = Path(folder)
+        self.shape = shape
+        self.calibration = calibration
+        self.width_px = float(width_px)
+        self.vane_width_px = float(vane_width_px)
+        self.offset = float(time_offset_s)
+        cols = ("t_s", "node", "x_m", "y_m", "z_m", "rx_x", "rx_y", "rx_z")
+        nodes = read_table(self.folder / "nodes", columns=cols).sort_values(["t_s", "node"])
+        summary_path = self.folder / "summary.json"
+        try:
+            summary = json.loads(summary_path.read_text())
+        except FileNotFoundError as err:
+            raise UserError("file not found", file=summary_path) from err
+        except (OSError, json.JSONDecodeError) as err:
+            raise UserError(f"not valid JSON: {err}", file=summary_path) from err
+        try:
+            self.element_length = float(summary["model"]["element_length_m"])
+        except (KeyError, TypeError, ValueError) as err:
+            raise UserError("needs model.element_length_m", file=summary_path,
+                            field="model.element_length_m") from err
+        self.t = np.unique(nodes["t_s"].to_numpy())
+        self.node_ids = np.unique(nodes["node"].to_numpy())
+        n_t, n_n = len(self.t), len(self.node_ids)
+        if len(nodes) != n_t * n_n or n_t < 1 or n_n < 2:
+            raise UserError("needs the same >= 2 nodes at every output instant", file=self.folder / "nodes")
+        data = nodes[list(cols[2:])].to_numpy().reshape(n_t, n_n, 6)
+        self.pos, self.slope = data[..., :3], data[..., 3:]
+        self.vane_keys: list[tuple[str, int]] = []
+        self._vanes = self._read_vanes(summary.get("traverse"))
+
+    def _read_vanes(self, traverse: Any) -> dict:
+        from filwind._io import read_table
+
+        path = self.folder / "vanes"
+        if traverse is None or not (path.with_suffix(".parquet").exists() or path.with_suffix(".csv").exists()):
+            return {}
+        cols = ("t_s", "rotor", "vane", "theta_rad", "pivot_x_m", "pivot_y_m", "pivot_z_m")
+        table = read_table(path, columns=cols)
+        rotors = traverse.get("rotors", {}) if isinstance(traverse, dict) else {}
+        out = {}
+        for (rotor, vane), rows in table.groupby(["rotor", "vane"], sort=True):
+            spec = rotors.get(str(rotor))
+            outline = spec.get("blade_outline_uw_m") if isinstance(spec, dict) else None
+            if outline is None:
+                outline = traverse.get("blade_outline_uw_m")
+            if outline is None:
+                continue
+            rows = rows.sort_values("t_s")
+            key = (str(rotor), int(vane))
+            self.vane_keys.append(key)
+            out[key] = (rows["t_s"].to_numpy(), np.unwrap(rows["theta_rad"].to_numpy()),
+                        rows[["pivot_x_m", "pivot_y_m", "pivot_z_m"]].to_numpy(),
+                        np.asarray(outline, float))
+        return out
+
+    def _sim_time(self, t_s: float) -> float:
+        ts = t_s + self.offset
+        if not self.t[0] - 1e-12 <= ts <= self.t[-1] + 1e-12:
+            raise UserError(f"frame time {t_s:.6g} s + offset {self.offset:.6g} s is outside the "
+                            f"simulated interval [{self.t[0]:.6g}, {self.t[-1]:.6g}] s",
+                            file=self.folder, field="camera.t0_s")
+        return ts
+
+    def _state(self, ts: float) -> tuple[np.ndarray, np.ndarray]:
+        i = int(np.clip(np.searchsorted(self.t, ts) - 1, 0, max(len(self.t) - 2, 0)))
+        if len(self.t) == 1:
+            return self.pos[0], self.slope[0]
+        f = (ts - self.t[i]) / (self.t[i + 1] - self.t[i])
+        return ((1 - f) * self.pos[i] + f * self.pos[i + 1],
+                (1 - f) * self.slope[i] + f * self.slope[i + 1])
+
+    def centreline_m(self, t_s: float) -> np.ndarray:
+        """World centreline at frame time `t_s`, shape (n, 3) [m], from node 1 on."""
+        pos, slope = self._state(self._sim_time(t_s))
+        px = self.calibration.project(pos)
+        parts = []
+        for k in range(len(pos) - 1):
+            length = self.element_length * float(self.node_ids[k + 1] - self.node_ids[k])
+            n_sub = int(np.clip(np.ceil(np.hypot(*(px[k + 1] - px[k]))), 4, 2000))
+            xi = np.arange(n_sub) / n_sub
+            parts.append(_hermite(pos[k], slope[k], pos[k + 1], slope[k + 1], length, xi))
+        parts.append(pos[-1:])
+        return np.vstack(parts)
+
+    def centreline(self, t_s: float) -> np.ndarray:
+        """Projected centreline, shape (n, 2) [px]."""
+        return self.calibration.project(self.centreline_m(t_s))
+
+    def _blades(self, t_s: float) -> list[np.ndarray]:
+        ts = self._sim_time(t_s)
+        out = []
+        for key in self.vane_keys:
+            tv, theta, pivot, uw = self._vanes[key]
+            phi = float(np.interp(ts, tv, theta))
+            c, s = math.cos(phi), math.sin(phi)
+            p0 = pivot[int(np.clip(np.searchsorted(tv, ts), 0, len(tv) - 1))]
+            world = p0 + np.column_stack([uw[:, 0] * c - uw[:, 1] * s, uw[:, 0] * s + uw[:, 1] * c,
+                                          np.zeros(len(uw))])
+            out.append(self.calibration.project(world))
+        return out
+
+    def geometry(self, t_s: float) -> SceneGeometry:
+        parts = []
+        half = 0.5 * self.vane_width_px
+        for blade in self._blades(t_s):
+            for a, b in zip(blade[:-1], blade[1:]):
+                e = b - a
+                ln = math.hypot(*e)
+                if ln > 1e-9:
+                    n = np.array([-e[1], e[0]]) / ln * half
+                    parts.append(np.array([a + n, b + n, b - n, a - n]))
+        return SceneGeometry(filaments=(self.centreline(t_s),), vanes=tuple(parts))
+
+    def vane_truth(self, t_s: float) -> list[dict]:
+        from scipy.spatial import cKDTree
+
+        blades = self._blades(t_s)
+        if not blades:
+            return []
+        tree = cKDTree(_densify(self.centreline(t_s), 0.25))
+        rows = []
+        for k, blade in enumerate(blades):
+            dense = _densify(blade, 0.25)
+            dist, _ = tree.query(dense)
+            j = int(np.argmin(dist))
+            gap = float(dist[j]) - 0.5 * (self.width_px + self.vane_width_px)
+            d = blade[-1] - blade[0]
+            rows.append({"vane": k, "theta_rad": math.atan2(d[1], d[0]), "x_px": float(dense[j, 0]),
+                         "y_px": float(dense[j, 1]), "gap_px": gap, "contact": gap <= 0})
+        return rows
+
+    def events_between(self, t_first: float, t_last: float, fps_hz: float) -> list[dict]:
+        """Contact transitions from the sign of the image gap (see the class notes)."""
+        if not self.vane_keys:
+            return []
+        step = 0.1 / fps_hz
+        ts = np.arange(t_first, t_last + 0.5 * step, step)
+        gaps = np.array([[r["gap_px"] for r in self.vane_truth(float(t))] for t in ts])
+        out = []
+        for k in range(gaps.shape[1]):
+            g = gaps[:, k]
+            for i in np.nonzero((g[:-1] > 0) != (g[1:] > 0))[0]:
+                t_cross = ts[i] + step * g[i] / (g[i] - g[i + 1])
+                kind = "contact_start" if g[i] > 0 else "contact_end"
+                out.append({"vane": k, "kind": kind, "t_s": float(t_cross), "t_err_s": step})
+        return sorted(out, key=lambda e: e["t_s"])
+
+    def describe(self) -> dict:
+        return {"kind": "simulation", "folder": str(self.folder), "time_offset_s": self.offset,
+                "element_length_m": self.element_length, "n_nodes": len(self.node_ids),
+                "sim_interval_s": [float(self.t[0]), float(self.t[-1])],
+                "vanes": [{"vane": k, "rotor": r, "rotor_vane": v}
+                          for k, (r, v) in enumerate(self.vane_keys)],
+                "calibration": self.calibration.to_dict()}
+
+
+# -- writing footage and truth -----------------------------------------------------------
+
+class FootageWriter:
+    """Base of the footage writers (registry :data:`FOOTAGE_WRITERS`).
+
+    A writer is created with the target folder and the frame geometry,
+    receives frames in order with :meth:`write` and returns from
+    :meth:`close` the name of the footage path inside the folder (the folder
+    itself for image sequences). ``max_bits`` is the deepest data the
+    container stores losslessly.
+    """
+
+    name = ""
+    max_bits = 16
+
+    def __init__(self, folder: Path, *, n_frames: int, fps_hz: float, t0_s: float,
+                 exposure_s: float, shot: str, layout: str) -> None:
+        self.folder, self.n_frames, self.fps_hz, self.t0_s = folder, n_frames, fps_hz, t0_s
+        self.exposure_s, self.shot, self.layout = exposure_s, shot, layout
+
+    def write(self, index: int, image: np.ndarray) -> None:
+        raise NotImplementedError
+
+    def close(self) -> str:
+        return "."
+
+
+class _TiffFolderWriter(FootageWriter):
+    name = "tiff"
+
+    def write(self, index: int, image: np.ndarray) -> None:
+        import tifffile
+
+        tifffile.imwrite(self.folder / f"frame_{index:06d}.tif", image)
+
+
+class _PngFolderWriter(FootageWriter):
+    name = "png"
+
+    def write(self, index: int, image: np.ndarray) -> None:
+        if not cv2.imwrite(str(self.folder / f"frame_{index:06d}.png"), image):
+            raise UserError("OpenCV could not write the frame", file=self.folder)
+
+
+class _TiffStackWriter(FootageWriter):
+    name = "tiff-stack"
+
+    def write(self, index: int, image: np.ndarray) -> None:
+        import tifffile
+
+        if index == 0:
+            self._tif = tifffile.TiffWriter(self.folder / "footage.tif", bigtiff=True)
+        self._tif.write(image, contiguous=True)
+
+    def close(self) -> str:
+        self._tif.close()
+        return "footage.tif"
+
+
+class _AviWriter(FootageWriter):
+    """Lossless FFV1 in AVI, 8-bit grey, at a 25 fps *playback* rate.
+
+    FFmpeg's AVI muxer cannot time-stamp 4000 fps; high-speed camera exports
+    likewise store a playback rate, and the recording rate is in the sidecar.
+    """
+
+    name = "avi"
+    max_bits = 8
+
+    def write(self, index: int, image: np.ndarray) -> None:
+        if index == 0:
+            h, w = image.shape
+            self._vw = cv2.VideoWriter(str(self.folder / "footage.avi"),
+                                       cv2.VideoWriter_fourcc(*"FFV1"), 25.0, (w, h),
+                                       isColor=False)
+            if not self._vw.isOpened():
+                raise UserError("OpenCV cannot write FFV1 AVI here", file=self.folder)
+        self._vw.write(image)
+
+    def close(self) -> str:
+        self._vw.release()
+        return "footage.avi"
+
+
+class _HxlinkWriter(FootageWriter):
+    """NAC HXLink BMP export: ``{shot}_{k:08d}.bmp`` (k from 0) and ``{shot}_bmp.txt``."""
+
+    name = "hxlink"
+    max_bits = 8
+
+    def __init__(self, folder: Path, **options: Any) -> None:
+        super().__init__(folder, **options)
+        top = self.t0_s * self.fps_hz
+        if abs(top - round(top)) > 1e-6:
+            raise UserError("HXLink footage needs camera.t0_s to be a whole number of frame "
+                            "periods (times are frame / rate from the trigger)",
+                            field="camera.t0_s", value=self.t0_s)
+        self.top = int(round(top))
+
+    def write(self, index: int, image: np.ndarray) -> None:
+        if not cv2.imwrite(str(self.folder / f"{self.shot}_{index:08d}.bmp"), image):
+            raise UserError("OpenCV could not write the frame", file=self.folder)
+
+    def close(self) -> str:
+        (self.folder / f"{self.shot}_bmp.txt").write_text(hxlink_header(
+            top_frame=self.top, bottom_frame=self.top + self.n_frames - 1, fps_hz=self.fps_hz,
+            exposure_s=self.exposure_s, layout=self.layout))
+        return "."
+
+
+def hxlink_header(*, top_frame: int, bottom_frame: int, fps_hz: float, exposure_s: float,
+                  layout: str = "original", camera: str = "GX-3") -> str:
+    """Text of a ``{shot}_bmp.txt`` header in the original or BatchConv2 layout.
+
+    The original layout carries the frame range as ``Top Frame`` /
+    ``Bottom Frame`` rows with times relative to the trigger printed to 1 us
+    (no explicit rate line, as in the archived exports); the BatchConv2 layout
+    has ``TopFrame``/``BottomFrame``/``Frame_Rate`` keys and a deliberately
+    wrong ``[CONV_PARAM]`` time block, as BatchConv2 copies it from a template.
+    """
+    n = bottom_frame - top_frame + 1
+    if layout == "batchconv2":
+        speed = 1.0 / exposure_s / 1000.0 if exposure_s > 0 else 0.0
+        return "\n".join([
+            "[HEADER]", f"Type: {camera}", f"TopFrame: {top_frame}", f"BottomFrame: {bottom_frame}",
+            f"Frame_Rate: {fps_hz:g}", f"Frame_SRC_Rate: {fps_hz:g}",
+            f"Shutter_SRC_Speed: {speed:g}k" if speed else "Shutter_SRC_Speed: OPEN",
+            "Color_Bit: 8", "", "[CONV_PARAM]", "BEGIN_TIME=+0.280000", "END_TIME=+0.340000", ""])
+    exposure_us = exposure_s * 1e6
+    lines = ["[Camera Information]", f"Camera Type: {camera}", "", "[Recording Information]",
+             f"Frames: {n}", f"ShutterSpeed: OPEN({exposure_us:.1f}us)", "TriggerSelect: CENTER",
+             "", "[File Information]", "File Format: BMP",
+             f"Top Frame,{top_frame:+d},{0:08d},{top_frame / fps_hz:+.6f}",
+             f"Bottom Frame,{bottom_frame:+d},{n - 1:08d},{bottom_frame / fps_hz:+.6f}", ""]
+    return "\n".join(lines)
+
+
+FOOTAGE_WRITERS: Mapping[str, type[FootageWriter]] = {
+    c.name: c for c in (_TiffFolderWriter, _PngFolderWriter, _TiffStackWriter, _AviWriter,
+                        _HxlinkWriter)
+}
+
+
+class _TableStream:
+    """Append row groups to a Parquet table; renamed into place on success."""
+
+    def __init__(self, path: Path, columns: tuple[str, ...], types: Mapping[str, Any]) -> None:
+        import pyarrow as pa
+
+        self.path, self.columns = path, columns
+        self.schema = pa.schema([(c, types[c]) for c in columns])
+        self.rows: dict[str, list] = {c: [] for c in columns}
+        self._writer = None
+        self._tmp = path.with_name(f".{path.name}.tmp")
+
+    def add(self, rows: Mapping[str, Any]) -> None:
+        for c in self.columns:
+            v = rows[c]
+            self.rows[c].extend(v if isinstance(v, (list, np.ndarray)) else [v])
+        if len(self.rows[self.columns[0]]) > 200_000:
+            self.flush()
+
+    def flush(self) -> None:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        if self._writer is None:
+            self._writer = pq.ParquetWriter(self._tmp, self.schema)
+        self._writer.write_table(pa.table({c: self.rows[c] for c in self.columns}, schema=self.schema))
+        self.rows = {c: [] for c in self.columns}
+
+    def close(self) -> None:
+        import os
+
+        self.flush()
+        self._writer.close()
+        os.replace(self._tmp, self.path)
+
+
+@dataclass(frozen=True)
+class SynthResult:
+    """What :func:`write_synthetic` produced.
+
+    Attributes
+    ----------
+    status : {"ok", "failed"}
+    message : str
+    footage : Path
+        The footage path to give :func:`tracking.open_footage`.
+    truth : Path
+        Folder of the truth tables and ``summary.json``.
+    n_frames : int
+        Frames written.
+    n_centreline_points : int
+        Truth centreline rows written.
+    wall_s : float
+        Wall time [s].
+    """
+
+    status: str
+    message: str
+    footage: Path
+    truth: Path
+    n_frames: int
+    n_centreline_points: int
+    wall_s: float
+
+
+def _truth_points(line: np.ndarray, spacing: float, shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """Points every `spacing` px of arc length inside the image, and their arc length."""
+    height, width = shape
+    inside = ((line[:, 0] >= -0.5) & (line[:, 0] <= width - 0.5)
+              & (line[:, 1] >= -0.5) & (line[:, 1] <= height - 0.5))
+    if inside.sum() < 2:
+        return np.zeros((0, 2)), np.zeros(0)
+    idx = np.nonzero(inside)[0]
+    part = line[idx[0]:idx[-1] + 1]
+    seg = np.hypot(*np.diff(part, axis=0).T)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    stations = np.arange(0.0, s[-1] + 1e-9, spacing)
+    pts = np.column_stack([np.interp(stations, s, part[:, 0]), np.interp(stations, s, part[:, 1])])
+    return pts, stations
+
+
+def write_synthetic(scene: Any, renderer: Renderer, out_dir: str | Path, *, n_frames: int,
+                    fps_hz: float, t0_s: float, rng: np.random.Generator, fmt: str = "tiff",
+                    calibration: Any = None, truth_spacing_px: float = 1.0,
+                    shot: str = "synthetic", hxlink_layout: str = "original",
+                    extra_summary: Mapping[str, Any] | None = None,
+                    progress: bool = False) -> SynthResult:
+    """Render `n_frames` of `scene` into ``out_dir/footage`` and ``out_dir/truth``.
+
+    Parameters
+    ----------
+    scene : ParametricScene or SimulationScene
+        Anything with ``geometry(t)``, ``centreline(t)``, ``vane_truth(t)``,
+        ``events_between(t0, t1, fps)`` and ``describe()``.
+    renderer : Renderer
+    out_dir : path-like
+    n_frames : int
+    fps_hz, t0_s : float
+        Frame rate [Hz] and mid-exposure time of frame 0 [s]; frame ``k`` is
+        stamped ``t0_s + k / fps_hz``.
+    rng : numpy.random.Generator
+        Noise source (frames are rendered in order from it).
+    fmt : str
+        A :data:`FOOTAGE_WRITERS` name.
+    calibration : Calibration, optional
+        Gives ``x_m, y_m`` (plane coordinates) and ``gap_m``; copied into the
+        footage folder and named in the sidecar. Without it those columns are
+        NaN.
+    truth_spacing_px : float
+        Arc-length spacing of the truth centreline points [px].
+    shot, hxlink_layout : str
+        HXLink file names and header layout.
+    extra_summary : mapping, optional
+        Added to ``truth/summary.json`` (e.g. the resolved scene file).
+    progress : bool
+        Show a tqdm progress bar.
+
+    Returns
+    -------
+    SynthResult
+
+    Notes
+    -----
+    Frames stream to disk and the centreline truth streams to Parquet in row
+    groups, so memory is bounded for any `n_frames`. Each output (the footage
+    folder, each table, the summary) appears under its final name only when
+    complete; an existing ``footage`` folder is replaced at the end.
+    """
+    import os
+    import shutil
+    import tempfile
+    import time
+
+    import pyarrow as pa
+    import tomli_w
+
+    from filwind import __version__
+    from filwind._io import atomic_path, write_json, write_table
+
+    from .calibration import save_calibration
+    from .schema import CENTRELINE, EVENTS, FRAMES, VANES
+
+    if fmt not in FOOTAGE_WRITERS:
+        raise UserError(f"must be one of {sorted(FOOTAGE_WRITERS)}", field="output.format", value=fmt)
+    writer_cls = FOOTAGE_WRITERS[fmt]
+    if renderer.bit_depth > writer_cls.max_bits:
+        raise UserError(f"{fmt} stores at most {writer_cls.max_bits}-bit frames; set "
+                        f"camera.bit_depth <= {writer_cls.max_bits} or use tiff",
+                        field="camera.bit_depth", value=renderer.bit_depth)
+    if not (isinstance(n_frames, int) and n_frames >= 1):
+        raise UserError("must be an integer >= 1", field="camera.n_frames", value=n_frames)
+    start = time.perf_counter()
+    out = Path(out_dir)
+    truth = out / "truth"
+    truth.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=".footage.", dir=out))
+    shape = renderer.shape
+    try:
+        writer = writer_cls(tmp, n_frames=n_frames, fps_hz=fps_hz, t0_s=t0_s,
+                            exposure_s=renderer.optics.exposure_s, shot=shot, layout=hxlink_layout)
+        f64, i64 = pa.float64(), pa.int64()
+        cl = _TableStream(truth / "centreline.parquet", CENTRELINE,
+                          {"frame": i64, "t_s": f64, "point": i64, "s_px": f64, "x_px": f64,
+                           "y_px": f64, "x_m": f64, "y_m": f64, "width_px": f64, "strength": f64})
+        vane_rows: list[dict] = []
+        frame_rows: list[dict] = []
+        n_points = 0
+        frames = range(n_frames)
+        if progress:
+            from tqdm import tqdm
+
+            frames = tqdm(frames, unit="frame", desc="synth")
+        contrast = renderer.photometry.contrast_dn
+        for k in frames:
+            t = t0_s + k / fps_hz
+            writer.write(k, renderer.render(scene.geometry, t, rng=rng))
+            pts, s_px = _truth_points(scene.centreline(t), truth_spacing_px, shape)
+            xy_m = calibration.pixels_to_plane(pts) if calibration is not None and len(pts) \
+                else np.full((len(pts), 2), np.nan)
+            cl.add({"frame": [k] * len(pts), "t_s": [t] * len(pts), "point": np.arange(len(pts)),
+                    "s_px": s_px, "x_px": pts[:, 0], "y_px": pts[:, 1], "x_m": xy_m[:, 0],
+                    "y_m": xy_m[:, 1], "width_px": [renderer.width_px] * len(pts),
+                    "strength": [contrast] * len(pts)})
+            n_points += len(pts)
+            frame_rows.append({"frame": k, "t_s": t, "status": "ok" if len(pts) else "no_filament",
+                               "n_points": len(pts)})
+            for row in scene.vane_truth(t):
+                scale = (float(calibration.metres_per_pixel([[row["x_px"], row["y_px"]]])[0])
+                         if calibration is not None else math.nan)
+                vane_rows.append({"frame": k, "t_s": t, **row, "gap_m": row["gap_px"] * scale})
+        name = writer.close()
+        cl.close()
+        import pandas as pd
+
+        def table(rows, cols):
+            df = pd.DataFrame(rows, columns=list(cols))
+            if "frame" in df:
+                df["frame"] = df["frame"].astype(np.int64)
+            return df
+
+        write_table(table(vane_rows, VANES), truth / "vanes")
+        write_table(table(frame_rows, FRAMES), truth / "frames")
+        half = 0.5 * renderer.optics.exposure_s
+        events = scene.events_between(t0_s - half, t0_s + (n_frames - 1) / fps_hz + half, fps_hz)
+        write_table(table(events, EVENTS), truth / "events")
+        sidecar = {"fps_hz": float(fps_hz), "t0_s": float(t0_s), "timestamp": "mid-exposure",
+                   "bit_depth": renderer.bit_depth, "polarity": renderer.photometry.polarity,
+                   "vanes_in_view": bool(getattr(scene, "vanes_visible", True) and scene.vane_truth(t0_s)),
+                   "camera": "filwind synth", "notes": f"synthetic footage, filwind {__version__}"}
+        if renderer.optics.exposure_s > 0:
+            sidecar["exposure_s"] = renderer.optics.exposure_s
+        if calibration is not None:
+            save_calibration(calibration, tmp / "calibration.toml")
+            sidecar["calibration"] = "calibration.toml"
+        with atomic_path(tmp / "footage.toml") as side_tmp:
+            side_tmp.write_text(tomli_w.dumps(sidecar))
+        target = out / "footage"
+        if target.exists():
+            old = Path(tempfile.mkdtemp(prefix=".footage.old.", dir=out))
+            os.replace(target, old / "footage")
+            os.replace(tmp, target)
+            shutil.rmtree(old)
+        else:
+            os.replace(tmp, target)
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp)
+    nz = renderer.noise
+    sigma_bg = float(noise_std(renderer.photometry.background_dn, nz))
+    summary = {
+        "status": "ok", "message": f"rendered {n_frames} frames",
+        "n_frames": n_frames, "n_centreline_points": n_points, "fps_hz": fps_hz, "t0_s": t0_s,
+        "footage": str(target / name) if name != "." else str(target), "format": fmt,
+        "scene": scene.describe(),
+        "render": {"width_px": shape[1], "height_px": shape[0],
+                   "filament_width_px": renderer.width_px, "bit_depth": renderer.bit_depth,
+                   "psf_sigma_px": renderer.optics.psf_sigma_px,
+                   "exposure_s": renderer.optics.exposure_s, "subsamples": renderer.optics.subsamples,
+                   "photometry": {k: getattr(renderer.photometry, k) for k in
+                                  ("background_dn", "contrast_dn", "polarity", "gradient_dn_per_px",
+                                   "vignetting", "vane_contrast_dn")},
+                   "noise": {"gain_e_per_dn": nz.gain_e_per_dn, "read_noise_dn": nz.read_noise_dn,
+                             "shot": nz.shot, "sigma_background_dn": sigma_bg,
+                             "snr": renderer.photometry.contrast_dn / sigma_bg if sigma_bg > 0 else None,
+                             "snr_definition": "contrast_dn / noise std at background_dn"}},
+        "truth_spacing_px": truth_spacing_px,
+        "wall_s": time.perf_counter() - start, "version": __version__,
+    }
+    if extra_summary:
+        summary.update(extra_summary)
+    write_json(summary, truth / "summary.json")
+    footage = Path(summary["footage"])
+    return SynthResult(status="ok", message=summary["message"], footage=footage, truth=truth,
+                       n_frames=n_frames, n_centreline_points=n_points,
+                       wall_s=summary["wall_s"])
+
+
+def synthesize(config: SceneConfig, out_dir: str | Path, *, progress: bool = False) -> SynthResult:
+    """Render the footage and truth a scene file describes (``filwind synth``).
+
+    Parameters
+    ----------
+    config : SceneConfig
+        From :func:`load_scene` or :func:`parse_scene`. With a
+        ``[simulation]`` section the simulation folder and calibration file
+        (paths relative to the scene file) are used, else the parametric
+        scene with a scale calibration of ``camera.pixel_size_m``.
+    out_dir : path-like
+        Receives ``footage/`` and ``truth/``.
+    progress : bool
+        Show a progress bar.
+    """
+    from .calibration import ScaleCalibration, load_calibration
+
+    cam, out = config.sections["camera"], config.sections["output"]
+    renderer, rng = renderer_for(config)
+    sim = config.sections["simulation"]
+    if sim is not None:
+        base = config.file.parent if config.file is not None else Path.cwd()
+        calibration = load_calibration(base / sim["calibration"])
+        scene: Any = SimulationScene(base / sim["folder"], calibration=calibration,
+                                     shape=renderer.shape, width_px=sim["filament_width_px"],
+                                     vane_width_px=sim["vane_width_px"],
+                                     time_offset_s=sim["time_offset_s"])
+    else:
+        scene = parametric_scene(config)
+        calibration = ScaleCalibration(pixel_size_m=cam["pixel_size_m"])
+    resolved = {**config.sections, "vane": list(config.vanes)}
+    try:
+        return _write_config(scene, renderer, out_dir, config, calibration, rng, resolved, progress)
+    except UserError as err:
+        raise _in_file(err, config.file) from err
+
+
+def _write_config(scene, renderer, out_dir, config, calibration, rng, resolved, progress):
+    cam, out = config.sections["camera"], config.sections["output"]
+    return write_synthetic(scene, renderer, out_dir, n_frames=cam["n_frames"], fps_hz=cam["fps_hz"],
+                           t0_s=cam["t0_s"], rng=rng, fmt=out["format"], calibration=calibration,
+                           truth_spacing_px=out["truth_spacing_px"], shot=out["shot"],
+                           hxlink_layout=out["hxlink_layout"],
+                           extra_summary={"scene_file": None if config.file is None else str(config.file),
+                                          "resolved_scene": resolved},
+                           progress=progress)
+
+
+def example_scene_toml() -> str:
+    """A complete parametric scene file with every key at its default (TOML text)."""
+    import tomli_w
+
+    data = {name: {f.name: f.default for f in fields if f.default is not None and f.default is not REQUIRED}
+            for name, fields in SECTIONS.items() if name != "simulation"}
+    data["vane"] = [{**{f.name: f.default for f in VANE_FIELDS if f.default is not REQUIRED}, **v}
+                    for v in DEFAULT_VANES]
+    return ("# filwind synth scene: every key with its default; see docs/tracking.md\n"
+            + tomli_w.dumps(data))
