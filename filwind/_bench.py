@@ -18,6 +18,7 @@ BENCHMARKS: Mapping[str, tuple[str, str]] = {
     "stability": ("simulator._bench_stability", "stiff and extreme cases: completed or clear diagnostic"),
     "components": ("simulator._bench_components", "string-only step cost with and without contact code"),
     "paper": ("simulator._bench_paper", "paper scene: wall time and error against a refined run"),
+    "model": ("simulator._bench_model", "filament model evaluation cost vs mesh; numba kernel vs NumPy twin"),
     "tracking": ("tracking._bench", "centreline and vane accuracy, robustness, throughput"),
     "scores": ("validation._bench", "ISO/TS 18571 speed and agreement against objective-rating-metrics"),
 }
