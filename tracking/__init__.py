@@ -2,12 +2,21 @@
 
 from ._footage import DEFAULT_FPS_HZ, Frame, FrameSequence, open_footage, read_sidecar
 from ._readers import READERS, FrameReader, parse_hxlink_header
-from .synthetic import (Noise, Optics, Photometry, Renderer, SceneGeometry, render_frame)
+from .calibration import (CALIBRATIONS, CameraModel, HomographyCalibration, ScaleCalibration,
+                          calibrate_checkerboard, calibrate_markers, calibrate_scale,
+                          load_calibration, save_calibration)
+from .synthetic import (Noise, Optics, Photometry, Renderer, SceneGeometry, load_scene,
+                        parse_scene, render_frame, synthesize, write_synthetic)
 
 __all__: list[str] = [
     # footage I/O (part A)
     "open_footage", "read_sidecar", "Frame", "FrameSequence", "FrameReader", "READERS",
     "DEFAULT_FPS_HZ", "parse_hxlink_header",
+    # calibration (part A)
+    "CameraModel", "ScaleCalibration", "HomographyCalibration", "CALIBRATIONS",
+    "calibrate_scale", "calibrate_checkerboard", "calibrate_markers", "save_calibration",
+    "load_calibration",
     # synthetic footage (part A)
     "Renderer", "render_frame", "SceneGeometry", "Optics", "Photometry", "Noise",
+    "load_scene", "parse_scene", "synthesize", "write_synthetic",
 ]
