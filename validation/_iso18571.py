@@ -44,6 +44,9 @@ ISO_SAMPLING_INTERVAL_S = 1e-4
 ISO_GRADES = ((0.94, "excellent"), (0.80, "good"), (0.58, "fair"), (-math.inf, "poor"))
 
 _MIN_SAMPLES = 16
+#: largest DTW band (cells) the magnitude score may allocate: 2e8 cells = 1.6 GB
+#: of float64, i.e. about 3.1 s of signal at 10 kHz
+MAX_DTW_CELLS = 200_000_000
 
 
 @dataclass(frozen=True)
@@ -356,7 +359,9 @@ def iso18571(reference, comparison, *, dt_s: float = ISO_SAMPLING_INTERVAL_S,
     -------
     ISO18571Rating
         With ``status="failed"`` and NaN sub-scores from the failing step on
-        when a score is undefined (e.g. a reference that is identically zero).
+        when a score is undefined (e.g. a reference that is identically zero)
+        or the DTW band would exceed :data:`MAX_DTW_CELLS` (windows longer
+        than about 3 s at 10 kHz).
 
     Notes
     -----
@@ -415,6 +420,9 @@ def iso18571(reference, comparison, *, dt_s: float = ISO_SAMPLING_INTERVAL_S,
         t_ts, c_ts = _overlap(ref, cmp, lag)
         n_s = t_ts.size
         radius = min(n_s, max(1, int(np.ceil(prm.dtw_band * n_s))))
+        if n_s * (2 * radius - 1) > MAX_DTW_CELLS:
+            raise ValueError(f"magnitude score needs a {n_s} x {2 * radius - 1} DTW band, more than "
+                             f"{MAX_DTW_CELLS:.0e} cells; rate a shorter window")
         pi, pj = _dtw_warp(c_ts, t_ts, radius)
         eps_mag = _l1_ratio(c_ts[pi], t_ts[pj], "magnitude")
         values.update(dtw_radius=radius, warping_path_length=pi.size, magnitude_error=eps_mag,

@@ -32,6 +32,9 @@ UNIT_SUFFIXES = ("m_s2", "m_s", "rad_s2", "rad_s", "N_m", "kg_m", "mm", "um", "m
 
 INTERPOLATIONS = ("cubic", "linear")
 
+#: most samples of the common grid; a finer default step is coarsened (and said)
+MAX_GRID_SAMPLES = 2_000_000
+
 
 
 def _excluded_steps(s: _Series, t0: float, t1: float) -> float:
@@ -292,7 +295,8 @@ def score(reference, comparison, *, metrics: Sequence[str | Metric] | None = Non
         their time stamps over the overlap.
     dt_s : float, optional
         Step of the common grid [s]; default the smaller of the two median
-        input steps.
+        input steps, coarsened if the grid would exceed
+        ``MAX_GRID_SAMPLES`` (2e6) samples (said in ``message``).
     iso_parameters : ISO18571Parameters, optional
     labels : (str, str)
         Names for messages and errors (the CLI passes the file names).
@@ -365,6 +369,9 @@ def score(reference, comparison, *, metrics: Sequence[str | Metric] | None = Non
         step = float(np.median(np.diff(t)))
     else:
         step = dt_s if dt_s is not None else min(np.median(np.diff(ref.t)), np.median(np.diff(cmp.t)))
+        if (t1 - t0) / step + 1 > MAX_GRID_SAMPLES:
+            step = (t1 - t0) / (MAX_GRID_SAMPLES - 1)
+            notes.append(f"common grid coarsened to dt = {step:.4g} s ({MAX_GRID_SAMPLES} samples)")
         t = _grid(t0, t1, step)
         m, c, method = f_ref(t), f_cmp(t), interpolation
     if t.size < 2:

@@ -148,3 +148,14 @@ def test_cli_missing_file_and_bad_option(tmp_path, capsys):
     assert "nope.csv: file not found" in capsys.readouterr().err
     assert main(["score", str(ref), str(ref), "--dt-s", "-1"]) == 2
     assert "--dt-s" in capsys.readouterr().err
+
+
+def test_a_too_fine_common_grid_is_coarsened_and_said(monkeypatch):
+    import validation._scores as scores_module
+
+    monkeypatch.setattr(scores_module, "MAX_GRID_SAMPLES", 1001)
+    s = score(_series(np.arange(2001) / 4000.0), _series(np.arange(50001) / 1e5),
+              metrics=("sprague-geers",))
+    assert s.n_samples == 1001 and s.dt_s == pytest.approx(0.5 / 1000)
+    assert "coarsened" in s.message and s.status == "ok"
+    assert s.values["sprague-geers"]["M"] == pytest.approx(0.0, abs=1e-6)

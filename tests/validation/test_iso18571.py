@@ -177,3 +177,13 @@ def test_agrees_with_objective_rating_metrics():
         ours = iso18571(ref, cmp)
         for key, value in want.items():
             assert getattr(ours, key) == pytest.approx(value, abs=1e-3), key
+
+
+def test_oversized_dtw_band_fails_cleanly_keeping_earlier_scores(monkeypatch):
+    import validation._iso18571 as iso_module
+
+    monkeypatch.setattr(iso_module, "MAX_DTW_CELLS", 1000)
+    x = _band_limited(np.random.default_rng(6), 200)
+    r = iso18571(x, 1.1 * x)
+    assert r.status == "failed" and "DTW band" in r.message
+    assert r.corridor > 0.0 and r.phase == 1.0 and math.isnan(r.magnitude) and math.isnan(r.R)
