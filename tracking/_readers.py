@@ -455,7 +455,8 @@ def parse_hxlink_header(path: str | Path) -> dict:
     number of a row is the frame number, the last its time relative to the
     trigger (negative before a centre trigger). The frame rate is the
     ``Record Rate``/``Frame Rate`` key when present, else ``(bottom - top) /
-    (t_bottom - t_top)``. Lines are found by content, not by fixed line
+    (t_bottom - t_top)``, snapped to a whole number of Hz when that is within
+    the 1 us resolution of the printed times. Lines are found by content, not by fixed line
     numbers (an off-by-one on fixed indices silently drops the shutter).
 
     *BatchConv2 layout* (starts with ``Type: GX-8`` or similar): keys
@@ -517,7 +518,11 @@ def parse_hxlink_header(path: str | Path) -> dict:
         if rate is not None:
             fps = number("Record Rate", re.sub(r"[^\d.+-eE]", "", rate))
         elif bottom > top and t_bottom > t_top:
+            # times are printed to 1 us: snap to the whole-Hz rate they are consistent with
             fps = (bottom - top) / (t_bottom - t_top)
+            tol = fps * 1.5e-6 / (t_bottom - t_top)
+            if abs(fps - round(fps)) <= tol:
+                fps = float(round(fps))
         else:
             fps = None
         shutter = keys.get("shutterspeed")
