@@ -288,7 +288,7 @@ def sweeps(case: Case, model, *, quick: bool) -> list[tuple[str, str, Integrator
     for f in ((0.9,) if quick else (0.9, 0.45)):
         out.append(("rk4", f"h={f * h_lim:.3g}", IntegratorOptions(step_s=f * h_lim)))
     for name, tols in (("rk45", (1e-4,) if quick else (1e-4, 1e-7)),
-                       ("dop853", (1e-6,) if quick else (1e-5, 1e-9))):
+                       ("dop853", (1e-6,) if quick else (1e-5, 1e-8))):
         for tol in tols:
             out.append((name, f"rtol={tol:g}", IntegratorOptions(rtol=tol, atol=tol * s)))
     for tol in ((1e-4,) if quick else (1e-3, 1e-4, 1e-5, 1e-6)):
@@ -305,6 +305,8 @@ def run_case(case: Case, *, quick: bool, repeats: int, max_wall_s: float, log) -
     for ne in (case.quick_meshes or case.meshes[:1]) if quick else case.meshes:
         raw = case.raw(ne)
         model = build_model(parse_scene(raw))
+        q0, v0 = model.initial_state()
+        model.force(0.0, q0, v0), model.jacobians(0.0, q0, v0)  # warm-up (JIT, caches): untimed
         ref = None
         if case.reference is not None:
             t0 = time.perf_counter()
@@ -388,7 +390,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--repeats", type=int, default=3, help="timed repeats per run (median)")
     parser.add_argument("--cases", nargs="*", default=list(CASES), choices=list(CASES),
                         metavar="CASE", help=f"subset of {list(CASES)}")
-    parser.add_argument("--max-run-s", type=float, default=30.0,
+    parser.add_argument("--max-run-s", type=float, default=20.0,
                         help="wall limit of one run [s]; longer runs are recorded as failed")
     parser.add_argument("--compare", action="store_true",
                         help="also run Exudyn (pip install filwind[compare]) on the moving "

@@ -7,6 +7,8 @@ import math
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+from scipy.linalg.lapack import dgbtrf as _dgbtrf
+from scipy.linalg.lapack import dgbtrs as _dgbtrs
 
 from ._base import Integrator
 
@@ -26,6 +28,42 @@ def galpha_coefficients(rho_inf: float) -> tuple[float, float, float, float]:
     gamma = 0.5 - am + af
     beta = 0.25 * (gamma + 0.5) ** 2
     return am, af, gamma, beta
+
+
+class _Factorization:
+    """LU of the iteration matrix: LAPACK banded (``dgbtrf``) when unconstrained and
+    narrow-banded (ANCF meshes in node order: half-bandwidth 11), else SuperLU.
+
+    Both raise nothing: ``ok`` is False for an exactly singular matrix.
+    """
+
+    _MAX_BAND = 64
+
+    def __init__(self, A: sp.csc_matrix, *, banded_ok: bool) -> None:
+        A = sp.coo_matrix(A)
+        n = A.shape[0]
+        off = A.row - A.col
+        kl = int(max(0, off.max(initial=0)))
+        ku = int(max(0, -off.min(initial=0)))
+        self.ok = True
+        if banded_ok and max(kl, ku) <= self._MAX_BAND and n > 2 * (kl + ku):
+            ab = np.zeros((2 * kl + ku + 1, n))
+            np.add.at(ab, (kl + ku + A.row - A.col, A.col), A.data)
+            self._lu, self._piv, info = _dgbtrf(ab, kl, ku)
+            self._band = (kl, ku)
+            self.ok = info == 0
+            self._splu = None
+        else:
+            try:
+                self._splu = spla.splu(sp.csc_matrix(A))
+            except RuntimeError:  # exactly singular
+                self.ok = False
+
+    def solve(self, b: np.ndarray) -> np.ndarray:
+        if self._splu is not None:
+            return self._splu.solve(b)
+        x, _ = _dgbtrs(self._lu, *self._band, b, self._piv)
+        return x
 
 
 class GeneralizedAlpha(Integrator):
@@ -53,8 +91,9 @@ class GeneralizedAlpha(Integrator):
     ``D = dQ/dv``, ``beta' = h^2 beta (1-alpha_f)/(1-alpha_m)``,
     ``gamma' = h gamma (1-alpha_f)/(1-alpha_m)``,
 
-    from the system's analytic sparse Jacobians, factorised by SuperLU (the
-    ANCF matrices are banded, so fill-in stays banded). The geometric
+    from the system's analytic sparse Jacobians, factorised by LAPACK's banded
+    LU when there are no algebraic constraints (ANCF meshes in node order are
+    banded, half-bandwidth 11) and by SuperLU otherwise. The geometric
     stiffness of the constraint forces ``(Phi_q^T lam)_q`` is neglected (it
     only slows convergence). Modified Newton (``jacobian_reuse``) keeps the
     factorisation across iterations and steps and re-evaluates the Jacobians
@@ -63,7 +102,12 @@ class GeneralizedAlpha(Integrator):
     position increment in the weighted RMS norm with the estimated rate
     (``rate / (1 - rate) |dq| < tol_N``, ``tol_N = max(10 eps / rtol,
     min(0.03, sqrt(rtol)))`` as in scipy's Radau), so the Newton error stays
-    a small fraction of the local error tolerance.
+    a small fraction of the local error tolerance. As in Hairer & Wanner's
+    RADAU5, the rate measured on a recent step is carried over: a first
+    correction with ``rate / (1 - rate) |dq| < tol_N`` is accepted without a
+    second residual evaluation, for at most 10 steps before the rate is
+    measured again (and never across a new factorisation), which halves the
+    cost of nearly linear steps.
 
     Step-size control (unless ``fixed_step``): the local position error is
     estimated as ``h^2 |beta - 1/6| (a1 - a0)`` (Zienkiewicz & Xie 1991 for
@@ -95,6 +139,9 @@ class GeneralizedAlpha(Integrator):
             options.spectral_radius)
         self._m = system.n_constraints
         self._M = sp.csc_matrix(system.mass)
+        # M @ x in the Newton loop: a dense product is cheaper than the sparse call
+        # overhead up to a few hundred coordinates
+        self._mass_dot = (self._M.toarray().dot if system.n <= 300 else self._M.dot)
         self.a = self._accelerations(self.t, self.q, self.v)
         self._abar = self.a.copy()
         self._lam = self._initial_multipliers()
@@ -105,7 +152,8 @@ class GeneralizedAlpha(Integrator):
         self._jac_fresh = False   # evaluated for the current step attempt
         self._lu = None
         self._lu_h = math.nan
-        self._G_lu = None
+        self._rate = None         # last measured Newton contraction rate
+        self._since_check = 0     # steps accepted after one iteration since it was measured
         if options.step_s is not None:
             self.h = min(float(options.step_s), options.max_step_s)
         else:
@@ -151,12 +199,11 @@ class GeneralizedAlpha(Integrator):
         if self._m:
             G = sp.csc_matrix(self.system.constraint_jacobian(t, q))
             S = sp.bmat([[S, G.T], [G, None]], format="csc")
-        try:
-            self._lu = spla.splu(sp.csc_matrix(S))
-        except RuntimeError:  # exactly singular
+        lu = _Factorization(S, banded_ok=not self._m)
+        if not lu.ok:
             self._lu = None
             return False
-        self._lu_h = h
+        self._lu, self._lu_h = lu, h
         return True
 
     # -- one step ----------------------------------------------------------------------
@@ -218,16 +265,21 @@ class GeneralizedAlpha(Integrator):
         """Solve for ``(qdd1, lam1)``; return ``(converged, iterations, state)``."""
         am, af, gamma, beta = self.alpha_m, self.alpha_f, self.gamma, self.beta
         opts, sysm, m, n = self.options, self.system, self._m, self.system.n
+        tol = self._newton_tol
         c = (1.0 - af) / (1.0 - am)
         bp, gp = h * h * beta * c, h * gamma * c
         a0, qdd0 = self._abar, self.a
         c0 = (af * qdd0 - am * a0) / (1.0 - am)
         q_star = self.q + h * self.v + h * h * ((0.5 - beta) * a0 + beta * c0)
         v_star = self.v + h * ((1.0 - gamma) * a0 + gamma * c0)
+        # weighted RMS norm of the position increment bp * dx
+        w = bp / ((opts.atol + opts.rtol * np.maximum(np.abs(self.q), np.abs(q_star)))
+                  * math.sqrt(max(n, 1)))
         x = qdd0.copy()
         lam = self._lam.copy()
-        rhs = np.empty(n + m)
+        rhs = np.empty(n + m) if m else None
         dq_old = None
+        k = 0
         try:
             for k in range(opts.newton_max_iter):
                 q1 = q_star + bp * x
@@ -237,31 +289,37 @@ class GeneralizedAlpha(Integrator):
                 if self._lu is None or abs(self._lu_h - h) > 1e-6 * h:  # round-off in h: reuse
                     if not self._factorize(h, t1, q1):
                         return False, k, None
+                    self._rate = None
                 self.n_newton += 1
                 self.n_rhs += 1
-                r = self._M @ x - sysm.force(t1, q1, v1)
+                r = sysm.force(t1, q1, v1) - self._mass_dot(x)
                 if m:
-                    G = sysm.constraint_jacobian(t1, q1)
-                    r = r + G.T @ lam
+                    r -= sysm.constraint_jacobian(t1, q1).T @ lam
+                    rhs[:n] = r
                     rhs[n:] = -sysm.constraint(t1, q1) / bp
-                rhs[:n] = -r
-                if not np.all(np.isfinite(rhs)):
-                    return False, k + 1, None
-                dx = self._lu.solve(rhs)
-                x += dx[:n]
-                if m:
+                    dx = self._lu.solve(rhs)
+                    x += dx[:n]
                     lam += dx[n:]
-                dq = self._norm(bp * dx[:n], self.q, q1)
+                    dx = dx[:n]
+                else:
+                    dx = self._lu.solve(r)
+                    x += dx
+                wd = w * dx
+                dq = math.sqrt(float(wd @ wd))
                 if not math.isfinite(dq):
                     return False, k + 1, None
-                if dq == 0.0 or (k == 0 and dq < self._newton_tol):
+                if dq == 0.0 or (k == 0 and dq < tol):
+                    break
+                if k == 0 and self._rate is not None and self._since_check < 10 \
+                        and self._rate / (1.0 - self._rate) * dq < tol:
+                    self._since_check += 1  # contraction known from a recent step
                     break
                 if dq_old is not None:
                     rate = dq / dq_old
-                    if rate >= 1.0 or rate ** (opts.newton_max_iter - k) / (1 - rate) * dq \
-                            > self._newton_tol:
+                    if rate >= 1.0 or rate ** (opts.newton_max_iter - k) / (1 - rate) * dq > tol:
                         return False, k + 1, None
-                    if rate / (1.0 - rate) * dq < self._newton_tol:
+                    if rate / (1.0 - rate) * dq < tol:
+                        self._rate, self._since_check = rate, 0
                         break
                 dq_old = dq
             else:
