@@ -185,3 +185,67 @@ def test_pendulum_trajectory_and_constraint(name):
     # index-3 generalised-alpha: positions on the constraint to the Newton tolerance;
     # explicit pairs: Baumgarte drift of the order of the tolerance
     assert res.max_constraint_violation <= 1e-5
+
+
+# --- the paper's filament: a representative subset of `filwind bench stability` ------------
+
+def _filament(**kw):
+    from simulator._bench_work_precision import filament_scene
+    from simulator._scene import build_model, parse_scene
+
+    kw.setdefault("n_elements", 8)
+    raw = filament_scene(t_end_s=kw.pop("t_end_s", 2e-3), output_dt_s=2.5e-4, **kw)
+    return raw, build_model(parse_scene(raw))
+
+
+def test_filament_rk4_far_above_explicit_limit_stops_with_diagnostic():
+    raw, model = _filament()
+    h = 10 * 2.8 / model.max_frequency_estimate()
+    res = simulate(model, t_end_s=2e-3, output_dt_s=2.5e-4, integrator="rk4", step_s=h)
+    assert res.status == "failed" and "explicit stability limit" in res.message
+    assert np.all(np.isfinite(res.q)) and np.all(np.isfinite(res.kinetic_J))
+
+
+def test_filament_generalized_alpha_100x_explicit_limit():
+    """E = 15 GPa, 8 elements: explicit limit ~3 us; generalised-alpha at 200 us completes with a
+    bounded energy balance (numerical dissipation only: no growth above 1e-9 relative)."""
+    raw, model = _filament(youngs_modulus_Pa=15e9, t_end_s=5e-3)
+    h_lim = 2.8 / model.max_frequency_estimate()
+    h = 2e-4
+    assert h > 50 * h_lim
+    res = simulate(model, t_end_s=5e-3, output_dt_s=2.5e-4, integrator="generalized-alpha",
+                   options=IntegratorOptions(step_s=h, fixed_step=True))
+    assert res.success, res.message
+    bal = res.energy_balance_J
+    assert np.max(bal - bal[0]) <= 1e-9 * bal[0] + 1e-18
+    assert res.energy_drift() <= 1e-2
+
+
+def test_filament_stiff_kelvin_voigt_damping():
+    """alpha = eta/E = 1e-2 s puts an eigenvalue ~ -alpha omega_max^2 on the real axis: RK4 at
+    the undamped limit diverges, generalised-alpha (adaptive) completes and dissipates."""
+    from simulator._bench_work_precision import AREA, E_POY
+
+    raw, model = _filament(axial_damping_N_s=1e-2 * E_POY * AREA)
+    h = 0.9 * 2.8 / model.max_frequency_estimate()
+    rk4 = simulate(model, t_end_s=2e-3, output_dt_s=2.5e-4, integrator="rk4", step_s=h)
+    assert rk4.status == "failed" and "diverged" in rk4.message
+    ga = simulate(model, t_end_s=2e-3, output_dt_s=2.5e-4, integrator="generalized-alpha")
+    assert ga.success, ga.message
+    assert ga.dissipated_J[-1] > 0.0 and ga.energy_drift() <= 1e-3
+
+
+def test_filament_slack_span_completes():
+    raw, model = _filament(tension_N=0.0)
+    res = simulate(model, t_end_s=2e-3, output_dt_s=2.5e-4, integrator="generalized-alpha")
+    assert res.success, res.message
+    assert np.all(np.isfinite(res.q))
+
+
+def test_supercritical_span_is_refused_with_reason():
+    from simulator._scene import parse_scene, simulate_scene
+    from simulator._bench_work_precision import filament_scene
+
+    run = simulate_scene(parse_scene(filament_scene(n_elements=4, t_end_s=1e-3,
+                                                    output_dt_s=2.5e-4, speed_ratio=1.2)))
+    assert run.result.status == "failed" and "supercritical" in run.result.message
