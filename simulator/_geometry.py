@@ -32,6 +32,7 @@ import numpy as np
 __all__ = [
     "hermite_basis", "evaluate_elements", "element_aabbs", "boxes_overlap",
     "PointTarget", "SegmentsTarget", "ArcTarget", "ClosestPoints", "closest_on_elements",
+    "closest_on_elements_fast",
 ]
 
 
@@ -304,3 +305,160 @@ def closest_on_elements(E: np.ndarray, l, target, *, elements: np.ndarray | None
     dist = np.sqrt(np.einsum("ki,ki->k", r - c, r - c))
     pick = np.where(dist[k:] < dist[:k], np.arange(k) + k, np.arange(k))
     return ClosestPoints(idx, xi[pick], r[pick], c[pick], dist[pick], param[pick])
+
+
+# --- compiled narrow phase for points and polylines (the hot path of every contact) ---------
+
+try:  # numba is a declared dependency; the pure-numpy path above stays the reference
+    import numba as _nb
+except ImportError:  # pragma: no cover
+    _nb = None
+
+
+def _segments_kernel_py(E, l, A, B, n_samples, n_newton, out_xi, out_r, out_c, out_d, out_p):
+    """Nearest point of each element in `E` (k, 4, 3) to the segments A[m] -> B[m] (m, 3).
+
+    Same algorithm as :func:`closest_on_elements` (samples, two best local minima,
+    bracketed Newton with the target's tangent projector), written as scalar loops.
+    """
+    k = E.shape[0]
+    m = A.shape[0]
+    h = 1.0 / (n_samples - 1)
+    for e in range(k):
+        best_val = np.empty(2)
+        best_xi = np.empty(2)
+        best_val[:] = 1e300
+        best_xi[:] = 0.0
+        prev2 = 1e300
+        prev = 1e300
+        for si in range(n_samples + 1):
+            if si < n_samples:
+                xi = si * h
+                x2 = xi * xi
+                x3 = x2 * xi
+                n1, n2, n3, n4 = 1 - 3 * x2 + 2 * x3, l * (xi - 2 * x2 + x3), 3 * x2 - 2 * x3, l * (x3 - x2)
+                d2min = 1e300
+                for j in range(m):
+                    dx = B[j, 0] - A[j, 0]
+                    dy = B[j, 1] - A[j, 1]
+                    dz = B[j, 2] - A[j, 2]
+                    rx = n1 * E[e, 0, 0] + n2 * E[e, 1, 0] + n3 * E[e, 2, 0] + n4 * E[e, 3, 0]
+                    ry = n1 * E[e, 0, 1] + n2 * E[e, 1, 1] + n3 * E[e, 2, 1] + n4 * E[e, 3, 1]
+                    rz = n1 * E[e, 0, 2] + n2 * E[e, 1, 2] + n3 * E[e, 2, 2] + n4 * E[e, 3, 2]
+                    ll = dx * dx + dy * dy + dz * dz
+                    s = 0.0
+                    if ll > 0:
+                        s = ((rx - A[j, 0]) * dx + (ry - A[j, 1]) * dy + (rz - A[j, 2]) * dz) / ll
+                        s = min(max(s, 0.0), 1.0)
+                    cx, cy, cz = A[j, 0] + s * dx, A[j, 1] + s * dy, A[j, 2] + s * dz
+                    d2 = (rx - cx) ** 2 + (ry - cy) ** 2 + (rz - cz) ** 2
+                    d2min = min(d2min, d2)
+                cur = d2min
+            else:
+                cur = 1e300
+            # sample si-1 is a local minimum if prev <= prev2 and prev <= cur
+            if si >= 1 and prev <= prev2 and prev <= cur:
+                xi_prev = (si - 1) * h
+                if prev < best_val[0]:
+                    best_val[1], best_xi[1] = best_val[0], best_xi[0]
+                    best_val[0], best_xi[0] = prev, xi_prev
+                elif prev < best_val[1]:
+                    best_val[1], best_xi[1] = prev, xi_prev
+            prev2, prev = prev, cur
+        if best_val[1] >= 1e299:
+            best_xi[1] = best_xi[0]
+        final_d = 1e300
+        for start in range(2):
+            xi = best_xi[start]
+            lo, hi = max(xi - h, 0.0), min(xi + h, 1.0)
+            for it in range(n_newton + 1):
+                x2 = xi * xi
+                x3 = x2 * xi
+                n1, n2, n3, n4 = 1 - 3 * x2 + 2 * x3, l * (xi - 2 * x2 + x3), 3 * x2 - 2 * x3, l * (x3 - x2)
+                d1, d2_, d3, d4 = -6 * xi + 6 * x2, l * (1 - 4 * xi + 3 * x2), 6 * xi - 6 * x2, l * (3 * x2 - 2 * xi)
+                e1, e2, e3, e4 = -6 + 12 * xi, l * (-4 + 6 * xi), 6 - 12 * xi, l * (6 * xi - 2)
+                r = np.empty(3)
+                r1 = np.empty(3)
+                r2 = np.empty(3)
+                for c in range(3):
+                    r[c] = n1 * E[e, 0, c] + n2 * E[e, 1, c] + n3 * E[e, 2, c] + n4 * E[e, 3, c]
+                    r1[c] = d1 * E[e, 0, c] + d2_ * E[e, 1, c] + d3 * E[e, 2, c] + d4 * E[e, 3, c]
+                    r2[c] = e1 * E[e, 0, c] + e2 * E[e, 1, c] + e3 * E[e, 2, c] + e4 * E[e, 3, c]
+                bd = 1e300
+                bs = 0.0
+                bj = 0
+                for j in range(m):
+                    ll = 0.0
+                    dot = 0.0
+                    for c in range(3):
+                        dc = B[j, c] - A[j, c]
+                        ll += dc * dc
+                        dot += (r[c] - A[j, c]) * dc
+                    s = 0.0
+                    if ll > 0:
+                        s = min(max(dot / ll, 0.0), 1.0)
+                    d2 = 0.0
+                    for c in range(3):
+                        dc = r[c] - (A[j, c] + s * (B[j, c] - A[j, c]))
+                        d2 += dc * dc
+                    if d2 < bd:
+                        bd, bs, bj = d2, s, j
+                cpt = np.empty(3)
+                tan = np.zeros(3)
+                ll = 0.0
+                for c in range(3):
+                    cpt[c] = A[bj, c] + bs * (B[bj, c] - A[bj, c])
+                    ll += (B[bj, c] - A[bj, c]) ** 2
+                if it == n_newton:
+                    break
+                if 0.0 < bs < 1.0 and ll > 0:
+                    for c in range(3):
+                        tan[c] = (B[bj, c] - A[bj, c]) / np.sqrt(ll)
+                g1 = 0.0
+                g2 = 0.0
+                r1t = r1[0] * tan[0] + r1[1] * tan[1] + r1[2] * tan[2]
+                r11 = 0.0
+                for c in range(3):
+                    g1 += (r[c] - cpt[c]) * r1[c]
+                    g2 += r1[c] * (r1[c] - r1t * tan[c]) + (r[c] - cpt[c]) * r2[c]
+                    r11 += r1[c] * r1[c]
+                if g2 <= 1e-30:
+                    g2 = r11 + 1e-30
+                new = min(max(xi - g1 / g2, lo), hi)
+                done = abs(new - xi) < 1e-13
+                xi = new
+                if done:
+                    # one more pass evaluates r, c at the converged xi
+                    pass
+            d = np.sqrt(bd)
+            if d < final_d:
+                final_d = d
+                out_xi[e] = xi
+                out_d[e] = d
+                s0 = 0.0
+                for j in range(bj):
+                    s0 += np.sqrt((B[j, 0] - A[j, 0]) ** 2 + (B[j, 1] - A[j, 1]) ** 2 + (B[j, 2] - A[j, 2]) ** 2)
+                out_p[e] = s0 + bs * np.sqrt(ll)
+                for c in range(3):
+                    out_r[e, c] = r[c]
+                    out_c[e, c] = cpt[c]
+
+
+_segments_kernel = _nb.njit(cache=True)(_segments_kernel_py) if _nb is not None else _segments_kernel_py
+
+
+def closest_on_elements_fast(E: np.ndarray, l: float, A: np.ndarray, B: np.ndarray,
+                             elements: np.ndarray, *, n_samples: int = 9, n_newton: int = 8) -> ClosestPoints:
+    """:func:`closest_on_elements` for a point (``A == B``) or segments, compiled (numba).
+
+    Uniform element length `l` [m]; `A`, `B` (m, 3) segment ends; returns the
+    same :class:`ClosestPoints` (``param`` = arc length along the segments).
+    """
+    idx = np.asarray(elements, dtype=np.int64)
+    k = idx.size
+    Ek = np.ascontiguousarray(E[idx])
+    xi, d, p = np.empty(k), np.empty(k), np.empty(k)
+    r, c = np.empty((k, 3)), np.empty((k, 3))
+    _segments_kernel(Ek, float(l), np.ascontiguousarray(A, dtype=float), np.ascontiguousarray(B, dtype=float),
+                     n_samples, n_newton, xi, r, c, d, p)
+    return ClosestPoints(idx, xi, r, c, d, p)

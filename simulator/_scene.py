@@ -66,6 +66,7 @@ from filwind._schema import (REQUIRED, Field, load_toml, nonnegative, one_of, pa
 from ._loads import COORDINATE_NAMES, EndTension, Gravity, HarmonicMotion, Restraint, TransportSpeed
 from ._model import CONSTRAINT_METHODS, FilamentModel
 from ._sections import SECTIONS
+from . import _winder_sections  # noqa: F401  (registers the winder body sections)
 
 __all__ = ["Scene", "SceneRun", "load_scene", "parse_scene", "build_model", "simulate_scene",
            "CORE_SECTIONS"]

@@ -1,0 +1,503 @@
+"""Winder bodies as force components: eyelet, contact roller, package, traverse vanes.
+
+Every body is kinematic (its motion is prescribed) and acts on the filament
+through :class:`ContactBody`: for each element whose bounding box overlaps the
+body's (broad phase), the nearest filament point to the body geometry is found
+on the cubic element (``simulator._geometry``), the penetration
+``delta = r_f + r_body - d`` (``d - (r_inner - r_f)`` for the inside contact of
+an eyelet) and its rate give the normal force of the scene's law
+(``simulator._contact``), and regularised Coulomb friction acts against the
+sliding velocity of the *material* (mesh velocity plus transport ``v r'``)
+relative to the body surface. The force ``F`` enters as the consistent load
+``S(xi)^T F``. Analytic Jacobians: normal stiffness ``-f_delta n n^T``, the
+geometric term ``f (I - n n^T) / d``, normal damping ``-f_deltadot n n^T`` and
+the friction derivatives, all at frozen ``xi`` (exact to first order because
+``xi`` is stationary at the nearest point).
+
+Assumptions: one contact point per element and body (a wrap over a roller
+spanning several elements is resolved by one point per element); bodies are
+rigid; the body surface velocity is that of its rigid motion; the nearest point
+on a polyline/arc is found exactly, on a cylinder via its axis segment.
+
+Recorded rows (table ``contacts``, columns ``simulator.schema.CONTACTS``): one
+per body and output instant: summed normal and friction force magnitudes [N],
+signed gap [m] (negative = penetration, the smallest over the filament) and
+the mesh station ``s_m`` of that point.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable, Mapping, Sequence
+
+import numpy as np
+
+from ._contact import CoulombFriction, NormalLaw
+from ._geometry import (ArcTarget, PointTarget, SegmentsTarget, boxes_overlap, closest_on_elements,
+                        closest_on_elements_fast, element_aabbs)
+from ._system import ForceComponent
+from ._traverse import TraverseGeometry
+
+__all__ = ["Shape", "ContactBody", "Eyelet", "ContactRoller", "Traverse", "VanePoses",
+           "WindingPoint"]
+
+_MARGIN_M = 2e-3
+
+
+@dataclass(frozen=True)
+class Shape:
+    """One piece of body geometry at one instant.
+
+    Attributes
+    ----------
+    label : str
+        Body name written to ``contacts.body``.
+    target : PointTarget or SegmentsTarget or ArcTarget
+    radius_m : float
+        Thickness offset (edge half thickness, cylinder radius, eyelet bore radius) [m].
+    velocity : callable
+        ``velocity(points (k, 3)) -> (k, 3)`` surface velocity [m/s] at contact points.
+    inside : bool
+        The filament is inside the bore (eyelet) rather than outside the body.
+    axis : ndarray of shape (3,) or None
+        Bore axis (unit) of an inside contact.
+    """
+
+    label: str
+    target: object
+    radius_m: float
+    velocity: Callable[[np.ndarray], np.ndarray]
+    inside: bool = False
+    axis: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class _Hits:
+    """Nearest points of one shape (filtered to the candidate elements)."""
+
+    label: str
+    element: np.ndarray
+    xi: np.ndarray
+    gap: np.ndarray
+    n: np.ndarray
+    dist: np.ndarray
+    contact: np.ndarray      # surface points (k, 3)
+    shape: Shape
+
+
+class ContactBody(ForceComponent):
+    """Base of contact bodies; subclasses give :meth:`shapes` and :attr:`labels`.
+
+    Parameters
+    ----------
+    law : NormalLaw
+    friction : CoulombFriction or None
+
+    Work counters: ``n_narrow`` (element narrow-phase queries), ``n_evaluations``
+    (contact evaluations that were not served from the one-state cache).
+    """
+
+    table = "contacts"
+
+    def __init__(self, law: NormalLaw, friction: CoulombFriction | None) -> None:
+        self.law = law
+        self.friction = friction
+        self.labels: tuple[str, ...] = ()
+
+    def bind(self, model) -> None:
+        super().bind(model)
+        self.r_f = model.radius_m
+        self.ne = model.n_elements
+        self.l = model.element_length_m
+        self.n_narrow = 0
+        self.n_evaluations = 0
+        self._cache_key = None
+        self._cache = None
+
+    def shapes(self, t: float, box: tuple[np.ndarray, np.ndarray]) -> Sequence[Shape]:
+        """Body geometry at time `t`; bodies may omit parts outside `box` (the padded
+        bounding box of the whole filament, ``(lo, hi)`` [m])."""
+        raise NotImplementedError
+
+    # ------------------------------------------------------------------ detection
+    def _detect(self, t: float, x: np.ndarray, *, all_elements: bool = False) -> list[_Hits]:
+        E = x[self.model.element_coordinates].reshape(self.ne, 4, 3)
+        lo, hi = element_aabbs(E, self.l)
+        out = []
+        pad = self.r_f + _MARGIN_M
+        box = (lo.min(axis=0) - pad, hi.max(axis=0) + pad)
+        for shape in self.shapes(t, box):
+            if all_elements:
+                idx = np.arange(self.ne)
+            else:
+                blo, bhi = shape.target.aabb()
+                pad = shape.radius_m + self.r_f + _MARGIN_M
+                idx = np.flatnonzero(boxes_overlap(lo, hi, blo, bhi, pad))
+            if idx.size == 0:
+                continue
+            self.n_narrow += idx.size
+            if isinstance(shape.target, SegmentsTarget):
+                cp = closest_on_elements_fast(E, self.l, shape.target.A, shape.target.B, idx)
+            elif isinstance(shape.target, PointTarget):
+                p = shape.target.p[None]
+                cp = closest_on_elements_fast(E, self.l, p, p, idx)
+            else:
+                cp = closest_on_elements(E, self.l, shape.target, elements=idx)
+            dist = np.maximum(cp.dist, 1e-300)
+            d = (cp.r - cp.c) / dist[:, None]
+            if shape.inside:
+                # only the element passing through the bore: its nearest point lies in the
+                # bore's plane (within the bore radius of it); distances in that plane
+                rel = cp.r - cp.c
+                along = rel @ shape.axis
+                keep = np.abs(along) < shape.radius_m
+                rel = rel - along[:, None] * shape.axis
+                dist = np.maximum(np.linalg.norm(rel, axis=1), 1e-300)
+                d = rel / dist[:, None]
+                gap = (shape.radius_m - self.r_f) - dist
+                n = -d
+            else:
+                keep = slice(None)
+                gap = cp.dist - shape.radius_m - self.r_f
+                n = d
+            contact = cp.c + shape.radius_m * d
+            out.append(_Hits(shape.label, cp.element[keep], cp.xi[keep], gap[keep], n[keep],
+                             dist[keep], contact[keep], shape))
+        return out
+
+    def _forces(self, t: float, x: np.ndarray, xd: np.ndarray, hits: Sequence[_Hits]):
+        """Forces of all penetrating points of `hits`, evaluated in one batch."""
+        parts = [(h, h.gap < 0) for h in hits]
+        parts = [(h, on) for h, on in parts if np.any(on)]
+        if not parts:
+            return None
+        el = np.concatenate([h.element[on] for h, on in parts])
+        xi = np.concatenate([h.xi[on] for h, on in parts])
+        n = np.concatenate([h.n[on] for h, on in parts])
+        delta = np.concatenate([-h.gap[on] for h, on in parts])
+        dist = np.concatenate([h.dist[on] for h, on in parts])
+        v_body = np.concatenate([h.shape.velocity(h.contact[on]) for h, on in parts])
+        inside = np.concatenate([np.full(int(on.sum()), h.shape.inside) for h, on in parts])
+        owner = np.concatenate([np.full(int(on.sum()), i) for i, (h, on) in enumerate(parts)])
+        kin = self.model.evaluate(el, xi, x, xd, t)
+        speed = self.model.transport(t)[0]
+        v_mesh = kin.velocity - speed * kin.slope
+        delta_dot = -np.einsum("ki,ki->k", n, v_mesh - v_body)
+        f, fd, fv = self.law.evaluate(delta, delta_dot)
+        F = f[:, None] * n
+        ft = np.zeros_like(F)
+        fric = None
+        v_rel = kin.velocity - v_body
+        if self.friction is not None:
+            v_t = v_rel - np.einsum("ki,ki->k", v_rel, n)[:, None] * n
+            ft, dft_dv, dft_dfn = self.friction.evaluate(f, v_t)
+            F = F + ft
+            fric = (dft_dv, dft_dfn)
+        return dict(el=el, xi=xi, n=n, f=f, fd=fd, fv=fv, F=F, ft=ft, fric=fric, kin=kin, dist=dist,
+                    speed=speed, inside=inside, v_rel=v_rel, delta_dot=delta_dot, delta=delta,
+                    owner=owner, labels=[h.label for h, _ in parts])
+
+    def _all(self, t, x, xd):
+        key = (float(t), x.tobytes(), xd.tobytes())
+        if key != self._cache_key:
+            self.n_evaluations += 1
+            self._cache = self._forces(t, x, xd, self._detect(t, x))
+            self._cache_key = key
+        return self._cache
+
+    # ------------------------------------------------------------- ForceComponent
+    def add_force(self, t, q, v, Q) -> None:
+        c = self._all(t, q, v)
+        if c is not None:
+            self.model.add_point_forces(Q, c["el"], c["xi"], c["F"])
+
+    def add_jacobians(self, t, q, v, acc) -> bool:
+        c = self._all(t, q, v)
+        if c is None:
+            return True
+        k = c["el"].size
+        n, f = c["n"], c["f"]
+        nn = np.einsum("ki,kj->kij", n, n)
+        eye = np.eye(3)[None]
+        sgn = np.where(c["inside"], -1.0, 1.0)
+        Kr = -c["fd"][:, None, None] * nn + (sgn * f / c["dist"])[:, None, None] * (eye - nn)
+        Cv = -c["fv"][:, None, None] * nn
+        Ks = np.zeros((k, 3, 3))
+        if c["fric"] is not None:
+            dft_dv, dft_dfn = c["fric"]
+            dvt = np.einsum("kij,kjl->kil", dft_dv, eye - nn)
+            Kr = Kr + np.einsum("ki,kj->kij", dft_dfn, -c["fd"][:, None] * n)
+            Cv = Cv + dvt + np.einsum("ki,kj->kij", dft_dfn, -c["fv"][:, None] * n)
+            Ks = c["speed"] * dvt          # the material velocity depends on the slope
+        shp = self.model.shape_functions(c["xi"])
+        N0, N1 = shp[0], shp[1]
+        dofs = c["kin"].dofs.reshape(k, 4, 3)
+        rows = np.broadcast_to(dofs[:, :, :, None, None], (k, 4, 3, 4, 3))
+        cols = np.broadcast_to(dofs[:, None, None, :, :], (k, 4, 3, 4, 3))
+        kq = np.einsum("ka,kb,kij->kaibj", N0, N0, Kr) + np.einsum("ka,kb,kij->kaibj", N0, N1, Ks)
+        kv = np.einsum("ka,kb,kij->kaibj", N0, N0, Cv)
+        acc.add_q(rows, cols, kq)
+        acc.add_v(rows, cols, kv)
+        return True
+
+    def power(self, t, q, v) -> Mapping[str, float]:
+        """Dissipated power [W]: the damping part of the normal force and friction."""
+        c = self._all(t, q, v)
+        if c is None:
+            return {"dissipated": 0.0}
+        elastic = self.law.evaluate(c["delta"], np.zeros_like(c["delta"]))[0]
+        diss = float(np.sum((c["f"] - elastic) * c["delta_dot"]))
+        diss -= float(np.sum(np.einsum("ki,ki->k", c["ft"], c["v_rel"])))
+        return {"dissipated": diss}
+
+    def record(self, t, q, v) -> list[dict]:
+        hits = self._detect(t, q, all_elements=True)
+        c = self._forces(t, q, v, hits)
+        rows = []
+        for h in hits:
+            normal = friction = 0.0
+            if c is not None and h.label in c["labels"]:
+                mine = c["owner"] == c["labels"].index(h.label)
+                normal = float(np.sum(c["f"][mine]))
+                friction = float(np.sum(np.linalg.norm(c["ft"][mine], axis=1)))
+            i = int(np.argmin(h.gap)) if h.gap.size else None
+            rows.append({"t_s": float(t), "body": h.label, "normal_N": normal, "friction_N": friction,
+                         "gap_m": float(h.gap[i]) if i is not None else math.inf,
+                         "s_m": float((h.element[i] + h.xi[i]) * self.l) if i is not None else math.nan})
+        seen = {h.label for h in hits}
+        for label in self.labels:
+            if label not in seen:
+                rows.append({"t_s": float(t), "body": label, "normal_N": 0.0, "friction_N": 0.0,
+                             "gap_m": math.inf, "s_m": math.nan})
+        return rows
+
+
+def _constant_velocity(vel: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
+    return lambda P: np.broadcast_to(vel, (len(P), 3))
+
+
+class Eyelet(ContactBody):
+    """Guide eyelet: a bore of radius `bore_radius_m` the filament passes through.
+
+    The centre is fixed or moves as ``centre + amplitude sin(2 pi f t)`` per
+    axis. Contact is the inside contact of the filament with the bore (a ring
+    of axis `axis`): the element passing through the bore's plane, with the
+    distance measured in that plane.
+    """
+
+    def __init__(self, law, friction, *, centre_m, bore_radius_m: float, axis=(0.0, 0.0, 1.0),
+                 amplitude_m=(0.0, 0.0, 0.0), frequency_hz: float = 0.0, name: str = "eyelet") -> None:
+        super().__init__(law, friction)
+        self.axis = np.asarray(axis, float) / np.linalg.norm(axis)
+        self.centre = np.asarray(centre_m, float)
+        self.bore = float(bore_radius_m)
+        self.amp = np.asarray(amplitude_m, float)
+        self.w = 2 * math.pi * float(frequency_hz)
+        self.name = name
+        self.labels = (name,)
+
+    def position(self, t: float) -> np.ndarray:
+        return self.centre + self.amp * math.sin(self.w * t)
+
+    def shapes(self, t, box):
+        vel = self.amp * self.w * math.cos(self.w * t)
+        return [Shape(self.name, PointTarget(self.position(t)), self.bore, _constant_velocity(vel), True,
+                      self.axis)]
+
+
+class ContactRoller(ContactBody):
+    """Rigid rotating cylinder (contact roller or package surface).
+
+    Parameters
+    ----------
+    centre_m : (3,)
+        A point on the axis, mid-length [m].
+    axis : (3,)
+        Axis direction (normalised here).
+    radius_m, length_m : float
+        Radius and axial length [m].
+    surface_speed_m_s : float
+        Surface speed [m/s]; the sense of rotation is chosen at bind time so that
+        the surface moves with the filament material where it is nearest to
+        Node 1 (a roller driven without slip by the filament/package).
+    """
+
+    def __init__(self, law, friction, *, centre_m, axis, radius_m: float, length_m: float,
+                 surface_speed_m_s: float, name: str) -> None:
+        super().__init__(law, friction)
+        self.centre = np.asarray(centre_m, float)
+        self.axis = np.asarray(axis, float) / np.linalg.norm(axis)
+        self.radius = float(radius_m)
+        self.half = 0.5 * float(length_m)
+        self.surface_speed = float(surface_speed_m_s)
+        self.name = name
+        self.labels = (name,)
+        self.target = SegmentsTarget(self.centre - self.half * self.axis, self.centre + self.half * self.axis)
+        self.omega = 0.0
+
+    def bind(self, model) -> None:
+        super().bind(model)
+        p1 = model.positions(model.x0)[0]
+        flow = np.sign(model.transport.speed_m_s or 1.0) * model.slopes(model.x0)[0]
+        rel = p1 - self.centre
+        radial = rel - (rel @ self.axis) * self.axis
+        sense = np.sign(np.cross(self.axis, radial) @ flow) or 1.0
+        self.omega = sense * self.surface_speed / self.radius
+
+    def velocity(self, P: np.ndarray) -> np.ndarray:
+        return self.omega * np.cross(self.axis[None], P - self.centre)
+
+    def shapes(self, t, box):
+        return [Shape(self.name, self.target, self.radius, self.velocity)]
+
+
+class Traverse(ContactBody):
+    """The six vanes of a :class:`~simulator._traverse.TraverseGeometry` and its guide slot.
+
+    Bodies are named ``vane_A1`` .. ``vane_B3`` and ``slot_1``, ``slot_2`` (the
+    two slot edges, straight segments along the path at ``y_path +- (gap/2 +
+    edge radius)`` in the traverse plane; ``gap`` is the filament diameter plus
+    ``slot_clearance_m``).
+    """
+
+    def __init__(self, law, friction, geometry: TraverseGeometry, *, slot_clearance_m: float,
+                 slot_edge_radius_m: float = 5e-4, name: str = "traverse") -> None:
+        super().__init__(law, friction)
+        self.geometry = geometry
+        self.name = name
+        self.clearance = float(slot_clearance_m)
+        self.slot_edge = float(slot_edge_radius_m)
+        self.labels = tuple(f"vane_{r.name}{k + 1}" for r in geometry.rotors for k in range(r.n_vanes)) \
+            + (("slot_1", "slot_2") if self.clearance >= 0 else ())
+
+    def bind(self, model) -> None:
+        super().bind(model)
+        g = self.geometry
+        half = g.stroke_m / 2 + 0.01
+        self.slots = []
+        if self.clearance >= 0:
+            off = self.r_f + self.clearance / 2 + self.slot_edge
+            for sgn, label in ((1.0, "slot_1"), (-1.0, "slot_2")):
+                y = g.y_path_m + sgn * off
+                seg = SegmentsTarget([[-half, y, g.z_plane_m]], [[half, y, g.z_plane_m]])
+                self.slots.append(Shape(label, seg, self.slot_edge, _constant_velocity(np.zeros(3))))
+
+    def shapes(self, t, box):
+        out = list(self.slots)
+        lo, hi = box
+        for rotor in self.geometry.rotors:
+            blade = rotor.blade
+            r_out = blade.edge_radius_m
+            phis = rotor.vane_angles(t)
+            # blade ends at every vane angle at once; skip vanes whose box misses the filament's
+            c, s_ = np.cos(phis)[:, None], np.sin(phis)[:, None]
+            u, w = blade.points_uw[:, 0][None], blade.points_uw[:, 1][None]
+            px = rotor.pivot[0] + u * c - w * s_
+            py = rotor.pivot[1] + u * s_ + w * c
+            for k, phi in enumerate(phis):
+                if (px[k].max() + r_out < lo[0] or px[k].min() - r_out > hi[0] or
+                        py[k].max() + r_out < lo[1] or py[k].min() - r_out > hi[1] or
+                        rotor.pivot[2] + r_out < lo[2] or rotor.pivot[2] - r_out > hi[2]):
+                    continue
+                if blade.arc is None:
+                    pts = np.stack([px[k], py[k], np.full(px.shape[1], rotor.pivot[2])], axis=1)
+                    target = SegmentsTarget.polyline(pts)
+                else:
+                    uc, wc, R, a0, a1 = blade.arc
+                    cen = rotor.to_world(np.array([[uc, wc]]), float(phi))[0]
+                    cs, sn = math.cos(phi), math.sin(phi)
+                    target = ArcTarget(cen, R, [cs, sn, 0.0], [-sn, cs, 0.0], a0, a1)
+                out.append(Shape(f"vane_{rotor.name}{k + 1}", target, blade.edge_radius_m,
+                                 rotor.world_velocity))
+        return out
+
+
+class VanePoses(ForceComponent):
+    """Records the pose of every vane (table ``vanes``); adds no force."""
+
+    name = "vanes"
+    table = "vanes"
+
+    def __init__(self, geometry: TraverseGeometry) -> None:
+        self.geometry = geometry
+
+    def add_force(self, t, q, v, Q) -> None:
+        return None
+
+    def add_jacobians(self, t, q, v, acc) -> bool:
+        return True
+
+    def record(self, t, q, v) -> list[dict]:
+        rows = []
+        for rotor in self.geometry.rotors:
+            for k, phi in enumerate(rotor.vane_angles(t)):
+                rows.append({"t_s": float(t), "rotor": rotor.name, "vane": k + 1,
+                             "theta_rad": float(phi), "pivot_x_m": float(rotor.pivot[0]),
+                             "pivot_y_m": float(rotor.pivot[1]), "pivot_z_m": float(rotor.pivot[2])})
+        return rows
+
+
+class WindingPoint(ForceComponent):
+    """The winding point: the filament is laid on the package at Node 1.
+
+    Node 1 sits in the nip between contact roller and package (its coordinates
+    across the package axis are fixed by the scene); along the package axis
+    (unit `axis`) it is held by friction of the nip, ``F = -mu N u / sqrt(u^2
+    + v_reg^2)``, where ``u`` is the axial component of the *material* velocity
+    at Node 1 (mesh velocity plus transport) and ``N`` the nip force (the
+    contact roller's pressing force). Far above the tension, this makes the
+    material leave the span with no axial slip: the lay point then moves so that
+    the filament is laid along the helix, trailing the traverse (the drag lag
+    ``v_t a / v`` over the free length ``a`` to the traverse).
+
+    Parameters
+    ----------
+    axis : (3,)
+        Package axis direction.
+    normal_force_N, mu : float
+    regularisation_m_s : float
+        ``v_reg`` [m/s]; the nip acts as a viscous damper ``mu N / v_reg`` below it.
+    """
+
+    name = "winding_point"
+    table = "contacts"
+
+    def __init__(self, *, axis, normal_force_N: float, mu: float, regularisation_m_s: float) -> None:
+        self.axis = np.asarray(axis, float) / np.linalg.norm(axis)
+        self.N = float(normal_force_N)
+        self.mu = float(mu)
+        self.v_reg = float(regularisation_m_s)
+
+    def bind(self, model) -> None:
+        super().bind(model)
+        self.idx = model.node_coordinates(0)
+
+    def _u(self, t, q, v):
+        speed = self.model.transport(t)[0]
+        return float(self.axis @ (v[self.idx[:3]] + speed * q[self.idx[3:]])), speed
+
+    def _force(self, u: float) -> float:
+        return -self.mu * self.N * u / math.sqrt(u * u + self.v_reg ** 2)
+
+    def add_force(self, t, q, v, Q) -> None:
+        u, _ = self._u(t, q, v)
+        Q[self.idx[:3]] += self._force(u) * self.axis
+
+    def add_jacobians(self, t, q, v, acc) -> bool:
+        u, speed = self._u(t, q, v)
+        dfdu = -self.mu * self.N * self.v_reg ** 2 / (u * u + self.v_reg ** 2) ** 1.5
+        blk = dfdu * np.outer(self.axis, self.axis)
+        rows = np.repeat(self.idx[:3], 3)
+        acc.add_v(rows, np.tile(self.idx[:3], 3), blk.ravel())
+        acc.add_q(rows, np.tile(self.idx[3:], 3), (speed * blk).ravel())
+        return True
+
+    def power(self, t, q, v) -> Mapping[str, float]:
+        u, _ = self._u(t, q, v)
+        return {"dissipated": -self._force(u) * u}
+
+    def record(self, t, q, v) -> list[dict]:
+        u, _ = self._u(t, q, v)
+        return [{"t_s": float(t), "body": "winding_point", "normal_N": self.N,
+                 "friction_N": abs(self._force(u)), "gap_m": 0.0, "s_m": 0.0}]
