@@ -262,28 +262,39 @@ class GeneralizedAlpha(Integrator):
         return True, ""
 
     def _newton(self, h: float, t1: float):
-        """Solve for ``(qdd1, lam1)``; return ``(converged, iterations, state)``."""
+        """Solve for ``(qdd1, lam1)``; return ``(converged, iterations, state)``.
+
+        Written with few array temporaries: on small meshes the Python overhead
+        of this loop is comparable to a force evaluation.
+        """
         am, af, gamma, beta = self.alpha_m, self.alpha_f, self.gamma, self.beta
-        opts, sysm, m, n = self.options, self.system, self._m, self.system.n
+        opts, sysm, m = self.options, self.system, self._m
         tol = self._newton_tol
         c = (1.0 - af) / (1.0 - am)
         bp, gp = h * h * beta * c, h * gamma * c
         a0, qdd0 = self._abar, self.a
-        c0 = (af * qdd0 - am * a0) / (1.0 - am)
-        q_star = self.q + h * self.v + h * h * ((0.5 - beta) * a0 + beta * c0)
-        v_star = self.v + h * ((1.0 - gamma) * a0 + gamma * c0)
-        # weighted RMS norm of the position increment bp * dx
-        w = bp / ((opts.atol + opts.rtol * np.maximum(np.abs(self.q), np.abs(q_star)))
-                  * math.sqrt(max(n, 1)))
+        # c0 = (af qdd0 - am a0) / (1 - am) enters q*, v* and a1 = c0 + c qdd1
+        c0 = (af / (1.0 - am)) * qdd0
+        c0 -= (am / (1.0 - am)) * a0
+        # predictor qdd1 = qdd0:  q1 = q + h v + h^2 ((1/2 - beta) a0 + beta c0) + bp qdd1
+        q1 = self.q + h * self.v
+        q1 += (h * h * (0.5 - beta)) * a0
+        q1 += (h * h * beta) * c0
+        v1 = self.v + (h * (1.0 - gamma)) * a0
+        v1 += (h * gamma) * c0
         x = qdd0.copy()
+        q1 += bp * x
+        v1 += gp * x
+        # weighted RMS norm of the position increment bp * dx
+        w = np.abs(self.q)
+        w *= opts.rtol
+        w += opts.atol
+        np.divide(bp / math.sqrt(max(self.system.n, 1)), w, out=w)
         lam = self._lam.copy()
-        rhs = np.empty(n + m) if m else None
         dq_old = None
         k = 0
         try:
             for k in range(opts.newton_max_iter):
-                q1 = q_star + bp * x
-                v1 = v_star + gp * x
                 if not opts.jacobian_reuse and k > 0:
                     self._evaluate_jacobians(t1, q1, v1)
                 if self._lu is None or abs(self._lu_h - h) > 1e-6 * h:  # round-off in h: reuse
@@ -292,20 +303,20 @@ class GeneralizedAlpha(Integrator):
                     self._rate = None
                 self.n_newton += 1
                 self.n_rhs += 1
-                r = sysm.force(t1, q1, v1) - self._mass_dot(x)
+                r = sysm.force(t1, q1, v1)
+                r -= self._mass_dot(x)
                 if m:
                     r -= sysm.constraint_jacobian(t1, q1).T @ lam
-                    rhs[:n] = r
-                    rhs[n:] = -sysm.constraint(t1, q1) / bp
-                    dx = self._lu.solve(rhs)
-                    x += dx[:n]
-                    lam += dx[n:]
-                    dx = dx[:n]
+                    dx = self._lu.solve(np.concatenate([r, -sysm.constraint(t1, q1) / bp]))
+                    lam += dx[self.system.n:]
+                    dx = dx[:self.system.n]
                 else:
                     dx = self._lu.solve(r)
-                    x += dx
-                wd = w * dx
-                dq = math.sqrt(float(wd @ wd))
+                x += dx
+                q1 += bp * dx
+                v1 += gp * dx
+                dx *= w
+                dq = math.sqrt(float(dx @ dx))
                 if not math.isfinite(dq):
                     return False, k + 1, None
                 if dq == 0.0 or (k == 0 and dq < tol):
@@ -326,7 +337,5 @@ class GeneralizedAlpha(Integrator):
                 return False, opts.newton_max_iter, None
         except FloatingPointError:
             return False, k + 1, None
-        q1 = q_star + bp * x
-        v1 = v_star + gp * x
-        abar1 = c0 + c * x
-        return True, k + 1, (q1, v1, x, abar1, lam)
+        c0 += c * x  # the new pseudo-acceleration a1
+        return True, k + 1, (q1, v1, x, c0, lam)
