@@ -188,6 +188,11 @@ def test_validate_reports_no_overlap_and_bad_tables(folders, tmp_path):
     v = validate(sim, far, camera=CAMERA, max_lag_s=4e-3)
     assert not v and v.alignment.status == "no_overlap"
     assert "centreline" in v.message and "nodes" in v.message
+    # a failed validation still gives a report that says why
+    from validation._report import write_report
+
+    html = write_report(v, tmp_path / "failed").read_text()
+    assert "<b>Status:</b> failed" in html and "no_overlap" in html
     bad = tmp_path / "bad"
     bad.mkdir()
     pd.read_parquet(track / "centreline.parquet").drop(columns="y_px").to_parquet(bad / "centreline.parquet")
