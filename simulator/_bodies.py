@@ -39,7 +39,7 @@ from ._geometry import (ArcTarget, PointTarget, SegmentsTarget, boxes_overlap, c
 from ._system import ForceComponent
 from ._traverse import TraverseGeometry
 
-__all__ = ["Shape", "ContactBody", "Eyelet", "ContactRoller", "Traverse", "VanePoses",
+__all__ = ["Shape", "ContactBody", "Eyelet", "ContactRoller", "Traverse", "VanePoses", "WinderSummary",
            "WindingPoint"]
 
 _MARGIN_M = 2e-3
@@ -127,6 +127,8 @@ class ContactBody(ForceComponent):
         out = []
         pad = self.r_f + _MARGIN_M
         box = (lo.min(axis=0) - pad, hi.max(axis=0) + pad)
+        if all_elements:           # recording: report the gap of every body, however far
+            box = (np.full(3, -np.inf), np.full(3, np.inf))
         for shape in self.shapes(t, box):
             if all_elements:
                 idx = np.arange(self.ne)
@@ -501,3 +503,63 @@ class WindingPoint(ForceComponent):
         u, _ = self._u(t, q, v)
         return [{"t_s": float(t), "body": "winding_point", "normal_N": self.N,
                  "friction_N": abs(self._force(u)), "gap_m": 0.0, "s_m": 0.0}]
+
+
+class WinderSummary(ForceComponent):
+    """Adds no force; after a run derives ``events`` and the winder summary entries.
+
+    Added once per model by the winder sections. ``summarise`` returns the
+    ``events`` table (``simulator._events.contact_events``) and the summary keys
+    ``reversing_gaps_s`` (list [s]), ``reversals``, ``max_vane_contact_force_N``
+    (over the output samples: an impact shorter than the output interval is
+    under-sampled), ``tension_statistics`` (per node, over the run and after the
+    start-up) and ``traverse`` (geometry of the vanes for rendering, see
+    ``simulator.schema``).
+    """
+
+    name = "winder_summary"
+
+    def add_force(self, t, q, v, Q) -> None:
+        return None
+
+    def add_jacobians(self, t, q, v, acc) -> bool:
+        return True
+
+    def summarise(self, tables: Mapping[str, list], result) -> tuple[dict, dict]:
+        import pandas as pd
+
+        from . import schema
+        from ._events import contact_events, reversals, tension_statistics
+
+        summary: dict = {}
+        out: dict = {}
+        rows = tables.get("contacts", [])
+        contacts = pd.DataFrame(rows, columns=list(schema.CONTACTS)) if rows else pd.DataFrame(
+            columns=list(schema.CONTACTS))
+        out["events"] = contact_events(contacts)
+        rev = reversals(contacts)
+        summary["reversals"] = rev
+        summary["reversing_gaps_s"] = [r["gap_s"] for r in rev]
+        vane = contacts[contacts["body"].astype(str).str.startswith("vane_")]
+        summary["max_vane_contact_force_N"] = float(vane["normal_N"].max()) if len(vane) else 0.0
+        t_s = np.asarray(result.t_s)
+        if t_s.size:
+            ne = self.model.n_elements
+            rows_t = []
+            for t, q, v in zip(t_s, np.asarray(result.q), np.asarray(result.v)):
+                ten = self.model.tension(float(t), q, v, (0.0, 1.0))
+                nodal = np.empty(ne + 1)
+                nodal[0], nodal[-1] = ten[0, 0], ten[-1, 1]
+                nodal[1:-1] = 0.5 * (ten[1:, 0] + ten[:-1, 1])
+                rows_t.append(nodal)
+            l = self.model.element_length_m
+            tab = pd.DataFrame({"t_s": np.repeat(t_s, ne + 1), "s_m": np.tile(np.arange(ne + 1) * l, t_s.size),
+                                "tension_N": np.concatenate(rows_t)})
+            ramp = getattr(self.model.transport, "ramp_s", 0.0)
+            after = min(ramp + 1e-3, 0.5 * float(t_s[-1]))
+            summary["tension_statistics"] = {"whole_run": tension_statistics(tab, l),
+                                             "after_startup": tension_statistics(tab, l, after_s=after)}
+        for comp in self.model.components:
+            if isinstance(comp, Traverse):
+                summary["traverse"] = comp.geometry.describe()
+        return out, summary

@@ -116,6 +116,17 @@ def write_outputs(out_dir: str | Path, model: FilamentModel, result: Any, resolv
                 df = df.reindex(columns=list(cols) + [c for c in df.columns if c not in cols])
             write_table(df, out / name, fmt=fmt)
             tables.append(name)
+    # components may derive tables and summary entries from the recorded tables
+    # (``summarise(tables, result) -> (dict name -> DataFrame, dict)``; winder events)
+    derived: dict = {}
+    for comp in model.components:
+        summarise = getattr(comp, "summarise", None)
+        if summarise is not None and recorder is not None:
+            more_tables, more_summary = summarise(recorder.tables, result)
+            for name, df in more_tables.items():
+                write_table(df, out / name, fmt=fmt)
+                tables.append(name)
+            derived.update(more_summary)
     viol = np.asarray(result.constraint_violation_m)
     summary = {
         "status": result.status, "message": result.message,
@@ -134,6 +145,7 @@ def write_outputs(out_dir: str | Path, model: FilamentModel, result: Any, resolv
         "scene": resolved_scene,
         "version": __version__,
     }
+    summary.update(derived)
     if extra:
         summary.update(extra)
     write_json(summary, out / "summary.json")

@@ -46,7 +46,7 @@ import numpy as np
 from filwind._errors import UserError
 from filwind._schema import Field, load_toml, nonnegative, one_of, parse_section, positive, vector
 
-from ._bodies import ContactRoller, Eyelet, Traverse, VanePoses, WindingPoint
+from ._bodies import ContactRoller, Eyelet, Traverse, VanePoses, WinderSummary, WindingPoint
 from ._contact import NORMAL_LAWS, ConstantMu, CoulombFriction, LinearMu, make_normal_law
 from ._sections import Section, register_section
 from ._traverse import Blade, design_traverse
@@ -327,10 +327,20 @@ def build_package(c: dict, model) -> list:
                          regularisation_m_s=c["nip_regularisation_m_s"])]
 
 
-register_section(Section("traverse", parse_traverse, build_traverse,
+def _with_summary(build):
+    """Append one :class:`WinderSummary` per model to a section's components."""
+    def wrapped(resolved, model):
+        comps = build(resolved, model)
+        if not any(isinstance(c, WinderSummary) for c in model.components):
+            comps.append(WinderSummary())
+        return comps
+    return wrapped
+
+
+register_section(Section("traverse", parse_traverse, _with_summary(build_traverse),
                          "rotary-vane traverse: two counter-rotating rotors of vanes and a guide slot"))
-register_section(Section("eyelet", parse_eyelet, build_eyelet, "guide eyelet (fixed or moving bore)"))
-register_section(Section("contact_roller", parse_roller, build_roller,
+register_section(Section("eyelet", parse_eyelet, _with_summary(build_eyelet), "guide eyelet (fixed or moving bore)"))
+register_section(Section("contact_roller", parse_roller, _with_summary(build_roller),
                          "contact roller: rotating cylinder pressed on the package"))
-register_section(Section("package", parse_package, build_package,
+register_section(Section("package", parse_package, _with_summary(build_package),
                          "package: rotating cylinder with the winding point at Node 1"))
