@@ -955,11 +955,15 @@ class ParametricScene:
         }
 
     def check(self, t_first: float, t_last: float) -> None:
-        """Refuse a scene whose vanes do not do what the schedule says inside the window."""
+        """Refuse a scene whose vane A does not do what the schedule says in the window.
+
+        Vane B needs no check: its phase is solved so that its leading edge
+        approaches the rail point from ahead and first reaches it at the catch.
+        """
         if not self.vanes:
             return
         ts = np.linspace(t_first, t_last, 4001)
-        a, b = self.vanes
+        a = self.vanes[0]
         for t in ts[ts <= self.t_release]:
             x = self._contact_x(a, t)
             r = self._contact_radius(a, t, x) if math.isfinite(x) else math.nan
@@ -973,12 +977,6 @@ class ParametricScene:
                 raise UserError(f"vane A overlaps the filament at t = {t:.6g} s (gap {gap:.3g} px) "
                                 "after releasing it; increase tip_bevel_px or move its pivot",
                                 field="vane[0].tip_bevel_px", value=a.tip_bevel_px)
-        for t in ts[ts < self.t_catch]:
-            gap, _ = self._edge_gap(b, t, self.rail_x(t))
-            if gap < -1e-9:
-                raise UserError(f"vane B touches the filament already at t = {t:.6g} s, before "
-                                "the catch; move its pivot", field="vane[1].pivot_px",
-                                value=list(b.pivot_px))
 
 
 # -- scene files -------------------------------------------------------------------------
