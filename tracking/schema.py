@@ -5,6 +5,19 @@ origin at the centre of pixel (0, 0). ``frame`` is int64, 0-based, in file
 order; ``t_s`` is the time relative to the trigger (or to the first frame).
 Synthetic ground truth uses the same columns, so tracker output and truth
 compare row for row. Empty tables keep their columns.
+
+Shared conventions (tracker and ``filwind synth`` truth): ``t_s`` is the
+mid-exposure time of the frame. ``vane`` is an int id (0 = vane A, 1 = vane
+B in a parametric scene; for a simulation the mapping to rotor/vane is in
+``truth/summary.json``). ``theta_rad`` is the blade direction (pivot to tip)
+from image +x toward +y. ``gap_px`` is the distance from the blade outline to
+the filament's rail point (its centreline crossing of the rail row) minus
+half the filament width: 0 touching, negative inside the blade; ``x_px,
+y_px`` of a vane row are the outline point nearest it; ``contact`` is
+``gap_px <= 0``. ``EVENTS.kind`` is ``"contact_start"`` (gap falls to 0) or
+``"contact_end"`` (gap rises from 0); truth events carry ``t_err_s = 0``.
+``strength`` in truth is the filament contrast [DN]. ``x_m, y_m`` are
+reference-plane coordinates of the calibration (:mod:`tracking.calibration`).
 """
 
 CENTRELINE = ("frame", "t_s", "point", "s_px", "x_px", "y_px", "x_m", "y_m", "width_px", "strength")
