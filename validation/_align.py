@@ -292,7 +292,7 @@ def _pearson(x: np.ndarray, y: np.ndarray) -> float:
 def align_xcorr(t_cam: np.ndarray, y_cam: np.ndarray, t_sim: np.ndarray, y_sim: np.ndarray,
                 *, exposure_s: float = 0.0, max_lag_s: float | None = None,
                 min_overlap: float = 0.5, min_correlation: float = 0.8,
-                ambiguity: float = 0.9, max_gap_s: float | None = None) -> Alignment:
+                ambiguity: float = 0.95, max_gap_s: float | None = None) -> Alignment:
     """Offset ``a`` in ``t_sim = a + t_cam`` by sub-sample cross-correlation.
 
     Parameters

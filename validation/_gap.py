@@ -151,8 +151,9 @@ def simulated_gaps(contacts: pd.DataFrame, *, bodies: tuple[str, ...] | None = N
     Returns
     -------
     SimulatedGaps
-        Gaps touching the start or end of the record are left out (their
-        length is unknown).
+        One row per handover from one vane body to another; free intervals
+        between two contacts of the same vane (bounces) and gaps touching the
+        start or end of the record (unknown length) are left out.
 
     Raises
     ------
@@ -202,7 +203,8 @@ def simulated_gaps(contacts: pd.DataFrame, *, bodies: tuple[str, ...] | None = N
             force[k_on + 1][touching[k_on + 1]])])
         start = _crossing(t[k_off], t[k_off + 1], gap[k_off, released], gap[k_off + 1, released])
         end = _crossing(t[k_on], t[k_on + 1], gap[k_on, engaged], gap[k_on + 1, engaged])
-        rows.append((start, end, end - start, bodies[released], bodies[engaged]))
+        if released != engaged:      # a vane that loses and regains contact bounced
+            rows.append((start, end, end - start, bodies[released], bodies[engaged]))
     table = pd.DataFrame(rows, columns=["start_s", "end_s", "duration_s", "released", "engaged"])
     return SimulatedGaps(table=table, t_s=t, clearance_m=clearance, bodies=bodies)
 

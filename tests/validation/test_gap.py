@@ -144,3 +144,15 @@ def test_handover_frames_and_fitted_events():
     # scatter (10 us) exceeds the stated 5 us: Birge-scaled SE = 5 us
     assert pooled.duration_s == pytest.approx(205e-6)
     assert pooled.u_duration_s == pytest.approx(5e-6 / math.sqrt(2) * math.sqrt(2), rel=1e-9)
+
+
+def test_bounces_of_one_vane_are_not_handover_gaps():
+    t = np.arange(0, 0.01, 10e-6)
+    # vane A: contact, a 50 us bounce at 3 ms, contact, release at 5 ms; vane B from 5.2 ms
+    a_on = (t < 3e-3) | ((t > 3.05e-3) & (t < 5e-3))
+    b_on = t > 5.2e-3
+    tab = pd.concat([pd.DataFrame({"t_s": t, "body": b, "normal_N": on * 0.5, "friction_N": 0.0})
+                     for b, on in (("vane_A1", a_on), ("vane_B2", b_on))], ignore_index=True)
+    g = simulated_gaps(tab).table
+    assert len(g) == 1 and (g["released"].iloc[0], g["engaged"].iloc[0]) == ("vane_A1", "vane_B2")
+    assert g["duration_s"].iloc[0] == pytest.approx(0.2e-3, abs=10e-6)
