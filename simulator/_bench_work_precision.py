@@ -22,6 +22,12 @@ Cases (all built through the public scene API, ``parse_scene`` + ``build_model``
   undamped, 50 ms; tip error against a DOP853 reference, relative to L.
 - ``pendulum``: Berzeri-Shabana free-falling flexible pendulum (E = 0.7 MPa),
   1 s; tip error against a DOP853 reference, relative to L.
+- ``reversing-0.2ms``: the paper's reversing scene (``data_samples/scenes/
+  paper_reversing.toml``: vanes, eyelet, rollers, Hertz contact, friction),
+  its first 0.2 ms only, the start-up (a full 14.2 ms run takes minutes per
+  integrator: about 10 ms of wall time per step with the contact components); every node's error against generalised-alpha at rtol 1e-7
+  (explicit references fail at the impulsive start), relative to the 90 mm
+  stroke; one setting per integrator.
 
 Frequencies are measured by a variable-projection least-squares fit of five
 free sinusoids (plus offset) to the midspan displacement over two periods,
@@ -53,6 +59,7 @@ import argparse
 import math
 import statistics
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
@@ -186,7 +193,10 @@ class Case:
     metric: str
     error: Callable
     reference: IntegratorOptions | None = None
+    reference_integrator: str = "dop853"
     quick_meshes: tuple[int, ...] = field(default=())
+    file: str | None = None
+    light: bool = False
 
 
 def _string_case(name: str, speed_ratio: float) -> Case:
@@ -208,12 +218,14 @@ def _string_case(name: str, speed_ratio: float) -> Case:
 
 
 def _tracked_error(node: str, scale: float) -> Callable:
+    """Largest distance over the outputs of a node ("tip", "mid" or every node: "all")."""
     def error(model, res, ref):
-        idx = 0 if node == "first" else (model.n_elements if node == "tip" else model.n_elements // 2)
+        idx = {"tip": model.n_elements, "mid": model.n_elements // 2}.get(node, slice(None))
+
         def track(r):
             return np.array([model.positions(model.full_state(t, q, v)[0])[idx]
                              for t, q, v in zip(r.t_s, r.q, r.v)])
-        return float(np.max(np.linalg.norm(track(res) - track(ref), axis=1)) / scale)
+        return float(np.max(np.linalg.norm(track(res) - track(ref), axis=-1)) / scale)
     return error
 
 
@@ -248,6 +260,18 @@ def _pendulum(ne: int) -> dict:
 
 
 _REF = IntegratorOptions(rtol=1e-10, atol=1e-12)
+_REVERSING = Path(__file__).resolve().parents[1] / "data_samples" / "scenes" / "paper_reversing.toml"
+
+
+def _reversing(ne: int) -> dict:
+    """The paper's reversing scene (winder sections, contact), first 0.2 ms, its own mesh."""
+    from filwind._schema import load_toml
+
+    raw = load_toml(_REVERSING)
+    raw["scene"]["t_end_s"] = 2e-4
+    raw["scene"]["output_dt_s"] = 5e-6
+    raw.pop("integrator", None)
+    return raw
 
 CASES: dict[str, Case] = {c.name: c for c in (
     _string_case("taut-string", 0.0),
@@ -259,6 +283,10 @@ CASES: dict[str, Case] = {c.name: c for c in (
          "rtol 1e-10", _tracked_error("tip", 2.0), _REF, (4,)),
     Case("pendulum", _pendulum, (8, 16), 1.0, 1.2, "max tip position error / L vs DOP853 "
          "rtol 1e-10", _tracked_error("tip", 1.2), _REF, (8,)),
+    Case("reversing-0.2ms", _reversing, (22,), 2e-4, 0.09, "max node position error / stroke "
+         "vs generalized-alpha rtol 1e-7 (first 0.2 ms)", _tracked_error("all", 0.09),
+         IntegratorOptions(rtol=1e-7, atol=1e-10), "generalized-alpha", (22,), str(_REVERSING),
+         light=True),
 )}
 
 
@@ -281,9 +309,11 @@ def timed_simulate(model, raw: dict, integrator: str, options: IntegratorOptions
 
 
 def sweeps(case: Case, model, *, quick: bool) -> list[tuple[str, str, IntegratorOptions]]:
-    """``(label, setting, options)`` for every run of `case` on `model`."""
+    """``(label, setting, options)`` for every run of `case` on `model` (a ``light`` case,
+    whose evaluations are expensive, gets the quick sweep)."""
     h_lim = 2.8 / model.max_frequency_estimate()
     s = case.scale_m
+    quick = quick or case.light
     out = []
     for f in ((0.9,) if quick else (0.9, 0.45)):
         out.append(("rk4", f"h={f * h_lim:.3g}", IntegratorOptions(step_s=f * h_lim)))
@@ -293,7 +323,7 @@ def sweeps(case: Case, model, *, quick: bool) -> list[tuple[str, str, Integrator
             out.append((name, f"rtol={tol:g}", IntegratorOptions(rtol=tol, atol=tol * s)))
     for tol in ((1e-4,) if quick else (1e-3, 1e-4, 1e-5, 1e-6)):
         out.append(("generalized-alpha", f"rtol={tol:g}", IntegratorOptions(rtol=tol, atol=tol * s)))
-    for div in ((40,) if quick else (20, 40, 80, 160, 320)):
+    for div in ((40,) if quick else (20, 40, 80, 160, 320, 640)):
         h = case.period_s / div
         out.append(("generalized-alpha-fixed", f"h={h:.3g}",
                     IntegratorOptions(step_s=h, fixed_step=True)))
@@ -304,16 +334,21 @@ def run_case(case: Case, *, quick: bool, repeats: int, max_wall_s: float, log) -
     rows = []
     for ne in (case.quick_meshes or case.meshes[:1]) if quick else case.meshes:
         raw = case.raw(ne)
-        model = build_model(parse_scene(raw))
+        model = build_model(parse_scene(raw, file=case.file))
         q0, v0 = model.initial_state()
         model.force(0.0, q0, v0), model.jacobians(0.0, q0, v0)  # warm-up (JIT, caches): untimed
         ref = None
         if case.reference is not None:
             t0 = time.perf_counter()
             ref = simulate(model, t_end_s=raw["scene"]["t_end_s"],
-                           output_dt_s=raw["scene"]["output_dt_s"], integrator="dop853",
-                           options=case.reference, energy=False)
-            log(f"  {case.name} n_e={ne}: reference {ref.status} in {time.perf_counter() - t0:.1f} s")
+                           output_dt_s=raw["scene"]["output_dt_s"],
+                           integrator=case.reference_integrator, options=case.reference,
+                           energy=False, max_wall_s=600.0)
+            log(f"  {case.name} n_e={ne}: reference {ref.status} in {time.perf_counter() - t0:.1f} s"
+                f" ({ref.message})")
+            if not ref.success:
+                log(f"  {case.name} n_e={ne}: no reference, mesh skipped")
+                continue
         for label, setting, opts in sweeps(case, model, quick=quick):
             name = "generalized-alpha" if label.startswith("generalized-alpha") else label
             res, wall, n = timed_simulate(model, raw, name, opts, repeats=repeats,
@@ -404,10 +439,14 @@ def run(args: argparse.Namespace) -> int:
     def log(msg: str) -> None:
         print(msg, flush=True)
 
+    from ._contact import FrictionExtrapolationWarning
+
     for name in args.cases:
         log(f"case {name}")
-        rows += run_case(CASES[name], quick=args.quick, repeats=args.repeats,
-                         max_wall_s=args.max_run_s, log=log)
+        with warnings.catch_warnings():  # the reversing scene's clamped friction fit
+            warnings.simplefilter("ignore", FrictionExtrapolationWarning)
+            rows += run_case(CASES[name], quick=args.quick, repeats=args.repeats,
+                             max_wall_s=args.max_run_s, log=log)
         if args.compare:
             rows += exudyn_rows(name, quick=args.quick, repeats=args.repeats, log=log)
         df = pd.DataFrame(rows, columns=COLUMNS)
