@@ -8,17 +8,23 @@ interrupted one resumes from its persisted chunks. Exit code 0 when every
 footage finished ``ok``, 1 when any is ``partial``/``failed``, 2 for a user
 error (bad option, unreadable vane file, missing folder).
 
-Vane file (``--vanes FILE``, TOML): one ``[[vane]]`` table per blade with
-``vane`` (int id), ``pivot_px = [x, y]``, ``r_inner_px``, ``r_outer_px``,
-``half_width_px``, and the first guess ``theta0_rad``, ``omega_rad_s``,
-``t0_s`` (default 0). Vanes are tracked only when this file is given and the
-footage sidecar does not say ``vanes_in_view = false``.
+Vane file (``--vanes FILE``): TOML with one ``[[vane]]`` table per blade, or
+JSON with a ``"vanes"`` list (top level or under ``"scene"``, as in the
+``truth/summary.json`` of ``filwind synth``). Keys: ``vane`` (int id),
+``pivot_px = [x, y]``, ``hub_px``, ``tip_px``, ``half_width_px``,
+``tip_bevel_px`` (0), and the first guess ``theta0_rad`` (axis angle at
+``t0_s``), ``omega_rad_s``, ``t0_s`` (0) — the keys of
+:class:`tracking.synthetic.VaneBlade` — plus an optional top-level
+``rail_y_px`` (the rail row; gaps are then taken at the filament's rail
+point). Vanes are tracked only when this file
+is given and the footage sidecar does not say ``vanes_in_view = false``.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -36,8 +42,9 @@ __all__ = ["configure", "run", "load_blades"]
 VANE_FIELDS = (
     Field("vane", int, REQUIRED, None, "vane id"),
     Field("pivot_px", list, REQUIRED, vector(2), "[x, y] rotation centre [px]"),
-    Field("r_inner_px", float, REQUIRED, nonnegative, "blade start from the pivot [px]"),
-    Field("r_outer_px", float, REQUIRED, positive, "blade end (tip) from the pivot [px]"),
+    Field("hub_px", float, REQUIRED, nonnegative, "blade inner end from the pivot [px]"),
+    Field("tip_px", float, REQUIRED, positive, "blade tip from the pivot [px]"),
+    Field("tip_bevel_px", float, 0.0, nonnegative, "trailing tip chamfer [px]"),
     Field("half_width_px", float, REQUIRED, positive, "half the blade thickness [px]"),
     Field("theta0_rad", float, 0.0, None, "first-guess axis angle at t0_s [rad]"),
     Field("omega_rad_s", float, 0.0, None, "first-guess angular velocity [rad/s]"),
@@ -45,37 +52,62 @@ VANE_FIELDS = (
 )
 
 
-def load_blades(path: str | Path) -> tuple[Blade, ...]:
-    """Blades from a vane TOML file (see the module docstring)."""
-    data = load_toml(path)
-    extra = set(data) - {"vane"}
-    if extra:
-        raise UserError("unknown key(s); expected [[vane]] tables", file=path,
-                        field=sorted(extra)[0])
-    tables = data.get("vane", [])
+def load_blades(path: str | Path) -> tuple[tuple[Blade, ...], float | None]:
+    """Blades and the rail row (or None) from a vane file (see the module docstring).
+
+    A TOML file holds ``[[vane]]`` tables; a JSON file (e.g. the
+    ``truth/summary.json`` of ``filwind synth``) a ``"vanes"`` list, at the
+    top level or under ``"scene"``, with the same keys.
+    """
+    path = Path(path)
+    if path.suffix.lower() == ".json":
+        try:
+            data = json.loads(path.read_text())
+        except FileNotFoundError as err:
+            raise UserError("file not found", file=path) from err
+        except (OSError, ValueError) as err:
+            raise UserError(f"not valid JSON: {err}", file=path) from err
+        scene = data.get("scene") or {}
+        tables = data.get("vanes", scene.get("vanes"))
+        rail = data.get("rail_y_px", scene.get("rail_y_px"))
+        where = "vanes"
+    else:
+        data = load_toml(path)
+        extra = set(data) - {"vane", "rail_y_px"}
+        if extra:
+            raise UserError("unknown key; expected [[vane]] tables", file=path,
+                            field=sorted(extra)[0])
+        tables = data.get("vane")
+        rail = data.get("rail_y_px")
+        where = "vane"
     if not isinstance(tables, list) or not tables:
-        raise UserError("needs at least one [[vane]] table", file=path, field="vane")
+        raise UserError("needs at least one vane table", file=path, field=where)
     blades = []
     for k, table in enumerate(tables):
-        v = parse_section(table, VANE_FIELDS, where=f"vane[{k}]", file=path)
+        v = parse_section(table, VANE_FIELDS, where=f"{where}[{k}]", file=path)
         try:
             blades.append(Blade(vane=v["vane"], pivot_x_px=float(v["pivot_px"][0]),
-                                pivot_y_px=float(v["pivot_px"][1]), r_inner_px=v["r_inner_px"],
-                                r_outer_px=v["r_outer_px"], half_width_px=v["half_width_px"],
-                                theta0_rad=v["theta0_rad"], omega_rad_s=v["omega_rad_s"],
-                                t0_s=v["t0_s"]))
+                                pivot_y_px=float(v["pivot_px"][1]), hub_px=v["hub_px"],
+                                tip_px=v["tip_px"], half_width_px=v["half_width_px"],
+                                tip_bevel_px=v["tip_bevel_px"], theta0_rad=v["theta0_rad"],
+                                omega_rad_s=v["omega_rad_s"], t0_s=v["t0_s"]))
         except UserError as err:
-            raise UserError(err.reason, file=path, field=f"vane[{k}]") from err
+            raise UserError(err.reason, file=path, field=f"{where}[{k}]") from err
     ids = [b.vane for b in blades]
     if len(set(ids)) != len(ids):
-        raise UserError("vane ids must be unique", file=path, field="vane", value=ids)
-    return tuple(blades)
+        raise UserError("vane ids must be unique", file=path, field=where, value=ids)
+    if rail is not None and not (isinstance(rail, (int, float)) and math.isfinite(rail)):
+        raise UserError("must be a number (image row, px)", file=path, field="rail_y_px",
+                        value=rail)
+    return tuple(blades), (None if rail is None else float(rail))
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("footage", nargs="+", help="footage folders or files (one output each)")
     parser.add_argument("--out", required=True, help="output folder (one subfolder per footage)")
     parser.add_argument("--vanes", help="vane TOML file ([[vane]] tables); omit: no vanes")
+    parser.add_argument("--rail-y-px", type=float,
+                        help="rail row: gaps at the filament's rail point (overrides the vane file)")
     parser.add_argument("--width-px", type=float, default=3.0, help="filament width [px]")
     parser.add_argument("--blur-px", type=float, default=0.0,
                         help="motion blur across the filament per exposure [px]")
@@ -102,12 +134,15 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def _options(args: argparse.Namespace) -> TrackOptions:
-    blades = load_blades(args.vanes) if args.vanes else ()
+    blades, rail = load_blades(args.vanes) if args.vanes else ((), None)
+    if args.rail_y_px is not None:
+        rail = args.rail_y_px
     link = LinkOptions(station_px=args.station_px, knot_px=args.knot_px,
                        max_gap_px=args.max_gap_px)
     return TrackOptions(filament_width_px=args.width_px, blur_px=args.blur_px,
                         sigma_px=args.sigma_px, polarity=args.polarity, threshold=args.threshold,
                         psf_px=args.psf_px, detector=args.detector, link=link, blades=blades,
+                        rail_y_px=rail,
                         roi_margin_px=args.roi_margin_px,
                         edge_correction=not args.no_edge_correction,
                         chunk_frames=args.chunk_frames, workers=args.workers)

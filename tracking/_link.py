@@ -13,7 +13,8 @@ Steps, per frame:
    kink inside a gap). The longest joined chain is the filament; the rest
    are rejected (counted).
 3. **Smoothing spline.** ``x(s), y(s)`` are least-squares cubic splines in
-   the chord length ``s`` with a knot every `knot_px`; points farther than
+   the chord length ``s`` with a knot every `knot_px` (every 4 px over a
+   kink, such as the apex a vane pushes); points farther than
    ``max(k sd, 0.5 px)`` from the fit are outliers and the fit is repeated
    once without them. The points are then moved back by the curvature bias
    of the smoothing (``(sigma^2 + psf^2) kappa / 2``) and fitted again. The
@@ -231,9 +232,37 @@ def _bridge(xy: np.ndarray, chains: list[np.ndarray], *, max_gap_px: float,
     return chains
 
 
-def _fit(s: np.ndarray, v: np.ndarray, knot_px: float) -> LSQUnivariateSpline:
+def _knots(s: np.ndarray, x: np.ndarray, y: np.ndarray, knot_px: float) -> np.ndarray:
+    """Interior knots: every `knot_px`, and every 4 px where the filament kinks.
+
+    A cubic with knots ``L`` apart misses a bend of radius ``R`` by about
+    ``L^4 / (384 R^3)``; where the chain turns by more than 0.32 rad over 8 px
+    (``R < 25`` px, e.g. the apex a vane edge pushes) knots are added 4 px
+    apart over the bend and 8 px either side.
+    """
     n_int = max(int(math.floor((s[-1] - s[0]) / knot_px)) - 1, 0)
-    knots = np.linspace(s[0], s[-1], n_int + 2)[1:-1]
+    regular = np.linspace(s[0], s[-1], n_int + 2)[1:-1]
+    if s[-1] - s[0] < 24.0:
+        return regular
+    k = min(5, max(len(s) // 10, 1))
+    box = np.ones(2 * k + 1) / (2 * k + 1)
+    tx = np.convolve(np.gradient(x, s), box, mode="same")
+    ty = np.convolve(np.gradient(y, s), box, mode="same")
+    ang = np.unwrap(np.arctan2(ty, tx))
+    grid = np.arange(s[0] + 4.0, s[-1] - 4.0, 1.0)
+    turn = np.abs(np.interp(grid + 4.0, s, ang) - np.interp(grid - 4.0, s, ang))
+    bent = grid[turn > 0.32]
+    if bent.size == 0:
+        return regular
+    dense = np.unique(np.concatenate([np.arange(b - 8.0, b + 8.0 + 1e-9, 4.0) for b in bent]))
+    dense = dense[(dense > s[0] + 2.0) & (dense < s[-1] - 2.0)]
+    dense = dense[np.concatenate([[True], np.diff(dense) >= 3.0])]
+    far = regular[np.min(np.abs(regular[:, None] - dense[None, :]), axis=1) > 6.0] \
+        if regular.size else regular
+    return np.sort(np.concatenate([far, dense]))
+
+
+def _fit(s: np.ndarray, v: np.ndarray, knots: np.ndarray) -> LSQUnivariateSpline:
     return LSQUnivariateSpline(s, v, knots, k=3)
 
 
@@ -275,7 +304,8 @@ def link_centreline(points: RidgePoints, *, options: LinkOptions = LinkOptions()
     for _ in range(2):
         sel = idx[keep]
         s = _chord(points.x[sel], points.y[sel])
-        sx, sy = _fit(s, points.x[sel], options.knot_px), _fit(s, points.y[sel], options.knot_px)
+        knots = _knots(s, points.x[sel], points.y[sel], options.knot_px)
+        sx, sy = _fit(s, points.x[sel], knots), _fit(s, points.y[sel], knots)
         s_all = np.interp(np.arange(idx.size), np.flatnonzero(keep), s)
         rx = points.x[idx] - sx(s_all)
         ry = points.y[idx] - sy(s_all)
@@ -289,7 +319,8 @@ def link_centreline(points: RidgePoints, *, options: LinkOptions = LinkOptions()
     sel = idx[keep]
     kept = points.subset(sel)
     s = _chord(kept.x, kept.y)
-    sx, sy = _fit(s, kept.x, options.knot_px), _fit(s, kept.y, options.knot_px)
+    knots = _knots(s, kept.x, kept.y, options.knot_px)
+    sx, sy = _fit(s, kept.x, knots), _fit(s, kept.y, knots)
     if options.curvature_correction:
         # a curved ridge smoothed by a Gaussian of variance S moves by S kappa / 2
         # towards its centre of curvature (S = sigma^2 + psf^2); move it back
@@ -303,7 +334,7 @@ def link_centreline(points: RidgePoints, *, options: LinkOptions = LinkOptions()
         kept = RidgePoints(kept.x - c * kx, kept.y - c * ky, kept.nx, kept.ny, kept.width,
                            kept.strength, kept.response, kept.polarity, kept.sigma,
                            kept.threshold)
-        sx, sy = _fit(s, kept.x, options.knot_px), _fit(s, kept.y, options.knot_px)
+        sx, sy = _fit(s, kept.x, knots), _fit(s, kept.y, knots)
     # true arc length of the spline on a fine grid, then equal stations
     fine = np.linspace(s[0], s[-1], max(int((s[-1] - s[0]) * 4), 2))
     fx, fy = sx(fine), sy(fine)

@@ -6,8 +6,11 @@ processed independently, in parallel worker processes, and written to
 with the chunks that are missing. Inside a chunk each frame predicts its
 search region from the previous frame (a band of ``roi_margin_px`` around the
 previous centreline; the blade angle extrapolated from the last two
-measurements); the first frame of a chunk, and any frame after a lost
-filament, searches the whole frame (or the sidecar ``roi_px``). Because
+measurements); the first frame of a chunk, any frame after a lost filament,
+after the followed filament lost a tenth of its length or when an end of it
+lies inside the view (a piece lost next to a blade), and every
+``REFRESH_FRAMES``-th frame search the whole frame (or the sidecar
+``roi_px``). Because
 chunk boundaries are fixed by the options, results do not depend on the
 number of workers or on an interruption.
 
@@ -49,11 +52,13 @@ from ._footage import FrameSequence, open_footage
 from ._link import Centreline, LinkOptions, link_centreline
 from ._ridge import (DETECTORS, POLARITIES, RidgePoints, choose_polarity, correct_edge_bias,
                      edge_bias, sigma_for_width)
-from ._vanes import Blade, blade_gap, contact_events, fit_angle, measure_blade
+from ._vanes import Blade, blade_gap, contact_events, contact_state, fit_angle, measure_blade
 
 __all__ = ["TrackOptions", "TrackResult", "track", "write_track", "discard_chunks"]
 
 CHUNK_DIR = ".track-chunks"
+#: frames between whole-ROI searches while the filament is followed in a band
+REFRESH_FRAMES = 50
 
 
 @dataclass(frozen=True)
@@ -81,6 +86,10 @@ class TrackOptions:
     link : LinkOptions
     blades : tuple of Blade
         Vane blades to track (empty = no vane detection).
+    rail_y_px : float or None
+        Image row of the traverse rail: gaps are taken at the filament's
+        crossing of it (:func:`tracking._vanes.blade_gap`); None = nearest
+        filament point.
     roi_margin_px : float
         Half width of the band searched around the previous centreline.
     edge_correction : bool
@@ -90,6 +99,9 @@ class TrackOptions:
         Half window of the local angle fit, frames.
     event_fit_frames : int
         Free-side frames used for each contact time.
+    contact_band_px : float
+        Hysteresis of the contact state: in contact from ``gap <= 0`` until
+        ``gap > contact_band_px`` (:func:`tracking._vanes.contact_state`).
     vane_search_deg : float
         Coarse search half range around the kinematic guess, degrees.
     chunk_frames : int
@@ -107,10 +119,12 @@ class TrackOptions:
     detector: str = "steger"
     link: LinkOptions = LinkOptions()
     blades: tuple[Blade, ...] = ()
+    rail_y_px: float | None = None
     roi_margin_px: float = 10.0
     edge_correction: bool = True
     angle_window_frames: int = 8
     event_fit_frames: int = 4
+    contact_band_px: float = 1.0
     vane_search_deg: float = 20.0
     chunk_frames: int = 400
     workers: int = 1
@@ -211,38 +225,99 @@ class _FrameTracker:
         self.prev: Centreline | None = None
         self.prev_theta: dict[int, list[tuple[float, float]]] = {b.vane: [] for b in blades}
         self.pad = int(math.ceil(4.0 * self.sigma)) + 2
+        self.vane_s = 0.0  # time spent on blade guesses and measurements
+        self.full_len = 0.0  # filament length found by the last whole-ROI search
+        self.since_full = 0
+        self.searched_full = True
 
     # vanes ---------------------------------------------------------------------------
-    def _guess(self, image: np.ndarray, blade: Blade, t: float) -> float:
+    def _guess(self, image: np.ndarray, blade: Blade, t: float) -> tuple[float, float]:
+        """Predicted angle and contrast: extrapolated from the last two frames, else searched."""
         hist = self.prev_theta[blade.vane]
         if len(hist) >= 2:
-            (t1, a1), (t2, a2) = hist[-2], hist[-1]
-            return a2 + (a2 - a1) / (t2 - t1) * (t - t2)
+            (t1, a1, _), (t2, a2, c2) = hist[-2], hist[-1]
+            return a2 + (a2 - a1) / (t2 - t1) * (t - t2), c2
         if hist:
-            return hist[-1][1] + blade.omega_rad_s * (t - hist[-1][0])
-        return _coarse_angle(image, blade, blade.predict(t), math.radians(self.o.vane_search_deg))
+            return hist[-1][1] + blade.omega_rad_s * (t - hist[-1][0]), hist[-1][2]
+        return _coarse_angle(image, blade, blade.predict(t),
+                             math.radians(self.o.vane_search_deg)), math.nan
 
-    def vanes(self, image: np.ndarray, t: float) -> list[tuple[Blade, object]]:
-        out = []
-        for blade in self.blades:
-            guess = self._guess(image, blade, t)
-            pose = measure_blade(image, blade, guess)
+    def _mask(self, angles: list[tuple[Blade, float, float]]) -> np.ndarray | None:
+        """Pixels whose line points are blade-edge responses, not filament.
+
+        A step edge gives a ridge response on its side that is brighter in
+        the detected polarity, within about ``sigma + 1`` px of the edge. The
+        mask is the band from ``0.5`` px on the other side to ``sigma + 1.5``
+        px on that side of every blade edge; the blade interior stays
+        searchable, because a filament that overlaps a blade in the image
+        (light adds) is still a line there. Of unknown contrast (first
+        frame of a chunk), both sides get ``sigma + 1.5`` px.
+        """
+        sign = 1.0 if self.detector.polarity == "bright" else -1.0
+        wide = self.sigma + 1.5
+        mask = None
+        for blade, theta, contrast in angles:
+            if not math.isfinite(theta):
+                continue
+            if not math.isfinite(contrast):
+                g_out, g_in = wide, wide
+            elif sign * contrast > 0:  # brighter blade: responses inside its edges
+                g_out, g_in = 0.5, wide
+            else:
+                g_out, g_in = wide, 0.5
+            m = blade.mask(theta, self.shape, grow_px=g_out)
+            if g_in < blade.half_width_px - 0.5:
+                m &= ~blade.mask(theta, self.shape, grow_px=-g_in)
+            mask = m if mask is None else mask | m
+        return mask
+
+    def step(self, image: np.ndarray, t: float) -> tuple[list, Centreline | None]:
+        """Blade poses and filament centreline of one frame."""
+        tic = time.perf_counter()
+        guesses = [(b, *self._guess(image, b, t)) for b in self.blades]
+        self.vane_s += time.perf_counter() - tic
+        pts = self._points(image, self._mask(guesses))
+        tic = time.perf_counter()
+        poses = []
+        for blade, theta_g, _ in guesses:
+            pose = measure_blade(image, blade, theta_g, avoid=(pts.x[::3], pts.y[::3]),
+                                 avoid_px=0.5 * self.o.filament_width_px + 3.0 * self.sigma)
             hist = self.prev_theta[blade.vane]
             if pose.status == "ok":
-                hist.append((t, pose.theta_rad))
+                hist.append((t, pose.theta_rad, pose.contrast))
                 del hist[:-2]
             else:
                 hist.clear()
-            out.append((blade, pose))
-        return out
+            poses.append((blade, pose))
+        self.vane_s += time.perf_counter() - tic
+        active = [(b, p) for b, p in poses if p.status == "ok"]
+        moved = any(abs(p.theta_rad - g[1]) * b.tip_px > 0.5 or not math.isfinite(g[2])
+                    for (b, p), g in zip(poses, guesses) if p.status == "ok")
+        if moved:  # the mask was drawn at a poor guess: detect again at the measured pose
+            pts = self._points(image, self._mask([(b, p.theta_rad, p.contrast) for b, p in active]))
+        if active and self.o.edge_correction and len(pts):
+            pts = self._correct(pts, active)
+        line = link_centreline(pts, options=self.o.link, psf_px=self.o.psf_px)
+        self.prev = line
+        if line is not None and self.searched_full:
+            self.full_len = float(line.s[-1])
+        return poses, line
 
     # filament ------------------------------------------------------------------------
     def _boxes(self) -> list[tuple[int, int, int, int]]:
         """Regions to search: bands around the previous centreline, else the ROI."""
         x0, y0, w, h = self.roi
         full = [(x0, y0, x0 + w, y0 + h)]
-        if self.prev is None:
+        self.since_full += 1
+        # search everything when there is nothing to follow, when the filament
+        # followed has lost a piece (a tenth of its length, or an end inside
+        # the view), and every REFRESH_FRAMES frames
+        if (self.prev is None or self.prev.s[-1] < 0.9 * self.full_len
+                or self.since_full >= REFRESH_FRAMES or not self._ends_at_border()):
+            self.since_full = 0
+            self.searched_full = True
             return full
+        self.searched_full = False
         m = self.o.roi_margin_px + self.pad
         xs, ys = self.prev.x, self.prev.y
         step = max(int(48 // self.o.link.station_px), 2)
@@ -263,13 +338,21 @@ class _FrameTracker:
                 return [(ux0, uy0, ux1, uy1)]
         return boxes or full
 
-    def filament(self, image: np.ndarray, poses: list) -> Centreline | None:
-        mask = None
-        active = [(b, p) for b, p in poses if p.status == "ok"]
-        if active:
-            mask = np.zeros(self.shape, dtype=bool)
-            for blade, pose in active:
-                mask |= blade.mask(pose.theta_rad, self.shape, grow_px=self.sigma + 1.5)
+    def _ends_at_border(self) -> bool:
+        """Whether both ends of the followed filament lie near the ROI border.
+
+        A filament crosses the field of view; an end well inside it means a
+        piece was lost (masked next to a blade, or not linked) and must be
+        searched for again.
+        """
+        x0, y0, w, h = self.roi
+        reach = self.o.roi_margin_px + self.pad
+        for x, y in ((self.prev.x[0], self.prev.y[0]), (self.prev.x[-1], self.prev.y[-1])):
+            if min(x - x0, x0 + w - 1 - x, y - y0, y0 + h - 1 - y) > reach:
+                return False
+        return True
+
+    def _points(self, image: np.ndarray, mask: np.ndarray | None) -> RidgePoints:
         parts = []
         for bx0, by0, bx1, by1 in self._boxes():
             sub = image[by0:by1, bx0:bx1]
@@ -282,11 +365,7 @@ class _FrameTracker:
             key = np.rint(pts.x).astype(np.int64) * 1_000_003 + np.rint(pts.y).astype(np.int64)
             _, first = np.unique(key, return_index=True)
             pts = pts.subset(np.sort(first))
-        if active and self.o.edge_correction and len(pts):
-            pts = self._correct(pts, active)
-        line = link_centreline(pts, options=self.o.link, psf_px=self.o.psf_px)
-        self.prev = line
-        return line
+        return pts
 
     def _correct(self, pts: RidgePoints, active: list) -> RidgePoints:
         reach = 0.5 * self.o.filament_width_px + 3.0 * self.sigma + 2.0
@@ -296,13 +375,16 @@ class _FrameTracker:
         sign = 1.0 if pts.polarity == "bright" else -1.0
         for blade, pose in active:
             d, bx, by = blade.signed_distance(pose.theta_rad, pts.x, pts.y)
-            near = (d > 0) & (d < reach) & (d < best_d)
+            dist = np.abs(d)
+            near = (dist > 0) & (dist < reach) & (dist < best_d)
             if not near.any():
                 continue
-            best_d[near] = d[near]
-            ex[near] = (bx[near] - pts.x[near]) / d[near]
-            ey[near] = (by[near] - pts.y[near]) / d[near]
-            ratio[near] = sign * pose.contrast / max(line_c, 1e-9)
+            best_d[near] = dist[near]
+            ex[near] = (bx[near] - pts.x[near]) / dist[near]
+            ey[near] = (by[near] - pts.y[near]) / dist[near]
+            # towards the edge the level rises by the blade contrast from outside,
+            # and falls by it from inside the blade
+            ratio[near] = np.sign(d[near]) * sign * pose.contrast / max(line_c, 1e-9)
         return correct_edge_bias(pts, edge_distance_px=best_d, edge_dir=(ex, ey),
                                  edge_ratio=ratio, width_px=self.o.filament_width_px,
                                  psf_px=self.o.psf_px)
@@ -310,8 +392,8 @@ class _FrameTracker:
 
 def _coarse_angle(image: np.ndarray, blade: Blade, guess: float, span: float) -> float:
     """Angle within ``guess +- span`` whose blade axis differs most from its sides."""
-    r = np.linspace(blade.r_inner_px + 2, blade.r_outer_px - 2, 24)
-    step = 0.5 * blade.half_width_px / blade.r_outer_px
+    r = np.linspace(blade.hub_px + 2, blade.tip_px - blade.tip_bevel_px - 2, 24)
+    step = 0.5 * blade.half_width_px / blade.tip_px
     cand = guess + np.arange(-span, span + 1e-12, step)
     img = np.ascontiguousarray(image, dtype=np.float32)
     h, w = img.shape
@@ -364,7 +446,7 @@ def _run_chunk(spec: _ChunkSpec) -> dict:
     cl_rows: list[tuple] = []
     fr_rows: list[tuple] = []
     po_rows: list[tuple] = []
-    t_dec = t_det = t_van = 0.0
+    t_dec = t_det = 0.0
     tic = time.perf_counter()
     for fr in seq.iter_frames(start=spec.start, stop=spec.stop):
         t_dec += time.perf_counter() - tic
@@ -375,11 +457,8 @@ def _run_chunk(spec: _ChunkSpec) -> dict:
             continue
         img = fr.image
         t0 = time.perf_counter()
-        poses = tracker.vanes(img, fr.t_s) if spec.blades else []
-        t1 = time.perf_counter()
-        line = tracker.filament(img, poses)
-        t_det += time.perf_counter() - t1
-        t_van += t1 - t0
+        poses, line = tracker.step(img, fr.t_s)
+        t_det += time.perf_counter() - t0
         for blade, pose in poses:
             po_rows.append((fr.index, fr.t_s, blade.vane, pose.theta_rad, pose.theta_err_rad,
                             pose.contrast, pose.status))
@@ -408,7 +487,7 @@ def _run_chunk(spec: _ChunkSpec) -> dict:
     write_table(fr_df, files["frames"])
     write_table(po, files["poses"])
     stats = {"index": spec.index, "start": spec.start, "stop": spec.stop, "decode_s": t_dec,
-             "detect_s": t_det, "vanes_s": t_van}
+             "detect_s": t_det - tracker.vane_s, "vanes_s": tracker.vane_s}
     write_json(stats, files["done"])  # written last: the chunk counts as done
     return stats
 
@@ -428,7 +507,7 @@ def _vane_tables(poses: pd.DataFrame, centreline: pd.DataFrame, options: TrackOp
     """Fitted angles, gaps and contact events for every blade."""
     radius = 0.5 * options.filament_width_px
     by_frame = {f: g for f, g in centreline.groupby("frame", sort=False)} if len(centreline) else {}
-    rows, events = [], []
+    rows, events, contact = [], [], []
     window = options.angle_window_frames / fps_hz
     for blade in options.blades:
         p = poses[poses["vane"] == blade.vane].sort_values("frame")
@@ -443,18 +522,20 @@ def _vane_tables(poses: pd.DataFrame, centreline: pd.DataFrame, options: TrackOp
                 gap, bx, by = math.nan, math.nan, math.nan
             else:
                 gap, bx, by = blade_gap(blade, theta, st["s_px"].to_numpy(), st["x_px"].to_numpy(),
-                                        st["y_px"].to_numpy(),
-                                        radius_px=radius)
+                                        st["y_px"].to_numpy(), radius_px=radius,
+                                        rail_y_px=options.rail_y_px)
             r = math.hypot(bx - blade.pivot_x_px, by - blade.pivot_y_px) if math.isfinite(bx) else 0.0
             res = float(st["residual_px"].iloc[0]) if st is not None else math.nan
             gerr = math.hypot(th_err * r, res / math.sqrt(2.0)) if math.isfinite(gap) else math.nan
-            rows.append((frame, t, blade.vane, theta, bx, by, gap, gap <= 0 if math.isfinite(gap)
-                         else False))
+            rows.append((frame, t, blade.vane, theta, bx, by, gap))
             t_all.append(t), g_all.append(gap), ge_all.append(gerr)
-        events += contact_events(blade.vane, np.array(t_all), np.array(g_all), np.array(ge_all),
-                                 n_fit=options.event_fit_frames)
+        g_arr = np.array(g_all)
+        contact += list(contact_state(g_arr, band_px=options.contact_band_px))
+        events += contact_events(blade.vane, np.array(t_all), g_arr, np.array(ge_all),
+                                 n_fit=options.event_fit_frames, band_px=options.contact_band_px)
     vanes = pd.DataFrame(rows, columns=["frame", "t_s", "vane", "theta_rad", "x_px", "y_px",
-                                        "gap_px", "contact"])
+                                        "gap_px"])
+    vanes["contact"] = np.array(contact, dtype=bool)
     vanes = vanes.astype({"frame": "int64", "vane": "int64", "contact": bool})
     gm = _gap_metres(calibration, vanes)
     vanes.insert(7, "gap_m", gm)

@@ -2,31 +2,36 @@
 
 Model assumptions
 -----------------
-* A vane blade is a rigid straight bar in the image plane: the points whose
-  distance from the pivot along the blade axis lies in ``[r_inner, r_outer]``
-  and whose distance from the axis is at most ``half_width`` (px). Its pose
-  is one angle ``theta`` (rad) of the axis, measured from the image ``+x``
-  axis towards ``+y`` (clockwise on screen, since ``y`` points down).
+* A vane blade is a rigid straight bar in the image plane, from ``hub`` to
+  ``tip`` along its axis and ``2 half_width`` across it, with an optional
+  chamfer of the trailing tip corner (:class:`Blade`, the same outline as
+  :class:`tracking.synthetic.VaneBlade`). Its pose is one angle ``theta``
+  (rad) of the axis, pivot to tip, measured from the image ``+x`` axis
+  towards ``+y`` (clockwise on screen, since ``y`` points down).
 * The pivot is fixed in the image (the camera does not move relative to the
   traverse housing) and known from the set-up (vane TOML, see
   ``docs/tracking.md``); so is a kinematic first guess ``theta0 + omega t``
   good to a few degrees.
 * The blade's two long edges are symmetric about its axis, so on every arc
-  about the pivot their angles are ``theta +- asin(h / r)`` and their mean is
-  ``theta`` whatever ``h`` is; the edge positions are found with
-  sub-pixel centroids of the intensity gradient along each arc, and
-  hundreds of arcs are pooled with a median/MAD outlier rejection (the
-  filament crossing an arc spoils only that arc).
+  about the pivot they lie at ``theta +- asin(h / r)``; each edge crossing
+  (a sub-pixel centroid of the intensity gradient along the arc) gives one
+  estimate of ``theta``, with ``h`` measured from the arcs where both edges
+  are clean. Edge crossings near the filament (which may run along a
+  pushing edge) are left out, and the rest, hundreds per frame, are pooled
+  with a median/MAD outlier rejection.
 * Between frames the angle is smooth: a local quadratic in time over
   ``+-window`` frames (weighted least squares) gives ``theta(t)`` at any
   instant, which is what the gap and the contact times use.
 
 Gap sign convention (also in :mod:`tracking.schema`): ``gap_px`` is the
-signed distance from the blade outline to the nearest filament station,
-positive outside the blade, negative inside it (the blade overlaps the
-filament in the image), minus the filament radius ``filament_width_px / 2``;
-``gap_px <= 0`` is contact. Event kinds are ``"contact_start"`` (gap falls
-through zero) and ``"contact_end"`` (gap rises through zero).
+signed distance from the blade outline to the filament, positive outside the
+blade, negative inside it (the blade overlaps the filament in the image),
+minus the filament radius ``filament_width_px / 2``; ``gap_px <= 0`` is
+contact. The filament point is the *rail point* (the centreline's crossing
+of the rail row ``rail_y_px``, as in ``filwind synth``'s truth) when a rail
+is given, else the filament point nearest the blade. Event kinds are
+``"contact_start"`` (gap falls to zero) and ``"contact_end"`` (gap rises
+from zero).
 """
 
 from __future__ import annotations
@@ -41,7 +46,7 @@ from scipy.interpolate import CubicSpline
 from filwind import UserError
 
 __all__ = ["Blade", "BladePose", "measure_blade", "fit_angle", "AngleFit", "blade_gap",
-           "contact_events", "ContactEvent", "EVENT_KINDS"]
+           "contact_events", "contact_state", "ContactEvent", "EVENT_KINDS"]
 
 EVENT_KINDS = ("contact_start", "contact_end")
 
@@ -50,20 +55,27 @@ EVENT_KINDS = ("contact_start", "contact_end")
 class Blade:
     """Geometry and first-guess kinematics of one vane blade (px, rad, s).
 
+    The outline is the convex quadrilateral of :class:`tracking.synthetic.VaneBlade`:
+    hub and tip corners on the *leading* side (the long side facing the
+    rotation, which pushes the filament), and on the trailing side the tip
+    corner is shortened by `tip_bevel_px` (a chamfered tip).
+
     Attributes
     ----------
     vane : int
         Vane identifier written to ``vanes.parquet``.
     pivot_x_px, pivot_y_px : float
-        Rotation centre in the image, px.
-    r_inner_px, r_outer_px : float
-        Radial extent of the blade from the pivot, px.
+        Rotation centre in the image, px (may lie outside the image).
+    hub_px, tip_px : float
+        Radii of the blade's inner and outer ends, px.
     half_width_px : float
-        Half the blade thickness across its axis, px.
+        Half the blade width across its axis, px.
+    tip_bevel_px : float
+        Trailing side shorter than the leading side by this, px.
     theta0_rad : float
-        Axis angle at ``t0_s`` (first guess), rad.
+        Axis angle (pivot to tip, from +x towards +y) at ``t0_s``: first guess, rad.
     omega_rad_s : float
-        Angular velocity (first guess), rad/s; sign as ``theta``.
+        Angular velocity, first guess, rad/s; its sign sets the leading side.
     t0_s : float
         Time of ``theta0_rad``, s.
     """
@@ -71,33 +83,45 @@ class Blade:
     vane: int
     pivot_x_px: float
     pivot_y_px: float
-    r_inner_px: float
-    r_outer_px: float
+    hub_px: float
+    tip_px: float
     half_width_px: float
+    tip_bevel_px: float = 0.0
     theta0_rad: float = 0.0
     omega_rad_s: float = 0.0
     t0_s: float = 0.0
 
     def __post_init__(self) -> None:
-        if not (0 <= self.r_inner_px < self.r_outer_px):
-            raise UserError("need 0 <= r_inner_px < r_outer_px", field=f"vane {self.vane}",
-                            value=(self.r_inner_px, self.r_outer_px))
+        if not (0 <= self.hub_px < self.tip_px):
+            raise UserError("need 0 <= hub_px < tip_px", field=f"vane {self.vane}",
+                            value=(self.hub_px, self.tip_px))
         if not self.half_width_px > 0:
             raise UserError("must be > 0", field=f"vane {self.vane}.half_width_px",
                             value=self.half_width_px)
+        if not 0 <= self.tip_bevel_px < self.tip_px - self.hub_px:
+            raise UserError("must lie in [0, tip_px - hub_px)", field=f"vane {self.vane}.tip_bevel_px",
+                            value=self.tip_bevel_px)
 
     def predict(self, t_s: float) -> float:
         """Kinematic first-guess angle at `t_s`, rad."""
         return self.theta0_rad + self.omega_rad_s * (t_s - self.t0_s)
 
     def corners(self, theta: float, *, grow_px: float = 0.0) -> np.ndarray:
-        """Blade outline (grown by `grow_px`) as a (4, 2) array of x, y, px."""
-        c, s = math.cos(theta), math.sin(theta)
-        a = np.array([self.r_inner_px - grow_px, self.r_outer_px + grow_px])
-        b = self.half_width_px + grow_px
-        pts = [(a[0], -b), (a[1], -b), (a[1], b), (a[0], b)]
-        return np.array([[self.pivot_x_px + u * c - v * s, self.pivot_y_px + u * s + v * c]
-                         for u, v in pts])
+        """Blade outline as a (4, 2) array of x, y, px, grown outwards by `grow_px`
+        (shrunk when negative; mitred corners).
+
+        Order: hub-leading, tip-leading, tip-trailing, hub-trailing.
+        """
+        d = np.array([math.cos(theta), math.sin(theta)])
+        n = (1.0 if self.omega_rad_s >= 0 else -1.0) * np.array([-d[1], d[0]])
+        p = np.array([self.pivot_x_px, self.pivot_y_px])
+        h = self.half_width_px
+        poly = np.array([p + self.hub_px * d + h * n, p + self.tip_px * d + h * n,
+                         p + (self.tip_px - self.tip_bevel_px) * d - h * n,
+                         p + self.hub_px * d - h * n])
+        if grow_px:
+            poly = _offset_convex(poly, grow_px)
+        return poly
 
     def signed_distance(self, theta: float, x: np.ndarray, y: np.ndarray
                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -110,28 +134,26 @@ class Blade:
         bx, by : ndarray
             Nearest point of the outline, px.
         """
-        c, s = math.cos(theta), math.sin(theta)
-        dx, dy = np.asarray(x) - self.pivot_x_px, np.asarray(y) - self.pivot_y_px
-        a = dx * c + dy * s
-        b = -dx * s + dy * c
-        ca = 0.5 * (self.r_inner_px + self.r_outer_px)
-        la = 0.5 * (self.r_outer_px - self.r_inner_px)
-        h = self.half_width_px
-        qa, qb = np.abs(a - ca) - la, np.abs(b) - h
-        outside = np.hypot(np.maximum(qa, 0), np.maximum(qb, 0))
-        d = outside + np.minimum(np.maximum(qa, qb), 0.0)
-        # nearest outline point: clamp outside; inside, push to the nearer side
-        na = np.clip(a, ca - la, ca + la)
-        nb = np.clip(b, -h, h)
-        inside = d < 0
-        to_side = inside & (qb >= qa)
-        to_end = inside & ~to_side
-        nb = np.where(to_side, np.sign(b + 1e-300) * h, nb)
-        na = np.where(to_end, np.where(a >= ca, ca + la, ca - la), na)
-        return d, self.pivot_x_px + na * c - nb * s, self.pivot_y_px + na * s + nb * c
+        poly = self.corners(theta)
+        q = np.column_stack([np.ravel(x), np.ravel(y)]).astype(float)
+        best = np.full(q.shape[0], np.inf)
+        near = np.zeros_like(q)
+        inside = np.ones(q.shape[0], dtype=bool)
+        orient = np.sign(_cross(poly[1] - poly[0], poly[2] - poly[1]))
+        for a, b in zip(poly, np.roll(poly, -1, axis=0)):
+            e = b - a
+            u = np.clip(((q - a) @ e) / (e @ e), 0.0, 1.0)
+            foot = a + u[:, None] * e
+            dist = np.hypot(*(q - foot).T)
+            closer = dist < best
+            best = np.where(closer, dist, best)
+            near[closer] = foot[closer]
+            inside &= orient * _cross(e, q - a) > 0
+        d = np.where(inside, -best, best)
+        return d, near[:, 0], near[:, 1]
 
     def mask(self, theta: float, shape: tuple[int, int], *, grow_px: float) -> np.ndarray:
-        """Boolean image of the blade grown by `grow_px`."""
+        """Boolean image of the blade grown by `grow_px` (shrunk if negative)."""
         m = np.zeros(shape, dtype=np.uint8)
         cv2.fillConvexPoly(m, np.round(self.corners(theta, grow_px=grow_px) * 16).astype(np.int32),
                            1, lineType=cv2.LINE_8, shift=4)
@@ -139,11 +161,27 @@ class Blade:
 
     def visible(self, theta: float, shape: tuple[int, int], *, min_fraction: float = 0.3) -> bool:
         """Whether at least `min_fraction` of the blade axis lies in the image."""
-        r = np.linspace(self.r_inner_px, self.r_outer_px, 32)
+        r = np.linspace(self.hub_px, self.tip_px, 32)
         x = self.pivot_x_px + r * math.cos(theta)
         y = self.pivot_y_px + r * math.sin(theta)
         inside = (x >= 0) & (x <= shape[1] - 1) & (y >= 0) & (y <= shape[0] - 1)
         return bool(inside.mean() >= min_fraction)
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+
+
+def _offset_convex(poly: np.ndarray, grow: float) -> np.ndarray:
+    """Convex polygon with every edge moved outwards by `grow` (mitred corners)."""
+    orient = np.sign(_cross(poly[1] - poly[0], poly[2] - poly[1]))
+    e = np.roll(poly, -1, axis=0) - poly
+    e /= np.hypot(e[:, 0], e[:, 1])[:, None]
+    out_n = orient * np.column_stack([e[:, 1], -e[:, 0]])  # outward normal of edge i
+    prev_n = np.roll(out_n, 1, axis=0)
+    bis = out_n + prev_n
+    scale = grow / np.maximum(np.einsum("ij,ij->i", bis, out_n), 1e-6)
+    return poly + bis * scale[:, None]
 
 
 @dataclass(frozen=True)
@@ -190,7 +228,9 @@ def _edge_centroids(grad: np.ndarray, u: np.ndarray, side: np.ndarray, half_px: 
 
 
 def measure_blade(image: np.ndarray, blade: Blade, theta_guess: float, *,
-                  search_px: float = 6.0, arc_step_px: float = 1.0) -> BladePose:
+                  search_px: float = 6.0, arc_step_px: float = 1.0,
+                  avoid: tuple[np.ndarray, np.ndarray] | None = None,
+                  avoid_px: float = 6.0) -> BladePose:
     """Blade angle in one frame from the two long edges on arcs about the pivot.
 
     Parameters
@@ -205,6 +245,11 @@ def measure_blade(image: np.ndarray, blade: Blade, theta_guess: float, *,
         guessed outline.
     arc_step_px : float
         Radial spacing of the arcs, px.
+    avoid : (x, y) arrays, optional
+        Points (the filament) whose neighbourhood spoils an arc: arcs whose
+        sampled window passes within `avoid_px` of one are not used (unless
+        fewer than eight would remain).
+    avoid_px : float
 
     Returns
     -------
@@ -215,7 +260,9 @@ def measure_blade(image: np.ndarray, blade: Blade, theta_guess: float, *,
         return BladePose(math.nan, math.nan, math.nan, 0, "not_visible")
     img = np.ascontiguousarray(image, dtype=np.float32)
     h = blade.half_width_px
-    radii = np.arange(blade.r_inner_px + 3.0, blade.r_outer_px - 3.0 + 1e-9, arc_step_px)
+    # arcs away from both ends (and the chamfer), where both long edges cross them
+    radii = np.arange(blade.hub_px + 3.0, blade.tip_px - blade.tip_bevel_px - 3.0 + 1e-9,
+                      arc_step_px)
     radii = radii[radii > 2.0 * h]  # near the pivot the edges are not on one arc
     reach = h + search_px + 4.0
     u = np.arange(-reach, reach + 1e-9, 0.25)
@@ -228,28 +275,50 @@ def measure_blade(image: np.ndarray, blade: Blade, theta_guess: float, *,
         inside = ((mx >= 1) & (mx <= shape[1] - 2) & (my >= 1) & (my <= shape[0] - 2)).all(axis=1)
         if inside.sum() < 8:
             return BladePose(math.nan, math.nan, math.nan, 0, "not_visible")
-        prof = cv2.remap(img, mx[inside], my[inside], cv2.INTER_LINEAR)
         r = radii[inside]
+        # which edge windows (u > 0, u < 0) pass near an `avoid` point (the filament)
+        clean_pos = np.ones(r.size, dtype=bool)
+        clean_neg = np.ones(r.size, dtype=bool)
+        if avoid is not None and len(avoid[0]):
+            ax, ay = np.asarray(avoid[0], float), np.asarray(avoid[1], float)
+            ar = np.hypot(ax - blade.pivot_x_px, ay - blade.pivot_y_px)
+            aphi = np.arctan2(ay - blade.pivot_y_px, ax - blade.pivot_x_px)
+            au = np.angle(np.exp(1j * (aphi[None, :] - theta))) * r[:, None]  # arc length
+            near_r = np.abs(ar[None, :] - r[:, None]) <= avoid_px
+            clean_pos = ~(near_r & (au >= -avoid_px) & (au <= reach + avoid_px)).any(axis=1)
+            clean_neg = ~(near_r & (au <= avoid_px) & (au >= -reach - avoid_px)).any(axis=1)
+        prof = cv2.remap(img, mx[inside], my[inside], cv2.INTER_LINEAR)
         centre = np.abs(u) <= 0.5 * h
         outer = np.abs(u) >= h + 0.5 * search_px + 2.0
         contrast = float(np.median(prof[:, centre]) - np.median(prof[:, outer]))
         if contrast == 0:
             return pose
         grad = np.gradient(prof, u, axis=1) * (-math.copysign(1.0, contrast))
-        # leading edge (u > 0): intensity falls outward for a bright blade
-        ul = _edge_centroids(grad, u, u > 0, 2.0)
-        ut = _edge_centroids(-grad, u, u < 0, 2.0)
-        est = theta + 0.5 * (ul + ut) / r
-        ok = np.isfinite(est) & (ul - ut > h)  # both edges, plausibly far apart
-        if ok.sum() < 8:
-            return BladePose(math.nan, math.nan, contrast, int(ok.sum()), "lost")
-        e = est[ok]
+        # edge on the u > 0 side: intensity falls outward for a bright blade
+        up = _edge_centroids(grad, u, u > 0, 2.0)
+        un = _edge_centroids(-grad, u, u < 0, 2.0)
+        both = np.isfinite(up) & np.isfinite(un) & (up - un > h) & clean_pos & clean_neg
+        if both.sum() >= 8:
+            # the half width from arcs with both edges clean: the single-edge
+            # estimates below then need no nominal geometry
+            hh = float(np.median(r[both] * np.sin(0.5 * (up[both] - un[both]) / r[both])))
+        else:
+            hh = h
+        off = np.arcsin(np.clip(hh / r, -1.0, 1.0))
+        est_pos = theta + up / r - off  # the u > 0 edge lies at theta + asin(h / r)
+        est_neg = theta + un / r + off
+        ok_pos = np.isfinite(est_pos) & clean_pos
+        ok_neg = np.isfinite(est_neg) & clean_neg
+        e = np.concatenate([est_pos[ok_pos], est_neg[ok_neg]])
+        if e.size < 8:
+            return BladePose(math.nan, math.nan, contrast, int(e.size), "lost")
         med = float(np.median(e))
         mad = 1.4826 * float(np.median(np.abs(e - med)))
-        keep = np.abs(e - med) <= max(4.0 * mad, 1e-9)
-        e = e[keep]
+        e = e[np.abs(e - med) <= max(4.0 * mad, 1e-9)]
         theta = float(np.mean(e))
-        err = float(np.std(e, ddof=1) / math.sqrt(e.size)) if e.size > 1 else math.nan
+        # neighbouring arcs share pixels: count independent edges at one per ~2 px
+        n_eff = max(e.size * min(arc_step_px / 2.0, 1.0), 1.0)
+        err = float(np.std(e, ddof=1) / math.sqrt(n_eff)) if e.size > 1 else math.nan
         pose = BladePose(theta, err, contrast, int(e.size), "ok")
     return pose
 
@@ -306,12 +375,18 @@ def fit_angle(t_s: np.ndarray, theta_rad: np.ndarray, theta_err_rad: np.ndarray,
 
 
 def blade_gap(blade: Blade, theta: float, s: np.ndarray, x: np.ndarray, y: np.ndarray, *,
-              radius_px: float) -> tuple[float, float, float]:
-    """Gap between the blade outline and a filament curve given by stations.
+              radius_px: float, rail_y_px: float | None = None,
+              rail_extrapolate_px: float = 6.0) -> tuple[float, float, float]:
+    """Gap between the blade outline and the filament, given by its stations.
 
-    The stations are interpolated with a cubic spline in arc length and the
-    minimum is refined at 0.05 px spacing around the nearest station, so the
-    gap does not step with the station spacing.
+    Without a rail the gap is taken from the filament point nearest the
+    blade; the stations are interpolated with a cubic spline in arc length and
+    the minimum is refined at 0.05 px spacing, so the gap does not step with
+    the station spacing. With a rail (the image row along which the vanes
+    guide the filament) the gap is taken at the *rail point*, where the
+    spline crosses ``y = rail_y_px`` (the crossing nearest the blade): a
+    filament leg that only overlaps a blade in projection then cannot fake a
+    contact.
 
     Parameters
     ----------
@@ -322,26 +397,48 @@ def blade_gap(blade: Blade, theta: float, s: np.ndarray, x: np.ndarray, y: np.nd
         Filament stations: arc length and position, px.
     radius_px : float
         Filament radius, px (subtracted: contact is surface touching).
+    rail_y_px : float, optional
+        Rail row, px.
+    rail_extrapolate_px : float
+        When the detected filament stops short of the rail (the apex next to
+        a blade edge is masked), its end tangent is extended to the rail if
+        the end lies within this many rows of it. For an apex bent over a
+        length ``rho`` between legs of slopes ``s1, s2`` this misses the rail
+        point by about ``rho |s2 - s1| / 2`` px.
 
     Returns
     -------
     gap_px : float
-        ``min(signed distance) - radius_px`` (NaN without stations).
+        ``signed distance - radius_px`` (NaN without stations or rail crossing).
     x_px, y_px : float
-        Blade outline point nearest the filament.
+        Blade outline point nearest the filament (rail) point.
     """
-    if len(x) == 0 or not math.isfinite(theta):
-        return math.nan, math.nan, math.nan
-    d, bx, by = blade.signed_distance(theta, x, y)
-    k = int(np.argmin(d))
-    if len(x) >= 4:
-        lo, hi = max(k - 3, 0), min(k + 4, len(x))
-        cs = CubicSpline(s, np.column_stack([x, y]))
+    nan3 = (math.nan, math.nan, math.nan)
+    if len(x) < 4 or not math.isfinite(theta):
+        return nan3
+    cs = CubicSpline(s, np.column_stack([x, y]))
+    if rail_y_px is not None:
+        roots = CubicSpline(s, y - rail_y_px).solve(0.0, extrapolate=False)
+        roots = roots[np.isfinite(roots)]
+        if roots.size:
+            fx, fy = cs(roots).T
+        else:  # an end within `rail_extrapolate_px` of the rail: extend its tangent
+            ends = []
+            for k, sign in ((0, -1.0), (len(s) - 1, 1.0)):
+                tx, ty = cs(s[k], 1)
+                dy = rail_y_px - y[k]
+                if abs(dy) <= rail_extrapolate_px and ty * dy * sign > 0:
+                    ends.append((x[k] + tx / ty * dy, rail_y_px))
+            if not ends:
+                return nan3
+            fx, fy = np.array(ends, dtype=float).T
+    else:
+        d, _, _ = blade.signed_distance(theta, x, y)
+        k = int(np.argmin(d))
         fine = np.arange(s[max(k - 1, 0)], s[min(k + 1, len(s) - 1)] + 1e-9, 0.05)
-        if lo < hi and fine.size:
-            fx, fy = cs(fine).T
-            d, bx, by = blade.signed_distance(theta, fx, fy)
-            k = int(np.argmin(d))
+        fx, fy = cs(fine).T
+    d, bx, by = blade.signed_distance(theta, fx, fy)
+    k = int(np.argmin(d))
     return float(d[k] - radius_px), float(bx[k]), float(by[k])
 
 
@@ -355,11 +452,28 @@ class ContactEvent:
     t_err_s: float
 
 
+def contact_state(gap_px: np.ndarray, *, band_px: float) -> np.ndarray:
+    """Per-frame contact with hysteresis: in at ``gap <= 0``, out at ``gap > band_px``.
+
+    A filament riding on a vane measures ``0 +- noise``; the band keeps that
+    noise from toggling the state. NaN gaps keep the previous state (False
+    at the start).
+    """
+    out = np.zeros(len(gap_px), dtype=bool)
+    state = False
+    for k, g in enumerate(np.asarray(gap_px, float)):
+        if math.isfinite(g):
+            state = g <= band_px if state else g <= 0.0
+        out[k] = state
+    return out
+
+
 def contact_events(vane: int, t_s: np.ndarray, gap_px: np.ndarray, gap_err_px: np.ndarray,
-                   *, n_fit: int = 4) -> list[ContactEvent]:
+                   *, n_fit: int = 4, band_px: float = 0.5) -> list[ContactEvent]:
     """Sub-frame contact start/end times from zero crossings of a fitted gap.
 
-    For every change of ``gap <= 0`` between consecutive measured frames, a
+    For every change of :func:`contact_state` (bracketed by the frames where
+    the gap itself changes sign), a
     polynomial (degree 2 when interpolating with four or more points or
     extrapolating with six or more, else 1) is fitted by weighted least
     squares and solved for zero. When the gap on the contact side keeps
@@ -379,6 +493,8 @@ def contact_events(vane: int, t_s: np.ndarray, gap_px: np.ndarray, gap_err_px: n
         Frame times, gaps and gap standard errors (NaN = not measured).
     n_fit : int
         Frames used on the free side (>= 2).
+    band_px : float
+        Hysteresis of the contact state, px.
 
     Returns
     -------
@@ -391,30 +507,38 @@ def contact_events(vane: int, t_s: np.ndarray, gap_px: np.ndarray, gap_err_px: n
     t, g = np.asarray(t_s, float)[ok], np.asarray(gap_px, float)[ok]
     ge = np.asarray(gap_err_px, float)[ok]
     ge = np.where(np.isfinite(ge) & (ge > 0), ge, np.nanmedian(ge) if np.isfinite(ge).any() else 1.0)
-    contact = g <= 0
+    contact = contact_state(g, band_px=band_px)
     events = []
+    side = max(2, n_fit // 2)
+
+    def run(begin: int, step: int, want_free: bool, limit: int) -> np.ndarray:
+        """Up to `limit` consecutive frames from `begin` whose gap is > 0 (or <= 0)."""
+        out = []
+        j = begin
+        while 0 <= j < t.size and len(out) < limit and (g[j] > 0) == want_free:
+            out.append(j)
+            j += step
+        return np.array(out, dtype=int)
+
     for k in np.flatnonzero(contact[1:] != contact[:-1]):
         start = bool(contact[k + 1])
         kind = "contact_start" if start else "contact_end"
-        # free-side frames, contiguous, nearest first
-        if start:
-            idx = np.arange(k, max(k - n_fit, -1), -1)
-        else:
-            idx = np.arange(k + 1, min(k + 1 + n_fit, t.size))
-        stop = np.flatnonzero(contact[idx])
-        free = idx[:stop[0]] if stop.size else idx
-        # contact side: usable when the gap keeps falling (the blade overlaps
-        # the filament) rather than sitting at zero on a vane that pushes
-        side = max(2, n_fit // 2)
-        cidx = np.arange(k + 1, min(k + 1 + side, t.size)) if start else \
-            np.arange(k, max(k - side, -1), -1)
-        stop = np.flatnonzero(~contact[cidx])
-        cidx = cidx[:stop[0]] if stop.size else cidx
+        if start:  # entered at k + 1 with gap <= 0 from a free frame k
+            lo_i, hi_i = k, k + 1
+            free, cidx = run(lo_i, -1, True, n_fit), run(hi_i, 1, False, side)
+        else:  # left at k + 1; the crossing follows the last frame with gap <= 0
+            below = np.flatnonzero(g[:k + 1] <= 0)
+            lo_i = int(below[-1]) if below.size else k
+            hi_i = lo_i + 1
+            free, cidx = run(hi_i, 1, True, n_fit), run(lo_i, -1, False, side)
+        # contact side: usable when the gap keeps falling away from the crossing
+        # (the blade overlaps the filament) rather than sitting at zero on a
+        # vane that pushes the filament
         two_sided = bool(cidx.size >= 2 and g[cidx[-1]] - g[cidx[0]] < -3.0 * math.hypot(
             ge[cidx[0]], ge[cidx[-1]]))
         if two_sided:
             free = np.concatenate([free[:side], cidx])
-        lo, hi = t[k], t[k + 1]
+        lo, hi = t[lo_i], t[hi_i]
         dt = hi - lo
         t_mid, t_half = 0.5 * (lo + hi), 0.5 * dt
         if free.size < 2:

@@ -9,12 +9,12 @@ from _track_scenes import render, renderer, straight_line
 from filwind import UserError
 from tracking._vanes import Blade, blade_gap, contact_events, fit_angle, measure_blade
 
-BLADE = Blade(vane=1, pivot_x_px=20.0, pivot_y_px=240.0, r_inner_px=40.0, r_outer_px=230.0,
+BLADE = Blade(vane=1, pivot_x_px=20.0, pivot_y_px=240.0, hub_px=40.0, tip_px=230.0,
               half_width_px=6.0)
 
 
 def test_signed_distance_of_the_blade_outline():
-    b = Blade(vane=2, pivot_x_px=0.0, pivot_y_px=0.0, r_inner_px=10.0, r_outer_px=50.0,
+    b = Blade(vane=2, pivot_x_px=0.0, pivot_y_px=0.0, hub_px=10.0, tip_px=50.0,
               half_width_px=4.0)
     x = np.array([30.0, 30.0, 60.0, 53.0, 5.0, 30.0])
     y = np.array([10.0, 1.0, 0.0, 8.0, 0.0, -4.0])
@@ -26,8 +26,17 @@ def test_signed_distance_of_the_blade_outline():
     c, s = math.cos(th), math.sin(th)
     d2, _, _ = b.signed_distance(th, c * x - s * y, s * x + c * y)
     np.testing.assert_allclose(d2, d, atol=1e-12)
-    with pytest.raises(UserError, match="r_inner_px"):
-        Blade(vane=3, pivot_x_px=0, pivot_y_px=0, r_inner_px=5, r_outer_px=5, half_width_px=1)
+    with pytest.raises(UserError, match="hub_px"):
+        Blade(vane=3, pivot_x_px=0, pivot_y_px=0, hub_px=5, tip_px=5, half_width_px=1)
+    # a chamfered trailing tip (omega > 0: leading side +n = +y, trailing side -y)
+    bev = Blade(vane=4, pivot_x_px=0.0, pivot_y_px=0.0, hub_px=10.0, tip_px=50.0,
+                half_width_px=4.0, tip_bevel_px=6.0, omega_rad_s=1.0)
+    np.testing.assert_allclose(bev.corners(0.0), [[10, 4], [50, 4], [44, -4], [10, -4]])
+    d, _, _ = bev.signed_distance(0.0, np.array([49.0, 49.0]), np.array([3.0, -3.5]))
+    assert d[0] < 0 < d[1]  # the chamfer cut off the trailing tip corner
+    grown = bev.corners(0.0, grow_px=1.0)
+    dg, _, _ = bev.signed_distance(0.0, grown[:, 0], grown[:, 1])
+    assert np.all(dg >= 1.0 - 1e-9)
 
 
 def test_blade_angle_per_frame_at_snr10():
@@ -98,8 +107,8 @@ def test_contact_time_overlapping_blade_and_pushing_blade():
 
 
 def test_gap_of_a_filament_curve_is_refined_between_stations():
-    blade = Blade(vane=1, pivot_x_px=100.0, pivot_y_px=200.0, r_inner_px=10.0,
-                  r_outer_px=95.5, half_width_px=5.0)
+    blade = Blade(vane=1, pivot_x_px=100.0, pivot_y_px=200.0, hub_px=10.0,
+                  tip_px=95.5, half_width_px=5.0)
     s = np.arange(0.0, 200.0, 4.0)  # stations 4 px apart on the line y = 100
     x, y = s, np.full(s.size, 100.0)
     # blade pointing up (theta = -pi/2): tip edge at y = 104.5, 4.5 px below the line
