@@ -256,19 +256,31 @@ def pixel_cdf(s: np.ndarray, nx: np.ndarray, ny: np.ndarray) -> np.ndarray:
 
 
 def _resample(points: np.ndarray, max_len: float) -> np.ndarray:
+    """Split the segments of a polyline to lengths <= `max_len` (original vertices kept)."""
     seg = np.diff(points, axis=0)
     length = np.hypot(seg[:, 0], seg[:, 1])
     keep = np.concatenate([[True], length > 1e-9])
     points, length = points[keep], length[length > 1e-9]
     if len(points) < 2:
         return points
-    n_sub = np.maximum(np.ceil(length / max_len).astype(int), 1)
+    n_sub = np.maximum(np.ceil(length / max_len).astype(np.int64), 1)
     if np.all(n_sub == 1):
         return points
-    frac = np.concatenate([np.arange(k) / k for k in n_sub])
+    first = np.repeat(np.cumsum(n_sub) - n_sub, n_sub)
+    frac = (np.arange(int(n_sub.sum())) - first) / np.repeat(n_sub, n_sub)
     start = np.repeat(points[:-1], n_sub, axis=0)
     step = np.repeat(np.diff(points, axis=0), n_sub, axis=0)
     return np.vstack([start + frac[:, None] * step, points[-1:]])
+
+
+def _clip_polyline(points: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """The run of `points` from the first to the last segment touching the box [lo, hi]."""
+    a, b = points[:-1], points[1:]
+    touch = np.all((np.maximum(a, b) >= lo) & (np.minimum(a, b) <= hi), axis=1)
+    if not touch.any():
+        return points[:0]
+    idx = np.nonzero(touch)[0]
+    return points[idx[0]:idx[-1] + 2]
 
 
 def line_coverage(points: np.ndarray, width_px: float, shape: tuple[int, int], *,
@@ -289,9 +301,14 @@ def line_coverage(points: np.ndarray, width_px: float, shape: tuple[int, int], *
     Returns
     -------
     flat_index : ndarray of int64, shape (k,)
-        Row-major indices of the pixels touched.
+        Row-major indices of the pixels touched, unique.
     coverage : ndarray of float32, shape (k,)
         Covered fraction of each pixel's area, in [0, 1].
+
+    Notes
+    -----
+    Every segment proposes the pixels of a square around its midpoint; each
+    pixel keeps the segment at the smallest point-segment distance.
     """
     points = np.asarray(points, dtype=float)
     if points.ndim != 2 or points.shape[1] != 2 or len(points) < 2:
@@ -300,51 +317,57 @@ def line_coverage(points: np.ndarray, width_px: float, shape: tuple[int, int], *
     if not width_px > 0:
         raise UserError("must be positive", field="width_px", value=width_px)
     height, width = shape
-    p = _resample(points, segment_px)
+    empty = (np.zeros(0, np.int64), np.zeros(0, np.float32))
+    half_w = 0.5 * width_px
+    reach = half_w + 0.75  # beyond this the band cannot touch a pixel
+    pts = _clip_polyline(points, np.array([-reach - 1.0, -reach - 1.0]),
+                         np.array([width + reach, height + reach]))
+    if len(pts) < 2:
+        return empty
+    starts_at_end = np.array_equal(pts[0], points[0])
+    ends_at_end = np.array_equal(pts[-1], points[-1])
+    p = _resample(pts, segment_px)
     if len(p) < 2:
-        return np.zeros(0, np.int64), np.zeros(0, np.float32)
+        return empty
     a, d = p[:-1], np.diff(p, axis=0)
     length = np.hypot(d[:, 0], d[:, 1])
     u = d / length[:, None]
-    half_w = 0.5 * width_px
-    reach = half_w + 0.75
     mid = a + 0.5 * d
-    lo = np.array([-reach - 1, -reach - 1])
-    hi = np.array([width + reach, height + reach])
-    inside = np.all((mid > lo) & (mid < hi), axis=1)
-    if not inside.any():
-        return np.zeros(0, np.int64), np.zeros(0, np.float32)
-    first = np.zeros(len(a), bool)
-    first[0] = True
-    last = np.zeros(len(a), bool)
-    last[-1] = True
-    a, d, length, u, mid, first, last = (v[inside] for v in (a, d, length, u, mid, first, last))
-    r = int(math.ceil(0.5 * float(length.max()) + reach))
-    off = np.arange(-r, r + 1)
+    r = 0.5 * float(length.max()) + reach
+    ri = int(math.ceil(r + 0.5))
+    off = np.arange(-ri, ri + 1)
     ox, oy = np.meshgrid(off, off)
-    cx = np.rint(mid[:, 0]).astype(np.int64)[:, None] + ox.ravel()[None, :]
-    cy = np.rint(mid[:, 1]).astype(np.int64)[:, None] + oy.ravel()[None, :]
-    rx = cx - a[:, 0:1]
-    ry = cy - a[:, 1:2]
-    t = rx * u[:, 0:1] + ry * u[:, 1:2]
-    perp = ry * u[:, 0:1] - rx * u[:, 1:2]
-    along = t - np.clip(t, 0.0, length[:, None])
-    dist = np.hypot(along, perp)
+    disc = ox * ox + oy * oy <= (r + 0.75) ** 2  # pixels a midpoint-centred disc can reach
+    ox, oy = ox[disc], oy[disc]
+    base_x = np.rint(mid[:, 0]).astype(np.int64)
+    base_y = np.rint(mid[:, 1]).astype(np.int64)
+    cx = base_x[:, None] + ox[None, :]
+    cy = base_y[:, None] + oy[None, :]
+    f32 = np.float32
+    rx = (base_x - a[:, 0]).astype(f32)[:, None] + ox.astype(f32)[None, :]
+    ry = (base_y - a[:, 1]).astype(f32)[:, None] + oy.astype(f32)[None, :]
+    ux, uy = u[:, 0:1].astype(f32), u[:, 1:2].astype(f32)
+    t = rx * ux + ry * uy
+    perp = ry * ux - rx * uy
+    dist = np.hypot(t - np.clip(t, 0.0, length[:, None].astype(f32)), perp)
     ok = (dist < reach) & (cx >= 0) & (cx < width) & (cy >= 0) & (cy < height)
     seg = np.nonzero(ok)[0]
-    nx, ny = -u[seg, 1], u[seg, 0]
+    flat = cy[ok] * width + cx[ok]
     t, perp, dist = t[ok], np.abs(perp[ok]), dist[ok]
+    # nearest segment wins: sort by pixel, then distance, and keep each pixel's first
+    order = np.argsort(flat + dist.astype(np.float64) / (reach + 1.0), kind="stable")
+    flat = flat[order]
+    first = np.concatenate([[True], flat[1:] != flat[:-1]])
+    pick = order[first]
+    seg, t, perp, flat = seg[pick], t[pick], perp[pick], flat[first]
+    nx, ny = -u[seg, 1], u[seg, 0]
     cov = pixel_cdf(perp + half_w, nx, ny) - pixel_cdf(perp - half_w, nx, ny)
     ux, uy = u[seg, 0], u[seg, 1]
-    cap = np.where(first[seg], pixel_cdf(t, ux, uy), 1.0)
-    cap = cap * np.where(last[seg], pixel_cdf(length[seg] - t, ux, uy), 1.0)
-    cov = cov * cap
-    flat = cy[ok] * width + cx[ok]
-    # nearest segment wins: sort by (pixel, distance) and keep the first of each pixel
-    order = np.lexsort((dist, flat))
-    flat, cov = flat[order], cov[order]
-    keep = np.concatenate([[True], flat[1:] != flat[:-1]])
-    return flat[keep], cov[keep].astype(np.float32)
+    if starts_at_end:  # flat caps only at the true ends of the filament
+        cov = cov * np.where(seg == 0, pixel_cdf(t, ux, uy), 1.0)
+    if ends_at_end:
+        cov = cov * np.where(seg == len(a) - 1, pixel_cdf(length[seg] - t, ux, uy), 1.0)
+    return flat.astype(np.int64), cov.astype(np.float32)
 
 
 def polygon_coverage(polygon: np.ndarray, shape: tuple[int, int]
@@ -383,20 +406,26 @@ def polygon_coverage(polygon: np.ndarray, shape: tuple[int, int]
     area2 = np.sum(poly[:, 0] * np.roll(poly[:, 1], -1) - np.roll(poly[:, 0], -1) * poly[:, 1])
     if area2 < 0:
         poly = poly[::-1]
-    xs = np.arange(x0, x1, dtype=np.float32)[None, :]
-    ys = np.arange(y0, y1, dtype=np.float32)[:, None]
-    cov = np.ones((y1 - y0, x1 - x0), np.float32)
-    for p, q in zip(poly, np.roll(poly, -1, axis=0)):
+    # interior by OpenCV rasterisation; the analytic product only in a band around the
+    # outline (partial pixels lie within 0.71 px of it, rasterisation errs < 1 px)
+    local = poly - [x0, y0]
+    inside = np.zeros((y1 - y0, x1 - x0), np.uint8)
+    cv2.fillConvexPoly(inside, np.rint(local * 256).astype(np.int32), 1, lineType=cv2.LINE_8,
+                       shift=8)
+    kernel = np.ones((5, 5), np.uint8)
+    band = cv2.dilate(inside, kernel) != cv2.erode(inside, kernel)
+    cov = inside.astype(np.float32)
+    by, bx = np.nonzero(band)
+    part = np.ones(len(bx), np.float32)
+    for p, q in zip(local, np.roll(local, -1, axis=0)):
         e = q - p
         ln = math.hypot(*e)
         if ln < 1e-12:
             continue
         nx, ny = e[1] / ln, -e[0] / ln  # outward normal of a counter-clockwise (y-down: cw) outline
-        dist = (xs - p[0]) * nx + (ys - p[1]) * ny
-        edge = np.abs(dist) < 0.75
-        if edge.any():
-            cov[edge] *= pixel_cdf(-dist[edge], np.float32(nx), np.float32(ny)).astype(np.float32)
-        cov[dist >= 0.75] = 0.0
+        dist = (bx - p[0]) * nx + (by - p[1]) * ny
+        part *= pixel_cdf(-dist, nx, ny).astype(np.float32)
+    cov[by, bx] = part
     return (y0, x0), cov
 
 
