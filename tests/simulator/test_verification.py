@@ -218,3 +218,43 @@ def test_time_step_convergence_order_rk4_and_generalized_alpha():
         step_s=h, fixed_step=True, spectral_radius=0.9, rtol=1e-10, atol=1e-12)).q[-1] - ref).max()
         for h in (2e-3, 1e-3)]
     assert 1.7 < np.log2(e_ga[0] / e_ga[1]) < 2.3
+
+
+def test_exact_elimination_and_baumgarte_dae_agree_for_every_integrator():
+    """Exact elimination with the consistent mass matrix is the constrained solution
+    (unlike zeroing coordinates after an unconstrained solve, ancf.md 0.3a)."""
+    tips, drift = {}, {}
+    for method in ("eliminate", "baumgarte"):
+        for integrator, step in (("rk4", 1e-4), ("dop853", 1e-3), ("generalized-alpha", 1e-3)):
+            raw = _pendulum(ne=4, t_end=0.1)
+            raw["constraints"] = {"method": method, "baumgarte_alpha_1_s": 20.0, "baumgarte_beta_1_s": 20.0}
+            raw["integrator"] = {"name": integrator, "step_s": step, "rtol": 1e-8, "atol": 1e-10}
+            run = simulate_scene(parse_scene(raw))
+            assert run.result.status == "finished"
+            x, _ = run.model.full_state(run.result.t_s[-1], run.result.q[-1], run.result.v[-1])
+            tips[method, integrator] = run.model.positions(x)[-1]
+            drift[method, integrator] = run.result.constraint_violation_m.max()
+    ref = tips["eliminate", "dop853"]
+    assert abs(ref[2]) > 0.01                                  # it did fall
+    for key, tip in tips.items():
+        np.testing.assert_allclose(tip, ref, rtol=0, atol=1e-6, err_msg=str(key))
+    assert max(drift.values()) < 1e-9
+
+
+def test_energy_balance_with_work_of_a_prescribed_motion():
+    """A string end driven harmonically in y: the work done by the support reaction
+    (booked as external work) balances kinetic + strain energy + dissipation."""
+    raw = _raw("taut_string")
+    raw.pop("initial")
+    raw["scene"]["t_end_s"] = 0.05
+    raw["filament"]["axial_damping_N_s"] = 0.5
+    raw["fixed"][0]["coordinates"] = ["x", "z"]
+    raw["prescribed"] = [{"node": 1, "coordinates": ["y"], "amplitude_m": [2e-3], "frequency_hz": [20.0]}]
+    raw["integrator"] = {"name": "generalized-alpha", "step_s": 2.5e-4, "fixed_step": True,
+                         "spectral_radius": 1.0}
+    r = simulate_scene(parse_scene(raw)).result
+    assert r.status == "finished"
+    work = np.max(np.abs(r.external_work_J))
+    assert work > 1e-3 and r.dissipated_J[-1] > 0
+    total = r.kinetic_J + r.strain_J + r.gravity_J + r.dissipated_J - r.external_work_J
+    assert np.max(np.abs(total - total[0])) < 1e-3 * work
