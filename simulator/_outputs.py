@@ -146,6 +146,11 @@ def write_outputs(out_dir: str | Path, model: FilamentModel, result: Any, resolv
         "version": __version__,
     }
     summary.update(derived)
+    if model.transport.maximum_m_s > 0:
+        summary["model"]["transport"] = {
+            "max_speed_m_s": model.transport.maximum_m_s,
+            "tension_estimate_N": model.tension_estimate_N(),
+            "critical_speed_m_s": model.critical_speed_m_s()}
     if extra:
         summary.update(extra)
     write_json(summary, out / "summary.json")

@@ -87,3 +87,5 @@ def test_supercritical_scene_exits_1_with_clear_message(tmp_path, capsys):
     s = json.loads((out / "summary.json").read_text())
     assert s["status"] == "failed" and s["message"].startswith("supercritical transport")
     assert s["steps"] == 0 and len(pd.read_parquet(out / "nodes.parquet")) == 5
+    tr = s["model"]["transport"]
+    assert tr["max_speed_m_s"] == 40.0 and tr["critical_speed_m_s"] == pytest.approx(31.66, rel=2e-3)
