@@ -1,4 +1,4 @@
-"""Kernels of the 3D gradient-deficient ANCF cable element, vectorised over elements.
+"""Kernels of the 3D gradient-deficient ANCF cable element (compiled, with a NumPy twin).
 
 Element coordinates ``e = [r_i, r'_i, r_j, r'_j]`` (12 numbers, stored as an
 array of shape ``(n_elements, 4, 3)``): nodal position [m] and slope
@@ -22,11 +22,17 @@ Strain measures (``a = r'``, ``b = r''``)
 Constitutive law (Kelvin--Voigt, linear elastic in the strain measures)::
 
     N = EA eps + d_eps deps/dt          (axial force, 2nd Piola--Kirchhoff sense)
-    M = EI kappa + d_kappa dkappa/dt    (bending moment vector)
+    M = EI kappa + d_kappa Dkappa/Dt    (bending moment vector)
 
 and the virtual work of the internal forces is
-``dW = -int (N d(eps) + M . d(kappa)) dx``. The physical tension (force along
-the tangent) is ``N |a|``.
+``dW = -int (N d(eps) + M . D(kappa)) dx``, where ``D(kappa) = d(kappa) -
+d(theta) x kappa`` with ``d(theta) = a x da / |a|^2`` (the rotation of the
+tangent) is the objective variation (and ``Dkappa/Dt`` the objective rate).
+Because ``kappa . (d(theta) x kappa) = 0`` the elastic forces are exactly
+``-dU/de``; the viscous moment vanishes for rigid rotations of the tangent.
+Assumption/limitation: a rigid spin of a *curved* filament about its own
+tangent still shows a bending rate (the gradient-deficient cable has no
+material frame). The physical tension (force along the tangent) is ``N |a|``.
 
 Rates are *material* rates. For an axially moving (ALE) mesh with transport
 speed ``v`` (reference arc length per second) the material derivative of a
