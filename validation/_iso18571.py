@@ -20,6 +20,10 @@ shift, a cell-by-cell DTW over a dense N x N cost matrix), this module uses:
   D^{i-1}_{j-1}), has the closed form D_j = C_j + min_{k<=j}(m_k - C_{k-1})
   with C the running sum of the row costs, i.e. one ``cumsum`` and one
   ``minimum.accumulate`` per row. Memory is the band, O(N r), never N^2.
+  The rating runs the compiled numba twin of that recursion and of the
+  backtracking (:mod:`validation._kernels`: the same operations in the same
+  order, so bit-identical band costs and the same path); the NumPy version
+  :func:`_dtw_warp` stays the reference the tests hold it to.
 """
 
 from __future__ import annotations
@@ -249,19 +253,19 @@ def _phase_score(lag: int, n: int, prm: ISO18571Parameters) -> float:
     return ((limit - abs(lag)) / limit) ** prm.k_p
 
 
-def _dtw_warp(x: np.ndarray, y: np.ndarray, radius: int, *, block: int = 512) -> tuple[np.ndarray, np.ndarray]:
-    """DTW path of `x` (rows) against `y` (columns), squared local cost.
+def _dtw_band_numpy(x: np.ndarray, y: np.ndarray, radius: int, *, block: int = 512) -> np.ndarray:
+    """Cumulative DTW cost over the Sakoe–Chiba band (NumPy reference).
 
-    Band |i - j| < radius, unit-weight steps (1,0), (0,1), (1,1), no
-    normalisation; backtracking from (n-1, n-1) prefers vertical, then
-    horizontal, then diagonal on ties. Returns the row and column indices of
-    the path, start to end.
+    Squared local cost (x_i - y_j)^2, band |i - j| < radius, unit-weight
+    steps (1,0), (0,1), (1,1), no normalisation. Returns D of shape
+    (n, 2 radius): ``D[i, b]`` is the cost-to-come of cell
+    (i, j = i - radius + 1 + b), inf off the grid; the last column is a
+    permanent inf so the cell above, D[i-1, b+1], is defined for every b.
+    The twin of the compiled :func:`validation._kernels._dtw_band_cost`.
     """
     n = x.size
     w = radius - 1
     width = 2 * w + 1
-    # D[i, b] = cost-to-come of cell (i, j = i - w + b); column `width` is a
-    # permanent inf so D[i-1, b+1] (the cell above) is defined for every b.
     D = np.full((n, width + 1), np.inf)
     ypad = np.concatenate((np.zeros(w), y, np.zeros(w)))
     windows = sliding_window_view(ypad, width)  # row i: y[i - w : i + w + 1]
@@ -291,8 +295,20 @@ def _dtw_warp(x: np.ndarray, y: np.ndarray, radius: int, *, block: int = 512) ->
             np.add(buf, csum[r], out=row)
             if edge and i + w >= n:
                 row[tail[r]] = np.inf
+    return D
+
+
+def _dtw_path(D: np.ndarray, radius: int) -> tuple[np.ndarray, np.ndarray]:
+    """Backtrack the DTW path through band costs `D` (NumPy reference).
+
+    From (n-1, n-1); ties prefer vertical, then horizontal, then diagonal.
+    Returns the row and column indices of the path, start to end. The twin
+    of the compiled :func:`validation._kernels._dtw_band_path`.
+    """
+    n = D.shape[0]
+    w = radius - 1
     # backtracking on the flat array with Python floats (.item) is the fast path
-    flat, stride = D.ravel(), width + 1
+    flat, stride = D.ravel(), D.shape[1]
     inf = math.inf
     i = jj = n - 1
     path_i, path_j = [i], [jj]
@@ -313,6 +329,51 @@ def _dtw_warp(x: np.ndarray, y: np.ndarray, radius: int, *, block: int = 512) ->
         path_i.append(i)
         path_j.append(jj)
     return np.asarray(path_i[::-1]), np.asarray(path_j[::-1])
+
+
+def _dtw_warp(x: np.ndarray, y: np.ndarray, radius: int, *, block: int = 512) -> tuple[np.ndarray, np.ndarray]:
+    """DTW path of `x` (rows) against `y` (columns), squared local cost (NumPy).
+
+    Band |i - j| < radius, unit-weight steps (1,0), (0,1), (1,1), no
+    normalisation; backtracking from (n-1, n-1) prefers vertical, then
+    horizontal, then diagonal on ties. Returns the row and column indices of
+    the path, start to end. The reference twin of :func:`_dtw_warp_fast`.
+    """
+    return _dtw_path(_dtw_band_numpy(x, y, radius, block=block), radius)
+
+
+def _dtw_band_fast(x: np.ndarray, y: np.ndarray, radius: int) -> np.ndarray:
+    """:func:`_dtw_band_numpy` by the compiled kernel (bit-identical result)."""
+    from ._kernels import _dtw_band_cost  # numba is imported on first use only
+
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    y = np.ascontiguousarray(y, dtype=np.float64)
+    w = int(radius) - 1
+    D = np.empty((x.size, 2 * w + 2))  # every entry is written by the kernel
+    _dtw_band_cost(x, y, w, D)
+    return D
+
+
+def _dtw_path_fast(D: np.ndarray, radius: int) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_dtw_path` by the compiled kernel (the same path)."""
+    from ._kernels import _dtw_band_path
+
+    n = D.shape[0]
+    path_i = np.empty(2 * n, dtype=np.int64)
+    path_j = np.empty(2 * n, dtype=np.int64)
+    length = _dtw_band_path(np.ascontiguousarray(D, dtype=np.float64), int(radius) - 1, path_i, path_j)
+    if length < 0:
+        raise ValueError("DTW backtracking found no admissible predecessor")
+    return path_i[length - 1::-1].copy(), path_j[length - 1::-1].copy()
+
+
+def _dtw_warp_fast(x: np.ndarray, y: np.ndarray, radius: int) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_dtw_warp` by the compiled kernels; what the rating uses.
+
+    Same arguments and the same path (the band costs are bit-identical to the
+    NumPy twin's). Memory: the float64 band, n (2 radius) cells, as the twin.
+    """
+    return _dtw_path_fast(_dtw_band_fast(x, y, radius), radius)
 
 
 def _smoothed_derivative(v: np.ndarray, dt: float) -> np.ndarray:
@@ -423,7 +484,7 @@ def iso18571(reference, comparison, *, dt_s: float = ISO_SAMPLING_INTERVAL_S,
         if n_s * (2 * radius - 1) > MAX_DTW_CELLS:
             raise ValueError(f"magnitude score needs a {n_s} x {2 * radius - 1} DTW band, more than "
                              f"{MAX_DTW_CELLS:.0e} cells; rate a shorter window")
-        pi, pj = _dtw_warp(c_ts, t_ts, radius)
+        pi, pj = _dtw_warp_fast(c_ts, t_ts, radius)
         eps_mag = _l1_ratio(c_ts[pi], t_ts[pj], "magnitude")
         values.update(dtw_radius=radius, warping_path_length=pi.size, magnitude_error=eps_mag,
                       magnitude=0.0 if eps_mag > prm.eps_m else ((prm.eps_m - eps_mag) / prm.eps_m) ** prm.k_m)

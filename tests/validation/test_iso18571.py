@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from validation import ISO18571Parameters, iso18571, iso_grade
-from validation._iso18571 import _dtw_warp, _phase_shift
+from validation._iso18571 import _dtw_warp, _dtw_warp_fast, _phase_shift
 
 DT = 1e-4
 
@@ -119,14 +119,15 @@ def _dtw_bruteforce(x, y, radius):
 
 @pytest.mark.parametrize("n, radius, integers", [(40, 4, False), (73, 8, False), (50, 50, False),
                                                  (30, 1, False), (60, 7, True), (45, 45, True)])
-def test_banded_dtw_matches_cell_by_cell_reference(n, radius, integers):
+@pytest.mark.parametrize("compiled", [False, True], ids=["numpy", "numba"])
+def test_banded_dtw_matches_cell_by_cell_reference(n, radius, integers, compiled):
     """Integer-valued series make exact ties everywhere: the tie rule is exercised."""
     rng = np.random.default_rng(n + radius)
     if integers:
         x, y = rng.integers(0, 3, size=n).astype(float), rng.integers(0, 3, size=n).astype(float)
     else:
         x, y = rng.normal(size=n), rng.normal(size=n)
-    got = _dtw_warp(x, y, radius, block=16)          # several row blocks
+    got = _dtw_warp_fast(x, y, radius) if compiled else _dtw_warp(x, y, radius, block=16)  # row blocks
     want = _dtw_bruteforce(x, y, radius)
     np.testing.assert_array_equal(got[0], want[0])
     np.testing.assert_array_equal(got[1], want[1])
