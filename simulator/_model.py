@@ -564,30 +564,52 @@ class FilamentModel:
                     f"(divergence), raise the tension above {self.rho_a_kg_m * vmax**2:.6g} N")
         return None
 
+    def _free_operators(self, t: float, q: np.ndarray | None, v: np.ndarray | None):
+        """``(K, C, M-solver, m)`` on the free coordinates at a state (default: initial)."""
+        if q is None or v is None:
+            q, v = self.initial_state()
+        k, c = self.jacobians(t, q, v)
+        if self.n_constraints:
+            free = self.free
+            return (k[free][:, free], c[free][:, free],
+                    spla.splu(self.mass_full[free][:, free].tocsc()), len(free))
+        return k, c, self._solver, self.n
+
     def max_frequency_estimate(self, t: float = 0.0, q: np.ndarray | None = None,
                                v: np.ndarray | None = None) -> float:
-        """Largest natural angular frequency [rad/s] of the linearised system.
+        """Largest natural angular frequency [rad/s] of the linearised undamped system.
 
         Largest-magnitude eigenvalue of ``M^-1 (-dQ/dq)`` at the state (default:
         the initial state) by implicit restarted Arnoldi (ARPACK, rel. tol
-        1e-6); damping and gyroscopic terms are ignored. An explicit RK4 step
-        must satisfy roughly ``h < 2.78 / omega_max``.
+        1e-6); damping and gyroscopic terms are ignored (see
+        :meth:`spectral_radius_estimate` for the bound that includes them).
         """
-        if q is None or v is None:
-            q, v = self.initial_state()
-        k, _ = self.jacobians(t, q, v)
-        if self.n_constraints:
-            free = self.free
-            k = k[free][:, free]
-            lu = spla.splu(self.mass_full[free][:, free].tocsc())
-            m = len(free)
-        else:
-            lu, m = self._solver, self.n
+        k, _, lu, m = self._free_operators(t, q, v)
         op = spla.LinearOperator((m, m), matvec=lambda y: lu.solve(-(k @ y)), dtype=float)
-        rng = np.random.default_rng(0)
-        lam = spla.eigs(op, k=1, which="LM", tol=1e-6, v0=rng.standard_normal(m),
+        lam = spla.eigs(op, k=1, which="LM", tol=1e-6, v0=np.random.default_rng(0).standard_normal(m),
                         return_eigenvectors=False)
         return float(np.sqrt(abs(lam[0])))
+
+    def spectral_radius_estimate(self, t: float = 0.0, q: np.ndarray | None = None,
+                                 v: np.ndarray | None = None) -> float:
+        """Largest eigenvalue magnitude [1/s] of the linearised first-order system.
+
+        ``|lambda|_max`` of ``[[0, I], [M^-1 dQ/dq, M^-1 dQ/dv]]`` (ARPACK, rel.
+        tol 1e-6), including Kelvin--Voigt damping and the gyroscopic ALE
+        terms. Stiff viscous modes make it far larger than
+        :meth:`max_frequency_estimate` (their eigenvalues are about
+        ``-d omega^2 / EA``). An explicit RK4 step needs ``h |lambda|_max``
+        below about 2.8 (imaginary axis) or 2.78 (negative real axis).
+        """
+        k, c, lu, m = self._free_operators(t, q, v)
+
+        def matvec(y):
+            return np.concatenate([y[m:], lu.solve(k @ y[:m] + c @ y[m:])])
+
+        op = spla.LinearOperator((2 * m, 2 * m), matvec=matvec, dtype=float)
+        lam = spla.eigs(op, k=1, which="LM", tol=1e-6,
+                        v0=np.random.default_rng(0).standard_normal(2 * m), return_eigenvectors=False)
+        return float(abs(lam[0]))
 
 
 @dataclass(frozen=True)

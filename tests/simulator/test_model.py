@@ -190,3 +190,15 @@ def test_static_cantilever_reaction_balances_tip_load():
     moment = np.cross(m.slopes(x)[0], react[3:]) + np.cross(tip, [0, 0, -force])
     assert abs(moment).max() < 1e-8 * force * m.length_m
     assert tip[2] < -0.01 and abs(tip[1]) < 1e-12
+
+
+def test_spectral_radius_estimate_includes_damping_and_ale():
+    rng = np.random.default_rng(6)
+    m = _model(rng, motions=False, speed=3.0)
+    q, v = m.initial_state()
+    k, c = m.jacobians(0.0, q, v)
+    minv = np.linalg.inv(m.mass.toarray())
+    a = np.block([[np.zeros((m.n, m.n)), np.eye(m.n)], [minv @ k.toarray(), minv @ c.toarray()]])
+    exact = np.abs(np.linalg.eigvals(a)).max()
+    assert m.spectral_radius_estimate() == pytest.approx(exact, rel=1e-5)
+    assert exact > m.max_frequency_estimate()          # the viscous modes are the stiffest here
