@@ -14,6 +14,7 @@ import numpy as np
 
 __all__: list[str] = []
 
+
 @numba.njit(cache=True)
 def _dtw_band_cost(x, y, w, D):  # pragma: no cover - jitted
     """Cumulative cost of the banded DTW of `x` (rows) against `y` (columns).
