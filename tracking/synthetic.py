@@ -44,8 +44,10 @@ Image model (every assumption)
   default the shot noise uses the normal approximation of the Poisson law
   (exact mean and variance; skewness error ``1/sqrt(I gain)``, < 0.05 at the
   > 400 electrons of a typical background) because one float32 normal draw per
-  pixel is ~10x faster than a Poisson draw; ``shot="poisson"`` draws it
-  exactly. Fresh noise is drawn for every frame (no reused noise fields).
+  pixel is much faster than a Poisson draw; ``shot="poisson"`` draws it
+  exactly. Normal draws come from ``cv2.randn`` reseeded from the caller's
+  numpy Generator every frame (deterministic per seed, ~4x faster than
+  numpy's). Fresh noise is drawn for every frame (no reused noise fields).
   **SNR** is defined as ``C_f / sigma_bg`` with ``sigma_bg`` the noise
   standard deviation at the background level ``B``.
 * **Quantisation.** Round to the nearest integer and clip to
@@ -543,13 +545,20 @@ class Renderer:
             electrons = rng.poisson(np.maximum(image, 0.0) * nz.gain_e_per_dn)
             out = (electrons / nz.gain_e_per_dn).astype(np.float32)
             if nz.read_noise_dn:
-                out += np.float32(nz.read_noise_dn) * rng.standard_normal(image.shape, np.float32)
+                out += np.float32(nz.read_noise_dn) * _standard_normal(image.shape, rng)
             return out
-        z = rng.standard_normal(image.shape, dtype=np.float32)
+        z = _standard_normal(image.shape, rng)
         if nz.gain_e_per_dn is None:
-            return image + np.float32(nz.read_noise_dn) * z
-        var = np.maximum(image, 0.0) * np.float32(1.0 / nz.gain_e_per_dn) + np.float32(nz.read_noise_dn ** 2)
-        return image + np.sqrt(var) * z
+            z *= np.float32(nz.read_noise_dn)
+            z += image
+            return z
+        var = np.maximum(image, 0.0)
+        var *= np.float32(1.0 / nz.gain_e_per_dn)
+        var += np.float32(nz.read_noise_dn ** 2)
+        np.sqrt(var, out=var)
+        var *= z
+        var += image
+        return var
 
     def quantise(self, image: np.ndarray) -> np.ndarray:
         """Round and clip to ``[0, 2^bit_depth - 1]``; return uint8/uint16."""
@@ -560,6 +569,19 @@ class Renderer:
                ) -> np.ndarray:
         """One frame stamped at mid-exposure time `t_s` [s]: uint8/uint16 (height, width)."""
         return self.quantise(self.add_noise(self.clean(geometry_at, t_s), rng=rng))
+
+
+def _standard_normal(shape: tuple[int, int], rng: np.random.Generator) -> np.ndarray:
+    """Standard normal float32 field drawn by ``cv2.randn``, seeded from `rng`.
+
+    OpenCV's generator (multiply-with-carry, thread-local) is reseeded from the
+    caller's numpy Generator on every call, so frames stay deterministic for a
+    given seed; it draws ~4x faster than ``Generator.standard_normal``.
+    """
+    z = np.empty(shape, np.float32)
+    cv2.setRNGSeed(int(rng.integers(1, 2**31 - 1)))
+    cv2.randn(z, 0.0, 1.0)
+    return z
 
 
 def _accumulate(canvas: np.ndarray, flat_index: np.ndarray, values: np.ndarray) -> None:
