@@ -239,6 +239,8 @@ def _points(image: np.ndarray, *, sigma: float, polarity: str, threshold: float 
         neg = -lam[lam < 0]
         if neg.size:
             thr = max(thr, 0.1 * float(np.percentile(neg, 99.9)))
+        # floor for noise-free images: float32 rounding of a flat frame is not a line
+        thr = max(thr, 1e-4 * float(np.abs(img).max()) / sigma**2)
     else:
         thr = float(threshold)
     cand = lam < -thr
@@ -340,7 +342,8 @@ def detect_ridges(image: np.ndarray, *, sigma: float, polarity: str = "auto",
         :func:`choose_polarity` (decide once per footage, not per frame).
     threshold : float, optional
         Minimum second-derivative response ``-lambda``, counts/px^2. Default:
-        ``max(5 sd of the noise response, 0.1 x 99.9th percentile)``.
+        ``max(5 sd of the noise response, 0.1 x 99.9th percentile,
+        1e-4 max|image| / sigma^2)``.
     noise_sigma : float, optional
         Noise standard deviation, counts; estimated from `image` if omitted.
     psf_px : float
