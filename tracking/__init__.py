@@ -7,6 +7,10 @@ from .calibration import (CALIBRATIONS, CameraModel, HomographyCalibration, Scal
                           load_calibration, save_calibration)
 from .synthetic import (Noise, Optics, Photometry, Renderer, SceneGeometry, load_scene,
                         parse_scene, render_frame, synthesize, write_synthetic)
+from ._link import Centreline, LinkOptions, link_centreline
+from ._pipeline import TrackOptions, TrackResult, track, write_track
+from ._ridge import DETECTORS, RidgeDetector, RidgePoints, detect_ridges, sigma_for_width
+from ._vanes import Blade, BladePose, blade_gap, contact_events, fit_angle, measure_blade
 
 __all__: list[str] = [
     # footage I/O (part A)
@@ -19,4 +23,8 @@ __all__: list[str] = [
     # synthetic footage (part A)
     "Renderer", "render_frame", "SceneGeometry", "Optics", "Photometry", "Noise",
     "load_scene", "parse_scene", "synthesize", "write_synthetic",
+    # detection and the track pipeline (part B)
+    "track", "write_track", "TrackOptions", "TrackResult", "detect_ridges", "sigma_for_width",
+    "RidgePoints", "RidgeDetector", "DETECTORS", "link_centreline", "LinkOptions", "Centreline",
+    "Blade", "BladePose", "measure_blade", "fit_angle", "blade_gap", "contact_events",
 ]

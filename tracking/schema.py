@@ -18,6 +18,16 @@ y_px`` of a vane row are the outline point nearest it; ``contact`` is
 ``"contact_end"`` (gap rises from 0); truth events carry ``t_err_s = 0``.
 ``strength`` in truth is the filament contrast [DN]. ``x_m, y_m`` are
 reference-plane coordinates of the calibration (:mod:`tracking.calibration`).
+
+Tracker specifics (``filwind track``): the rail row comes from the vane file
+(``rail_y_px``) or ``--rail-y-px``; without one ``gap_px`` is taken at the
+filament point nearest the blade. ``contact`` has hysteresis: it starts at
+``gap_px <= 0`` and ends only at ``gap_px > contact_band_px`` (1 px), so a
+filament riding on a vane does not flicker; event times are the zero
+crossings of the gap fitted over neighbouring frames, ``t_err_s`` their
+standard error. Centreline ``strength`` is the bar contrast above the local
+background [DN] and ``width_px`` the equivalent bar width; ``frames`` has an
+extra ``reason`` column (why a frame is dropped/corrupt/no_filament).
 """
 
 CENTRELINE = ("frame", "t_s", "point", "s_px", "x_px", "y_px", "x_m", "y_m", "width_px", "strength")
