@@ -303,3 +303,44 @@ def test_simulation_scene_file_end_to_end(tmp_path):
     for k, g in cl.groupby("frame"):
         np.testing.assert_allclose(g["y_px"], 20.0 + (k / 4000 + 0.001) * 1e4, atol=1e-9)
     assert open_footage(res.footage).calibration.pixel_size_m == 1e-4
+
+
+def test_simulation_centreline_is_the_ancf_hermite_curve(tmp_path):
+    """Nodes on a circle with unit tangent slopes: the cubic Hermite of 11.25 deg elements
+    stays on the circle to 3.9e-6 R (computed for one element); slopes not scaled by the
+    element length would leave it by far more than 1e-5 R."""
+    radius, n_el = 0.02, 8
+    dphi = (np.pi / 2) / n_el
+    phi = np.arange(n_el + 1) * dphi
+    rows = [{"t_s": ts, "node": k + 1, "x_m": radius * np.cos(p), "y_m": radius * np.sin(p),
+             "z_m": 0.0, "rx_x": -np.sin(p), "rx_y": np.cos(p), "rx_z": 0.0}
+            for ts in (0.0, 1.0) for k, p in enumerate(phi)]
+    write_table(pd.DataFrame(rows), tmp_path / "nodes")
+    write_json({"model": {"element_length_m": radius * dphi}}, tmp_path / "summary.json")
+    cal = ScaleCalibration(pixel_size_m=1e-5)
+    scene = SimulationScene(tmp_path, calibration=cal, shape=(2000, 2000), width_px=3.0,
+                            vane_width_px=5.0)
+    world = scene.centreline_m(0.5)
+    r = np.hypot(world[:, 0], world[:, 1])
+    assert np.abs(r - radius).max() < 1e-5 * radius
+    np.testing.assert_allclose(scene.centreline(0.5)[0], [radius / 1e-5, 0.0], atol=1e-9)
+
+
+def test_cli_synth(tmp_path, capsys):
+    from filwind.cli import main
+
+    assert main(["synth", "--example"]) == 0
+    example = tmp_path / "scene.toml"
+    example.write_text(capsys.readouterr().out)
+    text = example.read_text().replace("width_px = 512", "width_px = 96", 1)
+    example.write_text(text.replace("height_px = 512", "height_px = 96", 1))
+    assert main(["synth", str(example), "--out", str(tmp_path / "o"), "--frames", "3",
+                 "--format", "png", "--seed", "5"]) == 0
+    assert "rendered 3 frames" in capsys.readouterr().out
+    seq = open_footage(tmp_path / "o" / "footage")
+    assert len(seq) == 3 and seq.dtype == np.uint16
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[camera]\nfps = 4000\n")
+    assert main(["synth", str(bad), "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "camera.fps: unknown key" in err
