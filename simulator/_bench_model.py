@@ -12,9 +12,16 @@ in X and Z as in the paper, the far end pinned) and each mesh size in
 
 Each figure is the median over ``--repeats`` blocks of ``--calls`` calls,
 the blocks of the variants interleaved so slow drifts of a shared machine
-hit all alike. Output: ``DIR/model.csv`` (one row per mesh and quantity:
-median and min microseconds per call) and ``DIR/model_summary.json``
-(medians and the NumPy / numba ratios).
+hit all alike.
+
+Then the whole 14.2 ms of the span with 40 elements (``--run-elements``) is
+simulated once with adaptive generalised-alpha at rtol 1e-5 (atol 1e-8) and
+once at rtol 1e-3 (atol 1e-6), and compared with a fixed-step 0.625 us
+reference run (max node distance at t_end).
+
+Output: ``DIR/model.csv`` (one row per mesh and quantity: median and min
+microseconds per call), ``DIR/runs.csv`` and ``DIR/model_summary.json``
+(medians, NumPy / numba ratios, runs).
 """
 
 from __future__ import annotations
@@ -44,7 +51,7 @@ def span_model(n_elements: int):
                      "axial_damping_N_s": 1e-3, "bending_damping_N_m2_s": 1e-10, "radius_m": 7.1e-5},
         "transport": {"speed_m_s": 53.0},
         "gravity": {"acceleration_m_s2": [0.0, -9.81, 0.0]},
-        "fixed": [{"node": n_elements + 1}],
+        "fixed": [{"node": 1, "coordinates": ["y"]}, {"node": n_elements + 1}],
         "prescribed": [{"node": 1, "coordinates": ["x", "z"], "amplitude_m": [0.045, 0.002],
                         "frequency_hz": [35.0, 70.0]}],
     }
@@ -57,6 +64,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="mesh sizes")
     parser.add_argument("--repeats", type=int, default=7, help="timed blocks per figure")
     parser.add_argument("--calls", type=int, default=50, help="calls per block")
+    parser.add_argument("--run-elements", type=int, default=40, help="mesh of the 14.2 ms runs (0: skip)")
 
 
 def _block(fn, calls: int) -> float:
@@ -109,7 +117,35 @@ def run(args: argparse.Namespace) -> int:
         med["ratio_numpy_over_numba_force"] = med["kernel_force/numpy"] / med["kernel_force/numba"]
         med["ratio_numpy_over_numba_tangent"] = med["kernel_tangent/numpy"] / med["kernel_tangent/numba"]
         summary[str(ne)] = med
-    write_json({"median_us_per_call": summary, "repeats": args.repeats, "calls": args.calls}, out / "model_summary.json")
+    runs = _runs(args.run_elements) if args.run_elements else []
+    if runs:
+        write_table(pd.DataFrame(runs), out / "runs", fmt="csv")
+    write_json({"median_us_per_call": summary, "repeats": args.repeats, "calls": args.calls,
+                "runs": runs}, out / "model_summary.json")
     print(df.pivot_table(index="n_elements", columns=["quantity", "implementation"], values="median_us")
           .round(1).to_string())
+    for r in runs:
+        print(r)
     return 0
+
+
+def _runs(n_elements: int) -> list[dict]:
+    from ._driver import simulate
+    from .integrators import IntegratorOptions
+
+    model = span_model(n_elements)
+    configs = {"adaptive rtol 1e-5": IntegratorOptions(step_s=1e-5, rtol=1e-5, atol=1e-8),
+               "adaptive rtol 1e-3": IntegratorOptions(step_s=1e-5, rtol=1e-3, atol=1e-6),
+               "reference fixed 0.625 us": IntegratorOptions(step_s=6.25e-7, fixed_step=True)}
+    results = {name: simulate(model, t_end_s=0.0142, output_dt_s=2.5e-4, options=opts)
+               for name, opts in configs.items()}
+    ref = results["reference fixed 0.625 us"]
+    x_ref = model.positions(model.full_state(ref.t_s[-1], ref.q[-1], ref.v[-1])[0])
+    rows = []
+    for name, r in results.items():
+        x = model.positions(model.full_state(r.t_s[-1], r.q[-1], r.v[-1])[0])
+        rows.append({"run": name, "n_elements": n_elements, "status": r.status, "wall_s": r.wall_s,
+                     "steps": r.steps, "rejected_steps": r.rejected_steps,
+                     "newton_iterations": r.newton_iterations,
+                     "max_node_error_m": float(np.abs(x - x_ref).max()) if r.status == "finished" else None})
+    return rows
