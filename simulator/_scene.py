@@ -160,13 +160,13 @@ CORE_SECTIONS: dict[str, tuple[tuple[Field, ...], bool, bool]] = {
 
 def _integrator_fields() -> tuple[Field, ...]:
     from .integrators import INTEGRATORS, IntegratorOptions
-    kinds = {"float": float, "int": int, "bool": bool, "float | None": float}
+    kinds = {"float": float, "int": int, "bool": bool, "str": str, "float | None": float}
     out = [Field("name", str, default="generalized-alpha" if "generalized-alpha" in INTEGRATORS
                  else sorted(INTEGRATORS)[0], check=one_of(*sorted(INTEGRATORS))),
            Field("max_wall_s", float, default=0.0, check=nonnegative)]
     for f in dataclasses.fields(IntegratorOptions):
-        kind = kinds.get(str(f.type), float)
         default = f.default if f.default is not dataclasses.MISSING else None
+        kind = kinds.get(str(f.type), type(default) if default is not None else float)
         if isinstance(default, float) and not math.isfinite(default):
             default = None  # JSON-safe "no limit"
         out.append(Field(f.name, kind, default=default))
