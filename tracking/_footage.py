@@ -41,7 +41,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterator
 
@@ -144,7 +144,8 @@ class _Meta:
     vanes_in_view: bool
     calibration: Any
     sidecar: Path | None
-    sidecar_values: dict = field(default_factory=dict)
+    camera: str = ""
+    notes: str = ""
 
 
 class FrameSequence:
@@ -179,6 +180,8 @@ class FrameSequence:
         Files in the footage folder that are not frames.
     header : dict
         Format header values (provenance).
+    camera, notes : str
+        Free text from the sidecar.
 
     Notes
     -----
@@ -204,6 +207,8 @@ class FrameSequence:
         self.vanes_in_view = meta.vanes_in_view
         self.calibration = meta.calibration
         self.sidecar = meta.sidecar
+        self.camera = meta.camera
+        self.notes = meta.notes
 
     def __len__(self) -> int:
         return self._reader.n_frames
@@ -271,6 +276,7 @@ class FrameSequence:
                 "polarity": self.polarity, "vanes_in_view": self.vanes_in_view,
                 "calibration": None if cal is None else cal.to_dict(),
                 "sidecar": None if self.sidecar is None else str(self.sidecar),
+                "camera": self.camera, "notes": self.notes,
                 "skipped": [list(s) for s in self.skipped], "header": self.header}
 
     def __repr__(self) -> str:
@@ -385,4 +391,5 @@ def _metadata(rdr: FrameReader, side: dict, side_path: Path | None, *,
         calibration = load_calibration(Path(side_path).parent / side["calibration"])
     return _Meta(fps_hz=float(fps), t0_s=t0, exposure_s=exposure, bit_depth=int(bits), roi=roi,
                  polarity=side["polarity"], vanes_in_view=side["vanes_in_view"],
-                 calibration=calibration, sidecar=side_path, sidecar_values=side)
+                 calibration=calibration, sidecar=side_path, camera=side["camera"],
+                 notes=side["notes"])

@@ -54,6 +54,8 @@ the three channels are equal, as in grey exports).
 
 from __future__ import annotations
 
+import contextlib
+import logging
 import math
 import re
 import warnings
@@ -192,12 +194,24 @@ class FrameReader:
 
 # -- image folders -----------------------------------------------------------------
 
+@contextlib.contextmanager
+def _quiet_tifffile() -> Iterator[None]:
+    """Silence tifffile's log lines for damaged files; we report them as corrupt frames."""
+    log = logging.getLogger("tifffile")
+    level = log.level
+    log.setLevel(logging.CRITICAL)
+    try:
+        yield
+    finally:
+        log.setLevel(level)
+
+
 def _probe_image(path: Path) -> tuple[tuple[int, int], np.dtype] | str:
     """Size and dtype from the file header without decoding; a reason on failure."""
     suffix = path.suffix.lower()
     try:
         if suffix in (".tif", ".tiff"):
-            with tifffile.TiffFile(path) as tif:
+            with _quiet_tifffile(), tifffile.TiffFile(path) as tif:
                 page = tif.pages[0]
                 shape, dtype = tuple(page.shape), np.dtype(page.dtype)
                 if len(shape) == 3 and shape[-1] in (3, 4):
@@ -217,7 +231,8 @@ def _decode_image(path: Path) -> tuple[np.ndarray | None, str | None]:
     suffix = path.suffix.lower()
     try:
         if suffix in (".tif", ".tiff"):
-            image = tifffile.imread(path, key=0)
+            with _quiet_tifffile():
+                image = tifffile.imread(path, key=0)
         else:
             data = np.fromfile(path, dtype=np.uint8)
             image = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None

@@ -45,6 +45,7 @@ def test_sidecar_keys_reach_the_sequence(tmp_path):
     assert seq[1].t_s == pytest.approx(-0.01 + 0.5e-4 + 1 / 5000, abs=1e-15)
     assert seq.roi == (4, 2, 16, 8)  # clipped to the 20 px wide image
     assert seq.polarity == "dark" and seq.vanes_in_view is False
+    assert (seq.camera, seq.notes) == ("NAC GX-3", "run 17")
     assert isinstance(seq.calibration, ScaleCalibration) and seq.calibration.pixel_size_m == 4.7e-5
     json.dumps(seq.describe())  # plain data for summaries
 

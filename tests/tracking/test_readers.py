@@ -120,6 +120,15 @@ def test_corrupt_and_truncated_frames_are_reported_and_skipped(tmp_path):
     for bad in ("f1.tif", "f4.png", "f5.tif"):
         assert status[bad][0] == "corrupt" and status[bad][1], bad
     np.testing.assert_array_equal(got[3].image, good[3])
+    eight = tmp_path / "eight"
+    eight.mkdir()
+    for i, suffix in ((0, ".bmp"), (1, ".bmp"), (2, ".jpg")):            # truncated BMP, JPEG
+        cv2.imwrite(str(eight / f"g{i}{suffix}"), (good[i] >> 8).astype(np.uint8))
+        if i:
+            raw = (eight / f"g{i}{suffix}").read_bytes()
+            (eight / f"g{i}{suffix}").write_bytes(raw[: len(raw) // 2])
+    _, got = _read_all(eight)
+    assert [f.status for f in got] == ["ok", "corrupt", "corrupt"]
 
 
 def test_mixed_sizes_or_depths_name_the_first_offender(tmp_path):
