@@ -301,11 +301,13 @@ def link_centreline(points: RidgePoints, *, options: LinkOptions = LinkOptions()
     if xy[idx[-1], axis] < xy[idx[0], axis]:
         idx = idx[::-1]
     keep = np.ones(idx.size, dtype=bool)
-    for _ in range(2):
+    for attempt in range(3):
         sel = idx[keep]
         s = _chord(points.x[sel], points.y[sel])
         knots = _knots(s, points.x[sel], points.y[sel], options.knot_px)
         sx, sy = _fit(s, points.x[sel], knots), _fit(s, points.y[sel], knots)
+        if attempt == 2:  # fitted without the outliers of two passes
+            break
         s_all = np.interp(np.arange(idx.size), np.flatnonzero(keep), s)
         rx = points.x[idx] - sx(s_all)
         ry = points.y[idx] - sy(s_all)
@@ -314,13 +316,9 @@ def link_centreline(points: RidgePoints, *, options: LinkOptions = LinkOptions()
         sd = 1.4826 * float(np.median(np.abs(res[keep])))
         new_keep = np.abs(res) <= max(options.outlier_sd * sd, 0.5)
         if np.array_equal(new_keep, keep) or new_keep.sum() < options.min_points:
-            break
+            break  # the current fit stands
         keep = new_keep
-    sel = idx[keep]
     kept = points.subset(sel)
-    s = _chord(kept.x, kept.y)
-    knots = _knots(s, kept.x, kept.y, options.knot_px)
-    sx, sy = _fit(s, kept.x, knots), _fit(s, kept.y, knots)
     if options.curvature_correction:
         # a curved ridge smoothed by a Gaussian of variance S moves by S kappa / 2
         # towards its centre of curvature (S = sigma^2 + psf^2); move it back

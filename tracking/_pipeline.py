@@ -51,7 +51,7 @@ from . import schema
 from ._footage import FrameSequence, open_footage
 from ._link import Centreline, LinkOptions, link_centreline
 from ._ridge import (DETECTORS, POLARITIES, RidgePoints, choose_polarity, correct_edge_bias,
-                     edge_bias, sigma_for_width)
+                     edge_bias, noise_sigma, sigma_for_width)
 from ._vanes import Blade, blade_gap, contact_events, contact_state, fit_angle, measure_blade
 
 __all__ = ["TrackOptions", "TrackResult", "track", "write_track", "discard_chunks"]
@@ -104,6 +104,8 @@ class TrackOptions:
         ``gap > contact_band_px`` (:func:`tracking._vanes.contact_state`).
     vane_search_deg : float
         Coarse search half range around the kinematic guess, degrees.
+    arc_step_px : float
+        Radial spacing of the arcs on which blade edges are located, px.
     chunk_frames : int
         Frames per chunk (unit of parallel work and of resumption).
     workers : int
@@ -126,6 +128,7 @@ class TrackOptions:
     event_fit_frames: int = 4
     contact_band_px: float = 1.0
     vane_search_deg: float = 20.0
+    arc_step_px: float = 2.0
     chunk_frames: int = 400
     workers: int = 1
 
@@ -226,6 +229,7 @@ class _FrameTracker:
         self.prev_theta: dict[int, list[tuple[float, float]]] = {b.vane: [] for b in blades}
         self.pad = int(math.ceil(4.0 * self.sigma)) + 2
         self.vane_s = 0.0  # time spent on blade guesses and measurements
+        self.noise_sigma: float | None = None
         self.full_len = 0.0  # filament length found by the last whole-ROI search
         self.since_full = 0
         self.searched_full = True
@@ -239,11 +243,14 @@ class _FrameTracker:
             return a2 + (a2 - a1) / (t2 - t1) * (t - t2), c2
         if hist:
             return hist[-1][1] + blade.omega_rad_s * (t - hist[-1][0]), hist[-1][2]
-        return _coarse_angle(image, blade, blade.predict(t),
-                             math.radians(self.o.vane_search_deg)), math.nan
+        kin = blade.predict(t)
+        if not blade.visible(kin, self.shape):  # out of view: no search
+            return kin, math.nan
+        return _coarse_angle(image, blade, kin, math.radians(self.o.vane_search_deg)), math.nan
 
-    def _mask(self, angles: list[tuple[Blade, float, float]]) -> np.ndarray | None:
-        """Pixels whose line points are blade-edge responses, not filament.
+    def _mask(self, angles: list[tuple[Blade, float, float]]
+              ) -> Callable[[tuple[int, int, int, int]], np.ndarray | None]:
+        """For a region ``(x0, y0, x1, y1)``: pixels whose line points are blade edges.
 
         A step edge gives a ridge response on its side that is brighter in
         the detected polarity, within about ``sigma + 1`` px of the edge. The
@@ -255,9 +262,9 @@ class _FrameTracker:
         """
         sign = 1.0 if self.detector.polarity == "bright" else -1.0
         wide = self.sigma + 1.5
-        mask = None
+        parts = []
         for blade, theta, contrast in angles:
-            if not math.isfinite(theta):
+            if not math.isfinite(theta) or not blade.visible(theta, self.shape, min_fraction=0.0):
                 continue
             if not math.isfinite(contrast):
                 g_out, g_in = wide, wide
@@ -265,11 +272,23 @@ class _FrameTracker:
                 g_out, g_in = 0.5, wide
             else:
                 g_out, g_in = wide, 0.5
-            m = blade.mask(theta, self.shape, grow_px=g_out)
-            if g_in < blade.half_width_px - 0.5:
-                m &= ~blade.mask(theta, self.shape, grow_px=-g_in)
-            mask = m if mask is None else mask | m
-        return mask
+            outline = blade.corners(theta, grow_px=g_out)
+            parts.append((blade, theta, g_out, g_in, outline.min(axis=0), outline.max(axis=0)))
+
+        def region(box: tuple[int, int, int, int]) -> np.ndarray | None:
+            x0, y0, x1, y1 = box
+            mask = None
+            for blade, theta, g_out, g_in, lo, hi in parts:
+                if hi[0] < x0 or lo[0] > x1 or hi[1] < y0 or lo[1] > y1:
+                    continue
+                shape = (y1 - y0, x1 - x0)
+                m = blade.mask(theta, shape, grow_px=g_out, origin=(x0, y0))
+                if g_in < blade.half_width_px - 0.5:
+                    m &= ~blade.mask(theta, shape, grow_px=-g_in, origin=(x0, y0))
+                mask = m if mask is None else mask | m
+            return mask
+
+        return region
 
     def step(self, image: np.ndarray, t: float) -> tuple[list, Centreline | None]:
         """Blade poses and filament centreline of one frame."""
@@ -281,7 +300,9 @@ class _FrameTracker:
         poses = []
         for blade, theta_g, _ in guesses:
             pose = measure_blade(image, blade, theta_g, avoid=(pts.x[::3], pts.y[::3]),
-                                 avoid_px=0.5 * self.o.filament_width_px + 3.0 * self.sigma)
+                                 avoid_px=0.5 * self.o.filament_width_px + 3.0 * self.sigma,
+                                 arc_step_px=self.o.arc_step_px,
+                                 refine=len(self.prev_theta[blade.vane]) < 2)
             hist = self.prev_theta[blade.vane]
             if pose.status == "ok":
                 hist.append((t, pose.theta_rad, pose.contrast))
@@ -352,12 +373,13 @@ class _FrameTracker:
                 return False
         return True
 
-    def _points(self, image: np.ndarray, mask: np.ndarray | None) -> RidgePoints:
+    def _points(self, image: np.ndarray, mask: Callable) -> RidgePoints:
         parts = []
+        if not self.noise_sigma:  # once per chunk, from its first frame that has noise
+            self.noise_sigma = noise_sigma(image) or None
         for bx0, by0, bx1, by1 in self._boxes():
             sub = image[by0:by1, bx0:bx1]
-            msk = None if mask is None else mask[by0:by1, bx0:bx1]
-            pts = self.detector(sub, mask=msk)
+            pts = self.detector(sub, mask=mask((bx0, by0, bx1, by1)), noise_sigma=self.noise_sigma)
             parts.append(pts.shifted(bx0, by0))
         pts = RidgePoints.concatenate(parts, polarity=self.detector.polarity, sigma=self.sigma,
                                       threshold=parts[0].threshold if parts else 0.0)

@@ -44,7 +44,7 @@ from filwind import UserError
 
 __all__ = [
     "RidgePoints", "RidgeDetector", "StegerDetector", "DETECTORS",
-    "sigma_for_width", "integrated_kernels", "detect_ridges", "choose_polarity",
+    "sigma_for_width", "integrated_kernels", "detect_ridges", "choose_polarity", "noise_sigma",
     "correct_edge_bias", "edge_bias", "POLARITIES",
 ]
 
@@ -121,8 +121,8 @@ def _responses(image: np.ndarray, sigma: float) -> tuple[np.ndarray, ...]:
     return f(k0, k0), f(k1, k0), f(k0, k1), f(k2, k0), f(k1, k1), f(k0, k2)
 
 
-def _noise_sigma(image: np.ndarray) -> float:
-    """Robust white-noise standard deviation from horizontal pixel differences."""
+def noise_sigma(image: np.ndarray) -> float:
+    """Robust white-noise standard deviation from horizontal pixel differences, counts."""
     d = np.diff(image[:, ::1].astype(np.float32), axis=1).ravel()
     if d.size == 0:
         return 0.0
@@ -223,7 +223,7 @@ def _bilinear(img: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
 
 
 def _points(image: np.ndarray, *, sigma: float, polarity: str, threshold: float | None,
-            noise_sigma: float | None, psf_px: float, width_px: float,
+            known_noise: float | None, psf_px: float, width_px: float,
             mask: np.ndarray | None) -> tuple[RidgePoints, float]:
     """Steger points of one polarity; returns the points and their summed response."""
     img = np.ascontiguousarray(image, dtype=np.float32)
@@ -234,11 +234,11 @@ def _points(image: np.ndarray, *, sigma: float, polarity: str, threshold: float 
     root = np.sqrt(half_diff * half_diff + rxy * rxy)
     lam = 0.5 * (rxx + ryy) - root  # most negative eigenvalue
     if threshold is None:
-        ns = _noise_sigma(img) if noise_sigma is None else noise_sigma
-        thr = _noise_threshold(ns, sigma)
-        neg = -lam[lam < 0]
-        if neg.size:
-            thr = max(thr, 0.1 * float(np.percentile(neg, 99.9)))
+        thr = _noise_threshold(noise_sigma(img) if known_noise is None else known_noise, sigma)
+        if known_noise is None:  # guard against an underestimated noise
+            neg = -lam[lam < 0]
+            if neg.size:
+                thr = max(thr, 0.1 * float(np.percentile(neg, 99.9)))
         # floor for noise-free images: float32 rounding of a flat frame is not a line
         thr = max(thr, 1e-4 * float(np.abs(img).max()) / sigma**2)
     else:
@@ -321,7 +321,7 @@ def choose_polarity(image: np.ndarray, *, sigma: float, mask: np.ndarray | None 
     totals = {}
     for pol in ("bright", "dark"):
         _, totals[pol] = _points(image, sigma=sigma, polarity=pol, threshold=None,
-                                 noise_sigma=None, psf_px=0.0, width_px=width_px, mask=mask)
+                                 known_noise=None, psf_px=0.0, width_px=width_px, mask=mask)
     return "bright" if totals["bright"] >= totals["dark"] else "dark"
 
 
@@ -342,8 +342,9 @@ def detect_ridges(image: np.ndarray, *, sigma: float, polarity: str = "auto",
         :func:`choose_polarity` (decide once per footage, not per frame).
     threshold : float, optional
         Minimum second-derivative response ``-lambda``, counts/px^2. Default:
-        ``max(5 sd of the noise response, 0.1 x 99.9th percentile,
-        1e-4 max|image| / sigma^2)``.
+        ``max(5 sd of the noise response, 1e-4 max|image| / sigma^2)``, and
+        at least ``0.1 x`` the 99.9th percentile of the response when the
+        noise is estimated from this image.
     noise_sigma : float, optional
         Noise standard deviation, counts; estimated from `image` if omitted.
     psf_px : float
@@ -364,7 +365,7 @@ def detect_ridges(image: np.ndarray, *, sigma: float, polarity: str = "auto",
     if polarity == "auto":
         polarity = choose_polarity(image, sigma=sigma, mask=mask, width_px=width_px)
     pts, _ = _points(image, sigma=sigma, polarity=polarity, threshold=threshold,
-                     noise_sigma=noise_sigma, psf_px=psf_px, width_px=width_px, mask=mask)
+                     known_noise=noise_sigma, psf_px=psf_px, width_px=width_px, mask=mask)
     return pts
 
 
@@ -403,7 +404,7 @@ def _edge_bias_table(sigma: float, width_px: float, psf_px: float) -> np.ndarray
                                  + q * _pixel_step(yc, c + h + gap, psf_px))
                 img = np.repeat(prof[:, None], 4 * int(math.ceil(4 * sigma)) + 3, axis=1)
                 pts, _ = _points(img, sigma=sigma, polarity="bright", threshold=1e-6,
-                                 noise_sigma=0.0, psf_px=psf_px, width_px=width_px, mask=None)
+                                 known_noise=0.0, psf_px=psf_px, width_px=width_px, mask=None)
                 near = np.abs(pts.y - c) < 1.0
                 shifts.append(float(np.median(pts.y[near] - c)) if near.any() else 0.0)
             out[i, j] = np.mean(shifts)

@@ -152,12 +152,18 @@ class Blade:
         d = np.where(inside, -best, best)
         return d, near[:, 0], near[:, 1]
 
-    def mask(self, theta: float, shape: tuple[int, int], *, grow_px: float) -> np.ndarray:
-        """Boolean image of the blade grown by `grow_px` (shrunk if negative)."""
+    def mask(self, theta: float, shape: tuple[int, int], *, grow_px: float,
+             origin: tuple[int, int] = (0, 0)) -> np.ndarray:
+        """Boolean image of the blade grown by `grow_px` (shrunk if negative).
+
+        The image has `shape` (rows, columns) and its pixel (0, 0) is the
+        frame pixel ``origin = (x0, y0)`` (a region of the frame).
+        """
         m = np.zeros(shape, dtype=np.uint8)
-        cv2.fillConvexPoly(m, np.round(self.corners(theta, grow_px=grow_px) * 16).astype(np.int32),
-                           1, lineType=cv2.LINE_8, shift=4)
-        return m.astype(bool)
+        poly = self.corners(theta, grow_px=grow_px) - np.asarray(origin, float)
+        cv2.fillConvexPoly(m, np.round(poly * 16).astype(np.int32), 1, lineType=cv2.LINE_8,
+                           shift=4)
+        return m.view(bool)
 
     def visible(self, theta: float, shape: tuple[int, int], *, min_fraction: float = 0.3) -> bool:
         """Whether at least `min_fraction` of the blade axis lies in the image."""
@@ -230,7 +236,7 @@ def _edge_centroids(grad: np.ndarray, u: np.ndarray, side: np.ndarray, half_px: 
 def measure_blade(image: np.ndarray, blade: Blade, theta_guess: float, *,
                   search_px: float = 6.0, arc_step_px: float = 1.0,
                   avoid: tuple[np.ndarray, np.ndarray] | None = None,
-                  avoid_px: float = 6.0) -> BladePose:
+                  avoid_px: float = 6.0, refine: bool = True) -> BladePose:
     """Blade angle in one frame from the two long edges on arcs about the pivot.
 
     Parameters
@@ -250,6 +256,10 @@ def measure_blade(image: np.ndarray, blade: Blade, theta_guess: float, *,
         sampled window passes within `avoid_px` of one are not used (unless
         fewer than eight would remain).
     avoid_px : float
+    refine : bool
+        Measure twice, the second time about the first result (for a guess
+        that may be off by more than a pixel at the tip); a guess
+        extrapolated from the last two frames needs one pass.
 
     Returns
     -------
@@ -268,7 +278,7 @@ def measure_blade(image: np.ndarray, blade: Blade, theta_guess: float, *,
     u = np.arange(-reach, reach + 1e-9, 0.25)
     theta = theta_guess
     pose = BladePose(math.nan, math.nan, math.nan, 0, "lost")
-    for _ in range(2):
+    for _ in range(2 if refine else 1):
         phi = theta + u[None, :] / radii[:, None]
         mx = (blade.pivot_x_px + radii[:, None] * np.cos(phi)).astype(np.float32)
         my = (blade.pivot_y_px + radii[:, None] * np.sin(phi)).astype(np.float32)
