@@ -151,9 +151,12 @@ def simulated_gaps(contacts: pd.DataFrame, *, bodies: tuple[str, ...] | None = N
     Returns
     -------
     SimulatedGaps
-        One row per handover from one vane body to another; free intervals
-        between two contacts of the same vane (bounces) and gaps touching the
-        start or end of the record (unknown length) are left out.
+        One row per handover gap: a free interval whose last contact sample
+        before and first contact sample after share no vane. Free intervals
+        with a vane touching on both sides (bounces, including an arriving
+        vane that touched before the departing one let go: a handover without
+        a gap), handovers without any free sample, and gaps touching the start
+        or end of the record (unknown length) are left out.
 
     Raises
     ------
@@ -198,13 +201,15 @@ def simulated_gaps(contacts: pd.DataFrame, *, bodies: tuple[str, ...] | None = N
         if later.size == 0:
             break
         k_on = int(later[0])                         # free -> contact at k_on | k_on + 1
-        released = int(np.flatnonzero(touching[k_off])[np.argmax(force[k_off][touching[k_off]])])
-        engaged = int(np.flatnonzero(touching[k_on + 1])[np.argmax(
-            force[k_on + 1][touching[k_on + 1]])])
+        before = np.flatnonzero(touching[k_off])
+        after = np.flatnonzero(touching[k_on + 1])
+        if np.intersect1d(before, after).size:
+            continue                 # a vane touching on both sides bounced: no handover here
+        released = int(before[np.argmax(force[k_off, before])])
+        engaged = int(after[np.argmax(force[k_on + 1, after])])
         start = _crossing(t[k_off], t[k_off + 1], gap[k_off, released], gap[k_off + 1, released])
         end = _crossing(t[k_on], t[k_on + 1], gap[k_on, engaged], gap[k_on + 1, engaged])
-        if released != engaged:      # a vane that loses and regains contact bounced
-            rows.append((start, end, end - start, bodies[released], bodies[engaged]))
+        rows.append((start, end, end - start, bodies[released], bodies[engaged]))
     table = pd.DataFrame(rows, columns=["start_s", "end_s", "duration_s", "released", "engaged"])
     return SimulatedGaps(table=table, t_s=t, clearance_m=clearance, bodies=bodies)
 

@@ -156,3 +156,13 @@ def test_bounces_of_one_vane_are_not_handover_gaps():
     g = simulated_gaps(tab).table
     assert len(g) == 1 and (g["released"].iloc[0], g["engaged"].iloc[0]) == ("vane_A1", "vane_B2")
     assert g["duration_s"].iloc[0] == pytest.approx(0.2e-3, abs=10e-6)
+
+
+def test_arriving_vane_touching_before_release_is_no_gap():
+    # A and B touch together at one sample, then a free interval, then B: B bounced
+    t = np.arange(0, 0.01, 10e-6)
+    a_on = t < 5e-3 + 5e-6
+    b_on = ((t > 5e-3 - 5e-6) & (t < 5e-3 + 5e-6)) | (t > 5.05e-3)
+    tab = pd.concat([pd.DataFrame({"t_s": t, "body": b, "normal_N": on * 0.5})
+                     for b, on in (("vane_A1", a_on), ("vane_B1", b_on))], ignore_index=True)
+    assert simulated_gaps(tab).table.empty
