@@ -1221,6 +1221,44 @@ def _in_file(err: UserError, file: Path | None) -> UserError:
 
 # -- footage from a simulation ---------------------------------------------------------
 
+def _polyline_distance(a: np.ndarray, b: np.ndarray) -> tuple[float, np.ndarray]:
+    """Exact smallest distance between polylines `a` (m, 2) and `b` (n, 2) and the point of `a`.
+
+    0 where they cross. The minimum over vertex-to-segment distances both ways
+    is exact for non-crossing polylines.
+    """
+    def vertex_segment(p, q):  # distances from points p (k, 2) to segments of q
+        s0, e = q[:-1], np.diff(q, axis=0)
+        ee = np.maximum(np.einsum("ij,ij->i", e, e), 1e-300)
+        rel = p[:, None, :] - s0[None, :, :]
+        f = np.clip(np.einsum("kij,ij->ki", rel, e) / ee, 0.0, 1.0)
+        foot = s0[None] + f[..., None] * e[None]
+        return np.hypot(*(p[:, None, :] - foot).transpose(2, 0, 1)), foot
+
+    d_ab, foot_ab = vertex_segment(a, b)   # a's vertices to b's segments
+    d_ba, _ = vertex_segment(b, a)         # b's vertices to a's segments
+    i, j = np.unravel_index(np.argmin(d_ab), d_ab.shape)
+    best, point = float(d_ab[i, j]), a[i]
+    k, m = np.unravel_index(np.argmin(d_ba), d_ba.shape)
+    if d_ba[k, m] < best:
+        s0, e = a[m], a[m + 1] - a[m]
+        f = float(np.clip((b[k] - s0) @ e / max(e @ e, 1e-300), 0.0, 1.0))
+        best, point = float(d_ba[k, m]), s0 + f * e
+    # crossings: segments of a against segments of b
+    p, r = a[:-1, None, :], np.diff(a, axis=0)[:, None, :]
+    q, s = b[None, :-1, :], np.diff(b, axis=0)[None, :, :]
+    den = r[..., 0] * s[..., 1] - r[..., 1] * s[..., 0]
+    qp = q - p
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (qp[..., 0] * s[..., 1] - qp[..., 1] * s[..., 0]) / den
+        u = (qp[..., 0] * r[..., 1] - qp[..., 1] * r[..., 0]) / den
+    cross = (den != 0) & (t >= 0) & (t <= 1) & (u >= 0) & (u <= 1)
+    if cross.any():
+        ii, jj = np.argwhere(cross)[0]
+        return 0.0, a[ii] + t[ii, jj] * np.diff(a, axis=0)[ii]
+    return best, point
+
+
 def _hermite(p0, m0, p1, m1, length, xi):
     """Cubic Hermite points between two ANCF nodes; xi (k,) in [0, 1] -> (k, 3)."""
     xi = xi[:, None]
@@ -1229,10 +1267,6 @@ def _hermite(p0, m0, p1, m1, length, xi):
     h01 = -2 * xi**3 + 3 * xi**2
     h11 = xi**3 - xi**2
     return h00 * p0 + h10 * length * m0 + h01 * p1 + h11 * length * m1
-
-
-def _densify(points: np.ndarray, step: float) -> np.ndarray:
-    return _resample(np.asarray(points, float), step)
 
 
 class SimulationScene:
@@ -1265,11 +1299,12 @@ class SimulationScene:
       placed at the recorded vane angle, projected, and drawn as a thick
       polyline of ``vane_width_px``. Without a vanes table or a
       ``traverse`` description no vanes are drawn or reported.
-    * Vane truth is image geometry: ``gap_px`` is the smallest distance
+    * Vane truth is image geometry: ``gap_px`` is the exact smallest distance
       between the projected blade polyline and the projected centreline
-      (both densified to 0.25 px) minus half of each drawn width; events are
-      its sign changes located by linear interpolation on a grid of ten
-      instants per frame (``t_err_s`` is that grid step).
+      polyline (0 where they cross) minus half of each drawn width, ``x_px,
+      y_px`` the blade point where it is reached; events are its sign changes
+      located by linear interpolation on a grid of ten instants per frame
+      period (``t_err_s`` is that grid step).
     """
 
     def __init__(self, folder: str | Path, *, calibration: Any, shape: tuple[int, int],
@@ -1392,37 +1427,49 @@ class SimulationScene:
         return SceneGeometry(filaments=(self.centreline(t_s),), vanes=tuple(parts))
 
     def vane_truth(self, t_s: float) -> list[dict]:
-        from scipy.spatial import cKDTree
-
         blades = self._blades(t_s)
         if not blades:
             return []
-        tree = cKDTree(_densify(self.centreline(t_s), 0.25))
+        line = self.centreline(t_s)
         rows = []
         for k, blade in enumerate(blades):
-            dense = _densify(blade, 0.25)
-            dist, _ = tree.query(dense)
-            j = int(np.argmin(dist))
-            gap = float(dist[j]) - 0.5 * (self.width_px + self.vane_width_px)
+            dist, near = _polyline_distance(blade, line)
+            gap = dist - 0.5 * (self.width_px + self.vane_width_px)
             d = blade[-1] - blade[0]
-            rows.append({"vane": k, "theta_rad": math.atan2(d[1], d[0]), "x_px": float(dense[j, 0]),
-                         "y_px": float(dense[j, 1]), "gap_px": gap, "contact": gap <= 0})
+            rows.append({"vane": k, "theta_rad": math.atan2(d[1], d[0]), "x_px": float(near[0]),
+                         "y_px": float(near[1]), "gap_px": gap, "contact": gap <= 0})
         return rows
 
     def events_between(self, t_first: float, t_last: float, fps_hz: float) -> list[dict]:
-        """Contact transitions from the sign of the image gap (see the class notes)."""
+        """Contact transitions from the sign of the image gap (see the class notes).
+
+        The gap is sampled once per frame period, and ten times per period in
+        the periods where it changes sign or comes within 2 px of zero.
+        """
         if not self.vane_keys:
             return []
+        coarse = np.arange(t_first, t_last + 0.5 / fps_hz, 1.0 / fps_hz)
+        coarse = coarse[coarse <= t_last + 1e-12]
+
+        def gaps(ts):
+            return np.array([[r["gap_px"] for r in self.vane_truth(float(t))] for t in ts])
+
+        g_coarse = gaps(coarse)
         step = 0.1 / fps_hz
-        ts = np.arange(t_first, t_last + 0.5 * step, step)
-        gaps = np.array([[r["gap_px"] for r in self.vane_truth(float(t))] for t in ts])
         out = []
-        for k in range(gaps.shape[1]):
-            g = gaps[:, k]
-            for i in np.nonzero((g[:-1] > 0) != (g[1:] > 0))[0]:
-                t_cross = ts[i] + step * g[i] / (g[i] - g[i + 1])
-                kind = "contact_start" if g[i] > 0 else "contact_end"
-                out.append({"vane": k, "kind": kind, "t_s": float(t_cross), "t_err_s": step})
+        for i in range(len(coarse) - 1):
+            g0, g1 = g_coarse[i], g_coarse[i + 1]
+            near = ((g0 > 0) != (g1 > 0)) | (np.minimum(np.abs(g0), np.abs(g1)) < 2.0)
+            if not near.any():
+                continue
+            fine = coarse[i] + step * np.arange(11)
+            g = gaps(fine)
+            for k in np.nonzero(near)[0]:
+                for j in np.nonzero((g[:-1, k] > 0) != (g[1:, k] > 0))[0]:
+                    t_cross = fine[j] + step * g[j, k] / (g[j, k] - g[j + 1, k])
+                    kind = "contact_start" if g[j, k] > 0 else "contact_end"
+                    out.append({"vane": int(k), "kind": kind, "t_s": float(t_cross),
+                                "t_err_s": step})
         return sorted(out, key=lambda e: e["t_s"])
 
     def describe(self) -> dict:

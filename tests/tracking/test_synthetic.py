@@ -344,3 +344,20 @@ def test_cli_synth(tmp_path, capsys):
     assert main(["synth", str(bad), "--out", str(tmp_path / "x")]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "camera.fps: unknown key" in err
+
+
+def test_polyline_distance_is_exact():
+    from scipy.spatial import cKDTree
+
+    from tracking.synthetic import _polyline_distance, _resample
+
+    rng = np.random.default_rng(12)
+    for _ in range(60):
+        a = rng.uniform(0, 50, (int(rng.integers(2, 5)), 2))
+        b = np.cumsum(rng.normal(0, 3, (int(rng.integers(2, 30)), 2)), axis=0) + 25
+        d, p = _polyline_distance(a, b)
+        dense, _ = cKDTree(_resample(b, 0.01)).query(_resample(a, 0.01))
+        # brute force on 0.01 px samples: within 0.01 px; 0 exactly when they cross
+        assert d == pytest.approx(dense.min(), abs=0.01) or (d == 0.0 and dense.min() < 0.01)
+        # the returned point lies on a and at the distance d from b
+        assert cKDTree(_resample(b, 0.001)).query(p)[0] == pytest.approx(d, abs=2e-3)
