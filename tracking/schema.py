@@ -15,7 +15,10 @@ the filament's rail point (its centreline crossing of the rail row) minus
 half the filament width: 0 touching, negative inside the blade; ``x_px,
 y_px`` of a vane row are the outline point nearest it; ``contact`` is
 ``gap_px <= 0``. ``EVENTS.kind`` is ``"contact_start"`` (gap falls to 0) or
-``"contact_end"`` (gap rises from 0); truth events carry ``t_err_s = 0``.
+``"contact_end"`` (gap rises from 0); parametric truth events carry
+``t_err_s = 0``. Truth rendered from a simulation has no rail row: its gap is
+the image distance between the projected blade and centreline minus both
+half widths, and its events ``t_err_s`` is the 0.1-frame search step.
 ``strength`` in truth is the filament contrast [DN]. ``x_m, y_m`` are
 reference-plane coordinates of the calibration (:mod:`tracking.calibration`).
 
