@@ -154,6 +154,7 @@ def run_demo(out_dir: str | Path, *, quick: bool = False, full: bool = False,
              offset_s: float = DEFAULT_OFFSET_S,
              handover_shift_s: float = DEFAULT_HANDOVER_SHIFT_S, seed: int = 1,
              scene: str | Path | None = None, t_end_s: float | None = None,
+             work_precision: str | Path | None = None,
              say: Callable[[str], None] = print) -> DemoResult:
     """Run simulate -> render -> track -> validate and compare with the known truth.
 
@@ -176,6 +177,9 @@ def run_demo(out_dir: str | Path, *, quick: bool = False, full: bool = False,
         Another scene with a ``[traverse]`` instead of the embedded one.
     t_end_s : float, optional
         Shorten (or lengthen) the simulated interval [s].
+    work_precision : path, optional
+        ``work_precision.csv`` of ``filwind bench work-precision`` for the
+        report's run-time/accuracy section.
     say : callable
         Progress lines.
 
@@ -252,7 +256,8 @@ def run_demo(out_dir: str | Path, *, quick: bool = False, full: bool = False,
     say("5/5 validating the model against the footage")
     t0 = time.perf_counter()
     v = validate(out / "sim_model", out / "track", camera=cal, max_lag_s=1e-3)
-    report = write_report(v, out / "report", title="filwind demo: paper reversing scene")
+    report = write_report(v, out / "report", title="filwind demo: paper reversing scene",
+                          work_precision=work_precision)
     stages["validate"] = time.perf_counter() - t0
 
     truth: dict[str, Any] = {"offset_s": offset_s, "handover_shift_s": handover_shift_s,
@@ -299,11 +304,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scene", default=None, help="another scene TOML with a [traverse]")
     parser.add_argument("--t-end", type=float, default=None, metavar="S",
                         help="override the simulated interval [s]")
+    parser.add_argument("--work-precision", default=None, metavar="CSV",
+                        help="work_precision.csv (filwind bench work-precision) for the report")
 
 
 def run(args: argparse.Namespace) -> int:
     res = run_demo(args.out, quick=args.quick, full=args.full, offset_s=args.offset,
                    handover_shift_s=args.handover_shift, seed=args.seed, scene=args.scene,
-                   t_end_s=args.t_end)
+                   t_end_s=args.t_end, work_precision=args.work_precision)
     print(f"{res.status}: {res.message}")
     return 0 if res else 1

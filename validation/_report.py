@@ -58,9 +58,15 @@ def _table(df: pd.DataFrame) -> str:
 def read_work_precision(path: str | os.PathLike) -> pd.DataFrame:
     """Read a work-precision CSV (one row per run: a wall-time and an error column).
 
-    The wall-time column is the first whose name contains ``wall`` (or
-    ``time_s``), the error column the first containing ``err``; an optional
-    ``method``/``integrator`` column groups the runs.
+    The wall-time column is the first whose name contains ``wall`` (or ends
+    in ``time_s``), the error column the first containing ``err``; ``case``
+    and ``integrator`` (or ``method``) columns, as ``filwind bench
+    work-precision`` writes them, group the runs.
+
+    Returns
+    -------
+    DataFrame
+        ``case, method, wall_s, error`` (``setting`` too when present).
 
     Raises
     ------
@@ -70,13 +76,19 @@ def read_work_precision(path: str | os.PathLike) -> pd.DataFrame:
     df = read_table(path)
     wall = next((c for c in df.columns if "wall" in c.lower()), None) or \
         next((c for c in df.columns if c.lower().endswith("time_s")), None)
-    err = next((c for c in df.columns if "err" in c.lower()), None)
+    err = next((c for c in df.columns if c.lower() == "error"), None) or \
+        next((c for c in df.columns if "err" in c.lower() and "metric" not in c.lower()), None)
     if wall is None or err is None:
         raise UserError(f"needs a wall-time and an error column; found {list(df.columns)}",
                         file=path, field="wall_s" if wall is None else "error")
-    group = next((c for c in ("method", "integrator", "name", "case") if c in df.columns), None)
-    out = pd.DataFrame({"method": df[group].astype(str) if group else "run",
-                        "wall_s": df[wall].astype(float), "error": df[err].astype(float)})
+    method = next((c for c in ("method", "integrator", "name") if c in df.columns), None)
+    out = pd.DataFrame({"case": df["case"].astype(str) if "case" in df.columns else "all",
+                        "method": df[method].astype(str) if method else "run",
+                        "wall_s": pd.to_numeric(df[wall], errors="coerce"),
+                        "error": pd.to_numeric(df[err], errors="coerce")})
+    if "setting" in df.columns:
+        out["setting"] = df["setting"]
+    out = out[np.isfinite(out["wall_s"]) & np.isfinite(out["error"]) & (out["wall_s"] > 0)]
     out.attrs["columns"] = (wall, err)
     return out
 
@@ -177,15 +189,19 @@ def _fig_gap(v: Validation) -> str | None:
 def _fig_wp(wp: pd.DataFrame) -> str:
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(6, 4))
-    for name, g in wp.groupby("method"):
-        g = g.sort_values("wall_s")
-        ax.loglog(g["wall_s"], g["error"].abs(), "o-", label=name)
-    ax.set_xlabel(f"wall time [s] ({wp.attrs.get('columns', ('wall',))[0]})")
-    ax.set_ylabel(f"error ({wp.attrs.get('columns', ('', 'error'))[1]})")
-    ax.set_title("what run time buys what accuracy")
-    ax.legend(fontsize=8)
-    ax.grid(True, which="both", lw=0.3)
+    cases = list(dict.fromkeys(wp["case"]))[:6]
+    fig, axes = plt.subplots(1, len(cases), figsize=(4.2 * len(cases), 3.6), squeeze=False)
+    wall, err = wp.attrs.get("columns", ("wall_s", "error"))
+    for ax, case in zip(axes[0], cases):
+        for name, g in wp[wp["case"] == case].groupby("method"):
+            g = g.sort_values("wall_s")
+            ax.loglog(g["wall_s"], g["error"].abs(), "o-", ms=3, label=name)
+        ax.set_title(case, fontsize=10)
+        ax.set_xlabel(f"wall time [s] ({wall})")
+        ax.grid(True, which="both", lw=0.3)
+        ax.legend(fontsize=7)
+    axes[0, 0].set_ylabel(f"error ({err})")
+    fig.suptitle("what run time buys what accuracy")
     return _png(fig)
 
 

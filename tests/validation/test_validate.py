@@ -221,8 +221,13 @@ def test_cli_writes_report_scores_and_tables(folders, tmp_path):
     px = [[40.0, 500.0], [1040.0, 500.0], [1040.0, 100.0], [40.0, 100.0]]
     cam.write_text(f"[fiducials]\nworld_m = {world}\nimage_px = {px}\nu_px = 0.1\n")
     wp = tmp_path / "wp.csv"
-    pd.DataFrame({"integrator": ["rk4"] * 3, "median_wall_s": [0.1, 0.2, 0.4],
-                  "gap_error_s": [1e-5, 2e-6, 4e-7]}).to_csv(wp, index=False)
+    # the columns filwind bench work-precision writes
+    pd.DataFrame({"case": ["string"] * 4 + ["catenary"] * 2,
+                  "integrator": ["rk4", "rk4", "generalized-alpha", "generalized-alpha", "rk4", "rk4"],
+                  "setting": [1e-4, 5e-5, 1e-5, 1e-6, 1e-4, 5e-5],
+                  "error": [1e-3, 6e-5, 2e-4, 3e-6, 5e-3, 3e-4],
+                  "wall_s": [0.1, 0.2, 0.3, 0.9, 0.05, 0.1],
+                  "error_metric": "relative error of f1"}).to_csv(wp, index=False)
     out = tmp_path / "out"
     rc = main(["validate", "--sim", str(sim), "--track", str(track), "--out", str(out),
                "--camera", str(cam), "--max-lag", "0.0025", "--work-precision", str(wp)])
@@ -232,6 +237,10 @@ def test_cli_writes_report_scores_and_tables(folders, tmp_path):
     assert html.count("data:image/png;base64,") == 4 and "V&amp;V 20" in html
     scores = json.loads((out / "scores.json").read_text())
     assert scores["alignment"]["offset_s"] == pytest.approx(2.3456e-3, abs=1e-6)
+    from validation._report import read_work_precision
+
+    got = read_work_precision(wp)
+    assert list(got.columns[:4]) == ["case", "method", "wall_s", "error"] and len(got) == 6
     for name in ("alignment.csv", "comparisons.csv", "scores.csv", "gap_simulated.csv",
                  "gap_footage.csv", "gap_estimates.csv", "vv20.csv", "series_station_1.csv",
                  "work_precision.csv"):
