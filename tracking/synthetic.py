@@ -1368,6 +1368,11 @@ class SimulationScene:
                         np.asarray(outline, float))
         return out
 
+    def check(self, t_first: float, t_last: float) -> None:
+        """Refuse a window [s] (frame times, exposure included) the simulation does not cover."""
+        self._sim_time(t_first)
+        self._sim_time(t_last)
+
     def _sim_time(self, t_s: float) -> float:
         ts = t_s + self.offset
         if not self.t[0] - 1e-12 <= ts <= self.t[-1] + 1e-12:
@@ -1659,6 +1664,12 @@ class _TableStream:
         self._writer.close()
         os.replace(self._tmp, self.path)
 
+    def abort(self) -> None:
+        """Drop the partial table (after a failure)."""
+        if self._writer is not None:
+            self._writer.close()
+        self._tmp.unlink(missing_ok=True)
+
 
 @dataclass(frozen=True)
 class SynthResult:
@@ -1717,7 +1728,9 @@ def write_synthetic(scene: Any, renderer: Renderer, out_dir: str | Path, *, n_fr
     ----------
     scene : ParametricScene or SimulationScene
         Anything with ``geometry(t)``, ``centreline(t)``, ``vane_truth(t)``,
-        ``events_between(t0, t1, fps)`` and ``describe()``.
+        ``events_between(t0, t1, fps)``, ``check(t0, t1)`` (raise
+        :class:`~filwind.UserError` when the scene cannot cover the
+        exposure window) and ``describe()``.
     renderer : Renderer
     out_dir : path-like
     n_frames : int
@@ -1779,8 +1792,12 @@ def write_synthetic(scene: Any, renderer: Renderer, out_dir: str | Path, *, n_fr
     out = Path(out_dir)
     truth = out / "truth"
     truth.mkdir(parents=True, exist_ok=True)
+    half = 0.5 * renderer.optics.exposure_s
+    t_last = t0_s + (n_frames - 1) / fps_hz
+    scene.check(t0_s - half, t_last + half)
     tmp = Path(tempfile.mkdtemp(prefix=".footage.", dir=out))
     shape = renderer.shape
+    cl = None
     try:
         writer = writer_cls(tmp, n_frames=n_frames, fps_hz=fps_hz, t0_s=t0_s,
                             exposure_s=renderer.optics.exposure_s, shot=shot, layout=hxlink_layout)
@@ -1816,6 +1833,7 @@ def write_synthetic(scene: Any, renderer: Renderer, out_dir: str | Path, *, n_fr
                 vane_rows.append({"frame": k, "t_s": t, **row, "gap_m": row["gap_px"] * scale})
         name = writer.close()
         cl.close()
+        cl = None
         import pandas as pd
 
         def table(rows, cols):
@@ -1826,8 +1844,7 @@ def write_synthetic(scene: Any, renderer: Renderer, out_dir: str | Path, *, n_fr
 
         write_table(table(vane_rows, VANES), truth / "vanes")
         write_table(table(frame_rows, FRAMES), truth / "frames")
-        half = 0.5 * renderer.optics.exposure_s
-        events = scene.events_between(t0_s - half, t0_s + (n_frames - 1) / fps_hz + half, fps_hz)
+        events = scene.events_between(t0_s - half, t_last + half, fps_hz)
         write_table(table(events, EVENTS), truth / "events")
         sidecar = {"fps_hz": float(fps_hz), "t0_s": float(t0_s), "timestamp": "mid-exposure",
                    "bit_depth": renderer.bit_depth, "polarity": renderer.photometry.polarity,
@@ -1849,6 +1866,8 @@ def write_synthetic(scene: Any, renderer: Renderer, out_dir: str | Path, *, n_fr
         else:
             os.replace(tmp, target)
     finally:
+        if cl is not None:
+            cl.abort()
         if tmp.exists():
             shutil.rmtree(tmp)
     nz = renderer.noise

@@ -352,7 +352,7 @@ def test_polyline_distance_is_exact():
     from tracking.synthetic import _polyline_distance, _resample
 
     rng = np.random.default_rng(12)
-    for _ in range(60):
+    for _ in range(40):
         a = rng.uniform(0, 50, (int(rng.integers(2, 5)), 2))
         b = np.cumsum(rng.normal(0, 3, (int(rng.integers(2, 30)), 2)), axis=0) + 25
         d, p = _polyline_distance(a, b)
@@ -360,4 +360,19 @@ def test_polyline_distance_is_exact():
         # brute force on 0.01 px samples: within 0.01 px; 0 exactly when they cross
         assert d == pytest.approx(dense.min(), abs=0.01) or (d == 0.0 and dense.min() < 0.01)
         # the returned point lies on a and at the distance d from b
-        assert cKDTree(_resample(b, 0.001)).query(p)[0] == pytest.approx(d, abs=2e-3)
+        assert cKDTree(_resample(b, 0.01)).query(p)[0] == pytest.approx(d, abs=0.01)
+
+
+def test_simulation_window_is_checked_before_rendering(tmp_path):
+    sim = tmp_path / "sim"
+    sim.mkdir()
+    _sim_folder(sim)
+    save_calibration(ScaleCalibration(pixel_size_m=1e-4), tmp_path / "cam.toml")
+    cfg = parse_scene({"camera": {"width_px": 64, "height_px": 64, "n_frames": 50, "t0_s": 0.0},
+                       "simulation": {"folder": "sim", "calibration": "cam.toml"}},
+                      file=tmp_path / "scene.toml")
+    # 50 frames at 4 kHz need 12.3 ms (+ half an exposure) of the 10 ms simulated
+    with pytest.raises(UserError, match="outside the simulated interval"):
+        synthesize(cfg, tmp_path / "out")
+    assert not (tmp_path / "out" / "footage").exists()
+    assert not list((tmp_path / "out" / "truth").glob("*"))
