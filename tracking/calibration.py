@@ -338,7 +338,9 @@ class CameraModel(Calibration):
     Notes
     -----
     The reference plane of :meth:`pixels_to_plane` is the world ``Z = 0``
-    plane (the calibration board lying in the traverse plane).
+    plane (the calibration board lying in the traverse plane). Points behind
+    the camera project to NaN, and rays that meet a plane only behind the
+    camera back-project to NaN.
     """
 
     kind: ClassVar[str] = "pinhole"
@@ -359,12 +361,17 @@ class CameraModel(Calibration):
         return -np.asarray(self.rotation).T @ np.asarray(self.translation)
 
     def project(self, xyz_m: Any) -> np.ndarray:
+        """Image points (n, 2) [px] of world points (n, 3) [m]; NaN behind the camera."""
         xyz = _points(xyz_m, 3, "xyz_m")
-        rvec, _ = cv2.Rodrigues(np.asarray(self.rotation, float))
+        rot = np.asarray(self.rotation, float)
+        rvec, _ = cv2.Rodrigues(rot)
         out, _ = cv2.projectPoints(xyz.reshape(-1, 1, 3), rvec,
                                    np.asarray(self.translation, float), self.camera_matrix,
                                    np.asarray(self.dist_coeffs, float))
-        return out.reshape(-1, 2)
+        out = out.reshape(-1, 2)
+        depth = xyz @ rot[2] + float(np.asarray(self.translation)[2])
+        out[depth <= 0] = np.nan
+        return out
 
     def rays(self, xy_px: Any) -> np.ndarray:
         """Unit viewing-ray directions in world coordinates, shape (n, 3)."""
@@ -384,7 +391,9 @@ class CameraModel(Calibration):
             raise UserError("a viewing ray is parallel to the plane", field="plane_normal",
                             value=list(plane_normal))
         lam = ((p0 - c) @ n) / denom
-        return c + lam[:, None] * d
+        out = c + lam[:, None] * d
+        out[lam <= 0] = np.nan  # the plane is behind the camera along this ray
+        return out
 
     def pixels_to_plane(self, xy_px: Any) -> np.ndarray:
         return self.back_project(xy_px)[:, :2]

@@ -105,6 +105,10 @@ def test_camera_projection_and_back_projection_round_trip():
     np.testing.assert_allclose(px, ref.reshape(-1, 2), atol=1e-9)
     back = cam.back_project(px, plane_point_m=(0, 0, 0.012), plane_normal=(0, 0, 1))
     np.testing.assert_allclose(back, xyz, atol=1e-9)
+    # behind the camera: no image point; a plane behind the camera: no world point
+    behind = cam.centre_m - 0.1 * cam.rotation[2]
+    assert np.isnan(cam.project(behind[None, :])).all()
+    assert np.isnan(cam.back_project(px[:1], plane_point_m=behind, plane_normal=cam.rotation[2])).all()
 
 
 def test_homography_from_markers_round_trip():
