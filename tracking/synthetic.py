@@ -1392,7 +1392,7 @@ class SimulationScene:
     def centreline_m(self, t_s: float) -> np.ndarray:
         """World centreline at frame time `t_s`, shape (n, 3) [m], from node 1 on."""
         pos, slope = self._state(self._sim_time(t_s))
-        px = self.calibration.project(pos)
+        px = self._project(pos, "filament")
         parts = []
         for k in range(len(pos) - 1):
             length = self.element_length * float(self.node_ids[k + 1] - self.node_ids[k])
@@ -1402,9 +1402,16 @@ class SimulationScene:
         parts.append(pos[-1:])
         return np.vstack(parts)
 
+    def _project(self, xyz: np.ndarray, what: str) -> np.ndarray:
+        px = self.calibration.project(xyz)
+        if not np.all(np.isfinite(px)):
+            raise UserError(f"part of the {what} is behind the camera", field="simulation.calibration",
+                            value=self.calibration.kind)
+        return px
+
     def centreline(self, t_s: float) -> np.ndarray:
         """Projected centreline, shape (n, 2) [px]."""
-        return self.calibration.project(self.centreline_m(t_s))
+        return self._project(self.centreline_m(t_s), "filament")
 
     def _blades(self, t_s: float) -> list[np.ndarray]:
         ts = self._sim_time(t_s)
@@ -1416,7 +1423,7 @@ class SimulationScene:
             p0 = pivot[int(np.clip(np.searchsorted(tv, ts), 0, len(tv) - 1))]
             world = p0 + np.column_stack([uw[:, 0] * c - uw[:, 1] * s, uw[:, 0] * s + uw[:, 1] * c,
                                           np.zeros(len(uw))])
-            out.append(self.calibration.project(world))
+            out.append(self._project(world, "vane blades"))
         return out
 
     def geometry(self, t_s: float) -> SceneGeometry:
