@@ -8,6 +8,9 @@ stability sections):
   tunable high-frequency damping; steps are set by the accuracy of the slow
   transverse motion, not by the stiff axial waves. The right choice for
   realistic polyester moduli and any Kelvin-Voigt damping.
+- ``gauss-legendre``: implicit, fourth order, fixed step, symplectic and
+  A-stable without numerical damping: accurate frequencies at about 12 steps
+  per period on smooth problems without contact.
 - ``rk4``: the seed paper's fixed-step explicit method; fourth order but
   limited to ``h`` below about ``2.8 / omega_max`` (micro-seconds on a
   filament mesh).
@@ -22,15 +25,16 @@ from filwind import UserError
 
 from ._base import Integrator, IntegratorOptions
 from ._galpha import GeneralizedAlpha
+from ._gauss import GaussLegendre
 from ._rk4 import RK4
 from ._scipy import DOP853, RK45
 
 __all__ = ["Integrator", "IntegratorOptions", "INTEGRATORS", "get_integrator",
-           "GeneralizedAlpha", "RK4", "RK45", "DOP853"]
+           "GeneralizedAlpha", "GaussLegendre", "RK4", "RK45", "DOP853"]
 
 #: name -> integrator class (the first is the default)
 INTEGRATORS: dict[str, type[Integrator]] = {
-    cls.name: cls for cls in (GeneralizedAlpha, RK4, RK45, DOP853)}
+    cls.name: cls for cls in (GeneralizedAlpha, GaussLegendre, RK4, RK45, DOP853)}
 
 
 def get_integrator(name: str | type[Integrator]) -> type[Integrator]:

@@ -104,7 +104,8 @@ class GeneralizedAlpha(Integrator):
     min(0.03, sqrt(rtol)))`` as in scipy's Radau), so the Newton error stays
     a small fraction of the local error tolerance. As in Hairer & Wanner's
     RADAU5, the rate measured on a recent step is carried over: a first
-    correction with ``rate / (1 - rate) |dq| < tol_N`` is accepted without a
+    correction below the local error scale (``|dq| < 1``) with
+    ``rate / (1 - rate) |dq| < tol_N`` is accepted without a
     second residual evaluation, for at most 10 steps before the rate is
     measured again (and never across a new factorisation), which halves the
     cost of nearly linear steps.
@@ -276,13 +277,15 @@ class GeneralizedAlpha(Integrator):
         # c0 = (af qdd0 - am a0) / (1 - am) enters q*, v* and a1 = c0 + c qdd1
         c0 = (af / (1.0 - am)) * qdd0
         c0 -= (am / (1.0 - am)) * a0
-        # predictor qdd1 = qdd0:  q1 = q + h v + h^2 ((1/2 - beta) a0 + beta c0) + bp qdd1
+        # q1 = q + h v + h^2 ((1/2 - beta) a0 + beta c0) + bp qdd1
         q1 = self.q + h * self.v
         q1 += (h * h * (0.5 - beta)) * a0
         q1 += (h * h * beta) * c0
         v1 = self.v + (h * (1.0 - gamma)) * a0
         v1 += (h * gamma) * c0
-        x = qdd0.copy()
+        x = qdd0.copy()  # predictor: qdd extrapolated linearly with the last step's change
+        if self.a_old is not None and self.t_old is not None and self.t > self.t_old:
+            x += (h / (self.t - self.t_old)) * (qdd0 - self.a_old)
         q1 += bp * x
         v1 += gp * x
         # weighted RMS norm of the position increment bp * dx
@@ -321,7 +324,7 @@ class GeneralizedAlpha(Integrator):
                     return False, k + 1, None
                 if dq == 0.0 or (k == 0 and dq < tol):
                     break
-                if k == 0 and self._rate is not None and self._since_check < 10 \
+                if k == 0 and dq < 1.0 and self._rate is not None and self._since_check < 10 \
                         and self._rate / (1.0 - self._rate) * dq < tol:
                     self._since_check += 1  # contraction known from a recent step
                     break

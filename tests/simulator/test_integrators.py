@@ -13,7 +13,7 @@ from _systems import Pendulum, forced_oscillator, oscillator, spring_chain, two_
 
 
 def _fixed(name, h, rho=0.8):
-    if name == "rk4":
+    if name in ("rk4", "gauss-legendre"):
         return IntegratorOptions(step_s=h)
     return IntegratorOptions(step_s=h, fixed_step=True, spectral_radius=rho)
 
@@ -41,7 +41,8 @@ def test_registry_names_and_default_first():
 
 def test_unknown_integrator_names_field_and_choices():
     with pytest.raises(UserError, match=r"integrator\.name: unknown integrator; choose one of "
-                                        r"\['dop853', 'generalized-alpha', 'rk4', 'rk45'\] "
+                                        r"\['dop853', 'gauss-legendre', 'generalized-alpha', 'rk4', "
+                                        r"'rk45'\] "
                                         r"\(got 'rk5'\)"):
         get_integrator("rk5")
 
@@ -70,6 +71,32 @@ def test_rk4_needs_a_step():
 def test_rk4_is_fourth_order(make):
     slope, errors = _observed_order(make(), "rk4", [1 / 40, 1 / 80, 1 / 160], t_end=2.0)
     assert abs(slope - 4.0) <= 0.3, (slope, errors)
+
+
+@pytest.mark.parametrize("make", [oscillator, forced_oscillator], ids=["free", "forced-damped"])
+def test_gauss_legendre_is_fourth_order(make):
+    slope, errors = _observed_order(make(), "gauss-legendre", [1 / 20, 1 / 40, 1 / 80], t_end=2.0)
+    assert abs(slope - 4.0) <= 0.3, (slope, errors)
+
+
+def test_gauss_legendre_conserves_quadratic_energy_without_damping_stiff_modes():
+    """Symplectic collocation: the energy of an undamped linear chain is a quadratic
+    invariant, conserved at the steps to round-off even at omega_max h = 10 (no damping
+    of the stiff mode, unlike generalised-alpha with rho_inf < 1)."""
+    system = spring_chain(8)
+    res = simulate(system, t_end_s=0.5, output_dt_s=5e-3, integrator="gauss-legendre",
+                   step_s=5e-3)
+    bal = res.energy_balance_J
+    assert np.abs(bal - bal[0]).max() <= 1e-11 * bal[0]
+    damped = simulate(system, t_end_s=0.5, output_dt_s=5e-3, integrator="generalized-alpha",
+                      options=_fixed("generalized-alpha", 5e-3, rho=0.5))
+    assert damped.energy_balance_J[-1] < 0.9 * bal[0]
+
+
+def test_gauss_legendre_refuses_kept_constraints():
+    with pytest.raises(UserError, match=r"integrator\.name: gauss-legendre does not handle kept"):
+        simulate(Pendulum(), t_end_s=0.1, output_dt_s=0.1, integrator="gauss-legendre",
+                 step_s=0.01)
 
 
 @pytest.mark.parametrize("rho", [1.0, 0.8, 0.5])

@@ -1,0 +1,174 @@
+"""Two-stage Gauss-Legendre collocation: implicit, fourth order, symplectic, A-stable."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import scipy.sparse as sp
+
+from filwind import UserError
+
+from ._base import Integrator
+from ._galpha import _Factorization
+
+__all__ = ["GaussLegendre"]
+
+_S3 = math.sqrt(3.0)
+_A = np.array([[0.25, 0.25 - _S3 / 6.0], [0.25 + _S3 / 6.0, 0.25]])
+_C = np.array([0.5 - _S3 / 6.0, 0.5 + _S3 / 6.0])
+_B = np.array([0.5, 0.5])
+_A2 = _A @ _A          # stage positions:  Q_i = q + c_i h v + h^2 (A^2)_il K_l
+_BA = _B @ _A          # end position:     q1 = q + h v + h^2 (b A)_l K_l
+
+
+class GaussLegendre(Integrator):
+    """Fixed-step two-stage Gauss-Legendre (order 4) for ``M qdd = Q(t, q, qd)``.
+
+    On the first-order form ``y = (q, v)``, ``y' = (v, a)`` the stage
+    velocities are eliminated, leaving the stage accelerations ``K_1, K_2``
+    as unknowns of ``M K_i = Q(t + c_i h, Q_i, V_i)`` with
+    ``Q_i = q + c_i h v + h^2 (A^2)_il K_l`` and ``V_i = v + h A_il K_l``.
+
+    Properties (linear theory): A-stable with ``|R(i omega h)| = 1`` (no
+    numerical damping: stiff axial modes are kept, not damped), symplectic
+    (quadratic invariants conserved), relative phase error about
+    ``(omega h)^4 / 720``: a frequency error of 1e-4 needs about 12 steps per
+    period against about 180 for the trapezoidal rule. Use it for
+    accurate frequencies and long energy-conserving runs on smooth problems;
+    prefer ``generalized-alpha`` when high modes must be damped (contact,
+    impulsive starts).
+
+    Newton: simplified Newton with the frozen iteration matrix
+    ``I (x) M - h^2 A^2 (x) K - h A (x) D`` (``K = dQ/dq``, ``D = dQ/dv`` from
+    ``system.jacobians``), stage-interleaved so it stays banded (LAPACK
+    banded LU, one factorisation per Jacobian); the same convergence test on
+    the stage positions, rate memory and Jacobian refresh as
+    ``generalized-alpha``; the stages start from ``a(t_n)`` extrapolated
+    linearly with the previous step. A Newton failure with fresh Jacobians ends the run
+    (fixed step: reduce ``integrator.step_s``). The end-of-step acceleration
+    (one more evaluation) feeds the quintic Hermite dense output and the next
+    step's initial guess.
+
+    Assumptions: no kept algebraic constraints (``n_constraints == 0``; the
+    fixed and prescribed coordinates of the model are eliminated exactly).
+    """
+
+    name = "gauss-legendre"
+    order = 4
+    implicit = True
+
+    def __init__(self, system, t0, q0, v0, *, t_bound, options) -> None:
+        super().__init__(system, t0, q0, v0, t_bound=t_bound, options=options)
+        if options.step_s is None:
+            raise UserError("gauss-legendre is a fixed-step method and needs a step",
+                            field="integrator.step_s", value=None)
+        if system.n_constraints:
+            raise UserError("gauss-legendre does not handle kept algebraic constraints; use "
+                            "constraints.method = \"eliminate\" or generalized-alpha",
+                            field="integrator.name", value=self.name)
+        n = system.n
+        self._M = sp.csc_matrix(system.mass)
+        self._mass_dot = self._M.toarray().dot if n <= 300 else self._M.dot
+        self._t0 = self.t
+        self._tol = max(10 * np.finfo(float).eps / options.rtol, min(0.03, options.rtol ** 0.5))
+        self._jac = None
+        self._lu = None
+        self._lu_h = math.nan
+        self._rate = None
+        self._since_check = 0
+        self.a = self._accelerations(self.t, self.q, self.v)
+
+    def _factorize(self, h: float) -> bool:
+        K, D = self._jac
+        S = (sp.kron(self._M, np.eye(2)) - h * h * sp.kron(K, _A2) - h * sp.kron(D, _A))
+        lu = _Factorization(sp.csc_matrix(S), banded_ok=True)
+        self._lu, self._lu_h, self._rate = (lu, h, None) if lu.ok else (None, math.nan, None)
+        return lu.ok
+
+    def _step_impl(self) -> tuple[bool, str]:
+        t1 = self._t0 + (self.n_steps + 1) * self.h
+        if t1 > self.t_bound - 1e-9 * self.h:
+            t1 = self.t_bound
+        h = t1 - self.t
+        fresh = False
+        if self._jac is None or not self.options.jacobian_reuse:
+            self._evaluate_jacobians()
+            fresh = True
+        while True:
+            ok, n_iter, K = self._newton(h)
+            if ok:
+                break
+            if fresh:
+                return False, (f"Newton did not converge in {self.options.newton_max_iter} "
+                               f"iterations with the fixed step h = {h:.3g} s; reduce "
+                               f"integrator.step_s or use generalized-alpha")
+            self._evaluate_jacobians()
+            fresh = True
+        # K is (n, 2): column i = stage acceleration K_i
+        self.q = self.q + h * self.v + (h * h) * (K @ _BA)
+        self.v = self.v + h * (K @ _B)
+        self.t = t1
+        if n_iter > 3:
+            self._jac = None
+        if np.all(np.isfinite(self.q)) and np.all(np.isfinite(self.v)):
+            self.a = self._accelerations(self.t, self.q, self.v)
+        return True, ""
+
+    def _evaluate_jacobians(self) -> None:
+        K, D = self.system.jacobians(self.t, self.q, self.v)
+        self.n_jacobian += 1
+        self._jac = (sp.csc_matrix(K), sp.csc_matrix(D))
+        self._lu = None
+
+    def _newton(self, h: float):
+        """Stage accelerations ``K (n, 2)``: ``(converged, iterations, K)``."""
+        opts, sysm = self.options, self.system
+        n = sysm.n
+        if self._lu is None or abs(self._lu_h - h) > 1e-6 * h:
+            if not self._factorize(h):
+                return False, 0, None
+        # initial guess: a(t_n) extrapolated linearly with the last step's change
+        K = np.repeat(self.a[:, None], 2, axis=1)
+        if self.a_old is not None and self.t_old is not None and self.t > self.t_old:
+            K += np.outer((self.a - self.a_old) / (self.t - self.t_old), _C * h)
+        base_q = self.q[:, None] + np.outer(h * self.v, _C)  # q + c_i h v
+        w = (h * h) / ((opts.atol + opts.rtol * np.abs(self.q)) * math.sqrt(2 * n))
+        ts = self.t + _C * h
+        r = np.empty((n, 2))
+        dq_old = None
+        k = 0
+        try:
+            for k in range(opts.newton_max_iter):
+                Q = base_q + (h * h) * (K @ _A2.T)
+                V = self.v[:, None] + h * (K @ _A.T)
+                for i in range(2):
+                    r[:, i] = sysm.force(ts[i], Q[:, i], V[:, i]) - self._mass_dot(K[:, i])
+                self.n_rhs += 2
+                self.n_newton += 1
+                dK = self._lu.solve(r.ravel()).reshape(n, 2)   # stage-interleaved
+                K += dK
+                dQ = (dK @ _A2.T) * w[:, None]
+                dq = math.sqrt(float(np.sum(dQ * dQ)))
+                if not math.isfinite(dq):
+                    return False, k + 1, None
+                if dq == 0.0 or (k == 0 and dq < self._tol):
+                    break
+                if k == 0 and dq < 1.0 and self._rate is not None and self._since_check < 10 \
+                        and self._rate / (1.0 - self._rate) * dq < self._tol:
+                    self._since_check += 1
+                    break
+                if dq_old is not None:
+                    rate = dq / dq_old
+                    if rate >= 1.0 or rate ** (opts.newton_max_iter - k) / (1 - rate) * dq \
+                            > self._tol:
+                        return False, k + 1, None
+                    if rate / (1.0 - rate) * dq < self._tol:
+                        self._rate, self._since_check = rate, 0
+                        break
+                dq_old = dq
+            else:
+                return False, opts.newton_max_iter, None
+        except FloatingPointError:
+            return False, k + 1, None
+        return True, k + 1, K
