@@ -19,8 +19,9 @@ closes), 5 ms. One parameter changes per row of the matrix:
 - ``long``: 1 s (about 300 periods) for the energy drift, 4 elements.
 
 Every case runs ``rk4`` (at 0.9 of ``2.8 / omega_max``), ``rk45``,
-``dop853`` (rtol 1e-6), ``generalized-alpha`` (adaptive, rtol 1e-6) and
-``generalized-alpha`` with a fixed step of 1/50 of the fundamental period,
+``dop853`` (rtol 1e-6), ``generalized-alpha`` (adaptive, rtol 1e-6),
+``generalized-alpha`` with a fixed step of 1/50 of the fundamental period and
+``gauss-legendre`` at 1/20 of it (the big-step row: 1 ms for both),
 each with a wall limit (``--max-run-s``), so a run either completes or stops
 with the driver's diagnostic; never a silent NaN, never a hang.
 
@@ -141,13 +142,16 @@ def largest_stable_step(model, integrator: str, *, h_lim: float, max_wall_s: flo
     if integrator == "rk4":
         grid = [f * h_lim for f in (0.5, 0.8, 0.9, 1.0, 1.1, 1.25, 1.5, 2.0, 4.0)]
         make = lambda h: IntegratorOptions(step_s=h)  # noqa: E731
+    elif integrator == "gauss-legendre":
+        grid = [1e-5, 1e-4, 1e-3, 1e-2]
+        make = lambda h: IntegratorOptions(step_s=h)  # noqa: E731
     else:
         grid = [1e-5, 1e-4, 1e-3, 1e-2]
         make = lambda h: IntegratorOptions(step_s=h, fixed_step=True)  # noqa: E731
+    name = "generalized-alpha" if integrator.startswith("generalized-alpha") else integrator
     best = math.nan
     for h in grid:
-        if not _stable(model, "rk4" if integrator == "rk4" else "generalized-alpha", make(h), h,
-                       max_wall_s=max_wall_s):
+        if not _stable(model, name, make(h), h, max_wall_s=max_wall_s):
             break
         best = h
     return best
@@ -171,7 +175,10 @@ def run_case(case: StabilityCase, *, max_wall_s: float, log) -> list[dict]:
             ("generalized-alpha", "rtol=1e-6", IntegratorOptions(rtol=1e-6, atol=1e-11)),
             ("generalized-alpha-fixed", f"h={period / 50:.3g} (T1/50)" if case.ga_step_s is None
              else f"h={case.ga_step_s:g}",
-             IntegratorOptions(step_s=case.ga_step_s or period / 50, fixed_step=True))]
+             IntegratorOptions(step_s=case.ga_step_s or period / 50, fixed_step=True)),
+            ("gauss-legendre", f"h={period / 20:.3g} (T1/20)" if case.ga_step_s is None
+             else f"h={case.ga_step_s:g}",
+             IntegratorOptions(step_s=case.ga_step_s or period / 20))]
     rows = []
     for label, setting, opts in runs:
         name = "generalized-alpha" if label.startswith("generalized-alpha") else label
@@ -190,7 +197,7 @@ def run_case(case: StabilityCase, *, max_wall_s: float, log) -> list[dict]:
         stable = math.nan
         if res is not None and label in ("rk45", "dop853", "generalized-alpha") and res.steps:
             stable = float(row["t_reached_s"]) / res.steps  # mean accepted step
-        elif case.search_step and label in ("rk4", "generalized-alpha-fixed"):
+        elif case.search_step and label in ("rk4", "generalized-alpha-fixed", "gauss-legendre"):
             stable = largest_stable_step(model, label, h_lim=h_lim, max_wall_s=max_wall_s)
         rows.append({"case": case.name, "parameter": case.parameter, "value": case.value,
                      "integrator": label, "setting": setting, **row,

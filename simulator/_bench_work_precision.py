@@ -37,7 +37,8 @@ clean run to ~1e-10, so the error is the integrator's and the mesh's.
 Each integrator runs over a sweep: ``rk4`` at 0.9 and 0.45 of its stability
 limit ``2.8 / omega_max`` (``omega_max`` from the model's Arnoldi estimate);
 ``rk45`` and ``dop853`` over tolerances; ``generalized-alpha`` adaptive over
-tolerances and with a fixed step over fractions of the case's period. Time is
+tolerances and with a fixed step over fractions of the case's period;
+``gauss-legendre`` over fractions of the period. Time is
 the median over ``--repeats`` runs of ``simulate(..., energy=False)`` (a run
 longer than 2 s is timed once). ``--compare`` adds Exudyn 1.13 (extra
 ``[compare]``) on the moving strings (``ALECable2D``) and the catenary
@@ -278,14 +279,15 @@ CASES: dict[str, Case] = {c.name: c for c in (
     _string_case("moving-string-0.45", 0.454),
     _string_case("moving-string-0.90", 0.90),
     Case("catenary", _catenary, (8, 16), 0.2, 0.27, "max midspan position error / sag vs DOP853 "
-         "rtol 1e-10", _tracked_error("mid", 0.2655), _REF, (8,)),
+         "rtol 1e-10", _tracked_error("mid", 0.2655), reference=_REF, quick_meshes=(8,)),
     Case("cantilever", _cantilever, (4, 8), 0.05, 2.0, "max tip position error / L vs DOP853 "
-         "rtol 1e-10", _tracked_error("tip", 2.0), _REF, (4,)),
+         "rtol 1e-10", _tracked_error("tip", 2.0), reference=_REF, quick_meshes=(4,)),
     Case("pendulum", _pendulum, (8, 16), 1.0, 1.2, "max tip position error / L vs DOP853 "
-         "rtol 1e-10", _tracked_error("tip", 1.2), _REF, (8,)),
+         "rtol 1e-10", _tracked_error("tip", 1.2), reference=_REF, quick_meshes=(8,)),
     Case("reversing-0.2ms", _reversing, (22,), 2e-4, 0.09, "max node position error / stroke "
          "vs generalized-alpha rtol 1e-7 (first 0.2 ms)", _tracked_error("all", 0.09),
-         IntegratorOptions(rtol=1e-7, atol=1e-10), "generalized-alpha", (22,), str(_REVERSING),
+         reference=IntegratorOptions(rtol=1e-7, atol=1e-10),
+         reference_integrator="generalized-alpha", quick_meshes=(22,), file=str(_REVERSING),
          light=True),
 )}
 
@@ -327,6 +329,9 @@ def sweeps(case: Case, model, *, quick: bool) -> list[tuple[str, str, Integrator
         h = case.period_s / div
         out.append(("generalized-alpha-fixed", f"h={h:.3g}",
                     IntegratorOptions(step_s=h, fixed_step=True)))
+    for div in ((10,) if quick else (5, 10, 20, 40, 80)):
+        h = case.period_s / div
+        out.append(("gauss-legendre", f"h={h:.3g}", IntegratorOptions(step_s=h)))
     return out
 
 
