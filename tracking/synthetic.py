@@ -784,6 +784,9 @@ class ParametricScene:
             raise UserError("must be positive", field="traverse.no_contact_s", value=no_contact_s)
         if not bend_px > 0:
             raise UserError("must be positive", field="filament.bend_px", value=bend_px)
+        if not guide_px[1] < rail_y_px < bottom_y_px:
+            raise UserError("needs guide_px[1] < rail_y_px < bottom_y_px (top to bottom)",
+                            field="filament.rail_y_px", value=(guide_px[1], rail_y_px, bottom_y_px))
         if profile == "vanes" and len(vanes) != 2:
             raise UserError("exactly two vanes (A then B)", field="vane", value=len(vanes))
         if profile != "vanes" and not (speed_px_s > 0 and reversal_s > 0):
@@ -1745,7 +1748,8 @@ def write_synthetic(scene: Any, renderer: Renderer, out_dir: str | Path, *, n_fr
         Frame rate [Hz] and mid-exposure time of frame 0 [s]; frame ``k`` is
         stamped ``t0_s + k / fps_hz``.
     rng : numpy.random.Generator
-        Noise source (frames are rendered in order from it).
+        Noise source: one number is drawn from it, and frame ``k`` uses
+        ``default_rng([that, k])``, so every frame can be re-rendered alone.
     fmt : str
         A :data:`FOOTAGE_WRITERS` name.
     calibration : Calibration, optional
@@ -1821,9 +1825,11 @@ def write_synthetic(scene: Any, renderer: Renderer, out_dir: str | Path, *, n_fr
 
             frames = tqdm(frames, unit="frame", desc="synth")
         contrast = renderer.photometry.contrast_dn
+        base_seed = int(rng.integers(2**63))
         for k in frames:
             t = t0_s + k / fps_hz
-            writer.write(k, renderer.render(scene.geometry, t, rng=rng))
+            frame_rng = np.random.default_rng([base_seed, k])
+            writer.write(k, renderer.render(scene.geometry, t, rng=frame_rng))
             pts, s_px = _truth_points(scene.centreline(t), truth_spacing_px, shape)
             xy_m = calibration.pixels_to_plane(pts) if calibration is not None and len(pts) \
                 else np.full((len(pts), 2), np.nan)

@@ -205,6 +205,8 @@ def test_scene_file_errors_name_the_key():
         parse_scene({"noise": {"snr": 5.0, "read_noise_dn": 3.0}})
     with pytest.raises(UserError, match="traverse.profile"):
         parse_scene({"traverse": {"profile": "zigzag"}})
+    with pytest.raises(UserError, match="filament.rail_y_px"):
+        parametric_scene(parse_scene({"filament": {"rail_y_px": 800.0}}))
     # a square-ended vane A sweeps its tip through the reversing filament
     with pytest.raises(UserError, match="vane A overlaps the filament"):
         parametric_scene(parse_scene({"vane": [{"pivot_px": [140.0, 800.0], "omega_rad_s": 49.6,
@@ -215,10 +217,11 @@ def test_scene_file_errors_name_the_key():
 
 
 def test_write_synthetic_outputs_schema_tables_and_readable_footage(tmp_path):
-    cfg = parse_scene({"camera": {"width_px": 160, "height_px": 160, "n_frames": 6, "t0_s": -5e-4},
-                       "filament": {"guide_px": [80.0, -300.0], "rail_y_px": 80.0},
-                       "traverse": {"profile": "smooth", "reverse_x_px": 120.0},
-                       "noise": {"snr": 20.0, "seed": 2}})
+    data = {"camera": {"width_px": 160, "height_px": 160, "n_frames": 6, "t0_s": -5e-4},
+            "filament": {"guide_px": [80.0, -300.0], "rail_y_px": 80.0},
+            "traverse": {"profile": "smooth", "reverse_x_px": 120.0},
+            "noise": {"snr": 20.0, "seed": 2}}
+    cfg = parse_scene(data)
     res = synthesize(cfg, tmp_path)
     assert res.status == "ok" and res.n_frames == 6
     truth = {k: pd.read_parquet(tmp_path / "truth" / f"{k}.parquet") for k in
@@ -236,9 +239,12 @@ def test_write_synthetic_outputs_schema_tables_and_readable_footage(tmp_path):
     np.testing.assert_allclose(seq.times_s, truth["frames"]["t_s"], atol=1e-15)
     summary = json.loads((tmp_path / "truth" / "summary.json").read_text())
     assert summary["render"]["noise"]["snr"] == pytest.approx(20.0)
-    # a second run replaces the footage folder atomically
+    # a second run replaces the footage folder atomically; frame k depends only on (seed, k)
     res2 = synthesize(cfg, tmp_path)
     np.testing.assert_array_equal(open_footage(res2.footage)[3].image, seq[3].image)
+    fewer = parse_scene({**data, "camera": {**data["camera"], "n_frames": 4}})
+    res3 = synthesize(fewer, tmp_path / "fewer")
+    np.testing.assert_array_equal(open_footage(res3.footage)[3].image, seq[3].image)
 
 
 def test_hxlink_output_needs_whole_frame_time_origin(tmp_path):
