@@ -19,10 +19,17 @@ Sidecar ``footage.toml`` (all keys optional; unknown keys are errors)
 ``fps_hz``            recording frame rate [Hz]
 ``exposure_s``        exposure (shutter) time [s]
 ``t0_s``              time of frame 0 relative to the trigger [s]
+``timestamps``        table (CSV/Parquet, relative to the sidecar) with columns
+                      ``frame, t_s``: one time per frame slot, for cameras whose
+                      frame spacing is not uniform (NAC "Exposure" time mode
+                      with auto-exposure); excludes ``t0_s``
 ``timestamp``         ``"mid-exposure"`` (default; NAC "Exposure" mode) or
                       ``"exposure-start"``; ``t_s`` is always reported at
                       mid-exposure, shifted by ``exposure_s / 2`` for the latter
 ``bit_depth``         effective bits of the sensor data (e.g. 12 in uint16)
+``bit_side``          ``"lower"`` (default: values 0..2^bits-1) or ``"higher"``
+                      (data MSB-aligned in the container, as some cameras
+                      export; frames are shifted down to 0..2^bits-1 on read)
 ``pixel_size_m``      object-side size of one pixel [m] (a scale calibration)
 ``calibration``       path of a calibration TOML/JSON (relative to the sidecar);
                       excludes ``pixel_size_m``
@@ -77,8 +84,10 @@ SIDECAR_FIELDS = (
     Field("fps_hz", float, None, positive, "recording frame rate [Hz]"),
     Field("exposure_s", float, None, positive, "exposure time [s]"),
     Field("t0_s", float, None, None, "time of frame 0 relative to the trigger [s]"),
+    Field("timestamps", str, None, None, "per-frame time table (frame, t_s), relative to the sidecar"),
     Field("timestamp", str, "mid-exposure", one_of(*TIMESTAMPS), "what the frame time stamps"),
     Field("bit_depth", int, None, _bits, "effective bits per pixel"),
+    Field("bit_side", str, "lower", one_of("lower", "higher"), "where the bits sit in the container"),
     Field("pixel_size_m", float, None, positive, "object-side pixel size [m]"),
     Field("calibration", str, None, None, "calibration file, relative to the sidecar"),
     Field("roi_px", list, None, _roi, "[x0, y0, width, height] for the tracker [px]"),
@@ -139,6 +148,7 @@ class _Meta:
     t0_s: float
     exposure_s: float | None
     bit_depth: int
+    shift: int
     roi: tuple[int, int, int, int] | None
     polarity: str
     vanes_in_view: bool
@@ -146,6 +156,7 @@ class _Meta:
     sidecar: Path | None
     camera: str = ""
     notes: str = ""
+    times_s: np.ndarray | None = None
 
 
 class FrameSequence:
@@ -186,7 +197,9 @@ class FrameSequence:
     Notes
     -----
     ``len(seq)`` counts frame slots including dropped ones; ``seq.times_s``
-    is ``t0_s + index / fps_hz`` for every slot (uniform frame clock).
+    is ``t0_s + index / fps_hz`` for every slot (uniform frame clock), or the
+    sidecar's ``timestamps`` table when given (``fps_hz`` is then its median
+    rate unless stated).
     """
 
     def __init__(self, reader: FrameReader, meta: _Meta) -> None:
@@ -216,6 +229,8 @@ class FrameSequence:
     @property
     def times_s(self) -> np.ndarray:
         """Mid-exposure time of every frame slot, shape (n,) [s]."""
+        if self._meta.times_s is not None:
+            return self._meta.times_s.copy()
         return self.t0_s + np.arange(len(self)) / self.fps_hz
 
     @property
@@ -224,8 +239,11 @@ class FrameSequence:
         return self._reader.random_access
 
     def _frame(self, index: int, image, reason: str | None, source: str) -> Frame:
-        t = self.t0_s + index / self.fps_hz
+        times = self._meta.times_s
+        t = float(times[index]) if times is not None else self.t0_s + index / self.fps_hz
         if reason is None:
+            if self._meta.shift:
+                image = image >> self._meta.shift
             return Frame(index, t, image, "ok", "", source)
         status, _, why = reason.partition(": ")
         return Frame(index, t, None, status, why, source)
@@ -347,8 +365,32 @@ def open_footage(path: str | Path, *, sidecar: str | Path | None = None,
     return FrameSequence(rdr, meta)
 
 
+def _read_timestamps(side: dict, side_path: Path, n_frames: int) -> np.ndarray:
+    """The per-slot times of a ``timestamps`` table, checked: one per slot, increasing."""
+    from filwind._io import read_table
+
+    if side["t0_s"] is not None:
+        raise UserError("give either t0_s or timestamps, not both", file=side_path,
+                        field="timestamps")
+    path = Path(side_path).parent / side["timestamps"]
+    table = read_table(path, columns=("frame", "t_s")).sort_values("frame")
+    frames = table["frame"].to_numpy()
+    if len(frames) != n_frames or not np.array_equal(frames, np.arange(n_frames)):
+        raise UserError(f"needs one row for each of the {n_frames} frame slots 0..{n_frames - 1}",
+                        file=path, field="frame", value=len(frames))
+    times = table["t_s"].to_numpy(dtype=float)
+    if not np.all(np.isfinite(times)) or np.any(np.diff(times) <= 0):
+        raise UserError("times must be finite and strictly increasing", file=path, field="t_s")
+    return times
+
+
 def _metadata(rdr: FrameReader, side: dict, side_path: Path | None, *,
               fps_override: float | None) -> _Meta:
+    times = None
+    if side["timestamps"] is not None:
+        times = _read_timestamps(side, side_path, rdr.n_frames)
+        if side["fps_hz"] is None and fps_override is None and len(times) > 1:
+            side = {**side, "fps_hz": float(1.0 / np.median(np.diff(times)))}
     fps = fps_override if fps_override is not None else \
         _merge("fps_hz", side["fps_hz"], rdr.fps_hz, sidecar=side_path)
     if fps is None:
@@ -362,11 +404,15 @@ def _metadata(rdr: FrameReader, side: dict, side_path: Path | None, *,
     exposure = _merge("exposure_s", side["exposure_s"], rdr.exposure_s, sidecar=side_path)
     t0 = _merge("t0_s", side["t0_s"], rdr.t0_s, sidecar=side_path)
     t0 = 0.0 if t0 is None else float(t0)
+    if times is not None:
+        t0 = float(times[0])
     if side["timestamp"] == "exposure-start":
         if exposure is None:
             raise UserError("timestamp = 'exposure-start' needs exposure_s", file=side_path,
                             field="timestamp")
         t0 += 0.5 * exposure
+        if times is not None:
+            times = times + 0.5 * exposure
     container_bits = 8 * rdr.dtype.itemsize
     bits = side["bit_depth"] or container_bits
     if bits > container_bits:
@@ -389,7 +435,9 @@ def _metadata(rdr: FrameReader, side: dict, side_path: Path | None, *,
         from .calibration import load_calibration
 
         calibration = load_calibration(Path(side_path).parent / side["calibration"])
-    return _Meta(fps_hz=float(fps), t0_s=t0, exposure_s=exposure, bit_depth=int(bits), roi=roi,
+    shift = container_bits - bits if side["bit_side"] == "higher" else 0
+    return _Meta(fps_hz=float(fps), t0_s=t0, exposure_s=exposure, bit_depth=int(bits),
+                 shift=shift, roi=roi,
                  polarity=side["polarity"], vanes_in_view=side["vanes_in_view"],
                  calibration=calibration, sidecar=side_path, camera=side["camera"],
-                 notes=side["notes"])
+                 notes=side["notes"], times_s=times)

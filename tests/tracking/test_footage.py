@@ -139,3 +139,35 @@ def test_video_is_sequential_only(tmp_path):
     with pytest.raises(UserError, match="sequentially"):
         seq[0]
     assert [int(f.image[0, 0]) for f in seq.iter_frames(start=1)] == [10, 20]
+
+
+def test_msb_aligned_data_is_shifted_down(tmp_path):
+    rng = np.random.default_rng(8)
+    data = rng.integers(0, 4096, (16, 20), dtype=np.uint16)
+    tifffile.imwrite(tmp_path / "f0.tif", data << 4)  # 12-bit data in the top bits
+    (tmp_path / "footage.toml").write_text('fps_hz = 4000.0\nbit_depth = 12\nbit_side = "higher"\n')
+    seq = open_footage(tmp_path)
+    np.testing.assert_array_equal(seq[0].image, data)
+    assert seq.bit_depth == 12
+
+
+def test_per_frame_timestamps_table(tmp_path):
+    import pandas as pd
+
+    _folder(tmp_path, n=4)
+    times = np.array([0.0, 2.4e-4, 5.1e-4, 7.5e-4])  # auto-exposure: uneven spacing
+    pd.DataFrame({"frame": np.arange(4), "t_s": times}).to_csv(tmp_path / "times.csv", index=False)
+    side = tmp_path / "footage.toml"
+    side.write_text('timestamps = "times.csv"\n')
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the table gives the rate: no default-rate warning
+        seq = open_footage(tmp_path)
+    np.testing.assert_allclose(seq.times_s, times)
+    assert [f.t_s for f in seq] == list(times)
+    assert seq.fps_hz == pytest.approx(1 / 2.4e-4)  # the median spacing
+    pd.DataFrame({"frame": [0, 1, 2], "t_s": times[:3]}).to_csv(tmp_path / "times.csv", index=False)
+    with pytest.raises(UserError, match="one row for each of the 4"):
+        open_footage(tmp_path)
+    side.write_text('timestamps = "times.csv"\nt0_s = 0.0\n')
+    with pytest.raises(UserError, match="not both"):
+        open_footage(tmp_path)
