@@ -187,12 +187,13 @@ def resample(t: np.ndarray, y: np.ndarray, t_new: np.ndarray, *,
     out = np.full(t_new.shape, np.nan)
     if t.size == 0:
         return out
-    inside = (t_new >= t[0]) & (t_new <= t[-1])
+    eps = 1e-9 * max(abs(t[0]), abs(t[-1]), t[-1] - t[0])   # stamps equal up to rounding
+    inside = (t_new >= t[0] - eps) & (t_new <= t[-1] + eps)
     out[inside] = np.interp(t_new[inside], t, y)
     if max_gap_s is not None and t.size > 1:
         idx = np.clip(np.searchsorted(t, t_new, side="right"), 1, t.size - 1)
         too_far = (t[idx] - t[idx - 1]) > max_gap_s
-        exact = np.isin(t_new, t)
+        exact = np.abs(t[np.clip(np.searchsorted(t, t_new), 0, t.size - 1)] - t_new) <= eps
         out[inside & too_far & ~exact] = np.nan
     return out
 
@@ -368,9 +369,10 @@ def align_xcorr(t_cam: np.ndarray, y_cam: np.ndarray, t_sim: np.ndarray, y_sim: 
     max_lag = 0.5 * min(dur_c, dur_s) if max_lag_s is None else float(max_lag_s)
 
     # coarse: masked NCC on a common grid of the camera frame spacing
-    lo = min(tc[0], sim.lo - max_lag)
+    # grid anchored on the first camera stamp, covering the simulation +- max lag
+    lo = tc[0] - h * max(0, math.ceil((tc[0] - (sim.lo - max_lag)) / h))
     hi = max(tc[-1], sim.hi + max_lag)
-    grid = lo + h * np.arange(int(math.floor((hi - lo) / h)) + 1)
+    grid = lo + h * np.arange(int(math.floor((hi - lo) / h + 1e-9)) + 1)
     a = resample(tc, yc, grid, max_gap_s=1.5 * h if max_gap_s is None else max_gap_s)
     ma = np.isfinite(a).astype(float)
     b = np.full(grid.shape, np.nan)

@@ -16,7 +16,9 @@
 4. **Track** the footage (``DIR/track``).
 5. **Validate** the model against the tracks and write the report
    (``DIR/report/report.html``), then compare what was recovered with the
-   known truth (``DIR/demo.json``).
+   known truth (``DIR/demo.json``). The clock offset is found from the
+   frames before the model's reversal (``align_window_s``), where the
+   experiment's different handover cannot bias it.
 
 Every stage calls the packages' Python APIs; a simulation whose output
 folder is complete for the same scene is reused (an interrupted demo resumes).
@@ -41,6 +43,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
+import numpy as np
+
 from filwind import UserError
 from filwind._io import read_table, write_json
 
@@ -53,6 +57,8 @@ DEFAULT_OFFSET_S = 1.37 / 4000.0
 DEFAULT_HANDOVER_SHIFT_S = 1.5e-4
 
 FPS_HZ = 4000.0
+#: the demo assumes camera and simulation clocks agree to within this [s]
+MAX_LAG_S = 5.0e-4
 
 
 @dataclass(frozen=True)
@@ -255,7 +261,15 @@ def run_demo(out_dir: str | Path, *, quick: bool = False, full: bool = False,
 
     say("5/5 validating the model against the footage")
     t0 = time.perf_counter()
-    v = validate(out / "sim_model", out / "track", camera=cal, max_lag_s=1e-3)
+    # align on the approach to the reversal, where the experiment's different
+    # handover cannot yet show; compare everything
+    window = None
+    rev = json.loads((out / "sim_model" / "summary.json").read_text()).get("reversals") or []
+    if rev and not quick:
+        window = (0.0, float(rev[0]["time_s"]) - MAX_LAG_S)
+        say(f"  aligning on camera time {window[0]:.4g}..{window[1]:.4g} s (before the reversal)")
+    v = validate(out / "sim_model", out / "track", camera=cal, max_lag_s=MAX_LAG_S,
+                 align_window_s=window)
     report = write_report(v, out / "report", title="filwind demo: paper reversing scene",
                           work_precision=work_precision)
     stages["validate"] = time.perf_counter() - t0
@@ -275,6 +289,16 @@ def run_demo(out_dir: str | Path, *, quick: bool = False, full: bool = False,
     for key, est in v.gap_estimates.items():
         recovered[f"gap_{key}_s"] = est.duration_s
         recovered[f"u_gap_{key}_s"] = est.u_duration_s
+    # where the model departs from the experiment: station error before/after the reversal
+    if rev:
+        t_rev_cam = v.alignment.to_cam_time(float(rev[0]["time_s"])) if v.alignment else math.nan
+        for c in v.comparisons:
+            if c.unit == "px" and c.scores is not None:
+                e = c.error
+                for side, sel in (("before", c.t_cam_s < t_rev_cam), ("after", c.t_cam_s >= t_rev_cam)):
+                    ok = sel & np.isfinite(e)
+                    recovered[f"{c.name}_rms_error_{side}_reversal_px"] = \
+                        float(np.sqrt(np.mean(e[ok] ** 2))) if ok.any() else math.nan
     recovered["statements"] = [{"quantity": s.quantity, "S": s.S, "D": s.D, "E": s.E,
                                 "u_val": s.u_val, "resolved": s.resolved} for s in v.statements]
     notes = [v.message]

@@ -36,6 +36,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="alignment used (the others are reported as cross-checks)")
     parser.add_argument("--max-lag", type=float, default=None, metavar="S",
                         help="bound on the clock offset [s]; below half the reversal period")
+    parser.add_argument("--align-window", type=float, nargs=2, default=None, metavar=("T0", "T1"),
+                        help="align on the frames in this camera-time window [s] only")
     parser.add_argument("--threshold-px", type=float, default=0.0,
                         help="clearance the tracker needs to call a frame a gap frame [px]")
     parser.add_argument("--detection", choices=sorted(DETECTIONS), default="centre",
@@ -83,7 +85,8 @@ def run(args: argparse.Namespace) -> int:
             runs = []
     v = validate(args.sim, args.track, camera=camera, align=args.align, max_lag_s=args.max_lag,
                  threshold_px=args.threshold_px, detection=args.detection,
-                 exposure_s=args.exposure, fps_hz=args.fps, refinement=runs)
+                 exposure_s=args.exposure, fps_hz=args.fps, refinement=runs,
+                 align_window_s=args.align_window)
     path = write_report(v, args.out, work_precision=args.work_precision)
     a = v.alignment
     print(f"{v.status}: offset {a.offset_s * 1e6:.2f} +- {a.u_offset_s * 1e6:.2f} us ({a.method})")

@@ -406,7 +406,7 @@ def validate(sim_dir: str | os.PathLike, track_dir: str | os.PathLike, *, camera
              threshold_px: float = 0.0, detection: str = "centre",
              vane_bodies: Sequence[str] | None = None,
              refinement: Sequence[tuple[float, str | os.PathLike]] = (),
-             u_input_s: float = 0.0, metrics: Sequence[str] | None = None) -> Validation:
+             align_window_s: tuple[float, float] | None = None, u_input_s: float = 0.0, metrics: Sequence[str] | None = None) -> Validation:
     """Align a simulation with tracked footage, compare, score and state V&V 20.
 
     Parameters
@@ -428,6 +428,12 @@ def validate(sim_dir: str | os.PathLike, track_dir: str | os.PathLike, *, camera
     max_lag_s : float, optional
         Bound on the clock offset [s] (required in practice for a periodic
         traverse: below half the reversal period).
+    align_window_s : (float, float), optional
+        Use only the frames stamped in this camera-time window [s] for the
+        cross-correlation alignment, e.g. the approach before a reversal
+        where model and experiment are expected to agree, so that a model
+        error at the reversal does not bias the clock offset. Everything is
+        still compared over the whole record.
     stations_px : sequence of float, optional
         Station positions along the filament's image axis [px]; default three
         at 25/50/75 % of the tracked filament's extent. The middle station
@@ -526,8 +532,16 @@ def validate(sim_dir: str | os.PathLike, track_dir: str | os.PathLike, *, camera
         fitted = fitted_gaps(track.events, file=str(track.path / "events"))
 
     # alignment
+    y_align = w_cam[:, mid]
+    if align_window_s is not None:
+        lo_w, hi_w = (float(x) for x in align_window_s)
+        if not hi_w > lo_w:
+            raise UserError("must be (start, end) with end > start", field="align_window_s",
+                            value=align_window_s)
+        y_align = np.where((t_cam >= lo_w) & (t_cam <= hi_w), y_align, np.nan)
+        notes.append(f"aligned on camera time {lo_w:.6g}..{hi_w:.6g} s")
     data = AlignmentData(
-        t_cam=t_cam, y_cam=w_cam[:, mid], t_sim=t_sim, y_sim=w_sim[:, mid],
+        t_cam=t_cam, y_cam=y_align, t_sim=t_sim, y_sim=w_sim[:, mid],
         events_cam=fitted["t_engage_s"].to_numpy(float) if len(fitted) else np.empty(0),
         events_sim=gap_sim["end_s"].to_numpy(float) if len(gap_sim) else np.empty(0),
         u_events_cam=fitted["u_duration_s"].to_numpy(float) / math.sqrt(2) if len(fitted) else None,

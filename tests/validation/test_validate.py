@@ -283,3 +283,21 @@ def test_refinement_runs_rerun_the_scene_coarser(tmp_path):
     assert len(fine) == len(coarse)
     # same scene, looser tolerance: the mid-node deflection agrees to well below the 1 mm pluck
     assert np.abs(fine["y_m"].to_numpy() - coarse["y_m"].to_numpy()).max() < 1e-5
+
+
+def test_alignment_window_keeps_a_late_model_error_out_of_the_offset(folders, tmp_path):
+    sim, _ = folders
+    track = make_track(tmp_path / "err", offset_s=1.1e-3, gap_s=240e-6)
+    cl = pd.read_parquet(track / "centreline.parquet")
+    # the footage departs from the model after 30 ms (a growing traverse error)
+    late = np.clip((cl["t_s"] - 0.030) / 0.02, 0, None)
+    cl["y_px"] += 25.0 * late * np.sin(2 * np.pi * 300 * cl["t_s"])
+    cl.to_parquet(track / "centreline.parquet")
+    full = validate(sim, track, camera=CAMERA, max_lag_s=2.5e-3)
+    win = validate(sim, track, camera=CAMERA, max_lag_s=2.5e-3, align_window_s=(0.0, 0.029))
+    assert win and abs(win.alignment.offset_s - 1.1e-3) < max(4 * win.alignment.u_offset_s, 0.2e-6)
+    assert abs(full.alignment.offset_s - 1.1e-3) > abs(win.alignment.offset_s - 1.1e-3)
+    # the error is still seen, in the comparison over the whole record
+    st = next(c for c in win.comparisons if c.name == "station_2")
+    late_err = np.abs(st.error[st.t_cam_s > 0.04]).max()
+    assert late_err > 5 and np.abs(st.error[st.t_cam_s < 0.029]).max() < 1

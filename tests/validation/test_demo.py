@@ -1,0 +1,49 @@
+"""`filwind demo --quick`: the whole chain recovers the known clock offset.
+
+One quick simulation of the embedded reversing scene is filmed with a known
+clock offset (1.37 frames), noise (SNR 25), PSF and motion blur, tracked and
+validated against itself.
+"""
+
+import json
+
+import numpy as np
+import pytest
+
+from filwind.cli import main
+from validation._cli_demo import DEFAULT_OFFSET_S
+
+
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory):
+    out = tmp_path_factory.mktemp("demo")
+    rc = main(["demo", "--out", str(out), "--quick"])
+    return rc, out
+
+
+@pytest.mark.slow
+def test_demo_recovers_the_clock_offset_and_writes_the_report(demo):
+    rc, out = demo
+    result = json.loads((out / "demo.json").read_text())
+    rec = result["recovered"]
+    assert rec["alignment_status"] == "ok"
+    err = rec["offset_s"] - DEFAULT_OFFSET_S
+    # the model is the experiment here: the lag is limited by noise only;
+    # stated tolerance: 4 standard uncertainties, and 0.01 frame (2.5 us) absolute
+    assert abs(err) < 4 * rec["u_offset_s"] and abs(err) < 2.5e-6
+    html = (out / "report" / "report.html").read_text()
+    assert "data:image/png;base64," in html
+    scores = json.loads((out / "report" / "scores.json").read_text())
+    stations = [c for c in scores["comparisons"] if c["name"].startswith("station")]
+    assert len(stations) == 3
+    # the same run on both sides: residual = tracking error, well below a pixel,
+    # before and after the reversal alike (no false handover difference)
+    assert all(c["rms_error"] < 0.3 for c in stations)
+    for k in (1, 2, 3):
+        assert rec[f"station_{k}_rms_error_after_reversal_px"] < 0.5
+    # the handover gap: the validation's extraction agrees with the simulator's own
+    # reversal summary (gap 0 or the same length within one output step, 10 us)
+    truth = result["truth"]["gap_model_s"]
+    found = rec["gap_model_s"]
+    assert np.allclose(sorted(g for g in truth if g > 0), sorted(found), atol=1e-5)
+    assert rc in (0, 1)
