@@ -1493,7 +1493,17 @@ class SimulationScene:
                 "sim_interval_s": [float(self.t[0]), float(self.t[-1])],
                 "vanes": [{"vane": k, "rotor": r, "rotor_vane": v}
                           for k, (r, v) in enumerate(self.vane_keys)],
-                "calibration": self.calibration.to_dict()}
+                "calibration": self.calibration.to_dict(),
+                "definitions": {
+                    "centreline": "exposure-midpoint geometry: the ANCF Hermite centreline at "
+                                  "simulation time t_s + time_offset_s, projected, resampled "
+                                  "along arc length",
+                    "gap_px": "smallest image distance between projected blade and centreline "
+                              "minus half the filament and half the blade width",
+                    "vane_x_px_y_px": "blade point where that distance is reached",
+                    "theta_rad": "image direction of the projected blade, first to last "
+                                 "outline point, from +x toward +y",
+                    "events": "gap sign changes, t_err_s = search step (0.1 frame)"}}
 
 
 # -- writing footage and truth -----------------------------------------------------------
