@@ -526,13 +526,14 @@ def _to_metres(calibration, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, n
 
 def _vane_tables(poses: pd.DataFrame, centreline: pd.DataFrame, options: TrackOptions,
                  fps_hz: float, calibration) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """Fitted angles, gaps and contact events for every blade."""
+    """Fitted angles, gaps and contact events for every blade (rows: frames it is in view)."""
     radius = 0.5 * options.filament_width_px
     by_frame = {f: g for f, g in centreline.groupby("frame", sort=False)} if len(centreline) else {}
     rows, events, contact = [], [], []
     window = options.angle_window_frames / fps_hz
     for blade in options.blades:
-        p = poses[poses["vane"] == blade.vane].sort_values("frame")
+        p = poses[(poses["vane"] == blade.vane) & (poses["status"] != "not_visible")]
+        p = p.sort_values("frame")
         ok = p["status"] == "ok"
         fit = fit_angle(p["t_s"].to_numpy()[ok.to_numpy()], p["theta_rad"].to_numpy()[ok.to_numpy()],
                         p["theta_err_rad"].to_numpy()[ok.to_numpy()], window_s=window)

@@ -246,9 +246,11 @@ def _points(image: np.ndarray, *, sigma: float, polarity: str, threshold: float 
     cand = lam < -thr
     if mask is not None:
         cand &= ~mask
-    # keep a 1-px frame so that neighbours exist for sampling
-    cand[:1, :] = cand[-1:, :] = False
-    cand[:, :1] = cand[:, -1:] = False
+    # the kernels reach past the image within ~3 sigma of its border, where the
+    # reflected extension fakes ridges (e.g. on a background gradient)
+    edge = max(int(math.ceil(3.0 * sigma)), 1)
+    cand[:edge, :] = cand[-edge:, :] = False
+    cand[:, :edge] = cand[:, -edge:] = False
     iy, ix = np.nonzero(cand)
     if iy.size == 0:
         return RidgePoints.concatenate([], polarity=polarity, sigma=sigma, threshold=thr), 0.0
@@ -357,6 +359,8 @@ def detect_ridges(image: np.ndarray, *, sigma: float, polarity: str = "auto",
     Returns
     -------
     RidgePoints
+        No points within ``ceil(3 sigma)`` px of the image border (the
+        smoothing kernels leave the image there).
     """
     if polarity not in POLARITIES:
         raise UserError(f"must be one of {POLARITIES}", field="polarity", value=polarity)
@@ -376,7 +380,7 @@ def _pixel_step(yc: np.ndarray, edge: float, psf: float) -> np.ndarray:
     return sp * (psi((yc + 0.5 - edge) / sp) - psi((yc - 0.5 - edge) / sp))
 
 
-_TABLE_D = np.arange(0.0, 10.01, 0.25)
+_TABLE_D = np.arange(0.0, 10.01, 0.5)
 _TABLE_Q = np.linspace(-1.5, 1.5, 13)
 _PHASES = np.arange(4) / 4.0
 

@@ -58,8 +58,9 @@ def test_stations_are_ordered_equally_spaced_and_on_the_curve():
     sel = interior(line.x, line.y, SHAPE)
     assert np.abs(truth.signed(line.x[sel], line.y[sel])).max() <= 0.15
     seg = np.hypot(*np.diff(truth.pts, axis=0).T)
-    in_view = (truth.pts[1:, 0] >= 0) & (truth.pts[1:, 0] <= SHAPE[1] - 1)
-    assert line.s[-1] == pytest.approx(seg[in_view].sum(), abs=6.0)  # ends: the 1 px border
+    edge = np.ceil(3 * SIGMA)  # no points where the kernels leave the image
+    in_view = (truth.pts[1:, 0] >= edge) & (truth.pts[1:, 0] <= SHAPE[1] - 1 - edge)
+    assert line.s[-1] == pytest.approx(seg[in_view].sum(), abs=3.0)
     np.testing.assert_allclose(np.median(line.width), np.median(pts.width), rtol=0.02)
 
 
