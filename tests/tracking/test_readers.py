@@ -239,3 +239,29 @@ def test_hxlink_folder_times_from_frame_numbers(tmp_path, layout):
 
 def test_registry_lists_every_reader():
     assert set(READERS) == {"folder", "tiff-stack", "video", "hxlink"}
+
+
+def test_hxlink_files_numbered_by_header_frame_numbers(tmp_path):
+    (tmp_path / "s9_bmp.txt").write_text(BATCHCONV2)  # frames 700..719 at 2500 Hz
+    frames = _frames(np.uint8, n=20, seed=4)
+    for k, img in enumerate(frames):
+        if k not in (0, 7):  # frame 700 (the first) and 707 were not exported
+            cv2.imwrite(str(tmp_path / f"s9_{700 + k:08d}.bmp"), img)
+    seq, got = _read_all(tmp_path)
+    assert len(seq) == 20 and seq.t0_s == pytest.approx(0.28)
+    assert [k for k, f in enumerate(got) if f.status == "dropped"] == [0, 7]
+    np.testing.assert_array_equal(got[8].image, frames[8])
+    assert got[8].t_s == pytest.approx(708 / 2500)
+
+
+def test_mp4_is_read_sequentially(tmp_path):
+    path = tmp_path / "clip.mp4"
+    vw = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), 25.0, (64, 48), isColor=False)
+    ramp = np.tile(np.linspace(20, 230, 64).astype(np.uint8), (48, 1))
+    for _ in range(4):
+        vw.write(ramp)
+    vw.release()
+    seq, got = _read_all(path)
+    assert seq.format == "video" and len(seq) == 4 and seq.shape == (48, 64)
+    assert all(f.status == "ok" for f in got)
+    assert np.abs(got[2].image.astype(int) - ramp).mean() < 3  # lossy MPEG-4 on a smooth ramp
