@@ -55,7 +55,7 @@ from typing import Any, Iterator
 import numpy as np
 
 from filwind import UserError
-from filwind._schema import Field, load_toml, nonnegative, one_of, parse_section, positive
+from filwind._schema import Field, load_toml, one_of, parse_section, positive
 
 from ._readers import MAX_PIXELS, READERS, FrameReader, detect_reader
 

@@ -1940,7 +1940,7 @@ def synthesize(config: SceneConfig, out_dir: str | Path, *, progress: bool = Fal
     """
     from .calibration import ScaleCalibration, load_calibration
 
-    cam, out = config.sections["camera"], config.sections["output"]
+    cam = config.sections["camera"]
     renderer, rng = renderer_for(config)
     sim = config.sections["simulation"]
     if sim is not None:

@@ -16,7 +16,7 @@ from tracking.schema import CENTRELINE, EVENTS, FRAMES, VANES
 from tracking.synthetic import (
     Noise, Optics, Photometry, Renderer, SceneGeometry, SimulationScene, line_coverage,
     noise_std, parametric_scene, parse_scene, pixel_cdf, polygon_coverage, renderer_for,
-    synthesize, write_synthetic,
+    synthesize,
 )
 
 
