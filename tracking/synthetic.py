@@ -76,7 +76,7 @@ __all__ = [
     "VaneBlade", "ParametricScene", "SimulationScene", "PROFILES",
     "SceneConfig", "parse_scene", "load_scene", "renderer_for", "parametric_scene",
     "FootageWriter", "FOOTAGE_WRITERS", "hxlink_header", "SynthResult", "write_synthetic",
-    "synthesize", "example_scene_toml",
+    "synthesize", "example_scene_toml", "render_checkerboard",
 ]
 
 
@@ -1981,3 +1981,51 @@ def example_scene_toml() -> str:
                     for v in DEFAULT_VANES]
     return ("# filwind synth scene: every key with its default; see docs/tracking.md\n"
             + tomli_w.dumps(data))
+
+
+def render_checkerboard(camera: Any, *, pattern: tuple[int, int], square_m: float,
+                        oversample: int = 2, dark_dn: float = 40.0, light_dn: float = 220.0,
+                        surround_dn: float = 130.0) -> np.ndarray:
+    """A checkerboard calibration view through `camera`, for testing calibrations.
+
+    Parameters
+    ----------
+    camera : CameraModel
+        The (true) camera; its ``image_size`` sets the frame size.
+    pattern : (cols, rows)
+        Inner corners per row and per column, as for
+        :func:`tracking.calibration.calibrate_checkerboard`; the board has one
+        more square each way, and inner corner (i, j) is at plane point
+        ``(i, j) * square_m``.
+    square_m : float
+        Side of a square [m].
+    oversample : int
+        Samples per pixel along each axis (area averaging).
+    dark_dn, light_dn, surround_dn : float
+        Grey levels of dark squares, light squares and the surroundings [DN].
+
+    Returns
+    -------
+    ndarray of uint8, shape (height, width)
+
+    Notes
+    -----
+    Every sample point is undistorted and back-projected onto the board plane
+    ``Z = 0`` (the exact inverse of the camera model), so lens distortion
+    bends the square edges as a real lens does. No noise, no PSF.
+    """
+    w, h = camera.image_size
+    s = int(oversample)
+    if s < 1:
+        raise UserError("must be >= 1", field="oversample", value=oversample)
+    xs = (np.arange(w * s) + 0.5) / s - 0.5
+    ys = (np.arange(h * s) + 0.5) / s - 0.5
+    gx, gy = np.meshgrid(xs, ys)
+    board = camera.pixels_to_plane(np.column_stack([gx.ravel(), gy.ravel()]))
+    with np.errstate(invalid="ignore"):
+        i = np.floor(board[:, 0] / square_m + 1.0)
+        j = np.floor(board[:, 1] / square_m + 1.0)
+        on_board = (i >= 0) & (i <= pattern[0]) & (j >= 0) & (j <= pattern[1])
+    value = np.where(on_board, np.where((i + j) % 2 == 0, dark_dn, light_dn), surround_dn)
+    img = cv2.resize(value.reshape(h * s, w * s), (w, h), interpolation=cv2.INTER_AREA)
+    return np.clip(np.rint(img), 0, 255).astype(np.uint8)

@@ -9,6 +9,7 @@ from tracking.calibration import (
     CALIBRATIONS, CameraModel, HomographyCalibration, ScaleCalibration, calibrate_checkerboard,
     calibrate_markers, calibrate_scale, load_calibration, save_calibration,
 )
+from tracking.synthetic import render_checkerboard
 
 SIZE = (640, 480)
 K_TRUE = np.array([[800.0, 0.0, 321.5], [0.0, 800.0, 238.7], [0.0, 0.0, 1.0]])
@@ -22,29 +23,6 @@ def _rotation(rx, ry, rz):
     return rot
 
 
-def _render_board(camera: CameraModel, *, oversample: int = 2) -> np.ndarray:
-    """Checkerboard seen by `camera`, area-averaged over oversample^2 points per pixel.
-
-    Each image sample is undistorted and back-projected onto the board plane
-    Z = 0 (exact inverse of the camera model), so lens distortion bends the
-    square edges as a real lens would.
-    """
-    w, h = camera.image_size
-    s = oversample
-    xs = (np.arange(w * s) + 0.5) / s - 0.5
-    ys = (np.arange(h * s) + 0.5) / s - 0.5
-    gx, gy = np.meshgrid(xs, ys)
-    pts = np.column_stack([gx.ravel(), gy.ravel()])
-    board = camera.pixels_to_plane(pts)
-    # board squares, with the inner-corner grid starting at (0, 0); one square of margin
-    i = np.floor(board[:, 0] / SQUARE_M + 1.0)
-    j = np.floor(board[:, 1] / SQUARE_M + 1.0)
-    on_board = (i >= 0) & (i <= PATTERN[0]) & (j >= 0) & (j <= PATTERN[1])
-    value = np.where(on_board, np.where((i + j) % 2 == 0, 40.0, 220.0), 130.0)
-    img = value.reshape(h * s, w * s)
-    return cv2.resize(img, (w, h), interpolation=cv2.INTER_AREA).round().astype(np.uint8)
-
-
 def _views():
     """Six board poses (rotation vector, board-centre offset, distance) filling most of the frame."""
     poses = [(0.05, -0.03, 0.02, 0.0, 0.0, 0.36), (0.45, 0.10, 0.05, 0.01, 0.0, 0.40),
@@ -56,7 +34,7 @@ def _views():
         rot = _rotation(rx, ry, rz)
         cams.append(CameraModel(camera_matrix=K_TRUE, dist_coeffs=DIST_TRUE, rotation=rot,
                                 translation=np.array([dx, dy, z]) - rot @ centre, image_size=SIZE))
-    return cams, [_render_board(c) for c in cams]
+    return cams, [render_checkerboard(c, pattern=PATTERN, square_m=SQUARE_M) for c in cams]
 
 
 @pytest.fixture(scope="module")
