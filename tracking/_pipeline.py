@@ -430,11 +430,13 @@ def _coarse_angle(image: np.ndarray, blade: Blade, guess: float, span: float) ->
     off = 2.0 * blade.half_width_px + 3.0
     on = sample(cand, 0.0)
     side = 0.5 * (sample(cand, off) + sample(cand, -off))
-    with np.errstate(invalid="ignore"):
-        score = np.nanmedian(np.abs(on - side), axis=1)
-    if not np.isfinite(score).any():
+    diff = np.abs(on - side)
+    seen = np.isfinite(diff).any(axis=1)  # candidates with some of the axis in view
+    if not seen.any():
         return guess
-    return float(cand[int(np.nanargmax(score))])
+    score = np.full(cand.size, -np.inf)
+    score[seen] = np.nanmedian(diff[seen], axis=1)
+    return float(cand[int(np.argmax(score))])
 
 
 # -- chunks -----------------------------------------------------------------------------

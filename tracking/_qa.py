@@ -45,6 +45,9 @@ def _draw(ax, image, frame_no, t_s, status, cl, vanes, blades: Sequence[Blade]) 
     lo, hi = np.percentile(image, [0.5, 99.5]) if image is not None else (0, 1)
     if image is not None:
         ax.imshow(image, cmap="gray", vmin=lo, vmax=max(hi, lo + 1), interpolation="nearest")
+        ax.set_xlim(-0.5, image.shape[1] - 0.5)
+        ax.set_ylim(image.shape[0] - 0.5, -0.5)
+        ax.set_autoscale_on(False)
     if len(cl):
         ax.plot(cl["x_px"], cl["y_px"], ".", ms=1.5, color="lime")
     gaps = []
