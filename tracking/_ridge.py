@@ -49,7 +49,6 @@ __all__ = [
 ]
 
 POLARITIES = ("auto", "bright", "dark")
-_SQRT12 = math.sqrt(12.0)
 _INV_SQRT_2PI = 1.0 / math.sqrt(2.0 * math.pi)
 
 
