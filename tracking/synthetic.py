@@ -1514,12 +1514,15 @@ class FootageWriter:
     A writer is created with the target folder and the frame geometry,
     receives frames in order with :meth:`write` and returns from
     :meth:`close` the name of the footage path inside the folder (the folder
-    itself for image sequences). ``max_bits`` is the deepest data the
-    container stores losslessly.
+    itself for image sequences); :meth:`close` may be called without any
+    frame written. ``max_bits`` is the deepest data the container stores
+    losslessly; ``resumable`` says whether frames already on disk survive a
+    new writer on the same folder (separate files do, containers do not).
     """
 
     name = ""
     max_bits = 16
+    resumable = True  # frames are separate files: an interrupted run can continue
 
     def __init__(self, folder: Path, *, n_frames: int, fps_hz: float, t0_s: float,
                  exposure_s: float, shot: str, layout: str) -> None:
@@ -1552,6 +1555,7 @@ class _PngFolderWriter(FootageWriter):
 
 class _TiffStackWriter(FootageWriter):
     name = "tiff-stack"
+    resumable = False
 
     def write(self, index: int, image: np.ndarray) -> None:
         import tifffile
@@ -1561,7 +1565,8 @@ class _TiffStackWriter(FootageWriter):
         self._tif.write(image, contiguous=True)
 
     def close(self) -> str:
-        self._tif.close()
+        if hasattr(self, "_tif"):
+            self._tif.close()
         return "footage.tif"
 
 
@@ -1574,6 +1579,7 @@ class _AviWriter(FootageWriter):
 
     name = "avi"
     max_bits = 8
+    resumable = False
 
     def write(self, index: int, image: np.ndarray) -> None:
         if index == 0:
@@ -1586,7 +1592,8 @@ class _AviWriter(FootageWriter):
         self._vw.write(image)
 
     def close(self) -> str:
-        self._vw.release()
+        if hasattr(self, "_vw"):
+            self._vw.release()
         return "footage.avi"
 
 
@@ -1649,46 +1656,37 @@ FOOTAGE_WRITERS: Mapping[str, type[FootageWriter]] = {
 }
 
 
-class _TableStream:
-    """Append row groups to a Parquet table; renamed into place on success."""
+def _render_settings(renderer: Renderer) -> dict:
+    """The renderer's settings as plain data (summary, resume key)."""
+    nz, ph = renderer.noise, renderer.photometry
+    sigma_bg = float(noise_std(ph.background_dn, nz))
+    return {"width_px": renderer.shape[1], "height_px": renderer.shape[0],
+            "filament_width_px": renderer.width_px, "bit_depth": renderer.bit_depth,
+            "psf_sigma_px": renderer.optics.psf_sigma_px, "exposure_s": renderer.optics.exposure_s,
+            "subsamples": renderer.optics.subsamples, "segment_px": renderer.segment_px,
+            "photometry": {k: getattr(ph, k) for k in ("background_dn", "contrast_dn", "polarity",
+                                                       "gradient_dn_per_px", "vignetting",
+                                                       "vane_contrast_dn")},
+            "noise": {"gain_e_per_dn": nz.gain_e_per_dn, "read_noise_dn": nz.read_noise_dn,
+                      "shot": nz.shot, "sigma_background_dn": sigma_bg,
+                      "snr": ph.contrast_dn / sigma_bg if sigma_bg > 0 else None,
+                      "snr_definition": "contrast_dn / noise std at background_dn"}}
 
-    def __init__(self, path: Path, columns: tuple[str, ...], types: Mapping[str, Any]) -> None:
-        import pyarrow as pa
 
-        self.path, self.columns = path, columns
-        self.schema = pa.schema([(c, types[c]) for c in columns])
-        self.rows: dict[str, list] = {c: [] for c in columns}
-        self._writer = None
-        self._tmp = path.with_name(f".{path.name}.tmp")
+def _table(df: Any, columns: tuple[str, ...]) -> Any:
+    """`df` with exactly `columns` (missing ones empty) and int64 frame numbers."""
+    df = df.reindex(columns=list(columns))
+    if "frame" in df:
+        df["frame"] = df["frame"].astype(np.int64)
+    return df
 
-    def add(self, rows: Mapping[str, Any]) -> None:
-        for c in self.columns:
-            v = rows[c]
-            self.rows[c].extend(v if isinstance(v, (list, np.ndarray)) else [v])
-        if len(self.rows[self.columns[0]]) > 200_000:
-            self.flush()
 
-    def flush(self) -> None:
-        import pyarrow as pa
-        import pyarrow.parquet as pq
+def _concat_chunks(folder: Path, name: str, columns: tuple[str, ...]) -> Any:
+    import pandas as pd
 
-        if self._writer is None:
-            self._writer = pq.ParquetWriter(self._tmp, self.schema)
-        self._writer.write_table(pa.table({c: self.rows[c] for c in self.columns}, schema=self.schema))
-        self.rows = {c: [] for c in self.columns}
-
-    def close(self) -> None:
-        import os
-
-        self.flush()
-        self._writer.close()
-        os.replace(self._tmp, self.path)
-
-    def abort(self) -> None:
-        """Drop the partial table (after a failure)."""
-        if self._writer is not None:
-            self._writer.close()
-        self._tmp.unlink(missing_ok=True)
+    parts = [pd.read_parquet(p) for p in sorted(folder.glob(f"*_{name}.parquet"))]
+    parts = [p for p in parts if len(p)]
+    return _table(pd.concat(parts, ignore_index=True) if parts else pd.DataFrame(), columns)
 
 
 @dataclass(frozen=True)
@@ -1709,6 +1707,8 @@ class SynthResult:
         Truth centreline rows written.
     wall_s : float
         Wall time [s].
+    resumed_from : int
+        First frame rendered by this call (0 unless an interrupted run resumed).
     """
 
     status: str
@@ -1718,6 +1718,7 @@ class SynthResult:
     n_frames: int
     n_centreline_points: int
     wall_s: float
+    resumed_from: int = 0
 
 
 def _truth_points(line: np.ndarray, spacing: float, shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
@@ -1741,7 +1742,7 @@ def write_synthetic(scene: Any, renderer: Renderer, out_dir: str | Path, *, n_fr
                     calibration: Any = None, truth_spacing_px: float = 1.0,
                     shot: str = "synthetic", hxlink_layout: str = "original",
                     extra_summary: Mapping[str, Any] | None = None,
-                    progress: bool = False) -> SynthResult:
+                    progress: bool = False, chunk_frames: int = 256) -> SynthResult:
     """Render `n_frames` of `scene` into ``out_dir/footage`` and ``out_dir/truth``.
 
     Parameters
@@ -1774,6 +1775,8 @@ def write_synthetic(scene: Any, renderer: Renderer, out_dir: str | Path, *, n_fr
         Added to ``truth/summary.json`` (e.g. the resolved scene file).
     progress : bool
         Show a tqdm progress bar.
+    chunk_frames : int
+        Frames per truth chunk (the resume granularity).
 
     Returns
     -------
@@ -1781,21 +1784,29 @@ def write_synthetic(scene: Any, renderer: Renderer, out_dir: str | Path, *, n_fr
 
     Notes
     -----
-    Frames stream to disk and the centreline truth streams to Parquet in row
-    groups, so memory is bounded for any `n_frames`. Each output (the footage
-    folder, each table, the summary) appears under its final name only when
-    complete; an existing ``footage`` folder is replaced at the end.
+    Frames stream into ``out_dir/.footage.partial`` and the truth into
+    ``truth/.partial`` chunks of `chunk_frames`, so memory is bounded for any
+    `n_frames`. Each output (the footage folder, each table, the summary)
+    appears under its final name only when complete; an existing ``footage``
+    folder is replaced at the end. **Resumable:** an interrupted run of the
+    same scene, settings and seed (checked by a hash) continues after its last
+    complete chunk, for the per-frame formats (tiff, png, hxlink); every frame
+    is rendered from its own generator, so the result equals an uninterrupted
+    run. TIFF-stack and AVI containers restart from frame 0.
     """
+    import hashlib
+    import json
     import os
     import shutil
     import tempfile
     import time
 
-    import pyarrow as pa
+    import pandas as pd
+    import pyarrow.parquet as pq
     import tomli_w
 
     from filwind import __version__
-    from filwind._io import atomic_path, write_json, write_table
+    from filwind._io import atomic_path, to_jsonable, write_json, write_table
 
     from .calibration import save_calibration
     from .schema import CENTRELINE, EVENTS, FRAMES, VANES
@@ -1809,6 +1820,8 @@ def write_synthetic(scene: Any, renderer: Renderer, out_dir: str | Path, *, n_fr
                         field="camera.bit_depth", value=renderer.bit_depth)
     if not (isinstance(n_frames, int) and n_frames >= 1):
         raise UserError("must be an integer >= 1", field="camera.n_frames", value=n_frames)
+    if not (isinstance(chunk_frames, int) and chunk_frames >= 1):
+        raise UserError("must be an integer >= 1", field="chunk_frames", value=chunk_frames)
     start = time.perf_counter()
     out = Path(out_dir)
     truth = out / "truth"
@@ -1816,101 +1829,107 @@ def write_synthetic(scene: Any, renderer: Renderer, out_dir: str | Path, *, n_fr
     half = 0.5 * renderer.optics.exposure_s
     t_last = t0_s + (n_frames - 1) / fps_hz
     scene.check(t0_s - half, t_last + half)
-    tmp = Path(tempfile.mkdtemp(prefix=".footage.", dir=out))
     shape = renderer.shape
-    cl = None
+    base_seed = int(rng.integers(2**63))
+    run_key = hashlib.sha256(json.dumps(to_jsonable({
+        "scene": scene.describe(), "render": _render_settings(renderer), "n_frames": n_frames,
+        "fps_hz": fps_hz, "t0_s": t0_s, "format": fmt, "seed": base_seed,
+        "spacing": truth_spacing_px, "shot": shot, "layout": hxlink_layout, "version": __version__,
+        "calibration": None if calibration is None else calibration.to_dict()}),
+        sort_keys=True).encode()).hexdigest()
+    partial, chunks = out / ".footage.partial", truth / ".partial"
+    progress_file = chunks / "progress.json"
+    done = 0
+    if writer_cls.resumable and progress_file.exists() and partial.is_dir():
+        state = json.loads(progress_file.read_text())
+        if state.get("key") == run_key:
+            done = int(state["frames_done"])
+    if done == 0:
+        for folder in (partial, chunks):
+            if folder.exists():
+                shutil.rmtree(folder)
+            folder.mkdir(parents=True)
+    writer = writer_cls(partial, n_frames=n_frames, fps_hz=fps_hz, t0_s=t0_s,
+                        exposure_s=renderer.optics.exposure_s, shot=shot, layout=hxlink_layout)
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=n_frames, initial=done, unit="frame", desc="synth")
+    contrast = renderer.photometry.contrast_dn
     try:
-        writer = writer_cls(tmp, n_frames=n_frames, fps_hz=fps_hz, t0_s=t0_s,
-                            exposure_s=renderer.optics.exposure_s, shot=shot, layout=hxlink_layout)
-        f64, i64 = pa.float64(), pa.int64()
-        cl = _TableStream(truth / "centreline.parquet", CENTRELINE,
-                          {"frame": i64, "t_s": f64, "point": i64, "s_px": f64, "x_px": f64,
-                           "y_px": f64, "x_m": f64, "y_m": f64, "width_px": f64, "strength": f64})
-        vane_rows: list[dict] = []
-        frame_rows: list[dict] = []
-        n_points = 0
-        frames = range(n_frames)
-        if progress:
-            from tqdm import tqdm
-
-            frames = tqdm(frames, unit="frame", desc="synth")
-        contrast = renderer.photometry.contrast_dn
-        base_seed = int(rng.integers(2**63))
-        for k in frames:
-            t = t0_s + k / fps_hz
-            frame_rng = np.random.default_rng([base_seed, k])
-            writer.write(k, renderer.render(scene.geometry, t, rng=frame_rng))
-            pts, s_px = _truth_points(scene.centreline(t), truth_spacing_px, shape)
-            xy_m = calibration.pixels_to_plane(pts) if calibration is not None and len(pts) \
-                else np.full((len(pts), 2), np.nan)
-            cl.add({"frame": [k] * len(pts), "t_s": [t] * len(pts), "point": np.arange(len(pts)),
-                    "s_px": s_px, "x_px": pts[:, 0], "y_px": pts[:, 1], "x_m": xy_m[:, 0],
-                    "y_m": xy_m[:, 1], "width_px": [renderer.width_px] * len(pts),
-                    "strength": [contrast] * len(pts)})
-            n_points += len(pts)
-            frame_rows.append({"frame": k, "t_s": t, "status": "ok" if len(pts) else "no_filament",
-                               "n_points": len(pts)})
-            for row in scene.vane_truth(t):
-                scale = (float(calibration.metres_per_pixel([[row["x_px"], row["y_px"]]])[0])
-                         if calibration is not None else math.nan)
-                vane_rows.append({"frame": k, "t_s": t, **row, "gap_m": row["gap_px"] * scale})
-        name = writer.close()
-        cl.close()
-        cl = None
-        import pandas as pd
-
-        def table(rows, cols):
-            df = pd.DataFrame(rows, columns=list(cols))
-            if "frame" in df:
-                df["frame"] = df["frame"].astype(np.int64)
-            return df
-
-        write_table(table(vane_rows, VANES), truth / "vanes")
-        write_table(table(frame_rows, FRAMES), truth / "frames")
-        events = scene.events_between(t0_s - half, t_last + half, fps_hz)
-        write_table(table(events, EVENTS), truth / "events")
-        sidecar = {"fps_hz": float(fps_hz), "t0_s": float(t0_s), "timestamp": "mid-exposure",
-                   "bit_depth": renderer.bit_depth, "polarity": renderer.photometry.polarity,
-                   "vanes_in_view": bool(getattr(scene, "vanes_visible", True) and scene.vane_truth(t0_s)),
-                   "camera": "filwind synth", "notes": f"synthetic footage, filwind {__version__}"}
-        if renderer.optics.exposure_s > 0:
-            sidecar["exposure_s"] = renderer.optics.exposure_s
-        if calibration is not None:
-            save_calibration(calibration, tmp / "calibration.toml")
-            sidecar["calibration"] = "calibration.toml"
-        with atomic_path(tmp / "footage.toml") as side_tmp:
-            side_tmp.write_text(tomli_w.dumps(sidecar))
-        target = out / "footage"
-        if target.exists():
-            old = Path(tempfile.mkdtemp(prefix=".footage.old.", dir=out))
-            os.replace(target, old / "footage")
-            os.replace(tmp, target)
-            shutil.rmtree(old)
-        else:
-            os.replace(tmp, target)
+        k0 = done
+        while k0 < n_frames:
+            k1 = min(k0 + chunk_frames, n_frames)
+            cl: dict[str, list] = {c: [] for c in CENTRELINE}
+            vane_rows: list[dict] = []
+            frame_rows: list[dict] = []
+            for k in range(k0, k1):
+                t = t0_s + k / fps_hz
+                frame_rng = np.random.default_rng([base_seed, k])
+                writer.write(k, renderer.render(scene.geometry, t, rng=frame_rng))
+                pts, s_px = _truth_points(scene.centreline(t), truth_spacing_px, shape)
+                n = len(pts)
+                xy_m = calibration.pixels_to_plane(pts) if calibration is not None and n \
+                    else np.full((n, 2), np.nan)
+                for col, val in (("frame", [k] * n), ("t_s", [t] * n), ("point", range(n)),
+                                 ("s_px", s_px), ("x_px", pts[:, 0]), ("y_px", pts[:, 1]),
+                                 ("x_m", xy_m[:, 0]), ("y_m", xy_m[:, 1]),
+                                 ("width_px", [renderer.width_px] * n), ("strength", [contrast] * n)):
+                    cl[col].extend(val)
+                frame_rows.append({"frame": k, "t_s": t, "status": "ok" if n else "no_filament",
+                                   "n_points": n})
+                for row in scene.vane_truth(t):
+                    scale = (float(calibration.metres_per_pixel([[row["x_px"], row["y_px"]]])[0])
+                             if calibration is not None else math.nan)
+                    vane_rows.append({"frame": k, "t_s": t, **row, "gap_m": row["gap_px"] * scale})
+                if bar is not None:
+                    bar.update(1)
+            write_table(_table(pd.DataFrame(cl), CENTRELINE), chunks / f"{k0:09d}_centreline")
+            write_table(_table(pd.DataFrame(vane_rows), VANES), chunks / f"{k0:09d}_vanes")
+            write_table(_table(pd.DataFrame(frame_rows), FRAMES), chunks / f"{k0:09d}_frames")
+            write_json({"key": run_key, "frames_done": k1}, progress_file)
+            k0 = k1
     finally:
-        if cl is not None:
-            cl.abort()
-        if tmp.exists():
-            shutil.rmtree(tmp)
-    nz = renderer.noise
-    sigma_bg = float(noise_std(renderer.photometry.background_dn, nz))
+        name = writer.close()
+        if bar is not None:
+            bar.close()
+    frames_df = _concat_chunks(chunks, "frames", FRAMES)
+    write_table(frames_df, truth / "frames")
+    write_table(_concat_chunks(chunks, "vanes", VANES), truth / "vanes")
+    with atomic_path(truth / "centreline.parquet") as tmp_cl:
+        with pq.ParquetWriter(tmp_cl, pq.read_schema(chunks / f"{0:09d}_centreline.parquet")) as pw:
+            for part in sorted(chunks.glob("*_centreline.parquet")):
+                pw.write_table(pq.read_table(part))
+    events = scene.events_between(t0_s - half, t_last + half, fps_hz)
+    write_table(_table(pd.DataFrame(events), EVENTS), truth / "events")
+    sidecar = {"fps_hz": float(fps_hz), "t0_s": float(t0_s), "timestamp": "mid-exposure",
+               "bit_depth": renderer.bit_depth, "polarity": renderer.photometry.polarity,
+               "vanes_in_view": bool(getattr(scene, "vanes_visible", True) and scene.vane_truth(t0_s)),
+               "camera": "filwind synth", "notes": f"synthetic footage, filwind {__version__}"}
+    if renderer.optics.exposure_s > 0:
+        sidecar["exposure_s"] = renderer.optics.exposure_s
+    if calibration is not None:
+        save_calibration(calibration, partial / "calibration.toml")
+        sidecar["calibration"] = "calibration.toml"
+    with atomic_path(partial / "footage.toml") as side_tmp:
+        side_tmp.write_text(tomli_w.dumps(sidecar))
+    target = out / "footage"
+    if target.exists():
+        old = Path(tempfile.mkdtemp(prefix=".footage.old.", dir=out))
+        os.replace(target, old / "footage")
+        os.replace(partial, target)
+        shutil.rmtree(old)
+    else:
+        os.replace(partial, target)
+    shutil.rmtree(chunks)
+    n_points = int(frames_df["n_points"].sum())
+    message = f"rendered {n_frames} frames" + (f" (resumed at frame {done})" if done else "")
     summary = {
-        "status": "ok", "message": f"rendered {n_frames} frames",
+        "status": "ok", "message": message, "resumed_from_frame": done,
         "n_frames": n_frames, "n_centreline_points": n_points, "fps_hz": fps_hz, "t0_s": t0_s,
         "footage": str(target / name) if name != "." else str(target), "format": fmt,
-        "scene": scene.describe(),
-        "render": {"width_px": shape[1], "height_px": shape[0],
-                   "filament_width_px": renderer.width_px, "bit_depth": renderer.bit_depth,
-                   "psf_sigma_px": renderer.optics.psf_sigma_px,
-                   "exposure_s": renderer.optics.exposure_s, "subsamples": renderer.optics.subsamples,
-                   "photometry": {k: getattr(renderer.photometry, k) for k in
-                                  ("background_dn", "contrast_dn", "polarity", "gradient_dn_per_px",
-                                   "vignetting", "vane_contrast_dn")},
-                   "noise": {"gain_e_per_dn": nz.gain_e_per_dn, "read_noise_dn": nz.read_noise_dn,
-                             "shot": nz.shot, "sigma_background_dn": sigma_bg,
-                             "snr": renderer.photometry.contrast_dn / sigma_bg if sigma_bg > 0 else None,
-                             "snr_definition": "contrast_dn / noise std at background_dn"}},
+        "scene": scene.describe(), "render": _render_settings(renderer),
         "truth_spacing_px": truth_spacing_px,
         "wall_s": time.perf_counter() - start, "version": __version__,
     }
@@ -1920,7 +1939,7 @@ def write_synthetic(scene: Any, renderer: Renderer, out_dir: str | Path, *, n_fr
     footage = Path(summary["footage"])
     return SynthResult(status="ok", message=summary["message"], footage=footage, truth=truth,
                        n_frames=n_frames, n_centreline_points=n_points,
-                       wall_s=summary["wall_s"])
+                       wall_s=summary["wall_s"], resumed_from=done)
 
 
 def synthesize(config: SceneConfig, out_dir: str | Path, *, progress: bool = False) -> SynthResult:

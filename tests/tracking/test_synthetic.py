@@ -382,3 +382,52 @@ def test_simulation_window_is_checked_before_rendering(tmp_path):
         synthesize(cfg, tmp_path / "out")
     assert not (tmp_path / "out" / "footage").exists()
     assert not list((tmp_path / "out" / "truth").glob("*"))
+
+
+class _Interrupting:
+    """A scene that is interrupted (Ctrl-C) once its frames pass `t_stop`."""
+
+    def __init__(self, scene, t_stop):
+        self.scene, self.t_stop = scene, t_stop
+
+    def geometry(self, t):
+        if t >= self.t_stop:
+            raise KeyboardInterrupt
+        return self.scene.geometry(t)
+
+    def __getattr__(self, name):
+        return getattr(self.scene, name)
+
+
+def test_interrupted_render_resumes_to_the_same_result(tmp_path):
+    from tracking.synthetic import write_synthetic
+
+    cfg = parse_scene({"camera": {"width_px": 96, "height_px": 96, "t0_s": 0.0},
+                       "filament": {"guide_px": [48.0, -300.0], "rail_y_px": 50.0},
+                       "traverse": {"profile": "smooth", "reverse_x_px": 70.0},
+                       "noise": {"snr": 10.0}})
+    scene = parametric_scene(cfg)
+    renderer, _ = renderer_for(cfg)
+    opts = dict(n_frames=10, fps_hz=4000.0, t0_s=0.0, chunk_frames=3)
+    with pytest.raises(KeyboardInterrupt):
+        write_synthetic(_Interrupting(scene, 6.5 / 4000), renderer, tmp_path / "run", fmt="tiff",
+                        rng=np.random.default_rng(7), **opts)
+    assert not (tmp_path / "run" / "footage").exists()      # nothing final yet
+    resumed = write_synthetic(scene, renderer, tmp_path / "run", rng=np.random.default_rng(7), **opts)
+    assert resumed.resumed_from == 6                          # two chunks of 3 were complete
+    fresh = write_synthetic(scene, renderer, tmp_path / "fresh", rng=np.random.default_rng(7), **opts)
+    assert fresh.resumed_from == 0
+    a, b = open_footage(resumed.footage), open_footage(fresh.footage)
+    for k in range(10):
+        np.testing.assert_array_equal(a[k].image, b[k].image)
+    for name in ("centreline", "vanes", "frames"):
+        pd.testing.assert_frame_equal(pd.read_parquet(resumed.truth / f"{name}.parquet"),
+                                      pd.read_parquet(fresh.truth / f"{name}.parquet"))
+    assert not (tmp_path / "run" / ".footage.partial").exists()
+    assert not (tmp_path / "run" / "truth" / ".partial").exists()
+    # another seed does not resume a stale partial run
+    with pytest.raises(KeyboardInterrupt):
+        write_synthetic(_Interrupting(scene, 6.5 / 4000), renderer, tmp_path / "run2",
+                        rng=np.random.default_rng(1), **opts)
+    other = write_synthetic(scene, renderer, tmp_path / "run2", rng=np.random.default_rng(2), **opts)
+    assert other.resumed_from == 0
