@@ -310,6 +310,11 @@ class ImageFolderReader(FrameReader):
         numbers = [_frame_number(p.name) for p in images]
         consecutive = (all(n is not None for n in numbers) and len(set(numbers)) == len(numbers)
                        and (len(numbers) < 2 or int(np.min(np.diff(sorted(numbers)))) == 1))
+        if consecutive and max(numbers) - min(numbers) + 1 > 2 * len(numbers) + 100:
+            warnings.warn(f"{self.path}: frame numbers {min(numbers)}..{max(numbers)} for "
+                          f"{len(numbers)} files; too sparse to be dropped frames, so the files "
+                          "are taken in name order", UserWarning, stacklevel=4)
+            consecutive = False
         if consecutive:
             self.first_number = min(numbers)
             self._slots: list[Path | None] = [None] * (max(numbers) - self.first_number + 1)

@@ -265,3 +265,11 @@ def test_mp4_is_read_sequentially(tmp_path):
     assert seq.format == "video" and len(seq) == 4 and seq.shape == (48, 64)
     assert all(f.status == "ok" for f in got)
     assert np.abs(got[2].image.astype(int) - ramp).mean() < 3  # lossy MPEG-4 on a smooth ramp
+
+
+def test_sparse_numbering_is_not_a_flood_of_dropped_frames(tmp_path):
+    for n in (1, 2, 900_000):
+        cv2.imwrite(str(tmp_path / f"img{n}.png"), np.full(SHAPE, n % 256, np.uint8))
+    with pytest.warns(UserWarning, match="too sparse"):
+        seq = open_footage(tmp_path, fps_hz=4000.0)
+    assert len(seq) == 3 and [f.status for f in seq] == ["ok"] * 3
