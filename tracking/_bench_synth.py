@@ -4,7 +4,10 @@ Renders the default parametric handover scene (512 x 512, 12-bit, SNR 10)
 in several configurations, interleaved frame by frame in one process, and reports
 the median time per frame of each and its ratio to the baseline (one
 sub-exposure instant, normal-approximation shot noise, vanes drawn, no disk
-writes). ``write-tiff`` adds writing each frame as a TIFF file. Results go to
+writes). ``write-tiff`` adds writing each frame as a TIFF file, and
+``read-tiff`` (not a render) is the time per frame to read those files back
+through :func:`tracking.open_footage` (the ratio column then compares it with
+rendering). Results go to
 ``--out DIR/bench_synth.csv``; the headline figures are copied by hand to
 ``BENCHMARKS.md``.
 """
@@ -47,6 +50,7 @@ def run(args: argparse.Namespace) -> int:
 
     from filwind._io import write_table
 
+    from ._footage import open_footage
     from .synthetic import parametric_scene, parse_scene, renderer_for
 
     setups = []
@@ -69,9 +73,20 @@ def run(args: argparse.Namespace) -> int:
                 if name == "write-tiff":
                     tifffile.imwrite(tmp / f"frame_{k:06d}.tif", img)
                 times[name].append(time.perf_counter() - start)
+        # reading back the TIFF folder through open_footage (header probe excluded)
+        seq = open_footage(tmp, fps_hz=4000.0)
+        frames = iter(seq)
+        read = []
+        while True:
+            start = time.perf_counter()
+            frame = next(frames, None)
+            if frame is None:
+                break
+            read.append(time.perf_counter() - start)
+        times["read-tiff"] = read
     finally:
         shutil.rmtree(tmp)
-    rows = [{"config": name, "frames": args.frames,
+    rows = [{"config": name, "frames": len(v),
              "median_ms_per_frame": 1e3 * float(np.median(v)),
              "p90_ms_per_frame": 1e3 * float(np.percentile(v, 90))} for name, v in times.items()]
     df = pd.DataFrame(rows)
