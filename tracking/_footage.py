@@ -260,10 +260,16 @@ class FrameSequence:
         start, stop : int
             Frame index range (``stop`` exclusive, None = to the end).
         step : int
-            Stride (>= 1); skipped frames of a video are decoded and dropped.
+            Stride (>= 1); random-access footage decodes only those frames,
+            a video decodes every frame and drops the others.
         """
         if step < 1:
             raise UserError("must be >= 1", field="step", value=step)
+        if step > 1 and self.random_access:  # decode only the frames asked for
+            end = len(self) if stop is None else min(stop, len(self))
+            for index in range(max(start, 0), end, step):
+                yield self._frame(index, *self._reader.read_one(index))
+            return
         for index, image, reason, source in self._reader.iter_raw(start, stop):
             if (index - start) % step == 0:
                 yield self._frame(index, image, reason, source)
