@@ -355,6 +355,45 @@ class CameraModel(Calibration):
         if r.shape != (3, 3) or np.abs(r @ r.T - np.eye(3)).max() > 1e-6 or np.linalg.det(r) < 0:
             raise UserError("must be a proper rotation matrix", field="rotation")
 
+    @classmethod
+    def look_at(cls, *, eye_m: Sequence[float], target_m: Sequence[float],
+                up: Sequence[float] = (0.0, 0.0, 1.0), focal_px: float,
+                image_size: tuple[int, int], dist_coeffs: Sequence[float] | None = None
+                ) -> "CameraModel":
+        """A camera at `eye_m` looking at `target_m` with world `up` pointing up in the image.
+
+        Parameters
+        ----------
+        eye_m, target_m : (3,) float
+            Camera centre and the world point imaged at the principal point [m].
+        up : (3,) float
+            World direction that appears upward (image -y); not parallel to
+            the viewing direction.
+        focal_px : float
+            Focal length [px] (square pixels, no skew).
+        image_size : (width, height)
+            [px]; the principal point is the image centre ``((w-1)/2, (h-1)/2)``.
+        dist_coeffs : (5,) float, optional
+            Lens distortion (default none).
+        """
+        eye, target = np.asarray(eye_m, float), np.asarray(target_m, float)
+        forward = target - eye
+        if not np.linalg.norm(forward) > 0:
+            raise UserError("eye and target coincide", field="target_m", value=list(target_m))
+        z = forward / np.linalg.norm(forward)
+        x = np.cross(z, np.asarray(up, float))
+        if not np.linalg.norm(x) > 1e-12:
+            raise UserError("up is parallel to the viewing direction", field="up", value=list(up))
+        x /= np.linalg.norm(x)
+        rot = np.vstack([x, np.cross(z, x), z])
+        if not focal_px > 0:
+            raise UserError("must be positive", field="focal_px", value=focal_px)
+        w, h = image_size
+        k = np.array([[focal_px, 0.0, (w - 1) / 2.0], [0.0, focal_px, (h - 1) / 2.0], [0, 0, 1.0]])
+        dist = np.zeros(5) if dist_coeffs is None else np.asarray(dist_coeffs, float).reshape(5)
+        return cls(camera_matrix=k, dist_coeffs=dist, rotation=rot, translation=-rot @ eye,
+                   image_size=(int(w), int(h)))
+
     @property
     def centre_m(self) -> np.ndarray:
         """Camera centre in world coordinates [m], shape (3,)."""

@@ -161,3 +161,16 @@ def test_bad_calibration_files_name_the_key(tmp_path):
     bad.write_text('kind = "pinhole"\ncamera_matrix = [[1, 0], [0, 1]]\n')
     with pytest.raises(UserError, match="camera_matrix"):
         load_calibration(bad)
+
+
+def test_look_at_camera():
+    cam = CameraModel.look_at(eye_m=(0.0, -0.5, 0.1), target_m=(0.0, 0.0, 0.1), focal_px=1000.0,
+                              image_size=(641, 481))
+    np.testing.assert_allclose(cam.project([[0.0, 0.0, 0.1]]), [[320.0, 240.0]], atol=1e-9)
+    # looking along +y with z up: world +x is image right, world +z is image up
+    right, upper = cam.project([[0.01, 0.0, 0.1], [0.0, 0.0, 0.11]])
+    np.testing.assert_allclose(right, [320.0 + 1000.0 * 0.01 / 0.5, 240.0], atol=1e-9)
+    np.testing.assert_allclose(upper, [320.0, 240.0 - 1000.0 * 0.01 / 0.5], atol=1e-9)
+    np.testing.assert_allclose(cam.centre_m, [0.0, -0.5, 0.1], atol=1e-15)
+    with pytest.raises(UserError, match="parallel"):
+        CameraModel.look_at(eye_m=(0, 0, 1), target_m=(0, 0, 0), focal_px=800.0, image_size=(64, 64))
