@@ -84,6 +84,21 @@ class _Hits:
     dist: np.ndarray
     contact: np.ndarray      # surface points (k, 3)
     shape: Shape
+    tb: np.ndarray           # unit tangent of the body at the nearest point (0 for a point) (k, 3)
+
+
+def _body_tangent(shape: Shape, param: np.ndarray, k: int) -> np.ndarray:
+    """Unit tangent (k, 3) of the body at its nearest points (bore axis for a bore)."""
+    tg = shape.target
+    if shape.inside:
+        return np.broadcast_to(shape.axis, (k, 3))
+    if isinstance(tg, SegmentsTarget):
+        j = np.clip(np.searchsorted(tg.s0, param, side="right") - 1, 0, len(tg.s0) - 1)
+        return tg.D[j] / tg.length[j, None]
+    if isinstance(tg, ArcTarget):
+        a = tg.a0 + param / tg.R
+        return -np.sin(a)[:, None] * tg.e1 + np.cos(a)[:, None] * tg.e2
+    return np.zeros((k, 3))
 
 
 class ContactBody(ForceComponent):
@@ -164,8 +179,9 @@ class ContactBody(ForceComponent):
                 gap = cp.dist - shape.radius_m - self.r_f
                 n = d
             contact = cp.c + shape.radius_m * d
+            tb = _body_tangent(shape, cp.param, cp.element.size)
             out.append(_Hits(shape.label, cp.element[keep], cp.xi[keep], gap[keep], n[keep],
-                             dist[keep], contact[keep], shape))
+                             dist[keep], contact[keep], shape, tb[keep]))
         return out
 
     def _forces(self, t: float, x: np.ndarray, xd: np.ndarray, hits: Sequence[_Hits]):
@@ -179,6 +195,7 @@ class ContactBody(ForceComponent):
         n = np.concatenate([h.n[on] for h, on in parts])
         delta = np.concatenate([-h.gap[on] for h, on in parts])
         dist = np.concatenate([h.dist[on] for h, on in parts])
+        tb = np.concatenate([h.tb[on] for h, on in parts])
         v_body = np.concatenate([h.shape.velocity(h.contact[on]) for h, on in parts])
         inside = np.concatenate([np.full(int(on.sum()), h.shape.inside) for h, on in parts])
         owner = np.concatenate([np.full(int(on.sum()), i) for i, (h, on) in enumerate(parts)])
@@ -197,7 +214,7 @@ class ContactBody(ForceComponent):
             F = F + ft
             fric = (dft_dv, dft_dfn)
         return dict(el=el, xi=xi, n=n, f=f, fd=fd, fv=fv, F=F, ft=ft, fric=fric, kin=kin, dist=dist,
-                    speed=speed, inside=inside, v_rel=v_rel, delta_dot=delta_dot, delta=delta,
+                    speed=speed, inside=inside, v_rel=v_rel, delta_dot=delta_dot, delta=delta, tb=tb,
                     owner=owner, labels=[h.label for h, _ in parts])
 
     def _all(self, t, x, xd):
@@ -223,7 +240,16 @@ class ContactBody(ForceComponent):
         nn = np.einsum("ki,kj->kij", n, n)
         eye = np.eye(3)[None]
         sgn = np.where(c["inside"], -1.0, 1.0)
-        Kr = -c["fd"][:, None, None] * nn + (sgn * f / c["dist"])[:, None, None] * (eye - nn)
+        # geometric stiffness: n turns only about the directions the nearest points cannot
+        # slide along (the filament tangent t and the body tangent tb)
+        slope = c["kin"].slope
+        sn = np.linalg.norm(slope, axis=1)
+        tf = slope / sn[:, None]
+        bvec = np.cross(n, tf)
+        bn = np.linalg.norm(bvec, axis=1)
+        bvec = bvec / np.maximum(bn, 1e-300)[:, None]
+        w_geo = sgn * f / c["dist"] * (1.0 - np.einsum("ki,ki->k", bvec, c["tb"]) ** 2)
+        Kr = -c["fd"][:, None, None] * nn + w_geo[:, None, None] * np.einsum("ki,kj->kij", bvec, bvec)
         Cv = -c["fv"][:, None, None] * nn
         Ks = np.zeros((k, 3, 3))
         if c["fric"] is not None:
@@ -238,6 +264,9 @@ class ContactBody(ForceComponent):
         rows = np.broadcast_to(dofs[:, :, :, None, None], (k, 4, 3, 4, 3))
         cols = np.broadcast_to(dofs[:, None, None, :, :], (k, 4, 3, 4, 3))
         kq = np.einsum("ka,kb,kij->kaibj", N0, N0, Kr) + np.einsum("ka,kb,kij->kaibj", N0, N1, Ks)
+        # the load slides along the element: xi moves by -t.dr / (l |r'|) (dN/dxi = l dN/dx)
+        dxi = -tf / (self.l * sn)[:, None]
+        kq += np.einsum("ka,ki,kj,kb->kaibj", N1 * self.l, c["F"], dxi, N0)
         kv = np.einsum("ka,kb,kij->kaibj", N0, N0, Cv)
         acc.add_q(rows, cols, kq)
         acc.add_v(rows, cols, kv)
@@ -411,7 +440,7 @@ class Traverse(ContactBody):
                     cs, sn = math.cos(phi), math.sin(phi)
                     target = ArcTarget(cen, R, [cs, sn, 0.0], [-sn, cs, 0.0], a0, a1)
                 out.append(Shape(f"vane_{rotor.name}{k + 1}", target, blade.edge_radius_m,
-                                 rotor.world_velocity))
+                                 lambda P, rotor=rotor: rotor.world_velocity(P, t)))
         return out
 
 

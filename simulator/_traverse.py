@@ -117,6 +117,11 @@ class Rotor:
         Angle of vane 0 at ``t = 0`` [rad].
     n_vanes : int
     blade : Blade
+    ramp_s : float
+        Start-up time [s] of both rotors from rest: the rotor clock is
+        ``g(t) = t/2 - ramp/(2 pi) sin(pi t / ramp)`` for ``t < ramp`` and
+        ``t - ramp/2`` after (speed ``omega (1 - cos(pi t/ramp))/2``, as the
+        line-speed ramp); ``phi = theta0 + omega g(t)``.
     """
 
     name: str
@@ -125,10 +130,35 @@ class Rotor:
     theta0_rad: float
     n_vanes: int
     blade: Blade
+    ramp_s: float = 0.0
+
+    def clock(self, t: float) -> tuple[float, float]:
+        """Rotor clock ``g(t)`` [s] and its rate ``g'(t)`` [-]."""
+        r = self.ramp_s
+        if r <= 0.0 or t >= r:
+            return t - 0.5 * r, 1.0
+        if t <= 0.0:
+            return 0.0, 0.0
+        return 0.5 * t - r / (2 * np.pi) * math.sin(np.pi * t / r), 0.5 * (1 - math.cos(np.pi * t / r))
+
+    def time_of_clock(self, g: float) -> float:
+        """Inverse of :meth:`clock` for ``g >= 0`` [s]."""
+        r = self.ramp_s
+        if r <= 0.0 or g >= 0.5 * r:
+            return g + 0.5 * r
+        lo, hi = 0.0, r
+        for _ in range(100):
+            mid = 0.5 * (lo + hi)
+            if self.clock(mid)[0] < g:
+                lo = mid
+            else:
+                hi = mid
+        return 0.5 * (lo + hi)
 
     def vane_angles(self, t: float) -> np.ndarray:
         """Angles ``phi_k`` [rad] of all vanes at time `t` [s], shape (n_vanes,)."""
-        return self.theta0_rad + self.omega_rad_s * t + 2 * np.pi * np.arange(self.n_vanes) / self.n_vanes
+        g = self.clock(t)[0]
+        return self.theta0_rad + self.omega_rad_s * g + 2 * np.pi * np.arange(self.n_vanes) / self.n_vanes
 
     def to_world(self, uw: np.ndarray, phi: float) -> np.ndarray:
         """World points (k, 3) [m] of rotor-frame points `uw` (k, 2) at vane angle `phi`."""
@@ -136,10 +166,11 @@ class Rotor:
         u, w = uw[:, 0], uw[:, 1]
         return self.pivot + np.stack([u * c - w * s, u * s + w * c, np.zeros_like(u)], axis=1)
 
-    def world_velocity(self, points: np.ndarray) -> np.ndarray:
-        """Velocity (k, 3) [m/s] of rotor-fixed world `points` (k, 3): ``omega e_z x (p - pivot)``."""
+    def world_velocity(self, points: np.ndarray, t: float) -> np.ndarray:
+        """Velocity (k, 3) [m/s] of rotor-fixed world `points` (k, 3) at `t`: ``omega g' e_z x (p - pivot)``."""
         rel = points - self.pivot
-        return self.omega_rad_s * np.stack([-rel[:, 1], rel[:, 0], np.zeros(len(rel))], axis=1)
+        w = self.omega_rad_s * self.clock(t)[1]
+        return w * np.stack([-rel[:, 1], rel[:, 0], np.zeros(len(rel))], axis=1)
 
     def path_crossing(self, phi: float, y_path: float) -> float:
         """``x`` [m] where the blade at angle `phi` crosses ``y = y_path`` (nan if it does not).
@@ -234,11 +265,12 @@ class TraverseGeometry:
         (A releases at N, B arrives at N; A arrives at M, B releases at M)."""
         r = self.rotors[0] if rotor == "A" else self.rotors[1]
         out = []
-        step = 2 * np.pi / r.n_vanes
+        step = 2 * np.pi / r.n_vanes / abs(r.omega_rad_s)
         for target in (self.release_angle[rotor], self.arrive_angle[rotor]):
-            # solve theta0 + omega t + k step = target (mod 2 pi)
-            t_first = ((target - r.theta0_rad) / r.omega_rad_s) % (step / abs(r.omega_rad_s))
-            out.extend(np.arange(t_first, t_end + 1e-15, step / abs(r.omega_rad_s)))
+            # rotor clock g at which theta0 + omega g + k (2 pi / n) = target (mod 2 pi)
+            g_first = ((target - r.theta0_rad) / r.omega_rad_s) % step
+            g_end = r.clock(t_end)[0]
+            out.extend(r.time_of_clock(g) for g in np.arange(g_first, g_end + 1e-15, step))
         return np.sort(np.asarray(out))
 
     def describe(self) -> dict:
@@ -257,6 +289,7 @@ class TraverseGeometry:
             "rotor_speed_rpm": self.rotor_speed_rpm,
             "double_strokes_per_s": self.double_strokes_per_s,
             "handover_offset_s": self.handover_offset_s,
+            "ramp_s": a.ramp_s,
             "n_vanes": a.n_vanes,
             "blade_outline_uw_m": a.blade.points_uw.tolist(),
             "blade_edge_radius_m": a.blade.edge_radius_m,
@@ -314,7 +347,8 @@ def design_traverse(*, stroke_m: float, traverse_speed_m_s: float, z_plane_m: fl
                     start_position_m: float, handover_offset_s: float = 0.0,
                     phase_error_rad: float = 0.0, n_vanes: int = 3, eccentric_m: float = 0.01,
                     plane_gap_m: float = 0.004, hub_radius_m: float = 0.02,
-                    edge_radius_m: float = 5e-4, blade: Blade | None = None) -> TraverseGeometry:
+                    edge_radius_m: float = 5e-4, blade: Blade | None = None,
+                    ramp_s: float = 0.0) -> TraverseGeometry:
     """Design the two rotors from stroke and traverse speed and phase them.
 
     Parameters
@@ -335,6 +369,10 @@ def design_traverse(*, stroke_m: float, traverse_speed_m_s: float, z_plane_m: fl
         Distance between the two blade planes [m].
     hub_radius_m, edge_radius_m : float
         Inner end of the default radial blades and blade edge half thickness [m].
+    ramp_s : float
+        Rotor start-up ramp [s] (see :class:`Rotor`); the phases and the handover
+        offset hold on the rotor clock, so reach times after the ramp shift by
+        ``ramp_s / 2``.
     blade : Blade, optional
         A custom blade outline (rotor frame; used for both rotors, mirrored
         ``w -> -w`` for B). Default: radial straight blades.
@@ -381,8 +419,8 @@ def design_traverse(*, stroke_m: float, traverse_speed_m_s: float, z_plane_m: fl
     phi_a0 = _angle_through(a, (start_position_m, y_path_m))
     t_n = (phi_a0 - phi_a_n) / omega
     theta_b0 = phi_b_n - omega * (t_n + handover_offset_s) + phase_error_rad
-    a = Rotor("A", pivot_a, -omega, phi_a0, n, blade)
-    b = Rotor("B", pivot_b, +omega, theta_b0, n, mirrored)
+    a = Rotor("A", pivot_a, -omega, phi_a0, n, blade, ramp_s)
+    b = Rotor("B", pivot_b, +omega, theta_b0, n, mirrored, ramp_s)
     path_xy = np.array([[-B / 2, y_path_m], [B / 2, y_path_m]])
     return TraverseGeometry((a, b), B, v_t, z_plane_m, y_path_m, np.asarray(path_xy, float),
                             float(handover_offset_s), 2 * B / v_t,

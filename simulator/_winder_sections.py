@@ -13,7 +13,8 @@ written by ``filwind friction``, path relative to the scene file) or ``mu``
 ``[traverse]``: ``stroke_m`` and ``traverse_speed_m_s`` (required),
 ``plane_z_m`` (required), ``path_y_m`` (0), ``start_position_m`` (default: where
 the initial filament chord crosses the plane), ``handover_offset_s`` (0),
-``phase_error_rad`` (0), ``n_vanes`` (3), ``rotor_speed_rpm`` (optional; must
+``phase_error_rad`` (0), ``ramp_s`` (0: rotors at speed from ``t = 0``;
+else a cosine start-up from rest, as the line speed), ``n_vanes`` (3), ``rotor_speed_rpm`` (optional; must
 equal the value implied by speed and stroke), ``eccentric_m`` (0.01),
 ``plane_gap_m`` (0.004), ``hub_radius_m`` (0.02), ``edge_radius_m``
 (5e-4), ``profile_points_m`` (optional blade polyline ``[[u, w], ...]`` in the
@@ -131,6 +132,7 @@ _TRAVERSE = (
     Field("edge_radius_m", float, default=5e-4, check=positive),
     Field("profile_points_m", list, default=None),
     Field("profile_arc", dict, default=None),
+    Field("ramp_s", float, default=0.0, check=nonnegative),
     Field("slot", bool, default=True),
     Field("slot_clearance_m", float, default=1e-4, check=nonnegative),
     Field("contact", dict, default=None),
@@ -168,7 +170,8 @@ def _traverse_geometry(t: dict, *, file=None):
             y_path_m=t["path_y_m"], start_position_m=t["start_position_m"],
             handover_offset_s=t["handover_offset_s"], phase_error_rad=t["phase_error_rad"],
             n_vanes=t["n_vanes"], eccentric_m=t["eccentric_m"], plane_gap_m=t["plane_gap_m"],
-            hub_radius_m=t["hub_radius_m"], edge_radius_m=t["edge_radius_m"], blade=blade)
+            hub_radius_m=t["hub_radius_m"], edge_radius_m=t["edge_radius_m"], blade=blade,
+            ramp_s=t["ramp_s"])
     except ValueError as err:
         msg = str(err)
         fld = ("traverse.stroke_m" if "package width" in msg else

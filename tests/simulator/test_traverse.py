@@ -79,3 +79,15 @@ def test_bad_blades_are_rejected():
 def test_wide_package_is_refused_not_silently_straightened():
     with pytest.raises(ValueError, match="spatial-curve"):
         _paper(stroke_m=0.15)
+
+
+def test_rotor_ramp_starts_from_rest_and_delays_reach_times_by_half_the_ramp():
+    ramp = 1e-4
+    g0, g1 = _paper(), _paper(ramp_s=ramp)
+    a = g1.rotors[0]
+    p = np.array([[0.0, 0.0, 0.094]])
+    assert np.all(a.world_velocity(p, 0.0) == 0.0)
+    np.testing.assert_allclose(a.world_velocity(p, 2 * ramp), g0.rotors[0].world_velocity(p, 0.0))
+    np.testing.assert_allclose(g1.reach_times(0.0142, "A"), g0.reach_times(0.0142, "A")[:2] + ramp / 2,
+                               atol=1e-15)
+    assert a.time_of_clock(a.clock(0.3 * ramp)[0]) == pytest.approx(0.3 * ramp, rel=1e-9)
