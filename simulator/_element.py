@@ -354,6 +354,8 @@ def _kernel(e, ed, n, w, ea, ei, da, db, speed, jac, force, stiff, damp):  # pra
     dmdx = np.empty((3, 6))
     dfdx = np.empty((6, 6))
     dfdu = np.empty((6, 6))
+    tq = np.empty((6, 12))
+    tv = np.empty((6, 12))
     for el in range(ne):
         for g in range(ng):
             for i in range(3):
@@ -462,19 +464,21 @@ def _kernel(e, ed, n, w, ea, ei, da, db, speed, jac, force, stiff, damp):  # pra
                         s -= nax
                     dfdx[pp, q] = s
                     dfdu[pp, q] = su
+            # right factors: tq = Dx Bx + Du Bq, tv = Du Bx, (6, 12); then add w Bx^T t
+            for pp in range(6):
+                for m in range(4):
+                    bx0, bx1 = n[1, g, m], n[2, g, m]
+                    bq0, bq1 = speed * n[2, g, m], speed * n[3, g, m]
+                    for s3 in range(3):
+                        tq[pp, 3 * m + s3] = (dfdx[pp, s3] * bx0 + dfdx[pp, 3 + s3] * bx1
+                                              + dfdu[pp, s3] * bq0 + dfdu[pp, 3 + s3] * bq1)
+                        tv[pp, 3 * m + s3] = dfdu[pp, s3] * bx0 + dfdu[pp, 3 + s3] * bx1
             for k in range(4):
-                for ii in range(2):
-                    bo = wg * n[1 + ii, g, k]
-                    for m in range(4):
-                        for jj in range(2):
-                            bx = n[1 + jj, g, m]
-                            bq = speed * n[2 + jj, g, m]
-                            for r in range(3):
-                                for s3 in range(3):
-                                    dx = dfdx[3 * ii + r, 3 * jj + s3]
-                                    du = dfdu[3 * ii + r, 3 * jj + s3]
-                                    stiff[el, 3 * k + r, 3 * m + s3] += bo * (dx * bx + du * bq)
-                                    damp[el, 3 * k + r, 3 * m + s3] += bo * du * bx
+                b0, b1 = wg * n[1, g, k], wg * n[2, g, k]
+                for r in range(3):
+                    for col in range(12):
+                        stiff[el, 3 * k + r, col] += b0 * tq[r, col] + b1 * tq[3 + r, col]
+                        damp[el, 3 * k + r, col] += b0 * tv[r, col] + b1 * tv[3 + r, col]
     return strain, diss
 
 
