@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 from scipy.interpolate import LSQUnivariateSpline
@@ -61,6 +62,9 @@ class LinkOptions:
         bridged gap, degrees.
     max_gap_px : float
         Largest gap bridged between chain ends (occlusion by a vane, dropouts).
+    max_hidden_gap_px : float
+        Largest gap bridged when the join runs through masked pixels (a
+        filament lying along a blade edge).
     min_points : int
         Fewest points of a filament; fewer means ``no_filament``.
     knot_px : float
@@ -81,6 +85,7 @@ class LinkOptions:
     link_px: float = 1.9
     max_turn_deg: float = 30.0
     max_gap_px: float = 24.0
+    max_hidden_gap_px: float = 200.0
     min_points: int = 20
     knot_px: float = 20.0
     station_px: float = 4.0
@@ -196,8 +201,13 @@ def _end_state(xy: np.ndarray, chain: np.ndarray, at_end: bool) -> tuple[np.ndar
 
 
 def _bridge(xy: np.ndarray, chains: list[np.ndarray], *, max_gap_px: float,
-            max_turn_deg: float) -> list[np.ndarray]:
-    """Join chain ends greedily (shortest admissible gap first)."""
+            max_turn_deg: float, hidden: Callable[[np.ndarray, np.ndarray], bool] | None = None,
+            max_hidden_gap_px: float = 0.0) -> list[np.ndarray]:
+    """Join chain ends greedily (shortest admissible gap first).
+
+    A gap longer than `max_gap_px` (up to `max_hidden_gap_px`) is admissible
+    when ``hidden(p, q)`` says the straight join runs through masked pixels.
+    """
     chains = [c for c in chains if len(c) >= 2]
     cos_max = math.cos(math.radians(max_turn_deg))
     while len(chains) > 1:
@@ -215,7 +225,11 @@ def _bridge(xy: np.ndarray, chains: list[np.ndarray], *, max_gap_px: float,
                         pb, tb = _end_state(xy, cb, False)
                         v = pb - pa
                         gap = float(np.hypot(*v))
-                        if gap > max_gap_px or (best is not None and gap >= best[0]):
+                        if best is not None and gap >= best[0]:
+                            continue
+                        if gap > max_gap_px and not (hidden is not None
+                                                     and gap <= max_hidden_gap_px
+                                                     and hidden(pa, pb)):
                             continue
                         u = v / gap if gap > 0 else ta
                         if len(ca) >= 3 and np.dot(u, ta) < cos_max:
@@ -241,7 +255,7 @@ def _knots(s: np.ndarray, x: np.ndarray, y: np.ndarray, knot_px: float) -> np.nd
     apart over the bend and 8 px either side.
     """
     n_int = max(int(math.floor((s[-1] - s[0]) / knot_px)) - 1, 0)
-    regular = np.linspace(s[0], s[-1], n_int + 2)[1:-1]
+    regular = _supported(s, np.linspace(s[0], s[-1], n_int + 2)[1:-1])
     if s[-1] - s[0] < 24.0:
         return regular
     k = min(5, max(len(s) // 10, 1))
@@ -258,8 +272,24 @@ def _knots(s: np.ndarray, x: np.ndarray, y: np.ndarray, knot_px: float) -> np.nd
     dense = dense[(dense > s[0] + 2.0) & (dense < s[-1] - 2.0)]
     dense = dense[np.concatenate([[True], np.diff(dense) >= 3.0])]
     far = regular[np.min(np.abs(regular[:, None] - dense[None, :]), axis=1) > 6.0] \
-        if regular.size else regular
-    return np.sort(np.concatenate([far, dense]))
+        if regular.size and dense.size else regular
+    return _supported(s, np.sort(np.concatenate([far, dense])))
+
+
+def _supported(s: np.ndarray, knots: np.ndarray) -> np.ndarray:
+    """The knots with at least two data points in every knot interval.
+
+    A bridged gap has no points; a knot inside it would break the
+    Schoenberg-Whitney condition of the least-squares fit.
+    """
+    kept, last = [], s[0]
+    for t in knots:
+        if np.count_nonzero((s > last) & (s < t)) >= 2:
+            kept.append(t)
+            last = t
+    while kept and np.count_nonzero(s > kept[-1]) < 2:
+        kept.pop()
+    return np.asarray(kept)
 
 
 def _fit(s: np.ndarray, v: np.ndarray, knots: np.ndarray) -> LSQUnivariateSpline:
@@ -273,7 +303,9 @@ def _chord(x: np.ndarray, y: np.ndarray) -> np.ndarray:
 
 
 def link_centreline(points: RidgePoints, *, options: LinkOptions = LinkOptions(),
-                    psf_px: float = 0.0) -> Centreline | None:
+                    psf_px: float = 0.0,
+                    hidden: Callable[[np.ndarray, np.ndarray], bool] | None = None
+                    ) -> Centreline | None:
     """Order, bridge, smooth and resample the filament of one frame.
 
     Parameters
@@ -283,6 +315,10 @@ def link_centreline(points: RidgePoints, *, options: LinkOptions = LinkOptions()
     options : LinkOptions
     psf_px : float
         Optical blur sigma, px, if known (adds to the curvature bias).
+    hidden : callable ``(p, q) -> bool``, optional
+        Whether the straight line between points `p` and `q` (each (2,), px)
+        runs through pixels where points were masked (a blade edge); such
+        gaps are bridged up to ``options.max_hidden_gap_px``.
 
     Returns
     -------
@@ -292,7 +328,8 @@ def link_centreline(points: RidgePoints, *, options: LinkOptions = LinkOptions()
     """
     chains = order_chains(points, link_px=options.link_px, max_turn_deg=options.max_turn_deg)
     xy = np.column_stack([points.x, points.y])
-    chains = _bridge(xy, chains, max_gap_px=options.max_gap_px, max_turn_deg=options.max_turn_deg)
+    chains = _bridge(xy, chains, max_gap_px=options.max_gap_px, max_turn_deg=options.max_turn_deg,
+                     hidden=hidden, max_hidden_gap_px=options.max_hidden_gap_px)
     if not chains or len(chains[0]) < options.min_points:
         return None
     idx = chains[0]

@@ -318,7 +318,8 @@ class _FrameTracker:
             pts = self._points(image, self._mask([(b, p.theta_rad, p.contrast) for b, p in active]))
         if active and self.o.edge_correction and len(pts):
             pts = self._correct(pts, active)
-        line = link_centreline(pts, options=self.o.link, psf_px=self.o.psf_px)
+        line = link_centreline(pts, options=self.o.link, psf_px=self.o.psf_px,
+                               hidden=self._hidden(active) if active else None)
         self.prev = line
         if line is not None and self.searched_full:
             self.full_len = float(line.s[-1])
@@ -388,6 +389,21 @@ class _FrameTracker:
             _, first = np.unique(key, return_index=True)
             pts = pts.subset(np.sort(first))
         return pts
+
+    def _hidden(self, active: list) -> Callable[[np.ndarray, np.ndarray], bool]:
+        """Whether a straight join runs (80 % of it) within the masked band of a blade edge."""
+        band = self.sigma + 2.0
+
+        def hidden(p: np.ndarray, q: np.ndarray) -> bool:
+            u = np.linspace(0.0, 1.0, 21)[1:-1, None]
+            xy = p + u * (q - p)
+            near = np.zeros(len(xy), dtype=bool)
+            for blade, pose in active:
+                d, _, _ = blade.signed_distance(pose.theta_rad, xy[:, 0], xy[:, 1])
+                near |= np.abs(d) <= band
+            return bool(near.mean() >= 0.8)
+
+        return hidden
 
     def _correct(self, pts: RidgePoints, active: list) -> RidgePoints:
         reach = 0.5 * self.o.filament_width_px + 3.0 * self.sigma + 2.0
