@@ -89,3 +89,33 @@ def test_supercritical_scene_exits_1_with_clear_message(tmp_path, capsys):
     assert s["steps"] == 0 and len(pd.read_parquet(out / "nodes.parquet")) == 5
     tr = s["model"]["transport"]
     assert tr["max_speed_m_s"] == 40.0 and tr["critical_speed_m_s"] == pytest.approx(31.66, rel=2e-3)
+
+
+def test_component_records_are_written_in_schema_order(tmp_path):
+    from simulator._sections import SECTIONS, Section
+    from simulator._system import ForceComponent
+
+    class Probe(ForceComponent):
+        name, table = "probe", "contacts"
+
+        def add_force(self, t, q, v, Q):
+            pass
+
+        def add_jacobians(self, t, q, v, acc):
+            return True
+
+        def record(self, t, q, v):
+            return [{"s_m": 0.5, "gap_m": float(q[6 * 8 + 1]), "t_s": t, "body": "probe",
+                     "normal_N": 0.0, "friction_N": 0.0}]
+
+    SECTIONS["probe"] = Section("probe", lambda raw, *, file, scene: {}, lambda r, model: [Probe()])
+    try:
+        path = _scene(tmp_path, [("[initial]", "[probe]\n\n[initial]")])
+        out = tmp_path / "out"
+        assert main(["simulate", str(path), "--out", str(out), "--format", "csv"]) == 0
+        rows = pd.read_csv(out / "contacts.csv")
+        assert tuple(rows.columns) == schema.CONTACTS and len(rows) == 81
+        assert rows.gap_m.iloc[0] == pytest.approx(1e-3, rel=1e-12)       # midspan pluck at t = 0
+        assert "contacts" in json.loads((out / "summary.json").read_text())["tables"]
+    finally:
+        del SECTIONS["probe"]
