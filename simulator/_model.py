@@ -497,7 +497,11 @@ class FilamentModel:
 
     def evaluate(self, element: np.ndarray, xi: np.ndarray, x: np.ndarray, xd: np.ndarray | None = None,
                  t: float | None = None) -> PointKinematics:
-        """Position, slope and material velocity at stations ``(element[k], xi[k])``."""
+        """Position, slope and material velocity at stations ``(element[k], xi[k])``.
+
+        ``xd`` (and then ``t``, for the transport speed) give the material
+        velocity ``S xd + v(t) S' x``; without ``xd`` it is ``None``.
+        """
         element = np.atleast_1d(np.asarray(element, int))
         xi = np.atleast_1d(np.asarray(xi, float))
         n = shape_functions(xi, self.element_length_m)
@@ -507,7 +511,9 @@ class FilamentModel:
         slope = np.einsum("kj,kjc->kc", n[1], e)
         vel = None
         if xd is not None:
-            speed = self.transport(0.0 if t is None else t)[0]
+            if t is None:
+                raise ValueError("`t` is required with `xd` (the transport speed depends on time)")
+            speed = self.transport(t)[0]
             vel = np.einsum("kj,kjc->kc", n[0], xd[dofs].reshape(-1, 4, 3)) + speed * slope
         return PointKinematics(pos, slope, vel, n[0], dofs)
 
