@@ -258,3 +258,21 @@ def test_energy_balance_with_work_of_a_prescribed_motion():
     assert work > 1e-3 and r.dissipated_J[-1] > 0
     total = r.kinetic_J + r.strain_J + r.gravity_J + r.dissipated_J - r.external_work_J
     assert np.max(np.abs(total - total[0])) < 1e-3 * work
+
+
+def test_cantilever_under_self_weight_matches_exudyn_3d_cable():
+    """Exudyn ``TestModels/MiniExamples/ObjectANCFCable.py`` (3D cable, 32 elements,
+    static): rhoA = 78 kg/m, EA = 1e6 N, EI = 833.33 N m^2, L = 2 m, clamped, gravity;
+    stored tip u_x = -0.5013058140308901 m, "converged to 4 digits" (ancf.md 5.6).
+    Exudyn's strain is |r'| - 1, ours Green-Lagrange: at 1.5e-3 strain the laws agree
+    to about 1e-6."""
+    from simulator._loads import Gravity, Restraint
+    from simulator._model import FilamentModel
+    s = np.linspace(0.0, 2.0, 17)
+    m = FilamentModel(np.stack([s, 0 * s, 0 * s], 1), np.tile([1.0, 0, 0], (17, 1)), element_length_m=0.125,
+                      rho_a_kg_m=78.0, ea_N=1e6, ei_N_m2=833.33, gravity=Gravity((0.0, -9.81, 0.0)),
+                      restraints=[Restraint(0, (0, 1, 2, 3, 4, 5))])
+    res = solve_static(m, load_steps=10)
+    assert res.status == "finished"
+    x, _ = m.full_state(0.0, res.q, 0 * res.q)
+    assert m.positions(x)[-1, 0] - 2.0 == pytest.approx(-0.5013058140308901, rel=1e-4)
