@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from _track_scenes import Truth, interior, render, renderer, sine_curve
+from _track_scenes import Truth, interior, render, renderer, sine_curve, straight_line
 from filwind import UserError
 from tracking._link import LinkOptions, link_centreline
 from tracking._ridge import RidgePoints, detect_ridges, sigma_for_width
@@ -96,3 +96,18 @@ def test_no_filament_gives_none_and_options_are_checked():
         LinkOptions(knot_px=0.0)
     with pytest.raises(UserError, match="min_points"):
         LinkOptions(min_points=2)
+
+
+def test_long_gap_is_bridged_only_through_hidden_pixels():
+    pts, truth = _points(7, poly=straight_line(slope=0.15))
+    cut = pts.subset(~((pts.x > 80) & (pts.x < 140)))  # 60 px without points
+    assert link_centreline(cut).s[-1] < 150  # not bridged: the longer piece only
+
+    def along_blade(p, q):  # the join lies where a blade edge was masked
+        return bool(78 <= min(p[0], q[0]) and max(p[0], q[0]) <= 142)
+
+    line = link_centreline(cut, hidden=along_blade)
+    assert line.x[0] < 20 and line.x[-1] > 230  # one filament across the frame
+    inside = (line.x > 85) & (line.x < 135)
+    assert np.abs(truth.signed(line.x[inside], line.y[inside])).max() <= 0.1
+    assert link_centreline(cut, hidden=lambda p, q: False).s[-1] < 150
