@@ -191,8 +191,12 @@ def parse_traverse(raw, *, file=None, scene: dict) -> dict:
     f = (t["plane_z_m"] - start[2]) / (end[2] - start[2])
     cross = start + f * (end - start)
     # the vane pushing toward +x touches the filament with its face: its mid-line is
-    # behind the filament axis by the filament radius plus the edge half thickness
-    contact_offset = scene["filament"]["radius_m"] + t["edge_radius_m"]
+    # behind the filament axis by (filament radius + edge half thickness) / sin(beta),
+    # beta the angle between the blade and the path (radial blade from pivot A)
+    probe = _traverse_geometry({**t, "start_position_m": 0.0, "handover_offset_s": 0.0}, file=file)
+    rel = np.array([cross[0], t["path_y_m"]]) - probe.rotors[0].pivot[:2]
+    sin_beta = abs(rel[1]) / float(np.hypot(*rel))
+    contact_offset = (scene["filament"]["radius_m"] + t["edge_radius_m"]) / max(sin_beta, 1e-3)
     if t["start_position_m"] is None:
         t["start_position_m"] = float(cross[0]) - contact_offset
     slack = t["slot_clearance_m"] / 2 + 1e-9 if t["slot"] else t["edge_radius_m"]

@@ -1,0 +1,311 @@
+"""``filwind paper --out DIR``: the seed paper's reversing case, figures and comparison.
+
+Runs ``data_samples/scenes/paper_reversing.toml`` (or ``--scene``; ``--quick``
+for the quick variant) into ``DIR/run`` and writes, in ``DIR``:
+
+- ``fig10_shape.png``: filament shape at t = 0.0045, 0.0078, 0.0101, 0.0119 s
+  (front view x-z and side view y-z; instants beyond the run are skipped);
+- ``fig11_nodes.png``: displacements of Node 1 and Node 3 (x, y, z);
+- ``fig12a_tension.png``: tension at the node nearest the traverse plane
+  (the paper's Node 10 in the 22-element mesh);
+- ``fig12b_vane_force.png``: contact force of every vane;
+- ``comparison.csv`` / ``comparison.md``: our numbers beside the paper's, each
+  difference explained;
+- unless ``--no-sweep``: ``sweep.csv``, ``sweep.md`` and ``sweep.png``: the
+  no-contact time at the reversal and the tension fluctuation against the
+  handover offset (and the equivalent rotor-B phase error), from runs of the
+  quick scene (``--sweep-scene``) with ``traverse.handover_offset_s`` set to
+  each of ``--offsets`` (into ``DIR/sweep/<offset>``).
+
+Exit 0 when every run finished, 1 if one failed (its partial outputs are
+still written and analysed), 2 on bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+__all__ = ["configure", "run", "PAPER", "paper_comparison", "reversal_metrics", "write_figures"]
+
+_SCENES = Path(__file__).resolve().parent.parent / "data_samples" / "scenes"
+#: the paper's reported numbers (seed text) and the instants of its Figure 10
+PAPER = {"startup_peak_N": 1.4, "plateau_N": 0.2, "gap_s": 2.1e-4, "max_vane_force_N": 1.5,
+         "transport_mm": 754.0, "traverse_mm": 60.7}
+FIG10_TIMES = (0.0045, 0.0078, 0.0101, 0.0119)
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", required=True, help="output directory")
+    parser.add_argument("--scene", default=None, help="scene (default data_samples/scenes/paper_reversing.toml)")
+    parser.add_argument("--quick", action="store_true", help="use paper_reversing_quick.toml as the main run")
+    parser.add_argument("--no-sweep", action="store_true", help="skip the handover-offset sweep")
+    parser.add_argument("--sweep-scene", default=None,
+                        help="scene for the sweep (default data_samples/scenes/paper_reversing_quick.toml)")
+    parser.add_argument("--offsets", default="-4.2e-4,-2.1e-4,-1e-4,0,1e-4,2.1e-4",
+                        help="handover offsets [s], comma separated (negative: the arriving vane is early)")
+
+
+def _load(path):
+    from ._scene import load_scene
+    return load_scene(path)
+
+
+def _run_scene(scene, out: Path):
+    from ._outputs import write_outputs
+    from ._scene import simulate_scene
+
+    sr = simulate_scene(scene)
+    write_outputs(out, sr.model, sr.result, sr.scene.resolved, recorder=sr.recorder)
+    return sr
+
+
+def _node_near_plane(summary: dict) -> int:
+    """1-based node nearest the traverse plane (the paper's Node 10 in its mesh)."""
+    sc = summary["scene"]
+    z0, z1 = sc["filament"]["start_m"][2], sc["filament"]["end_m"][2]
+    n = sc["filament"]["n_elements"]
+    z = np.linspace(z0, z1, n + 1)
+    return int(np.argmin(np.abs(z - sc["traverse"]["plane_z_m"]))) + 1
+
+
+def _nodal_tension(run_dir: Path, node: int, summary: dict) -> pd.DataFrame:
+    ten = pd.read_parquet(run_dir / "tension.parquet")
+    l = summary["model"]["element_length_m"]
+    s = (node - 1) * l
+    sub = ten[np.isclose(ten["s_m"], s, atol=1e-9 * max(l, 1.0))]
+    if sub.empty:   # no nodal stations written: use the nearest element midpoints
+        sub = ten[np.isclose(ten["s_m"], s + 0.5 * l)]
+    return sub.groupby("t_s", as_index=False)["tension_N"].mean()
+
+
+def reversal_metrics(run_dir: str | Path) -> dict:
+    """Reversal numbers of one run folder.
+
+    Returns ``gap_s`` (no-contact time of the traverse at the first kinematic
+    reversal, 0 if the handover has no gap, nan if no reversal in the run),
+    ``tension_fluctuation_N`` (max - min of the tension at the node nearest the
+    traverse plane within [-0.5, +1.0] ms of the kinematic reversal),
+    ``max_vane_force_N``, ``t_reversal_s`` (release of the departing vane by
+    kinematics), ``node``.
+    """
+    from ._winder_sections import _traverse_geometry
+
+    run_dir = Path(run_dir)
+    summary = json.loads((run_dir / "summary.json").read_text())
+    tr = summary["scene"]["traverse"]
+    g = _traverse_geometry(tr)
+    t_end = summary["t_last_s"] or 0.0
+    release = g.reach_times(t_end, "A")
+    arrive = g.reach_times(t_end, "B")
+    t_rev = float(min(release[0], arrive[0])) if release.size and arrive.size else math.nan
+    node = _node_near_plane(summary)
+    ten = _nodal_tension(run_dir, node, summary)
+    gap = math.nan
+    if math.isfinite(t_rev):
+        revs = [r for r in summary.get("reversals", []) if abs(r["time_s"] - t_rev) < 1e-3]
+        gap = revs[0]["gap_s"] if revs else math.nan
+    win = ten[(ten["t_s"] >= t_rev - 5e-4) & (ten["t_s"] <= t_rev + 1e-3)] if math.isfinite(t_rev) else ten[:0]
+    fluct = float(win["tension_N"].max() - win["tension_N"].min()) if len(win) else math.nan
+    return {"gap_s": gap, "tension_fluctuation_N": fluct, "t_reversal_s": t_rev, "node": node,
+            "max_vane_force_N": summary.get("max_vane_contact_force_N", math.nan),
+            "status": summary["status"]}
+
+
+def paper_comparison(run_dir: str | Path) -> pd.DataFrame:
+    """Our numbers beside the paper's, with the physical explanation of each difference."""
+    run_dir = Path(run_dir)
+    summary = json.loads((run_dir / "summary.json").read_text())
+    sc = summary["scene"]
+    node = _node_near_plane(summary)
+    ten = _nodal_tension(run_dir, node, summary)
+    t_last = summary["t_last_s"] or 0.0
+    ramp = sc["transport"]["ramp_s"]
+    early = ten[ten["t_s"] <= max(1e-3, 3 * ramp)]
+    late = ten[ten["t_s"] >= min(2e-3, 0.5 * t_last)]
+    rev = reversal_metrics(run_dir)
+    v = abs(sc["transport"]["speed_m_s"])
+    vt = sc["traverse"]["traverse_speed_m_s"]
+    rho_a, ea = sc["filament"]["linear_density_kg_m"], sc["filament"]["axial_stiffness_N"]
+    step = v * math.sqrt(ea * rho_a)          # v A sqrt(E rho) = v sqrt(EA rhoA)
+    T = sc["tension"]["force_N"]
+    rows = [
+        ("start-up tension peak [N]", PAPER["startup_peak_N"], float(early["tension_N"].max()) if len(early) else math.nan,
+         f"a velocity-step artefact: an instantaneous start gives dT = v sqrt(EA rhoA) = {step:.3g} N "
+         f"(physics.md §3.3); our line speed ramps over {ramp:.2g} s, so the peak depends on the ramp"),
+        ("plateau tension [N]", PAPER["plateau_N"], float(late["tension_N"].median()) if len(late) else math.nan,
+         f"below the {T} N applied at the tension node: T - rhoA v^2 = {T - rho_a * v * v:.3g} N in the moving "
+         "span, minus capstan friction at eyelet and vanes; the paper's 0.2 N fits the same reasoning"),
+        ("no-contact time at reversing [s]", PAPER["gap_s"], rev["gap_s"],
+         "set by the vane handover timing (handover_offset_s) and by how far the released filament springs "
+         "back before the arriving vane catches it; see the sweep; not measurable from one 4000 Hz reversal"),
+        ("maximum vane contact force [N]", PAPER["max_vane_force_N"], rev["max_vane_force_N"],
+         f"an impact: quasi-statically a {T} N string can push back at most 2T sin(theta/2) <= {2 * T:.2g} N; "
+         "the impact peak scales as K^0.4 (m v^2)^0.6 with the element mass, so it is mesh- and K-dependent "
+         "(physics.md §3.3), and output sampling under-resolves impacts shorter than output_dt_s"),
+        ("transport distance [mm]", PAPER["transport_mm"], v * t_last * 1e3,
+         "kinematics: line speed x simulated time"),
+        ("traverse distance [mm]", PAPER["traverse_mm"], vt * max(t_last - sc["traverse"]["ramp_s"] / 2, 0.0) * 1e3,
+         "kinematics: mean traverse speed x time on the rotor clock (the rotor ramp costs half its length)"),
+    ]
+    return pd.DataFrame(rows, columns=["quantity", "paper", "filwind", "explanation"])
+
+
+def write_figures(run_dir: str | Path, out: str | Path) -> list[Path]:
+    """Figures 10, 11, 12a, 12b of the paper from one run folder."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from filwind._io import atomic_path
+
+    run_dir, out = Path(run_dir), Path(out)
+    summary = json.loads((run_dir / "summary.json").read_text())
+    nodes = pd.read_parquet(run_dir / "nodes.parquet")
+    contacts = pd.read_parquet(run_dir / "contacts.parquet")
+    times = np.unique(nodes["t_s"].to_numpy())
+    written = []
+
+    def save(fig, name):
+        path = out / name
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, format="png", dpi=110)
+        plt.close(fig)
+        written.append(path)
+
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(8, 4.5), sharey=True)
+    for t in FIG10_TIMES:
+        if t > times[-1] + 1e-12:
+            continue
+        ti = times[np.argmin(np.abs(times - t))]
+        snap = nodes[nodes["t_s"] == ti].sort_values("node")
+        ax1.plot(snap["x_m"] * 1e3, snap["z_m"] * 1e3, ".-", label=f"t = {ti:.4f} s")
+        ax2.plot(snap["y_m"] * 1e3, snap["z_m"] * 1e3, ".-")
+    ax1.axhline(summary["scene"]["traverse"]["plane_z_m"] * 1e3, color="0.7", lw=0.8, ls="--")
+    ax1.set_xlabel("x (traverse) [mm]")
+    ax1.set_ylabel("z [mm]")
+    ax2.set_xlabel("y [mm]")
+    ax1.legend(fontsize=7)
+    fig.suptitle("Filament shape (cf. paper Fig. 10)")
+    save(fig, "fig10_shape.png")
+
+    fig, axes = plt.subplots(3, 1, figsize=(6, 6), sharex=True)
+    for node in (1, 3):
+        sub = nodes[nodes["node"] == node].sort_values("t_s")
+        for ax, c in zip(axes, ("x_m", "y_m", "z_m")):
+            ax.plot(sub["t_s"], (sub[c] - sub[c].iloc[0]) * 1e3, label=f"Node {node}")
+            ax.set_ylabel(f"Δ{c[0]} [mm]")
+    axes[0].legend(fontsize=7)
+    axes[-1].set_xlabel("t [s]")
+    fig.suptitle("Node displacements (cf. paper Fig. 11)")
+    save(fig, "fig11_nodes.png")
+
+    node = _node_near_plane(summary)
+    ten = _nodal_tension(run_dir, node, summary)
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    ax.plot(ten["t_s"], ten["tension_N"], lw=0.8)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel(f"tension at Node {node} [N]")
+    ax.set_title("Tension near the traverse guide (cf. paper Fig. 12a)")
+    fig.tight_layout()
+    save(fig, "fig12a_tension.png")
+
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    for body, g in contacts[contacts["body"].astype(str).str.startswith("vane_")].groupby("body"):
+        if g["normal_N"].max() > 0:
+            ax.plot(g["t_s"], g["normal_N"], lw=0.8, label=str(body))
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("vane contact force [N]")
+    ax.set_title("Vane contact force (cf. paper Fig. 12b)")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    save(fig, "fig12b_vane_force.png")
+    return written
+
+
+def _markdown(df: pd.DataFrame) -> str:
+    cols = list(df.columns)
+    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    for _, r in df.iterrows():
+        lines.append("| " + " | ".join(f"{v:.4g}" if isinstance(v, float) else str(v) for v in r) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def _write_text(path: Path, text: str) -> None:
+    from filwind._io import atomic_path
+    with atomic_path(path) as tmp:
+        tmp.write_text(text)
+
+
+def _sweep(scene_path, offsets, out: Path) -> tuple[pd.DataFrame, bool]:
+    from ._scene import parse_scene
+    from filwind._schema import load_toml
+
+    raw = load_toml(scene_path)
+    rows, ok = [], True
+    for off in offsets:
+        r = copy.deepcopy(raw)
+        r["traverse"]["handover_offset_s"] = float(off)
+        scene = parse_scene(r, file=scene_path)
+        folder = out / f"offset_{off:+.2e}"
+        sr = _run_scene(scene, folder)
+        ok &= sr.result.status == "finished"
+        m = reversal_metrics(folder)
+        omega = sr.scene.resolved["traverse"]["rotor_speed_rpm"] * 2 * math.pi / 60
+        rows.append({"handover_offset_s": float(off), "rotor_b_phase_error_deg": math.degrees(omega * off),
+                     "no_contact_s": m["gap_s"], "tension_fluctuation_N": m["tension_fluctuation_N"],
+                     "max_vane_force_N": m["max_vane_force_N"], "status": m["status"]})
+    return pd.DataFrame(rows), ok
+
+
+def _plot_sweep(df: pd.DataFrame, path: Path) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from filwind._io import atomic_path
+
+    fig, ax = plt.subplots(figsize=(6, 3.8))
+    ax.plot(df["handover_offset_s"] * 1e3, df["no_contact_s"] * 1e3, "o-", label="no-contact time [ms]")
+    ax.plot(df["handover_offset_s"] * 1e3, df["tension_fluctuation_N"], "s-", label="tension fluctuation [N]")
+    ax.axvline(-0.21, color="0.6", ls="--", lw=0.8, label="paper: arrive 0.21 ms early")
+    ax.set_xlabel("handover offset [ms] (arriving vane late > 0)")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=110)
+    plt.close(fig)
+
+
+def run(args: argparse.Namespace) -> int:
+    from filwind._errors import UserError
+
+    out = Path(args.out)
+    try:
+        offsets = [float(x) for x in args.offsets.split(",") if x.strip()]
+    except ValueError as err:
+        raise UserError("must be comma-separated numbers [s]", field="--offsets", value=args.offsets) from err
+    main_scene = args.scene or str(_SCENES / ("paper_reversing_quick.toml" if args.quick else "paper_reversing.toml"))
+    sr = _run_scene(_load(main_scene), out / "run")
+    ok = sr.result.status == "finished"
+    write_figures(out / "run", out)
+    table = paper_comparison(out / "run")
+    from filwind._io import write_table
+    write_table(table, out / "comparison", fmt="csv")
+    _write_text(out / "comparison.md", _markdown(table))
+    print(_markdown(table[["quantity", "paper", "filwind"]]))
+    if not args.no_sweep:
+        sweep_scene = args.sweep_scene or str(_SCENES / "paper_reversing_quick.toml")
+        df, ok_sweep = _sweep(sweep_scene, offsets, out / "sweep")
+        ok &= ok_sweep
+        write_table(df, out / "sweep", fmt="csv")
+        _write_text(out / "sweep.md", _markdown(df))
+        _plot_sweep(df, out / "sweep.png")
+        print(_markdown(df))
+    return 0 if ok else 1
