@@ -8,10 +8,19 @@ from ._loads import EndTension, Gravity, HarmonicMotion, Restraint, TransportSpe
 from ._model import FilamentModel, PointKinematics, StaticResult, TripletAccumulator, solve_static
 from ._outputs import write_outputs
 from ._scene import Scene, SceneRun, build_model, load_scene, parse_scene, simulate_scene
+from ._contact import (NORMAL_LAWS, ConstantMu, CoulombFriction, LinearMu, NormalLaw, hertz_stiffness,
+                       make_normal_law)
+from ._events import contact_events, reversals
+from ._friction import FrictionFit, fit_friction, read_readings
+from ._geometry import closest_on_elements
+from ._traverse import Blade, TraverseGeometry, design_traverse
 
 __all__: list[str] = ["simulate", "SimulationResult", "INTEGRATORS", "Integrator",
                       "IntegratorOptions", "get_integrator",
                       "FilamentModel", "PointKinematics", "TripletAccumulator", "StaticResult",
                       "solve_static", "EndTension", "Gravity", "HarmonicMotion", "Restraint",
                       "TransportSpeed", "Scene", "SceneRun", "load_scene", "parse_scene",
-                      "build_model", "simulate_scene", "write_outputs"]
+                      "build_model", "simulate_scene", "write_outputs",
+                      "NORMAL_LAWS", "NormalLaw", "make_normal_law", "hertz_stiffness", "CoulombFriction",
+                      "LinearMu", "ConstantMu", "contact_events", "reversals", "FrictionFit", "fit_friction",
+                      "read_readings", "closest_on_elements", "Blade", "TraverseGeometry", "design_traverse"]
