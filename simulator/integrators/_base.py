@@ -38,7 +38,7 @@ from filwind import UserError
 
 from .._system import MechanicalSystem
 
-__all__ = ["Integrator", "IntegratorOptions"]
+__all__ = ["Integrator", "IntegratorOptions", "FixedGrid"]
 
 
 @dataclass(frozen=True)
@@ -64,7 +64,8 @@ class IntegratorOptions:
         step-size collapse.
     fixed_step : bool
         ``generalized-alpha`` only: constant step ``step_s``, no error control
-        (a Newton failure then ends the run instead of shrinking the step).
+        (a Newton failure splits that step into halving substeps, then the
+        nominal step resumes).
     spectral_radius : float
         ``generalized-alpha`` only: high-frequency spectral radius
         ``rho_inf`` in [0, 1]; 1 = no numerical dissipation (trapezoidal),
@@ -245,3 +246,39 @@ class Integrator:
         """``system.accelerations`` with the evaluation counted."""
         self.n_rhs += 1
         return self.system.accelerations(t, q, v)
+
+
+class FixedGrid:
+    """Steps of a fixed-step implicit method: the grid ``t0 + k h``, with recovery.
+
+    A Newton failure at a grid step splits what is left of it into twice as
+    many equal substeps (as Exudyn's ``adaptiveStep`` does for its fixed-step
+    solvers); once the grid point is reached the nominal step resumes. Grid
+    points are computed from ``t0`` and ``k`` (no round-off accumulation); the
+    last one is ``t_bound``.
+    """
+
+    def __init__(self, t0: float, h: float, t_bound: float, *, min_step_s: float) -> None:
+        self.t0, self.h, self.t_bound, self.min_step_s = t0, h, t_bound, min_step_s
+        self.k = 0          # grid points reached
+        self.parts = 1      # substeps left to the next grid point
+
+    def _grid(self) -> float:
+        g = self.t0 + (self.k + 1) * self.h
+        return self.t_bound if g > self.t_bound - 1e-9 * self.h else g
+
+    def target(self, t: float) -> float:
+        """End of the next (sub)step from the current time `t`."""
+        g = self._grid()
+        return g if self.parts == 1 else t + (g - t) / self.parts
+
+    def accepted(self, t1: float) -> None:
+        if t1 >= self._grid():
+            self.k, self.parts = self.k + 1, 1
+        else:
+            self.parts -= 1
+
+    def split(self, t: float) -> bool:
+        """Halve the substeps after a failure; False once they would fall below the minimum."""
+        self.parts *= 2
+        return (self._grid() - t) / self.parts >= self.min_step_s

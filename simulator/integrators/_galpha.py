@@ -10,7 +10,7 @@ import scipy.sparse.linalg as spla
 from scipy.linalg.lapack import dgbtrf as _dgbtrf
 from scipy.linalg.lapack import dgbtrs as _dgbtrs
 
-from ._base import Integrator
+from ._base import FixedGrid, Integrator
 
 __all__ = ["GeneralizedAlpha", "galpha_coefficients"]
 
@@ -117,7 +117,9 @@ class GeneralizedAlpha(Integrator):
     ``h err^(-1/3)`` with safety 0.9, limited to a factor 0.2..2, small
     increases (< 25 %) skipped to keep the factorisation. A Newton failure
     halves the step (after one retry with fresh Jacobians); below
-    ``min_step_s`` the step fails. Assumption: after a step change the
+    ``min_step_s`` the step fails. With ``fixed_step`` the step is constant
+    except that a Newton failure splits the current grid step into halving
+    substeps (:class:`~simulator.integrators._base.FixedGrid`). Assumption: after a step change the
     pseudo-acceleration history is kept as is, which costs a local
     first-order error that the controller absorbs (no variable-step
     correction of the alpha coefficients).
@@ -148,7 +150,8 @@ class GeneralizedAlpha(Integrator):
         self._lam = self._initial_multipliers()
         self._newton_tol = max(10 * np.finfo(float).eps / options.rtol,
                                min(0.03, options.rtol ** 0.5))
-        self._t0 = self.t
+        self._grid = (FixedGrid(self.t, float(options.step_s), self.t_bound,
+                                min_step_s=options.min_step_s) if options.fixed_step else None)
         self._jac = None          # (K, D) last evaluated
         self._jac_fresh = False   # evaluated for the current step attempt
         self._lu = None
@@ -219,20 +222,19 @@ class GeneralizedAlpha(Integrator):
                 h = min(self.h, self.t_bound - self.t)
                 t1 = self.t_bound if self.t_bound - (self.t + h) < 1e-9 * h else self.t + h
             else:
-                t1 = self._t0 + (self.n_steps + 1) * self.h
-                if t1 > self.t_bound - 1e-9 * self.h:
-                    t1 = self.t_bound
+                t1 = self._grid.target(self.t)
             h = t1 - self.t
             ok, n_iter, state = self._newton(h, t1)
             if not ok:
                 if not self._jac_fresh:
                     self._evaluate_jacobians(self.t, self.q, self.v)
                     continue
-                if not self.adaptive:
-                    return False, (f"Newton did not converge in {opts.newton_max_iter} iterations "
-                                   f"with the fixed step h = {h:.3g} s; reduce integrator.step_s "
-                                   f"or use the adaptive mode")
                 self.n_rejected += 1
+                if not self.adaptive:
+                    if self._grid.split(self.t):
+                        continue
+                    return False, (f"Newton failed to converge even with substeps of the fixed "
+                                   f"step down to integrator.min_step_s = {opts.min_step_s:.3g} s")
                 self.h = 0.5 * h
                 if self.h < opts.min_step_s:
                     return False, (f"Newton failed to converge at the minimum step "
@@ -256,6 +258,8 @@ class GeneralizedAlpha(Integrator):
                 if t1 < self.t_bound:  # keep the controller's step, not the clipped last one
                     self.h = min(h * factor, opts.max_step_s)
             break
+        if self._grid is not None:
+            self._grid.accepted(t1)
         self.t, self.q, self.v, self.a = t1, q1, v1, qdd1
         self._abar, self._lam = abar1, lam1
         if n_iter > 3:

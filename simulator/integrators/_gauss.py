@@ -9,7 +9,7 @@ import scipy.sparse as sp
 
 from filwind import UserError
 
-from ._base import Integrator
+from ._base import FixedGrid, Integrator
 from ._galpha import _Factorization
 
 __all__ = ["GaussLegendre"]
@@ -45,10 +45,12 @@ class GaussLegendre(Integrator):
     banded LU, one factorisation per Jacobian); the same convergence test on
     the stage positions, rate memory and Jacobian refresh as
     ``generalized-alpha``; the stages start from ``a(t_n)`` extrapolated
-    linearly with the previous step. A Newton failure with fresh Jacobians ends the run
-    (fixed step: reduce ``integrator.step_s``). The end-of-step acceleration
+    linearly with the previous step. The end-of-step acceleration
     (one more evaluation) feeds the quintic Hermite dense output and the next
-    step's initial guess.
+    step's initial guess. A Newton failure with fresh Jacobians splits the
+    current step into halving substeps
+    (:class:`~simulator.integrators._base.FixedGrid`) until it converges or
+    the substep falls below ``min_step_s``.
 
     Assumptions: no kept algebraic constraints (``n_constraints == 0``; the
     fixed and prescribed coordinates of the model are eliminated exactly).
@@ -70,7 +72,8 @@ class GaussLegendre(Integrator):
         n = system.n
         self._M = sp.csc_matrix(system.mass)
         self._mass_dot = self._M.toarray().dot if n <= 300 else self._M.dot
-        self._t0 = self.t
+        self._grid = FixedGrid(self.t, float(options.step_s), self.t_bound,
+                               min_step_s=options.min_step_s)
         self._tol = max(10 * np.finfo(float).eps / options.rtol, min(0.03, options.rtol ** 0.5))
         self._jac = None
         self._lu = None
@@ -87,24 +90,25 @@ class GaussLegendre(Integrator):
         return lu.ok
 
     def _step_impl(self) -> tuple[bool, str]:
-        t1 = self._t0 + (self.n_steps + 1) * self.h
-        if t1 > self.t_bound - 1e-9 * self.h:
-            t1 = self.t_bound
-        h = t1 - self.t
         fresh = False
         if self._jac is None or not self.options.jacobian_reuse:
             self._evaluate_jacobians()
             fresh = True
         while True:
+            t1 = self._grid.target(self.t)
+            h = t1 - self.t
             ok, n_iter, K = self._newton(h)
             if ok:
                 break
-            if fresh:
-                return False, (f"Newton did not converge in {self.options.newton_max_iter} "
-                               f"iterations with the fixed step h = {h:.3g} s; reduce "
-                               f"integrator.step_s or use generalized-alpha")
-            self._evaluate_jacobians()
-            fresh = True
+            if not fresh:
+                self._evaluate_jacobians()
+                fresh = True
+                continue
+            self.n_rejected += 1
+            if not self._grid.split(self.t):
+                return False, (f"Newton failed to converge even with substeps of the fixed step "
+                               f"down to integrator.min_step_s = {self.options.min_step_s:.3g} s")
+        self._grid.accepted(t1)
         # K is (n, 2): column i = stage acceleration K_i
         self.q = self.q + h * self.v + (h * h) * (K @ _BA)
         self.v = self.v + h * (K @ _B)

@@ -129,13 +129,41 @@ def test_step_size_collapse_is_reported():
     assert "stopped at t = " in res.message
 
 
-def test_fixed_step_newton_failure_says_what_to_change():
+@pytest.mark.parametrize("name, opts", [
+    ("generalized-alpha", IntegratorOptions(step_s=1e-3, fixed_step=True, min_step_s=1e-7)),
+    ("gauss-legendre", IntegratorOptions(step_s=1e-3, min_step_s=1e-7)),
+])
+def test_fixed_step_newton_failure_substeps_then_reports(name, opts):
     system = _BlowsUpAt([[1.0]], [[0.0]], [[1.0]], [1.0], [0.0])
     with np.errstate(invalid="ignore"):
-        res = simulate(system, t_end_s=1.0, output_dt_s=0.01, integrator="generalized-alpha",
-                       options=IntegratorOptions(step_s=1e-3, fixed_step=True))
-    assert res.status == "failed" and "integrator.step_s" in res.message
+        res = simulate(system, t_end_s=1.0, output_dt_s=0.01, integrator=name, options=opts)
+    assert res.status == "failed"
+    assert "substeps of the fixed step down to integrator.min_step_s" in res.message
     assert res.t_s[-1] == pytest.approx(0.5)
+    assert res.rejected_steps >= 10  # 1e-3 halved past 1e-7
+
+
+@pytest.mark.parametrize("name, opts", [
+    ("generalized-alpha", IntegratorOptions(step_s=3e-4, fixed_step=True)),
+    ("gauss-legendre", IntegratorOptions(step_s=3e-4)),
+])
+def test_fixed_step_recovers_from_an_impulsive_start(name, opts):
+    """Steel cantilever under a suddenly applied tip load 3 EI/L^2: Newton fails on the
+    first full step (the predictor leaves the linear range); substeps recover and the
+    tip, which moves 0.6 m in 6 ms, agrees with adaptive generalised-alpha (rtol 1e-8)
+    to 1e-3 L (generalised-alpha's second-order error at this step is ~4e-4 L)."""
+    from simulator._bench_work_precision import CASES
+    from simulator._scene import build_model, parse_scene
+
+    raw = CASES["cantilever"].raw(4)
+    model = build_model(parse_scene(raw))
+    res = simulate(model, t_end_s=6e-3, output_dt_s=3e-3, integrator=name, options=opts)
+    assert res.success, res.message
+    assert res.rejected_steps >= 1
+    ref = simulate(model, t_end_s=6e-3, output_dt_s=3e-3, integrator="generalized-alpha",
+                   rtol=1e-8, atol=1e-10)
+    tip = [model.positions(model.full_state(r.t_s[-1], r.q[-1], r.v[-1])[0])[-1] for r in (res, ref)]
+    assert np.linalg.norm(tip[0] - tip[1]) <= 1e-3 * 2.0
 
 
 def test_wall_limit_returns_partial_result():
