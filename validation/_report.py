@@ -321,8 +321,8 @@ def write_report(validation: Validation, out_dir: str | os.PathLike, *,
         parts.append("<p>No statement could be made (see status).</p>")
     parts.append("<h2>Numerical error of the simulation next to the validation error</h2>")
     if v.statements:
-        rows = [{"quantity": s.quantity, "u_num [s]": s.u_num, "|E| [s]": abs(s.E), "u_val [s]": s.u_val,
-                 "u_num / |E|": s.u_num / abs(s.E) if s.E else np.nan,
+        rows = [{"quantity": s.quantity, "unit": s.unit, "u_num": s.u_num, "|E|": abs(s.E),
+                 "u_val": s.u_val, "u_num / |E|": s.u_num / abs(s.E) if s.E else np.nan,
                  "u_num source": s.sources.get("u_num", "")} for s in v.statements]
         parts.append(_table(pd.DataFrame(rows)))
     if len(numerical):

@@ -603,16 +603,20 @@ def validate(sim_dir: str | os.PathLike, track_dir: str | os.PathLike, *, camera
         estimates["fitted"] = pool_fitted(fitted)
         if len(ho):
             ho = _attach_fitted(ho, fitted)
-    # numerical uncertainty of the simulated gap quantities from refinement runs
-    numerical = _refinement(refinement, bodies=vane_bodies, exposure_s=exp,
-                            threshold_m=threshold_m, frame_period_s=T_f)
+    # scalar QoIs of the model, and their numerical uncertainty from refinement runs
+    valid = np.isfinite(w_cam)
+    qoi_args = dict(camera=camera, stations=stations_px, axis=station_axis, t_on_sim=t_on_sim,
+                    valid=valid, scale=scale, exposure_s=exp, bodies=vane_bodies,
+                    threshold_m=threshold_m, frame_period_s=T_f, window=(t0_sim, t1_sim))
+    numerical = _refinement(refinement, lambda rec: _scalar_qois(rec, **qoi_args))
     statements = []
+    in_src = ("from the scene's uncertain parameters (given)" if u_input_s > 0
+              else "not evaluated (no input-parameter study given)")
+    statements += _vv_excursions(comparisons, numerical, scale=scale, camera=camera)
     if len(gap_sim):
         sel = gap_sim[gap_sim["in_footage"]] if gap_sim["in_footage"].any() else gap_sim
         u_cal = _threshold_sensitivity(gaps, sel, exposure_s=exp, threshold_m=threshold_m,
                                        frame_period_s=T_f, camera=camera)
-        in_src = ("from the scene's uncertain parameters (given)" if u_input_s > 0
-                  else "not evaluated (no input-parameter study given)")
         est = estimates.get("counting")
         if est and np.isfinite(sel["visible_s"]).all():
             num = numerical.get("gap_camera_s", {})
@@ -635,7 +639,7 @@ def validate(sim_dir: str | os.PathLike, track_dir: str | os.PathLike, *, camera
     partial = [c.name for c in comparisons if c.status == "partial"]
     if partial:
         notes.append(f"partial overlap or undefined metrics: {', '.join(partial)}")
-    if not statements:
+    if not any("gap" in st.quantity for st in statements):
         notes.append("no V&V 20 gap statement (needs simulated contacts and tracked vanes)")
     status = "partial" if (failed or partial or not statements) else "ok"
     msg = "; ".join([alignment.message] + notes)
@@ -646,6 +650,42 @@ def validate(sim_dir: str | os.PathLike, track_dir: str | os.PathLike, *, camera
 
 
 _NO_NUM = "not evaluated (no refinement runs given)"
+
+
+def _vv_excursions(comparisons, numerical, *, scale, camera) -> list[ValidationStatement]:
+    """V&V 20 for the traverse excursion (peak-to-peak position) at each station [m].
+
+    S and D are taken over the same frames (camera model applied to S). u_D:
+    tracker noise on the extreme frames, ``sqrt(2) sigma`` with ``sigma`` from
+    the second differences of the measured series (white-noise estimate, an
+    upper bound where the signal curves), and the relative image-scale
+    uncertainty of a fitted camera times D.
+    """
+    out = []
+    cov = getattr(camera, "cov", None)
+    s_px = getattr(camera, "scale_px_m", None)
+    rel = math.sqrt(max(np.asarray(cov)[0, 0], 0.0)) / s_px if cov is not None and s_px else 0.0
+    for c in comparisons:
+        if c.unit != "px" or c.scores is None:
+            continue
+        ok = np.isfinite(c.measured) & np.isfinite(c.simulated)
+        m, sm = c.measured[ok], c.simulated[ok]
+        S, D = float(np.ptp(sm)) * scale, float(np.ptp(m)) * scale
+        sigma = float(np.std(np.diff(m, 2)) / math.sqrt(6)) * scale if m.size > 3 else 0.0
+        u_noise, u_cal = math.sqrt(2) * sigma, rel * D
+        key = f"excursion_station_{c.name.split('_')[-1]}_m"
+        num = numerical.get(key, {})
+        u_num = num.get("u_num", 0.0)
+        u_num = u_num if math.isfinite(u_num) else 0.0
+        sources = {"u_num": num.get("source", _NO_NUM),
+                   "u_input": "not evaluated (no input-parameter study given)",
+                   "u_D": f"tracker noise {u_noise:.3g} m on the extreme frames (second differences); "
+                          f"image scale {u_cal:.3g} m"}
+        out.append(validation_statement(S, D, u_num=u_num, u_input=0.0,
+                                        u_D=math.hypot(u_noise, u_cal), k=2.0,
+                                        quantity=f"traverse excursion at {c.name}", unit="m",
+                                        sources=sources))
+    return out
 
 
 def _compare(name, unit, t, measured, simulated, scale, metrics, *, where) -> Comparison:
@@ -766,8 +806,41 @@ def _threshold_sensitivity(gaps, sel, *, exposure_s, threshold_m, frame_period_s
     return float(abs(hi.loc[idx, "visible_s"].mean() - lo.loc[idx, "visible_s"].mean()) / 2)
 
 
-def _refinement(runs, *, bodies, exposure_s, threshold_m, frame_period_s) -> dict:
-    """GCI of the simulated gap quantities over refinement runs (h, dir), finest first."""
+def _scalar_qois(rec: SimulationRecord, *, camera, stations, axis, t_on_sim, valid, scale,
+                 exposure_s, bodies, threshold_m, frame_period_s, window) -> dict[str, float]:
+    """Scalar quantities of interest of one simulation, processed as the camera sees it.
+
+    ``excursion_station_k_m``: peak-to-peak traverse position at station k over
+    the frames where the footage has it (``valid``, (n_frames, n_stations));
+    ``gap_camera_s`` / ``gap_contact_s``: mean camera-model / zero-force gap of
+    the handovers inside the footage's simulated interval ``window``.
+    """
+    el = (rec.summary.get("model") or {}).get("element_length_m")
+    t, pts = _hermite_points(rec.nodes, el)
+    px = project(camera, pts.reshape(-1, 3)).reshape(pts.shape[0], pts.shape[1], 2)
+    w = station_positions(list(px), stations, axis=axis)
+    out: dict[str, float] = {}
+    for j in range(len(stations)):
+        sim_j = exposed_signal(t, w[:, j], t_on_sim, exposure_s=exposure_s)
+        ok = valid[:, j] & np.isfinite(sim_j)
+        out[f"excursion_station_{j + 1}_m"] = float(np.ptp(sim_j[ok])) * scale if ok.sum() > 1 \
+            else math.nan
+    _, gs = _gap_qois(rec, bodies=bodies, exposure_s=exposure_s, threshold_m=threshold_m,
+                      frame_period_s=frame_period_s)
+    if len(gs):
+        inside = (gs["start_s"] >= window[0]) & (gs["end_s"] <= window[1])
+        gs = gs[inside] if inside.any() else gs
+        out["gap_camera_s"] = float(gs["visible_s"].mean())
+        out["gap_contact_s"] = float(gs["duration_s"].mean())
+    return out
+
+
+def _refinement(runs, qois) -> dict:
+    """GCI of every scalar QoI over refinement runs (h, dir), finest first.
+
+    ``qois(record) -> dict`` computes the quantities of one run (the same
+    processing as for the validated run).
+    """
     runs = list(runs)
     if not runs:
         return {}
@@ -775,19 +848,16 @@ def _refinement(runs, *, bodies, exposure_s, threshold_m, frame_period_s) -> dic
         raise UserError("give 2 or 3 refinement runs (h, folder)", field="refinement",
                         value=len(runs))
     h = [float(r[0]) for r in runs]
-    cam, con = [], []
-    for _, d in runs:
-        rec = read_simulation(d)
-        _, gs = _gap_qois(rec, bodies=bodies, exposure_s=exposure_s, threshold_m=threshold_m,
-                          frame_period_s=frame_period_s)
-        if not len(gs):
-            return {"status": "failed", "message": f"no simulated gap in refinement run {d}"}
-        cam.append(float(gs["visible_s"].mean()))
-        con.append(float(gs["duration_s"].mean()))
+    values = [qois(read_simulation(d)) for _, d in runs]
     out: dict[str, Any] = {"h": h, "runs": [str(r[1]) for r in runs]}
-    for key, phi in (("gap_camera_s", cam), ("gap_contact_s", con)):
+    hs = ", ".join(f"{x:.3g}" for x in h)
+    for key in values[0]:
+        phi = [v.get(key, math.nan) for v in values]
+        if not all(math.isfinite(x) for x in phi):
+            out[key] = {"phi": phi, "u_num": math.nan, "status": "failed",
+                        "source": f"not available in every refinement run ({hs} s)"}
+            continue
         gc: GridConvergence = grid_convergence(phi, h, formal_order=None if len(h) == 3 else 2.0)
-        hs = ", ".join(f"{x:.3g}" for x in h)
         if math.isfinite(gc.u_num):
             u, how = gc.u_num, f"time-step GCI over h = {hs} s (p = {gc.p:.3g}) {gc.message}"
         else:

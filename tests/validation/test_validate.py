@@ -174,12 +174,18 @@ def test_validate_recovers_offset_positions_and_gap(folders):
     fit = v.gap_estimates["fitted"]
     assert abs(fit.duration_s - 240e-6) < 3 * fit.u_duration_s
     # simulated: 210 us, seen through a camera with no exposure and zero threshold
-    sv = v.statements[0]
+    sv = next(s for s in v.statements if "counting" in s.quantity)
     assert sv.S == pytest.approx(210e-6, abs=0.5e-6)
     assert sv.E == pytest.approx(sv.S - cnt.duration_s)
-    fitted_statement = v.statements[1]
+    fitted_statement = next(s for s in v.statements if "fitted" in s.quantity)
     assert fitted_statement.E == pytest.approx(-30e-6, abs=3 * fitted_statement.u_val)
     assert fitted_statement.resolved            # 30 us difference against ~1 us uncertainty
+    # the traverse excursion at each station: same filament on both sides, so the
+    # comparison error is within the stated validation uncertainty (tracker noise 0.1 px)
+    exc = [s for s in v.statements if "excursion" in s.quantity]
+    assert len(exc) == 3
+    for s in exc:
+        assert s.D > 1e-3 and abs(s.E) <= 2 * s.u_val + 1e-6 and s.u_D > 0
 
 
 def test_validate_reports_no_overlap_and_bad_tables(folders, tmp_path):
