@@ -50,6 +50,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from filwind import UserError
 from filwind._io import write_json, write_table
 
 from ._bench_work_precision import AREA, E_POY, filament_scene, string_frequency
@@ -115,12 +116,17 @@ def stability_cases(*, quick: bool = False) -> list[StabilityCase]:
 
 def run_one(model, raw: dict, integrator: str, options: IntegratorOptions, *,
             max_wall_s: float):
-    """Simulate with energy bookkeeping; the supercritical check of the scene API first."""
+    """Simulate with energy bookkeeping; ``(None, reason)`` when the scene API's supercritical
+    check or the integrator refuses the model."""
     regime = model.transport_regime()
     if regime is not None:
         return None, regime
-    res = simulate(model, t_end_s=raw["scene"]["t_end_s"], output_dt_s=raw["scene"]["output_dt_s"],
-                   integrator=integrator, options=options, max_wall_s=max_wall_s)
+    try:
+        res = simulate(model, t_end_s=raw["scene"]["t_end_s"],
+                       output_dt_s=raw["scene"]["output_dt_s"], integrator=integrator,
+                       options=options, max_wall_s=max_wall_s)
+    except UserError as err:  # the integrator refuses the model (e.g. kept constraints)
+        return None, str(err)
     return res, res.message
 
 
