@@ -387,9 +387,10 @@ class Traverse(ContactBody):
     """The six vanes of a :class:`~simulator._traverse.TraverseGeometry` and its guide slot.
 
     Bodies are named ``vane_A1`` .. ``vane_B3`` and ``slot_1``, ``slot_2`` (the
-    two slot edges, straight segments along the path at ``y_path +- (gap/2 +
-    edge radius)`` in the traverse plane; ``gap`` is the filament diameter plus
-    ``slot_clearance_m``).
+    two sides of the guide slot: straight edges along the path at ``y_path +-
+    (gap/2 + edge radius)``, at the traverse plane and at both blade planes, so
+    a vane cannot drag the filament out of the path across it; ``gap`` is the
+    filament diameter plus ``slot_clearance_m``).
     """
 
     def __init__(self, law, friction, geometry: TraverseGeometry, *, slot_clearance_m: float,
@@ -409,9 +410,11 @@ class Traverse(ContactBody):
         self.slots = []
         if self.clearance >= 0:
             off = self.r_f + self.clearance / 2 + self.slot_edge
+            # the guide plate spans both blade planes: edges at the plane and at each blade plane
+            zs = sorted({g.z_plane_m} | {float(r.pivot[2]) for r in g.rotors})
             for sgn, label in ((1.0, "slot_1"), (-1.0, "slot_2")):
                 y = g.y_path_m + sgn * off
-                seg = SegmentsTarget([[-half, y, g.z_plane_m]], [[half, y, g.z_plane_m]])
+                seg = SegmentsTarget([[-half, y, z] for z in zs], [[half, y, z] for z in zs])
                 self.slots.append(Shape(label, seg, self.slot_edge, _constant_velocity(np.zeros(3))))
 
     def shapes(self, t, box):
