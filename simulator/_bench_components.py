@@ -4,10 +4,10 @@ The same string-only scene (the paper's filament as a pinned taut string,
 ``_bench_work_precision.filament_scene``, 22 elements like the paper's mesh)
 is timed in fresh interpreter processes in three configurations:
 
-- ``absent``: the contact, body, traverse, geometry and friction modules are
-  blocked from import (``sys.modules[name] = None``; the winder-section module
-  the scene loader imports is an empty stand-in), so the package runs without
-  any contact code;
+- ``absent``: the contact, body, traverse, geometry, friction and
+  winder-section modules are replaced by empty stand-ins before the package is
+  imported (every name the package re-exports from them is an inert
+  placeholder; no section is registered), so it runs without any contact code;
 - ``present``: the winder sections are imported and registered (contact laws,
   bodies, traverse geometry loaded), the scene declares none of them;
 - ``declared-idle`` (for information): the scene declares an ``[eyelet]`` on
@@ -51,10 +51,14 @@ config = sys.argv[1]
 blocked = {blocked!r}
 if config == "absent":
     import types
-    for name in blocked:
-        sys.modules[name] = None
-    # the scene loader imports the section module to register it: an empty stand-in
-    sys.modules["simulator._winder_sections"] = types.ModuleType("simulator._winder_sections")
+    for name in blocked:  # stand-ins: any name imported from them is an inert placeholder
+        stub = types.ModuleType(name)
+        def placeholder(attr):
+            if attr.startswith("__"):
+                raise AttributeError(attr)
+            return object()
+        stub.__getattr__ = placeholder
+        sys.modules[name] = stub
 import numpy as np
 import simulator
 from simulator._bench_work_precision import filament_scene
@@ -81,7 +85,8 @@ for _ in range(3):
                    options=opts, energy=False)
     assert res.success, res.message
     steps.append(res.wall_s / res.steps)
-loaded = sorted(m for m in blocked if getattr(sys.modules.get(m), "__file__", None))
+loaded = sorted(m for m in blocked
+                if isinstance(getattr(sys.modules.get(m), "__file__", None), str))
 print(json.dumps({{"force_us": 1e6 * statistics.median(blocks),
                   "step_us": 1e6 * statistics.median(steps),
                   "components": [c.name for c in model.components], "contact_modules_loaded": loaded}}))
