@@ -38,6 +38,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="bound on the clock offset [s]; below half the reversal period")
     parser.add_argument("--align-window", type=float, nargs=2, default=None, metavar=("T0", "T1"),
                         help="align on the frames in this camera-time window [s] only")
+    parser.add_argument("--tension", default=None, metavar="TABLE",
+                        help="measured tension (t_s on the camera clock, tension_N)")
+    parser.add_argument("--tension-station", type=float, default=None, metavar="S_M",
+                        help="mesh station s_m of the tensiometer [m]")
     parser.add_argument("--threshold-px", type=float, default=0.0,
                         help="clearance the tracker needs to call a frame a gap frame [px]")
     parser.add_argument("--detection", choices=sorted(DETECTIONS), default="centre",
@@ -47,6 +51,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--fps", type=float, default=None, help="frame rate [Hz] (default: metadata)")
     parser.add_argument("--refine", type=int, choices=(1, 2), default=0, metavar="LEVELS",
                         help="re-run the scene at 1 or 2 coarser time resolutions for u_num (GCI)")
+    parser.add_argument("--scene", default=None,
+                        help="scene TOML of --sim (for --refine; default its resolved summary)")
     parser.add_argument("--work-precision", default=None, metavar="CSV",
                         help="work-precision CSV to show what run time buys what accuracy")
 
@@ -79,14 +85,15 @@ def run(args: argparse.Namespace) -> int:
     runs = []
     if args.refine:
         runs, note = refinement_runs(args.sim, Path(args.out) / "refinement", levels=args.refine,
-                                     progress=print)
+                                     scene=args.scene, progress=print)
         print(note)
         if len(runs) < 2:
             runs = []
     v = validate(args.sim, args.track, camera=camera, align=args.align, max_lag_s=args.max_lag,
                  threshold_px=args.threshold_px, detection=args.detection,
                  exposure_s=args.exposure, fps_hz=args.fps, refinement=runs,
-                 align_window_s=args.align_window)
+                 align_window_s=args.align_window, tension_file=args.tension,
+                 tension_station_m=args.tension_station)
     path = write_report(v, args.out, work_precision=args.work_precision)
     a = v.alignment
     print(f"{v.status}: offset {a.offset_s * 1e6:.2f} +- {a.u_offset_s * 1e6:.2f} us ({a.method})")

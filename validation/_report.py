@@ -132,7 +132,7 @@ def _fig_error(v: Validation) -> str | None:
     import matplotlib.pyplot as plt
 
     shown = [c for c in v.comparisons if c.scores is not None]
-    groups = [(u, [c for c in shown if c.unit == u]) for u in ("px", "rad", "m")]
+    groups = [(u, [c for c in shown if c.unit == u]) for u in ("px", "rad", "m", "N")]
     groups = [(u, cs) for u, cs in groups if cs]
     if not groups:
         return None

@@ -406,7 +406,9 @@ def validate(sim_dir: str | os.PathLike, track_dir: str | os.PathLike, *, camera
              threshold_px: float = 0.0, detection: str = "centre",
              vane_bodies: Sequence[str] | None = None,
              refinement: Sequence[tuple[float, str | os.PathLike]] = (),
-             align_window_s: tuple[float, float] | None = None, u_input_s: float = 0.0, metrics: Sequence[str] | None = None) -> Validation:
+             align_window_s: tuple[float, float] | None = None,
+             tension_file: str | os.PathLike | None = None, tension_station_m: float | None = None,
+             u_input_s: float = 0.0, metrics: Sequence[str] | None = None) -> Validation:
     """Align a simulation with tracked footage, compare, score and state V&V 20.
 
     Parameters
@@ -453,6 +455,13 @@ def validate(sim_dir: str | os.PathLike, track_dir: str | os.PathLike, *, camera
         Runs of the same scene at other time steps (h [s], output folder),
         the finest first, which may include `sim_dir`; two or three give
         ``u_num`` of each gap quantity by the GCI (Celik et al. 2008).
+    tension_file : path, optional
+        Measured tension (Parquet or CSV with ``t_s`` on the camera clock and
+        ``tension_N``), e.g. a tensiometer logged with the camera trigger;
+        compared with the simulated tension at `tension_station_m`.
+    tension_station_m : float, optional
+        Mesh station ``s_m`` of the tensiometer [m] (required with
+        `tension_file`); the nearest tabulated station is used.
     u_input_s : float
         Input-parameter standard uncertainty of the simulated gap [s], if
         known (from sensitivities or Monte Carlo); 0 states "not evaluated".
@@ -578,6 +587,9 @@ def validate(sim_dir: str | os.PathLike, track_dir: str | os.PathLike, *, camera
         comparisons.append(_compare(f"station_{j + 1}", "px", t_cam, w_cam[:, j], sim_j, scale,
                                     metrics, where=f"station {j + 1} at {'xy'[station_axis]}_px = {s:.1f}"))
     comparisons += _vane_comparisons(sim, track, camera, alignment, exp, metrics)
+    if tension_file is not None:
+        comparisons.append(_tension_comparison(sim, tension_file, tension_station_m, alignment,
+                                               metrics))
     if gaps is not None and track.vanes is not None and "gap_m" in track.vanes.columns \
             and np.isfinite(gaps.clearance_m).sum() > 4:
         g = track.vanes.groupby("frame")[["t_s", "gap_m"]].agg({"t_s": "first", "gap_m": "min"})
@@ -763,6 +775,24 @@ def _vane_comparisons(sim: SimulationRecord, track: TrackRecord, camera, alignme
     return out
 
 
+def _tension_comparison(sim: SimulationRecord, path, station_m, alignment, metrics) -> Comparison:
+    """Measured tension against the simulated tension at the nearest mesh station."""
+    if station_m is None:
+        raise UserError("give the tensiometer's mesh station with the tension file",
+                        field="tension_station_m")
+    if sim.tension is None:
+        raise UserError("no tension table in the simulation folder", file=sim.path, field="tension")
+    meas = read_table(path, columns=("t_s", "tension_N"))
+    _check_finite(meas, ("t_s",), Path(path))
+    st = sim.tension["s_m"].to_numpy(float)
+    s_near = float(st[np.argmin(np.abs(st - float(station_m)))])
+    g = sim.tension[np.isclose(st, s_near)].groupby("t_s")["tension_N"].mean()
+    t = meas["t_s"].to_numpy(float)
+    model = exposed_signal(g.index.to_numpy(float), g.to_numpy(float), alignment.to_sim_time(t))
+    return _compare("tension", "N", t, meas["tension_N"].to_numpy(float), model, math.nan, metrics,
+                    where=f"measured tension against the simulation at s = {s_near:.4g} m")
+
+
 def _release_phases(ho: pd.DataFrame, fitted: pd.DataFrame) -> np.ndarray | None:
     """Sub-frame release instant of each counted handover (from fitted events), or None."""
     if not len(fitted):
@@ -879,6 +909,7 @@ def _drop_none(obj):
 
 
 def refinement_runs(sim_dir: str | os.PathLike, out_dir: str | os.PathLike, *, levels: int = 2,
+                    scene: str | os.PathLike | dict | None = None, scene_file=None,
                     progress=None) -> tuple[list[tuple[float, Path]], str]:
     """Re-run the scene of `sim_dir` at coarser time resolution for the GCI.
 
@@ -897,6 +928,12 @@ def refinement_runs(sim_dir: str | os.PathLike, out_dir: str | os.PathLike, *, l
         Where the runs go (``out_dir/refine_1``, ...).
     levels : int
         Number of coarser runs (1 or 2).
+    scene : path or dict, optional
+        The scene file (or its parsed TOML dict) that produced `sim_dir`;
+        default the resolved scene of the summary, which re-parses only when
+        it has no derived values.
+    scene_file : path, optional
+        With a dict `scene`: the file it came from (relative paths in it).
     progress : callable, optional
         ``progress(text)`` for one line per run.
 
@@ -917,10 +954,20 @@ def refinement_runs(sim_dir: str | os.PathLike, out_dir: str | os.PathLike, *, l
     summary_path = src / "summary.json"
     if not summary_path.exists():
         raise UserError("needs summary.json with the resolved scene", file=summary_path)
-    resolved = json.loads(summary_path.read_text()).get("scene")
-    if not isinstance(resolved, dict) or "integrator" not in resolved:
-        raise UserError("no resolved scene in the summary", file=summary_path, field="scene")
-    integ = dict(resolved["integrator"])
+    from filwind._schema import load_toml
+
+    if scene is None:
+        resolved = json.loads(summary_path.read_text()).get("scene")
+        if not isinstance(resolved, dict) or "integrator" not in resolved:
+            raise UserError("no resolved scene in the summary; give the scene file",
+                            file=summary_path, field="scene")
+        base, where = _drop_none(resolved), summary_path
+    elif isinstance(scene, dict):
+        base, where = json.loads(json.dumps(scene)), scene_file
+    else:
+        base, where = load_toml(scene), Path(scene)
+    # the integrator options as they ran (defaults filled)
+    integ = dict(parse_scene(base, file=where).resolved["integrator"])
     fixed = integ.get("name") == "rk4" or bool(integ.get("fixed_step"))
     key, ratio = ("step_s", 2.0) if fixed else ("rtol", 10.0)
     if integ.get(key) is None:
@@ -931,12 +978,12 @@ def refinement_runs(sim_dir: str | os.PathLike, out_dir: str | os.PathLike, *, l
     notes = [f"refinement parameter {key}, ratio {ratio:g}"]
     for k in range(1, levels + 1):
         h = h0 * ratio ** k
-        raw = _drop_none(json.loads(json.dumps(resolved)))
-        raw["integrator"][key] = h
-        scene = parse_scene(raw, file=summary_path)
-        run = simulate_scene(scene)
+        raw = json.loads(json.dumps(base))
+        raw.setdefault("integrator", {})[key] = h
+        sc = parse_scene(raw, file=where)
+        run = simulate_scene(sc)
         dest = Path(out_dir) / f"refine_{k}"
-        write_outputs(dest, run.model, run.result, scene.resolved, recorder=run.recorder)
+        write_outputs(dest, run.model, run.result, sc.resolved, recorder=run.recorder)
         if progress:
             progress(f"refinement run {k}: {key} = {h:.3g}: {run.result.status}, "
                      f"{run.result.wall_s:.2f} s")

@@ -57,6 +57,11 @@ def clearance(t, gap_s, start=1.0e-3):
     return np.where(even, g_rel, g_eng), np.where(even, g_eng, g_rel)
 
 
+def tension(t, s_m):
+    """Simulated tension [N]: a 400 Hz fluctuation whose phase runs along the span."""
+    return 0.3 + 0.05 * np.sin(2 * np.pi * 400 * t - 20 * s_m)
+
+
 def vane_angles(t):
     """Rotor angles [rad] of the single vane of rotors A (clockwise) and B."""
     return 0.3 - 50.0 * t, 2.0 + 50.0 * t
@@ -78,6 +83,10 @@ def make_sim(path, *, gap_s=210e-6, t_end=0.06, dt=10e-6):
                           "gap_m": g, "s_m": 0.05}) for name, g in (("vane_A", ga), ("vane_B", gb))]
     write_table(nodes, path / "nodes")
     write_table(pd.concat(rows, ignore_index=True), path / "contacts")
+    write_table(pd.concat([pd.DataFrame({"t_s": t, "element": k + 1, "s_m": sk,
+                                         "tension_N": tension(t, sk)})
+                           for k, sk in enumerate((0.005, 0.05, 0.095))], ignore_index=True),
+                path / "tension")
     pa, pb = vane_angles(t)
     write_table(pd.concat([pd.DataFrame({"t_s": t, "rotor": rotor, "vane": 1, "theta_rad": phi,
                                          "pivot_x_m": px_, "pivot_y_m": 0.03, "pivot_z_m": 0.0})
@@ -307,3 +316,20 @@ def test_alignment_window_keeps_a_late_model_error_out_of_the_offset(folders, tm
     st = next(c for c in win.comparisons if c.name == "station_2")
     late_err = np.abs(st.error[st.t_cam_s > 0.04]).max()
     assert late_err > 5 and np.abs(st.error[st.t_cam_s < 0.029]).max() < 1
+
+
+def test_measured_tension_is_compared_at_the_tensiometer_station(folders, tmp_path):
+    sim, track = folders
+    rng = np.random.default_rng(31)
+    t_cam = np.arange(0, 0.05, 1e-4)
+    meas = tension(t_cam + 2.3456e-3, 0.05) + 2e-3 * rng.standard_normal(t_cam.size)
+    f = tmp_path / "tension.csv"
+    pd.DataFrame({"t_s": t_cam, "tension_N": meas}).to_csv(f, index=False)
+    v = validate(sim, track, camera=CAMERA, max_lag_s=2.5e-3, tension_file=f,
+                 tension_station_m=0.052)
+    c = next(c for c in v.comparisons if c.name == "tension")
+    assert "s = 0.05 m" in c.message
+    # residual = the 2 mN sensor noise (alignment error 0.2 us moves it by < 0.03 mN)
+    assert np.sqrt(np.mean(c.error ** 2)) == pytest.approx(2e-3, rel=0.15)
+    with pytest.raises(UserError, match="tension_station_m"):
+        validate(sim, track, camera=CAMERA, max_lag_s=2.5e-3, tension_file=f)
