@@ -42,7 +42,7 @@ import pandas as pd
 from filwind import UserError
 from filwind._io import read_table
 
-from ._align import ALIGNERS, Alignment, AlignmentData, align_events
+from ._align import ALIGNERS, Alignment, AlignmentData
 from ._camera import exposed_signal, image_scale, project
 from ._gap import (DETECTIONS, GapEstimate, SimulatedGaps, camera_gaps, count_gap, fitted_gaps,
                    handover_frames, pool_fitted, simulated_gaps)
@@ -569,7 +569,6 @@ def validate(sim_dir: str | os.PathLike, track_dir: str | os.PathLike, *, camera
                    "exposure_known": exp_known, "threshold_px": threshold_px,
                    "threshold_m": threshold_m, "metres_per_pixel": scale,
                    "detection": detection, "model": type(camera).__name__}
-    empty = pd.DataFrame()
     if not alignment:
         msg = (f"cannot align {track.path / 'centreline'} (t_s {t_cam[0]:.6g}..{t_cam[-1]:.6g} s) "
                f"with {sim.path / 'nodes'} (t_s {t_sim[0]:.6g}..{t_sim[-1]:.6g} s): "

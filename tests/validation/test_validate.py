@@ -1,7 +1,6 @@
 """validate(), the report and `filwind validate` on synthetic folders with known truth."""
 
 import json
-import math
 from pathlib import Path
 
 import numpy as np
