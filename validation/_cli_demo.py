@@ -160,7 +160,7 @@ def run_demo(out_dir: str | Path, *, quick: bool = False, full: bool = False,
              offset_s: float = DEFAULT_OFFSET_S,
              handover_shift_s: float = DEFAULT_HANDOVER_SHIFT_S, seed: int = 1,
              scene: str | Path | None = None, t_end_s: float | None = None,
-             work_precision: str | Path | None = None,
+             work_precision: str | Path | None = None, refine: int = 0,
              say: Callable[[str], None] = print) -> DemoResult:
     """Run simulate -> render -> track -> validate and compare with the known truth.
 
@@ -186,6 +186,10 @@ def run_demo(out_dir: str | Path, *, quick: bool = False, full: bool = False,
     work_precision : path, optional
         ``work_precision.csv`` of ``filwind bench work-precision`` for the
         report's run-time/accuracy section.
+    refine : int
+        0, 1 or 2 coarser re-runs of the model for u_num (GCI); each costs at
+        least as much as the model run (looser tolerances do not make this
+        contact-rich scene cheaper).
     say : callable
         Progress lines.
 
@@ -268,8 +272,16 @@ def run_demo(out_dir: str | Path, *, quick: bool = False, full: bool = False,
     if rev and not quick:
         window = (0.0, float(rev[0]["time_s"]) - MAX_LAG_S)
         say(f"  aligning on camera time {window[0]:.4g}..{window[1]:.4g} s (before the reversal)")
+    runs = []
+    if refine:
+        from ._validate import refinement_runs
+
+        runs, note = refinement_runs(out / "sim_model", out / "refinement", levels=refine,
+                                     scene=raw, scene_file=path, progress=say)
+        say(f"  {note}")
+        runs = runs if len(runs) >= 2 else []
     v = validate(out / "sim_model", out / "track", camera=cal, max_lag_s=MAX_LAG_S,
-                 align_window_s=window)
+                 align_window_s=window, refinement=runs)
     report = write_report(v, out / "report", title="filwind demo: paper reversing scene",
                           work_precision=work_precision)
     stages["validate"] = time.perf_counter() - t0
@@ -330,11 +342,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="override the simulated interval [s]")
     parser.add_argument("--work-precision", default=None, metavar="CSV",
                         help="work_precision.csv (filwind bench work-precision) for the report")
+    parser.add_argument("--refine", type=int, choices=(0, 1, 2), default=0,
+                        help="coarser re-runs of the model for u_num (each as costly as the model)")
 
 
 def run(args: argparse.Namespace) -> int:
     res = run_demo(args.out, quick=args.quick, full=args.full, offset_s=args.offset,
                    handover_shift_s=args.handover_shift, seed=args.seed, scene=args.scene,
-                   t_end_s=args.t_end, work_precision=args.work_precision)
+                   t_end_s=args.t_end, work_precision=args.work_precision, refine=args.refine)
     print(f"{res.status}: {res.message}")
     return 0 if res else 1
