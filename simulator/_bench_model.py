@@ -21,7 +21,8 @@ reference run (max node distance at t_end).
 
 Output: ``DIR/model.csv`` (one row per mesh and quantity: median and min
 microseconds per call), ``DIR/runs.csv`` and ``DIR/model_summary.json``
-(medians, NumPy / numba ratios, runs).
+(medians, NumPy / numba ratios as the median of per-block ratios of
+adjacent blocks, runs).
 """
 
 from __future__ import annotations
@@ -78,6 +79,7 @@ def run(args: argparse.Namespace) -> int:
     from ._element import internal_forces, internal_forces_numpy
 
     rows = []
+    ratios: dict[tuple[int, str], float] = {}
     for ne in args.elements:
         model = span_model(ne)
         rng = np.random.default_rng(ne)
@@ -108,14 +110,18 @@ def run(args: argparse.Namespace) -> int:
         for (quantity, impl), ts in times.items():
             rows.append({"n_elements": ne, "n_coordinates": model.n, "quantity": quantity,
                          "implementation": impl, "median_us": statistics.median(ts), "min_us": min(ts)})
+        for quantity in ("kernel_force", "kernel_tangent"):
+            # per-block ratio of adjacent numpy and numba blocks: robust to load drifts
+            pairs = [a / b for a, b in zip(times[quantity, "numpy"], times[quantity, "numba"])]
+            ratios[ne, quantity] = statistics.median(pairs)
     df = pd.DataFrame(rows)
     out = Path(args.out)
     write_table(df, out / "model", fmt="csv")
     summary = {}
     for ne, grp in df.groupby("n_elements"):
         med = {f"{r.quantity}/{r.implementation}": r.median_us for r in grp.itertuples()}
-        med["ratio_numpy_over_numba_force"] = med["kernel_force/numpy"] / med["kernel_force/numba"]
-        med["ratio_numpy_over_numba_tangent"] = med["kernel_tangent/numpy"] / med["kernel_tangent/numba"]
+        med["ratio_numpy_over_numba_force"] = ratios[ne, "kernel_force"]
+        med["ratio_numpy_over_numba_tangent"] = ratios[ne, "kernel_tangent"]
         summary[str(ne)] = med
     runs = _runs(args.run_elements) if args.run_elements else []
     if runs:
