@@ -21,12 +21,12 @@ pytestmark = pytest.mark.slow          # two short contact simulations (~10-30 s
 
 @pytest.fixture(scope="module")
 def paper_dir(tmp_path_factory):
-    """The quick scene shortened to 0.4 ms, started 0.4 mm before N so that the
-    handover at N (kinematically at ~0.07 ms) lies inside the run."""
+    """The quick scene shortened to 0.6 ms, started 2.5 mm before N so that rotor A
+    pushes for ~0.4 ms and the handover at N lies inside the run."""
     tmp = tmp_path_factory.mktemp("paper")
     raw = load_toml(QUICK)
-    raw["scene"].update(t_end_s=4e-4, output_dt_s=1e-5)
-    raw["filament"].update(start_m=[0.0096, 0.0, 0.0], end_m=[0.0096, 0.0, 0.22])
+    raw["scene"].update(t_end_s=6e-4, output_dt_s=1e-5)
+    raw["filament"].update(start_m=[0.0075, 0.0, 0.0], end_m=[0.0075, 0.0, 0.22])
     del raw["eyelet"]
     raw["traverse"]["ramp_s"] = 0.0
     for sec in ("traverse", "contact_roller"):
@@ -67,13 +67,16 @@ def test_reversal_and_comparison_numbers(paper_dir):
     m = reversal_metrics(run)
     summary = json.loads((run / "summary.json").read_text())
     g = _traverse_geometry(summary["scene"]["traverse"])
-    assert m["t_reversal_s"] == pytest.approx(g.reach_times(4e-4, "A")[0], abs=1e-12)
-    assert 0 < m["t_reversal_s"] < 2e-4
+    assert m["t_reversal_s"] == pytest.approx(g.reach_times(6e-4, "A")[0], abs=1e-12)
+    assert 2e-4 < m["t_reversal_s"] < 6e-4
     assert m["node"] == 6                      # z = 0.10 m is nearest the plane z = 0.092 m
+    # the contact record shows the handover A -> B near the kinematic reversal
+    rev = [r for r in summary["reversals"] if r["from"] == "A" and r["to"] == "B"]
+    assert rev and abs(rev[0]["time_s"] - m["t_reversal_s"]) < 2e-4
     assert m["gap_s"] >= 0 and math.isfinite(m["tension_fluctuation_N"])
     table = paper_comparison(run).set_index("quantity")
-    assert table.loc["transport distance [mm]", "filwind"] == pytest.approx(53.0 * 4e-4 * 1e3)
-    assert table.loc["traverse distance [mm]", "filwind"] == pytest.approx(4.267 * 4e-4 * 1e3)
+    assert table.loc["transport distance [mm]", "filwind"] == pytest.approx(53.0 * 6e-4 * 1e3)
+    assert table.loc["traverse distance [mm]", "filwind"] == pytest.approx(4.267 * 6e-4 * 1e3)
     assert table["explanation"].str.len().min() > 30
     assert pd.read_csv(paper_dir / "comparison.csv").shape[0] == 6
 
