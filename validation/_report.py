@@ -260,8 +260,9 @@ def write_report(validation: Validation, out_dir: str | os.PathLike, *,
     if wp is not None:
         summary["work_precision"] = {"file": str(work_precision), "runs": wp.to_dict("records")}
     write_json(summary, out / "scores.json")
+    used_first = sorted(v.alignments, key=lambda a: a.method != v.alignment.method)
     align = pd.DataFrame([{k: (str(val) if isinstance(val, list) else val)
-                           for k, val in a.summary().items()} for a in v.alignments])
+                           for k, val in a.summary().items()} for a in used_first])
     camera = pd.DataFrame([v.camera])
     comps = pd.DataFrame([{k: val for k, val in c.summary().items() if k != "scores"}
                           for c in v.comparisons])
@@ -288,7 +289,8 @@ def write_report(validation: Validation, out_dir: str | os.PathLike, *,
              f"{v.wall_s:.2f} s.</p>",
              "<h2>Camera applied to the simulation</h2>", _table(camera),
              "<h2>Time alignment</h2>",
-             "<p>Convention: t_sim = offset + drift · t_cam. The row marked first is used.</p>",
+             "<p>Convention: t_sim = offset + drift · t_cam. The first row is the estimator "
+             "used; the others are cross-checks.</p>",
              _table(align[["method", "status", "offset_s", "u_offset_s", "drift", "u_drift",
                            "correlation", "n_used", "overlap_s", "message"]])]
     for fig, cap in ((_fig_image(v), "Filament at the stations: footage against simulation, image "

@@ -590,6 +590,7 @@ def validate(sim_dir: str | os.PathLike, track_dir: str | os.PathLike, *, camera
         comparisons.append(_tension_comparison(sim, tension_file, tension_station_m, alignment,
                                                metrics))
     if gaps is not None and track.vanes is not None and "gap_m" in track.vanes.columns \
+            and np.isfinite(track.vanes["gap_m"].to_numpy(float)).any() \
             and np.isfinite(gaps.clearance_m).sum() > 4:
         g = track.vanes.groupby("frame")[["t_s", "gap_m"]].agg({"t_s": "first", "gap_m": "min"})
         ok = np.isfinite(gaps.clearance_m)
