@@ -302,6 +302,7 @@ def run_demo(out_dir: str | Path, *, quick: bool = False, full: bool = False,
         recovered[f"gap_{key}_s"] = est.duration_s
         recovered[f"u_gap_{key}_s"] = est.u_duration_s
     # where the model departs from the experiment: station error before/after the reversal
+    recovered["model_reversal_s"] = float(rev[0]["time_s"]) if rev else None
     if rev:
         t_rev_cam = v.alignment.to_cam_time(float(rev[0]["time_s"])) if v.alignment else math.nan
         for c in v.comparisons:

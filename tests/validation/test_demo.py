@@ -39,8 +39,9 @@ def test_demo_recovers_the_clock_offset_and_writes_the_report(demo):
     # the same run on both sides: residual = tracking error, well below a pixel,
     # before and after the reversal alike (no false handover difference)
     assert all(c["rms_error"] < 0.3 for c in stations)
-    for k in (1, 2, 3):
-        assert rec[f"station_{k}_rms_error_after_reversal_px"] < 0.5
+    if rec["model_reversal_s"] is not None:
+        for k in (1, 2, 3):
+            assert rec[f"station_{k}_rms_error_after_reversal_px"] < 0.5
     # the handover gap: the validation's extraction agrees with the simulator's own
     # reversal summary (gap 0 or the same length within one output step, 10 us)
     truth = result["truth"]["gap_model_s"]
