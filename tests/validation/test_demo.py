@@ -44,7 +44,7 @@ def test_demo_recovers_the_clock_offset_and_writes_the_report(demo):
             assert rec[f"station_{k}_rms_error_after_reversal_px"] < 0.5
     # the handover gap: the validation's extraction agrees with the simulator's own
     # reversal summary (gap 0 or the same length within one output step, 10 us)
-    truth = result["truth"]["gap_model_s"]
+    truth = result["truth"]["gap_model_s"] or []
     found = rec["gap_model_s"]
     assert np.allclose(sorted(g for g in truth if g > 0), sorted(found), atol=1e-5)
     assert rc in (0, 1)
