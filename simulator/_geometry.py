@@ -371,6 +371,7 @@ def _segments_kernel_py(E, l, A, B, n_samples, n_newton, out_xi, out_r, out_c, o
         for start in range(2):
             xi = best_xi[start]
             lo, hi = max(xi - h, 0.0), min(xi + h, 1.0)
+            converged = False
             for it in range(n_newton + 1):
                 x2 = xi * xi
                 x3 = x2 * xi
@@ -409,7 +410,7 @@ def _segments_kernel_py(E, l, A, B, n_samples, n_newton, out_xi, out_r, out_c, o
                 for c in range(3):
                     cpt[c] = A[bj, c] + bs * (B[bj, c] - A[bj, c])
                     ll += (B[bj, c] - A[bj, c]) ** 2
-                if it == n_newton:
+                if it == n_newton or converged:
                     break
                 if 0.0 < bs < 1.0 and ll > 0:
                     for c in range(3):
@@ -425,11 +426,8 @@ def _segments_kernel_py(E, l, A, B, n_samples, n_newton, out_xi, out_r, out_c, o
                 if g2 <= 1e-30:
                     g2 = r11 + 1e-30
                 new = min(max(xi - g1 / g2, lo), hi)
-                done = abs(new - xi) < 1e-13
+                converged = abs(new - xi) < 1e-13     # one more pass evaluates r, c there
                 xi = new
-                if done:
-                    # one more pass evaluates r, c at the converged xi
-                    pass
             d = np.sqrt(bd)
             if d < final_d:
                 final_d = d

@@ -116,3 +116,21 @@ def test_aabb_contains_element_and_broad_phase_skips_far_bodies():
     far = np.array([1.0, 1.0, 1.0])
     assert not boxes_overlap(lo, hi, far, far, 1e-3).any()
     assert boxes_overlap(lo, hi, E[3, 0], E[3, 0], 0.0)[3]
+
+
+def test_compiled_kernel_matches_reference_on_points_and_polylines():
+    """The numba narrow phase used by the contact bodies equals the numpy reference."""
+    from simulator._geometry import closest_on_elements_fast
+    rng = np.random.default_rng(15)
+    E = _random_elements(rng, 30)
+    pts = rng.normal(scale=0.02, size=(4, 3))
+    p = rng.normal(scale=0.02, size=3)
+    sub = np.array([0, 3, 7, 29])
+    for (A, B), target in (((pts[:-1], pts[1:]), SegmentsTarget.polyline(pts)),
+                           ((p[None], p[None]), PointTarget(p))):
+        ref = closest_on_elements(E, L, target, elements=sub)
+        fast = closest_on_elements_fast(E, L, A, B, sub)
+        np.testing.assert_allclose(fast.dist, ref.dist, atol=1e-15)
+        np.testing.assert_allclose(fast.xi, ref.xi, atol=1e-10)
+        np.testing.assert_allclose(fast.param, ref.param, atol=1e-12)
+        assert fast.element.tolist() == sub.tolist()
