@@ -375,6 +375,13 @@ def _frame_timing(track: TrackRecord, fps_hz, exposure_s):
             raise UserError("cannot infer the frame rate from one frame; give fps_hz",
                             file=track.path, field="fps_hz")
         fps = 1.0 / float(np.median(np.diff(t)))
+    elif t.size > 1:
+        step = float(np.median(np.diff(t)))
+        ratio = step * float(fps)             # frames per tracked step: a small whole number
+        if abs(ratio - round(ratio)) > 0.01 or not 1 <= round(ratio) <= 100:
+            raise UserError(f"frames are {step:.6g} apart but the frame rate is {float(fps):g} Hz: "
+                            "wrong time unit (t_s must be seconds) or wrong fps_hz",
+                            file=track.path / "centreline", field="t_s")
     exp = exposure_s if exposure_s is not None else track.meta.get("exposure_s",
                                                                    foot.get("exposure_s"))
     return t, float(fps), float(exp or 0.0), exp is not None

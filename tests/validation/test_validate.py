@@ -219,6 +219,15 @@ def test_validate_reports_no_overlap_and_bad_tables(folders, tmp_path):
     nodes.to_parquet(nan_sim / "nodes.parquet")
     with pytest.raises(UserError, match=r"nodes.parquet: y_m: 1 NaN"):
         validate(nan_sim, track, camera=CAMERA)
+    ms = tmp_path / "ms"
+    ms.mkdir()
+    for name in ("centreline", "vanes", "frames", "events"):
+        df = pd.read_parquet(track / f"{name}.parquet")
+        df["t_s"] *= 1000.0                     # milliseconds in a seconds column
+        df.to_parquet(ms / f"{name}.parquet")
+    (ms / "summary.json").write_text((track / "summary.json").read_text())
+    with pytest.raises(UserError, match=r"centreline: t_s: .*wrong time unit"):
+        validate(sim, ms, camera=CAMERA)
     mm = tmp_path / "mm"
     mm.mkdir()
     nodes = pd.read_parquet(sim / "nodes.parquet")
