@@ -98,7 +98,7 @@ def run(args: argparse.Namespace) -> int:
     a = v.alignment
     print(f"{v.status}: offset {a.offset_s * 1e6:.2f} +- {a.u_offset_s * 1e6:.2f} us ({a.method})")
     for s in v.statements:
-        print(f"  {s.quantity}: S = {s.S * 1e6:.1f} us, D = {s.D * 1e6:.1f} us, "
-              f"E = {s.E * 1e6:+.1f} +- {s.k * s.u_val * 1e6:.1f} us")
+        print(f"  {s.quantity}: S = {s.S:.5g} {s.unit}, D = {s.D:.5g} {s.unit}, "
+              f"E = {s.E:+.3g} +- {s.k * s.u_val:.2g} {s.unit} (k = {s.k:g})")
     print(f"report: {path}")
     return 0 if v else 1

@@ -415,7 +415,7 @@ def validate(sim_dir: str | os.PathLike, track_dir: str | os.PathLike, *, camera
              refinement: Sequence[tuple[float, str | os.PathLike]] = (),
              align_window_s: tuple[float, float] | None = None,
              tension_file: str | os.PathLike | None = None, tension_station_m: float | None = None,
-             u_input_s: float = 0.0, metrics: Sequence[str] | None = None) -> Validation:
+             u_track_px: float = 0.1, u_input_s: float = 0.0, metrics: Sequence[str] | None = None) -> Validation:
     """Align a simulation with tracked footage, compare, score and state V&V 20.
 
     Parameters
@@ -469,6 +469,9 @@ def validate(sim_dir: str | os.PathLike, track_dir: str | os.PathLike, *, camera
     tension_station_m : float, optional
         Mesh station ``s_m`` of the tensiometer [m] (required with
         `tension_file`); the nearest tabulated station is used.
+    u_track_px : float
+        Standard uncertainty of one tracked station position [px] (Type B;
+        default 0.1 px, the sub-pixel accuracy the tracker is benchmarked to).
     u_input_s : float
         Input-parameter standard uncertainty of the simulated gap [s], if
         known (from sensitivities or Monte Carlo); 0 states "not evaluated".
@@ -492,6 +495,8 @@ def validate(sim_dir: str | os.PathLike, track_dir: str | os.PathLike, *, camera
         raise UserError(f"must be one of {sorted(ALIGNERS)}", field="align", value=align)
     if detection not in DETECTIONS:
         raise UserError(f"must be one of {sorted(DETECTIONS)}", field="detection", value=detection)
+    if not u_track_px >= 0:
+        raise UserError("must be >= 0", field="u_track_px", value=u_track_px)
     if station_axis not in (None, 0, 1):
         raise UserError("must be 0 (x) or 1 (y)", field="station_axis", value=station_axis)
     sim = read_simulation(sim_dir)
@@ -631,7 +636,8 @@ def validate(sim_dir: str | os.PathLike, track_dir: str | os.PathLike, *, camera
     statements = []
     in_src = ("from the scene's uncertain parameters (given)" if u_input_s > 0
               else "not evaluated (no input-parameter study given)")
-    statements += _vv_excursions(comparisons, numerical, scale=scale, camera=camera)
+    statements += _vv_excursions(comparisons, numerical, scale=scale, camera=camera,
+                                 u_track_px=u_track_px)
     if len(gap_sim):
         sel = gap_sim[gap_sim["in_footage"]] if gap_sim["in_footage"].any() else gap_sim
         u_cal = _threshold_sensitivity(gaps, sel, exposure_s=exp, threshold_m=threshold_m,
@@ -671,14 +677,16 @@ def validate(sim_dir: str | os.PathLike, track_dir: str | os.PathLike, *, camera
 _NO_NUM = "not evaluated (no refinement runs given)"
 
 
-def _vv_excursions(comparisons, numerical, *, scale, camera) -> list[ValidationStatement]:
+def _vv_excursions(comparisons, numerical, *, scale, camera, u_track_px
+                   ) -> list[ValidationStatement]:
     """V&V 20 for the traverse excursion (peak-to-peak position) at each station [m].
 
     S and D are taken over the same frames (camera model applied to S). u_D:
-    tracker noise on the extreme frames, ``sqrt(2) sigma`` with ``sigma`` from
-    the second differences of the measured series (white-noise estimate, an
-    upper bound where the signal curves), and the relative image-scale
-    uncertainty of a fitted camera times D.
+    the tracker's localisation uncertainty on the two extreme frames,
+    ``sqrt(2) u_track_px`` (Type B, from the tracker's accuracy benchmark; a
+    Type A estimate from the record itself is not possible when the motion
+    between frames dominates every difference estimator), and the relative
+    image-scale uncertainty of a fitted camera times D.
     """
     out = []
     cov = getattr(camera, "cov", None)
@@ -690,15 +698,15 @@ def _vv_excursions(comparisons, numerical, *, scale, camera) -> list[ValidationS
         ok = np.isfinite(c.measured) & np.isfinite(c.simulated)
         m, sm = c.measured[ok], c.simulated[ok]
         S, D = float(np.ptp(sm)) * scale, float(np.ptp(m)) * scale
-        sigma = float(np.std(np.diff(m, 2)) / math.sqrt(6)) * scale if m.size > 3 else 0.0
-        u_noise, u_cal = math.sqrt(2) * sigma, rel * D
+        u_noise, u_cal = math.sqrt(2) * u_track_px * scale, rel * D
         key = f"excursion_station_{c.name.split('_')[-1]}_m"
         num = numerical.get(key, {})
         u_num = num.get("u_num", 0.0)
         u_num = u_num if math.isfinite(u_num) else 0.0
         sources = {"u_num": num.get("source", _NO_NUM),
                    "u_input": "not evaluated (no input-parameter study given)",
-                   "u_D": f"tracker noise {u_noise:.3g} m on the extreme frames (second differences); "
+                   "u_D": f"tracker localisation {u_track_px:g} px on the two extreme frames "
+                          f"({u_noise:.3g} m); "
                           f"image scale {u_cal:.3g} m"}
         out.append(validation_statement(S, D, u_num=u_num, u_input=0.0,
                                         u_D=math.hypot(u_noise, u_cal), k=2.0,
