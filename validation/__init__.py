@@ -14,12 +14,13 @@ from ._uncertainty import (GridConvergence, InputUncertainty, ValidationStatemen
 from ._align import (ALIGNERS, Aligner, Alignment, AlignmentData, EventAligner, EventDriftAligner,
                      XcorrAligner, align_events, align_xcorr, resample)
 from ._camera import (SimilarityCamera, exposed_signal, fit_similarity, frames_in_intervals,
-                      load_camera, project, umeyama, visible_intervals)
+                      image_scale, load_camera, project, umeyama, visible_intervals)
 from ._gap import (DETECTIONS, GapEstimate, SimulatedGaps, camera_gaps, count_gap, fitted_gaps,
                    handover_frames, pool_fitted, rayleigh_p, simulated_gaps)
 from ._validate import (Comparison, SimulationRecord, TrackRecord, Validation, read_simulation,
-                        read_track, station_positions, validate)
+                        read_track, refinement_runs, station_positions, validate)
 from ._report import read_work_precision, write_report
+from ._cli_demo import DemoResult, run_demo
 
 __all__: list[str] = [
     # agreement metrics (validation._metrics, validation._iso18571)
@@ -38,9 +39,10 @@ __all__: list[str] = [
     "ALIGNERS", "Aligner", "Alignment", "AlignmentData", "XcorrAligner", "EventAligner",
     "EventDriftAligner", "align_xcorr", "align_events", "resample",
     "SimilarityCamera", "umeyama", "fit_similarity", "load_camera", "project", "exposed_signal",
-    "visible_intervals", "frames_in_intervals",
+    "visible_intervals", "frames_in_intervals", "image_scale",
     "GapEstimate", "SimulatedGaps", "DETECTIONS", "simulated_gaps", "camera_gaps", "handover_frames",
     "fitted_gaps", "count_gap", "pool_fitted", "rayleigh_p",
     "Validation", "Comparison", "SimulationRecord", "TrackRecord", "validate", "read_simulation",
-    "read_track", "station_positions", "write_report", "read_work_precision",
+    "read_track", "station_positions", "refinement_runs", "write_report", "read_work_precision",
+    "run_demo", "DemoResult",
 ]
