@@ -664,9 +664,11 @@ def validate(sim_dir: str | os.PathLike, track_dir: str | os.PathLike, *, camera
     partial = [c.name for c in comparisons if c.status == "partial"]
     if partial:
         notes.append(f"partial overlap or undefined metrics: {', '.join(partial)}")
-    if not any("gap" in st.quantity for st in statements):
+    no_gap = not any("gap" in st.quantity for st in statements)
+    if no_gap:
         notes.append("no V&V 20 gap statement (needs simulated contacts and tracked vanes)")
-    status = "partial" if (failed or partial or not statements) else "ok"
+    status = "partial" if (failed or partial or not statements or (no_gap and gaps is not None)) \
+        else "ok"
     msg = "; ".join([alignment.message] + notes)
     return Validation(status, msg, str(sim.path), str(track.path), alignment, tuple(alignments),
                       tuple(comparisons), stations_px, station_axis, gap_sim, ho, estimates,
