@@ -14,7 +14,8 @@ by SNR = filament contrast / noise sd).
    centreline (raw and corrected), 8-bit against 16-bit, a dark filament.
 2. **Vane angle and contact time**: a blade whose tip sweeps across the
    filament at 1 deg/frame, at random sub-frame phases, through
-   :func:`tracking.track`; angle RMS and contact-time errors in frames. Also
+   :func:`tracking.track` (given the renderer's PSF, ``psf_px = 0.7``, as a
+   user gives a calibrated PSF); angle RMS and contact-time errors in frames. Also
    the handover scene of ``filwind synth --example`` (two vanes), against
    its exact events.
 3. **Throughput**: a 512 x 512 8-bit sequence with a filament and two rotors
@@ -214,7 +215,8 @@ def _crossing_trial(k: int, tmp: Path, *, exposure_frames: float) -> dict:
     for f in range(n):
         tifffile.imwrite(folder / f"f_{f:05d}.tif", rend.render(geo, f / FPS, rng=rng))
     (folder / "footage.toml").write_text(f"fps_hz = {FPS}\n")
-    res = track(open_footage(folder), options=TrackOptions(blades=(blade,), chunk_frames=n),
+    res = track(open_footage(folder), options=TrackOptions(blades=(blade,), chunk_frames=n,
+                                                           psf_px=0.7),
                 out_dir=tmp / f"out_{k}")
     xs = np.linspace(-12, SHAPE[1] + 12, 60001)
 
@@ -246,7 +248,8 @@ def _handover(tmp: Path) -> list[dict]:
     out = tmp / "handover"
     synthesize(load_scene(scene), out)
     blades, rail = load_blades(out / "truth" / "summary.json")
-    res = track(open_footage(out / "footage"), options=TrackOptions(blades=blades, rail_y_px=rail),
+    res = track(open_footage(out / "footage"),
+                options=TrackOptions(blades=blades, rail_y_px=rail, psf_px=0.7),
                 out_dir=tmp / "handover_track")
     truth = pd.read_parquet(out / "truth" / "events.parquet")
     rows = []

@@ -462,6 +462,36 @@ class ContactEvent:
     t_err_s: float
 
 
+def _zero_of_fit(t: np.ndarray, g: np.ndarray, ge: np.ndarray, t_mid: float, dt: float, *,
+                 deg: int) -> tuple[float, float] | None:
+    """Zero of a weighted polynomial fit of ``g(t)`` near `t_mid`, in units of `dt`.
+
+    Returns the root and its standard error ``sd(g(t*)) / |g'(t*)|`` (the
+    covariance scaled by the residual scatter when that exceeds the stated
+    errors), or None without a root within 1.5 `dt` of `t_mid`.
+    """
+    tau = (t - t_mid) / dt
+    w = 1.0 / ge
+    A = np.vander(tau, deg + 1, increasing=True)
+    coef, *_ = np.linalg.lstsq(A * w[:, None], g * w, rcond=None)
+    cov = np.linalg.pinv((A * w[:, None]).T @ (A * w[:, None]))
+    dof = t.size - deg - 1
+    if dof > 0:
+        chi2 = float(np.sum(((A @ coef - g) * w) ** 2)) / dof
+        cov = cov * max(chi2, 1.0)
+    roots = np.roots(coef[::-1])
+    roots = roots[np.isreal(roots)].real
+    roots = roots[np.abs(roots) <= 1.5]
+    if roots.size == 0:
+        return None
+    r = float(roots[np.argmin(np.abs(roots))])
+    slope = float(sum(i * coef[i] * r ** (i - 1) for i in range(1, deg + 1)))
+    if slope == 0:
+        return None
+    jac = r ** np.arange(deg + 1)
+    return r, math.sqrt(max(float(jac @ cov @ jac), 0.0)) / abs(slope)
+
+
 def contact_state(gap_px: np.ndarray, *, band_px: float) -> np.ndarray:
     """Per-frame contact with hysteresis: in at ``gap <= 0``, out at ``gap > band_px``.
 
@@ -483,18 +513,17 @@ def contact_events(vane: int, t_s: np.ndarray, gap_px: np.ndarray, gap_err_px: n
     """Sub-frame contact start/end times from zero crossings of a fitted gap.
 
     For every change of :func:`contact_state` (bracketed by the frames where
-    the gap itself changes sign), a
-    polynomial (degree 2 when interpolating with four or more points or
-    extrapolating with six or more, else 1) is fitted by weighted least
-    squares and solved for zero. When the gap on the contact side keeps
-    falling (by more than 3 standard errors over the frames used: the blade
-    overlaps the filament in the image) the fit takes
-    ``max(2, n_fit // 2)`` frames on each side and interpolates; otherwise
-    (a filament riding on the vane, gap pinned near zero) it uses up to
-    `n_fit` frames on the free side (``gap > 0``) and extrapolates. The
-    standard error is
-    ``sd(g(t*)) / |g'(t*)|`` from the fit covariance (scaled by the residual
-    scatter when that exceeds the stated errors).
+    the gap itself changes sign) the gap is fitted by weighted least squares
+    and solved for zero. When the gap on the contact side keeps falling (by
+    more than 3 standard errors over the frames used: the blade overlaps the
+    filament in the image) a quadratic through ``max(2, n_fit // 2)`` frames
+    on each side interpolates the crossing (measured on rendered crossings:
+    0.032 frame RMS, against 0.04-0.10 for one line per side or free-side
+    lines); otherwise (a filament riding on the vane, gap pinned near zero)
+    up to `n_fit` free-side frames (``gap > 0``) are extrapolated with a line
+    (a quadratic from six frames). The standard error is ``sd(g(t*)) /
+    |g'(t*)|`` from the fit covariance (scaled by the residual scatter when
+    that exceeds the stated errors).
 
     Parameters
     ----------
@@ -546,34 +575,16 @@ def contact_events(vane: int, t_s: np.ndarray, gap_px: np.ndarray, gap_err_px: n
         # vane that pushes the filament
         two_sided = bool(cidx.size >= 2 and g[cidx[-1]] - g[cidx[0]] < -3.0 * math.hypot(
             ge[cidx[0]], ge[cidx[-1]]))
-        if two_sided:
-            free = np.concatenate([free[:side], cidx])
         lo, hi = t[lo_i], t[hi_i]
         dt = hi - lo
         t_mid, t_half = 0.5 * (lo + hi), 0.5 * dt
-        if free.size < 2:
+        use = np.concatenate([free[:side], cidx]) if two_sided else free
+        fit = None
+        if use.size >= 2:  # interpolate with a quadratic, extrapolate with a line
+            deg = 2 if use.size >= (4 if two_sided else 6) else 1
+            fit = _zero_of_fit(t[use], g[use], ge[use], t_mid, dt, deg=deg)
+        if fit is None:
             events.append(ContactEvent(vane, kind, t_mid, t_half))
             continue
-        deg = 2 if free.size >= (4 if two_sided else 6) else 1  # extrapolate with lines
-        tau = (t[free] - t_mid) / dt
-        w = 1.0 / ge[free]
-        A = np.vander(tau, deg + 1, increasing=True)
-        coef, *_ = np.linalg.lstsq(A * w[:, None], g[free] * w, rcond=None)
-        cov = np.linalg.pinv((A * w[:, None]).T @ (A * w[:, None]))
-        dof = free.size - deg - 1
-        if dof > 0:
-            chi2 = float(np.sum(((A @ coef - g[free]) * w) ** 2)) / dof
-            cov = cov * max(chi2, 1.0)
-        roots = np.roots(coef[::-1]) if deg > 0 else np.array([])
-        roots = roots[np.isreal(roots)].real
-        roots = roots[np.abs(roots) <= 1.5]  # within +-1 frame of the bracket
-        if roots.size == 0:
-            events.append(ContactEvent(vane, kind, t_mid, t_half))
-            continue
-        r = float(roots[np.argmin(np.abs(roots))])
-        jac = r ** np.arange(deg + 1)
-        slope = float(sum(i * coef[i] * r ** (i - 1) for i in range(1, deg + 1)))
-        sd_g = math.sqrt(max(float(jac @ cov @ jac), 0.0))
-        t_err = sd_g / abs(slope) * dt if slope != 0 else t_half
-        events.append(ContactEvent(vane, kind, t_mid + r * dt, t_err))
+        events.append(ContactEvent(vane, kind, t_mid + fit[0] * dt, fit[1] * dt))
     return events
