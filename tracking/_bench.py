@@ -7,9 +7,11 @@ by SNR = filament contrast / noise sd).
 1. **Centreline accuracy** on 512 x 512 frames: the sine curve of
    ``docs/tracking.md`` (``y = 256 + 120 sin(2 pi (x - 40) / 432)``, minimum
    radius 39 px), width 3 px, per seed: per-point signed perpendicular error
-   (RMS, bias, p95), completeness (truth within 1 px of a point), a KS test
-   of the fractional positions against uniform (pixel locking), and the RMS
-   after the spline. Robustness cases: SNR 5/10/20 and noise-free, 8 px
+   (RMS, bias, p95, over points within 2 px of the truth; farther points are
+   counted as outliers, as in ``vision.md``), completeness (truth within
+   1 px of a point), and the RMS after the spline; on a straight line of
+   slope 0.13 (which sweeps every sub-pixel phase uniformly) a KS test of
+   the fractional positions against uniform (pixel locking). Robustness cases: SNR 5/10/20 and noise-free, 8 px
    motion blur, a background gradient, a vane edge 3 and 5 px from the
    centreline (raw and corrected), 8-bit against 16-bit, a dark filament.
 2. **Vane angle and contact time**: a blade whose tip sweeps across the
@@ -128,7 +130,7 @@ def _interior(x, y, margin=12.0):
 # -- 1. centreline accuracy -------------------------------------------------------------
 
 def _case(name, rend, poly, seeds, *, truth_poly=None, geometry_at=None, sigma=None,
-          width_px=3.0, vane=None):
+          width_px=3.0, vane=None, ks=False):
     truth = _Truth(poly if truth_poly is None else truth_poly)
     sigma = sigma or sigma_for_width(3.0)
     rows = []
@@ -150,13 +152,18 @@ def _case(name, rend, poly, seeds, *, truth_poly=None, geometry_at=None, sigma=N
             variants = [("raw", pts), ("corrected", fixed)]
         for method, p in variants:
             sel = _interior(p.x, p.y)
-            e = truth.signed(p.x[sel], p.y[sel])
+            e_all = truth.signed(p.x[sel], p.y[sel])
+            outlier = np.abs(e_all) > 2.0  # isolated noise points: linking drops them
+            e = e_all[~outlier]
+            sel[np.flatnonzero(sel)[outlier]] = False
             frac = np.modf(np.where(np.abs(p.nx[sel]) > np.abs(p.ny[sel]), p.x[sel], p.y[sel]))[0] % 1
             row = {"case": name, "method": method, "seed": seed, "n_points": int(sel.sum()),
+                   "outliers_gt_2px": int(outlier.sum()),
                    "rms_px": float(np.sqrt(np.mean(e ** 2))), "bias_px": float(np.mean(e)),
                    "p95_px": float(np.percentile(np.abs(e), 95)),
                    "completeness": truth.completeness(p.x, p.y) if vane is None else np.nan,
-                   "ks_p": float(stats.kstest(frac, "uniform").pvalue), "detect_ms": 1e3 * t_det,
+                   "ks_p": float(stats.kstest(frac, "uniform").pvalue) if ks else np.nan,
+                   "detect_ms": 1e3 * t_det,
                    "spline_rms_px": np.nan}
             if vane is None:
                 line = link_centreline(p, psf_px=0.0)
@@ -174,6 +181,9 @@ def _accuracy(seeds: int) -> pd.DataFrame:
     for snr in (5.0, 10.0, 20.0, 0.0):
         rows += _case(f"sine_snr{snr:g}" if snr else "sine_noise_free", _renderer(snr=snr), sine,
                       seeds)
+    # pixel locking: a gently sloped line sweeps all sub-pixel phases uniformly
+    # (on the sine the fractional positions are not uniform by geometry)
+    rows += _case("line_snr10_slope0.13", _renderer(), _line(256.0, 0.13), seeds, ks=True)
     rows += _case("sine_gradient_2dn_px", _renderer(gradient=(2.0, 1.0)), sine, seeds)
     rows += _case("sine_8bit", _renderer(bit_depth=8, background=40.0, contrast=120.0), sine, seeds)
     rows += _case("sine_16bit", _renderer(bit_depth=16), sine, seeds)
@@ -362,6 +372,7 @@ def run(args: argparse.Namespace) -> int:
                    .agg(rms_px=("rms_px", lambda v: float(np.sqrt(np.mean(np.square(v))))),
                         bias_px=("bias_px", "mean"), p95_px=("p95_px", "mean"),
                         completeness=("completeness", "min"), ks_p_min=("ks_p", "min"),
+                        outliers=("outliers_gt_2px", "sum"),
                         spline_rms_px=("spline_rms_px",
                                        lambda v: float(np.sqrt(np.mean(np.square(v))))),
                         detect_ms=("detect_ms", "median")).reset_index())
