@@ -546,7 +546,13 @@ def _vane_tables(poses: pd.DataFrame, centreline: pd.DataFrame, options: TrackOp
                  fps_hz: float, calibration) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Fitted angles, gaps and contact events for every blade (rows: frames it is in view)."""
     radius = 0.5 * options.filament_width_px
-    by_frame = {f: g for f, g in centreline.groupby("frame", sort=False)} if len(centreline) else {}
+    # stations of every frame as slices of sorted arrays (no per-frame DataFrames)
+    cl = centreline  # chunks are gathered in order: sorted by frame, then point
+    if not cl["frame"].is_monotonic_increasing:
+        cl = cl.sort_values(["frame", "point"], kind="stable")
+    cl_frame = cl["frame"].to_numpy()
+    cl_s, cl_x, cl_y = (cl[c].to_numpy(float) for c in ("s_px", "x_px", "y_px"))
+    cl_res = cl["residual_px"].to_numpy(float)
     rows, events, contact = [], [], []
     window = options.angle_window_frames / fps_hz
     for blade in options.blades:
@@ -558,15 +564,14 @@ def _vane_tables(poses: pd.DataFrame, centreline: pd.DataFrame, options: TrackOp
         t_all, g_all, ge_all = [], [], []
         for frame, t in zip(p["frame"].to_numpy(), p["t_s"].to_numpy()):
             theta, _, th_err = fit(t) if fit.t_s.size else (math.nan, math.nan, math.nan)
-            st = by_frame.get(frame)
-            if st is None or not math.isfinite(theta):
+            a, b = np.searchsorted(cl_frame, frame), np.searchsorted(cl_frame, frame, "right")
+            if a == b or not math.isfinite(theta):
                 gap, bx, by = math.nan, math.nan, math.nan
             else:
-                gap, bx, by = blade_gap(blade, theta, st["s_px"].to_numpy(), st["x_px"].to_numpy(),
-                                        st["y_px"].to_numpy(), radius_px=radius,
-                                        rail_y_px=options.rail_y_px)
+                gap, bx, by = blade_gap(blade, theta, cl_s[a:b], cl_x[a:b], cl_y[a:b],
+                                        radius_px=radius, rail_y_px=options.rail_y_px)
             r = math.hypot(bx - blade.pivot_x_px, by - blade.pivot_y_px) if math.isfinite(bx) else 0.0
-            res = float(st["residual_px"].iloc[0]) if st is not None else math.nan
+            res = float(cl_res[a]) if a < b else math.nan
             gerr = math.hypot(th_err * r, res / math.sqrt(2.0)) if math.isfinite(gap) else math.nan
             rows.append((frame, t, blade.vane, theta, bx, by, gap))
             t_all.append(t), g_all.append(gap), ge_all.append(gerr)
@@ -691,6 +696,7 @@ def track(footage: FrameSequence, *, options: TrackOptions = TrackOptions(),
             parts[k].append(read_table(files[k]))
     cat = lambda k: pd.concat(parts[k], ignore_index=True) if parts[k] else None  # noqa: E731
     cl, frames, poses = cat("centreline"), cat("frames"), cat("poses")
+    parts.clear()  # the concatenated tables are the only copies kept
     if frames is None:
         frames = pd.DataFrame(columns=["frame", "t_s", "status", "n_points", "reason"])
         cl = pd.DataFrame(columns=["frame", "t_s", "point", "s_px", "x_px", "y_px", "width_px",
