@@ -157,6 +157,8 @@ def _case(name, rend, poly, seeds, *, truth_poly=None, geometry_at=None, sigma=N
             e = e_all[~outlier]
             sel[np.flatnonzero(sel)[outlier]] = False
             frac = np.modf(np.where(np.abs(p.nx[sel]) > np.abs(p.ny[sel]), p.x[sel], p.y[sel]))[0] % 1
+            if e.size == 0:
+                e = np.array([np.nan])  # nothing near the truth (the blur control case)
             row = {"case": name, "method": method, "seed": seed, "n_points": int(sel.sum()),
                    "outliers_gt_2px": int(outlier.sum()),
                    "rms_px": float(np.sqrt(np.mean(e ** 2))), "bias_px": float(np.mean(e)),
