@@ -16,7 +16,7 @@ is timed in fresh interpreter processes in three configurations:
   acts.
 
 Per process: the median over 7 blocks of 100 ``system.force`` calls, and the
-median over 3 runs of a 2 ms fixed-step generalised-alpha simulation (time
+median over 7 runs of a 2 ms fixed-step generalised-alpha simulation (time
 per step). Configurations alternate (absent, present, idle, absent, ...) over
 ``--repeats`` rounds so slow drifts of the shared machine hit all alike; the
 summary reports medians over rounds and the ratios present / absent.
@@ -80,7 +80,7 @@ for _ in range(7):
     blocks.append((time.perf_counter() - t0) / 100)
 steps = []
 opts = IntegratorOptions(step_s=2e-5, fixed_step=True)
-for _ in range(3):
+for _ in range(7):
     res = simulate(model, t_end_s=2e-3, output_dt_s=2.5e-4, integrator="generalized-alpha",
                    options=opts, energy=False)
     assert res.success, res.message
