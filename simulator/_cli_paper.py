@@ -88,8 +88,9 @@ def _nodal_tension(run_dir: Path, node: int, summary: dict) -> pd.DataFrame:
 def reversal_metrics(run_dir: str | Path) -> dict:
     """Reversal numbers of one run folder.
 
-    Returns ``gap_s`` (no-contact time of the traverse at the first kinematic
-    reversal, 0 if the handover has no gap, nan if no reversal in the run),
+    Returns ``gap_s`` (no-contact time of the traverse at the first A -> B
+    handover in the contact record, 0 if it has no gap, nan if none),
+    ``t_handover_s`` (its start),
     ``tension_fluctuation_N`` (max - min of the tension at the node nearest the
     traverse plane within [-0.5, +1.0] ms of the kinematic reversal),
     ``max_vane_force_N``, ``t_reversal_s`` (release of the departing vane by
@@ -107,13 +108,15 @@ def reversal_metrics(run_dir: str | Path) -> dict:
     t_rev = float(min(release[0], arrive[0])) if release.size and arrive.size else math.nan
     node = _node_near_plane(summary)
     ten = _nodal_tension(run_dir, node, summary)
-    gap = math.nan
-    if math.isfinite(t_rev):
-        revs = [r for r in summary.get("reversals", []) if abs(r["time_s"] - t_rev) < 1e-3]
-        gap = revs[0]["gap_s"] if revs else math.nan
+    # the first handover A -> B seen in the contact record (it may precede the kinematic
+    # reversal when the filament flies ahead of vane A and meets the arriving vane early)
+    revs = [r for r in summary.get("reversals", []) if r["from"] == "A" and r["to"] == "B"]
+    gap = revs[0]["gap_s"] if revs else math.nan
+    t_handover = revs[0]["time_s"] if revs else math.nan
     win = ten[(ten["t_s"] >= t_rev - 5e-4) & (ten["t_s"] <= t_rev + 1e-3)] if math.isfinite(t_rev) else ten[:0]
     fluct = float(win["tension_N"].max() - win["tension_N"].min()) if len(win) else math.nan
-    return {"gap_s": gap, "tension_fluctuation_N": fluct, "t_reversal_s": t_rev, "node": node,
+    return {"gap_s": gap, "tension_fluctuation_N": fluct, "t_reversal_s": t_rev, "t_handover_s": t_handover,
+            "node": node,
             "max_vane_force_N": summary.get("max_vane_contact_force_N", math.nan),
             "status": summary["status"]}
 
@@ -259,7 +262,9 @@ def _sweep(scene_path, offsets, out: Path) -> tuple[pd.DataFrame, bool]:
         m = reversal_metrics(folder)
         omega = sr.scene.resolved["traverse"]["rotor_speed_rpm"] * 2 * math.pi / 60
         rows.append({"handover_offset_s": float(off), "rotor_b_phase_error_deg": math.degrees(omega * off),
-                     "no_contact_s": m["gap_s"], "tension_fluctuation_N": m["tension_fluctuation_N"],
+                     "no_contact_s": m["gap_s"], "t_handover_s": m["t_handover_s"],
+                     "t_reversal_kinematic_s": m["t_reversal_s"],
+                     "tension_fluctuation_N": m["tension_fluctuation_N"],
                      "max_vane_force_N": m["max_vane_force_N"], "status": m["status"]})
     return pd.DataFrame(rows), ok
 
