@@ -48,8 +48,8 @@ class IntegratorOptions:
     Attributes
     ----------
     step_s : float or None
-        Fixed-step methods (``rk4``; ``generalized-alpha`` with
-        ``fixed_step=True``): the step [s], required. Adaptive methods: the
+        Fixed-step methods (``rk4``, ``gauss-legendre``; ``generalized-alpha``
+        with ``fixed_step=True``): the step [s], required. Adaptive methods: the
         first trial step [s]; ``None`` lets the method choose.
     rtol, atol : float
         Relative and absolute local error tolerances of the adaptive methods,
@@ -71,9 +71,9 @@ class IntegratorOptions:
         ``rho_inf`` in [0, 1]; 1 = no numerical dissipation (trapezoidal),
         0 = asymptotic annihilation of the highest modes in one step.
     newton_max_iter : int
-        ``generalized-alpha`` only: Newton iterations per step attempt.
+        Implicit methods: Newton iterations per step attempt.
     jacobian_reuse : bool
-        ``generalized-alpha`` only: modified Newton that keeps the factorised
+        Implicit methods: modified Newton that keeps the factorised
         iteration matrix over iterations and steps while Newton converges
         fast, re-evaluating the Jacobians only when it does not.
     """
