@@ -309,10 +309,7 @@ def closest_on_elements(E: np.ndarray, l, target, *, elements: np.ndarray | None
 
 # --- compiled narrow phase for points and polylines (the hot path of every contact) ---------
 
-try:  # numba is a declared dependency; the pure-numpy path above stays the reference
-    import numba as _nb
-except ImportError:  # pragma: no cover
-    _nb = None
+import numba as _nb  # noqa: E402  (declared dependency; the numpy path above stays the reference)
 
 
 def _segments_kernel_py(E, l, A, B, n_samples, n_newton, out_xi, out_r, out_c, out_d, out_p):
@@ -442,7 +439,7 @@ def _segments_kernel_py(E, l, A, B, n_samples, n_newton, out_xi, out_r, out_c, o
                     out_c[e, c] = cpt[c]
 
 
-_segments_kernel = _nb.njit(cache=True)(_segments_kernel_py) if _nb is not None else _segments_kernel_py
+_segments_kernel = _nb.njit(cache=True)(_segments_kernel_py)
 
 
 def closest_on_elements_fast(E: np.ndarray, l: float, A: np.ndarray, B: np.ndarray,
