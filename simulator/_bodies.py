@@ -84,7 +84,20 @@ class _Hits:
     dist: np.ndarray
     contact: np.ndarray      # surface points (k, 3)
     shape: Shape
-    tb: np.ndarray           # unit tangent of the body at the nearest point (0 for a point) (k, 3)
+    param: np.ndarray        # body parameter at the nearest point (arc length along a polyline/arc)
+
+
+def _element_boxes(model, x: np.ndarray):
+    """Element coordinates (n_e, 4, 3) and their boxes, cached per state on the model
+    (every contact body of a model asks for them at the same state)."""
+    key = x.tobytes()
+    cache = getattr(model, "_winder_boxes", None)
+    if cache is None or cache[0] != key:
+        E = x[model.element_coordinates].reshape(model.n_elements, 4, 3)
+        lo, hi = element_aabbs(E, model.element_length_m)
+        cache = (key, E, lo, hi)
+        model._winder_boxes = cache
+    return cache[1], cache[2], cache[3]
 
 
 def _body_tangent(shape: Shape, param: np.ndarray, k: int) -> np.ndarray:
@@ -137,8 +150,7 @@ class ContactBody(ForceComponent):
 
     # ------------------------------------------------------------------ detection
     def _detect(self, t: float, x: np.ndarray, *, all_elements: bool = False) -> list[_Hits]:
-        E = x[self.model.element_coordinates].reshape(self.ne, 4, 3)
-        lo, hi = element_aabbs(E, self.l)
+        E, lo, hi = _element_boxes(self.model, x)
         out = []
         pad = self.r_f + _MARGIN_M
         box = (lo.min(axis=0) - pad, hi.max(axis=0) + pad)
@@ -179,9 +191,8 @@ class ContactBody(ForceComponent):
                 gap = cp.dist - shape.radius_m - self.r_f
                 n = d
             contact = cp.c + shape.radius_m * d
-            tb = _body_tangent(shape, cp.param, cp.element.size)
             out.append(_Hits(shape.label, cp.element[keep], cp.xi[keep], gap[keep], n[keep],
-                             dist[keep], contact[keep], shape, tb[keep]))
+                             dist[keep], contact[keep], shape, cp.param[keep]))
         return out
 
     def _forces(self, t: float, x: np.ndarray, xd: np.ndarray, hits: Sequence[_Hits]):
@@ -195,7 +206,7 @@ class ContactBody(ForceComponent):
         n = np.concatenate([h.n[on] for h, on in parts])
         delta = np.concatenate([-h.gap[on] for h, on in parts])
         dist = np.concatenate([h.dist[on] for h, on in parts])
-        tb = np.concatenate([h.tb[on] for h, on in parts])
+        tb = np.concatenate([_body_tangent(h.shape, h.param[on], int(on.sum())) for h, on in parts])
         v_body = np.concatenate([h.shape.velocity(h.contact[on]) for h, on in parts])
         inside = np.concatenate([np.full(int(on.sum()), h.shape.inside) for h, on in parts])
         owner = np.concatenate([np.full(int(on.sum()), i) for i, (h, on) in enumerate(parts)])
