@@ -38,14 +38,13 @@ coordinates across the package axis should be fixed by ``[[fixed]]``.
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from filwind._errors import UserError
-from filwind._schema import Field, load_toml, nonnegative, one_of, parse_section, positive, vector
+from filwind._schema import Field, nonnegative, one_of, parse_section, positive, vector
 
 from ._bodies import ContactRoller, Eyelet, Traverse, VanePoses, WinderSummary, WindingPoint
 from ._contact import NORMAL_LAWS, ConstantMu, CoulombFriction, LinearMu, make_normal_law

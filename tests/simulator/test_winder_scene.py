@@ -12,7 +12,7 @@ from simulator._bodies import ContactBody, ContactRoller, Shape, WindingPoint
 from simulator._contact import ConstantMu, CoulombFriction, HertzLankaraniNikravesh
 from simulator._geometry import PointTarget
 from simulator._model import FilamentModel, TripletAccumulator, solve_static
-from simulator._loads import EndTension, Restraint, TransportSpeed
+from simulator._loads import Restraint, TransportSpeed
 from simulator._scene import parse_scene
 
 QUICK = "data_samples/scenes/paper_reversing_quick.toml"
