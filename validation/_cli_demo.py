@@ -49,7 +49,8 @@ from filwind import UserError
 from filwind._io import read_table, write_json
 
 __all__ = ["configure", "run", "run_demo", "DemoResult", "DEFAULT_OFFSET_S",
-           "DEFAULT_HANDOVER_SHIFT_S"]
+           "DEFAULT_HANDOVER_SHIFT_S", "DEFAULT_GAP_S", "GapStage", "measure_gap",
+           "handover_truth"]
 
 #: known clock offset of the rendered footage (1.37 frames)
 DEFAULT_OFFSET_S = 1.37 / 4000.0
@@ -161,6 +162,7 @@ def run_demo(out_dir: str | Path, *, quick: bool = False, full: bool = False,
              handover_shift_s: float = DEFAULT_HANDOVER_SHIFT_S, seed: int = 1,
              scene: str | Path | None = None, t_end_s: float | None = None,
              work_precision: str | Path | None = None, refine: int = 0,
+             gap_clips: int | None = None,
              say: Callable[[str], None] = print) -> DemoResult:
     """Run simulate -> render -> track -> validate and compare with the known truth.
 
@@ -190,6 +192,9 @@ def run_demo(out_dir: str | Path, *, quick: bool = False, full: bool = False,
         0, 1 or 2 coarser re-runs of the model for u_num (GCI); each costs at
         least as much as the model run (looser tolerances do not make this
         contact-rich scene cheaper).
+    gap_clips : int, optional
+        Reversals filmed by the traverse camera (default 16 with `quick`,
+        else 40); about 1-2 s each.
     say : callable
         Progress lines.
 
@@ -207,6 +212,11 @@ def run_demo(out_dir: str | Path, *, quick: bool = False, full: bool = False,
     from ._validate import validate
 
     out = Path(out_dir)
+    if gap_clips is None:
+        gap_clips = N_CLIPS_QUICK if quick else N_CLIPS
+    if not isinstance(gap_clips, int) or gap_clips < 2:
+        raise UserError("must be an integer >= 2 (the counting estimator pools reversals)",
+                        field="gap_clips", value=gap_clips)
     out.mkdir(parents=True, exist_ok=True)
     stages: dict[str, float] = {}
     if quick and full:
@@ -218,21 +228,21 @@ def run_demo(out_dir: str | Path, *, quick: bool = False, full: bool = False,
     if "traverse" not in raw:
         raise UserError("the demo scene has no [traverse]", file=path, field="traverse")
 
-    say(f"1/5 simulating the model ({path.name})")
+    say(f"1/6 simulating the model ({path.name})")
     stages["simulate_model"] = _simulate(raw, path, out / "sim_model", say)
     if quick:
         handover_shift_s = 0.0
         experiment = out / "sim_model"
-        say("2/5 (quick) filming the model run itself as the experiment")
+        say("2/6 (quick) filming the model run itself as the experiment")
     else:
         experiment = out / "sim_experiment"
-        say(f"2/5 simulating the experiment (vane handover {handover_shift_s * 1e6:+.0f} us)")
+        say(f"2/6 simulating the experiment (vane handover {handover_shift_s * 1e6:+.0f} us)")
         exp_raw = json.loads(json.dumps(raw))
         exp_raw["traverse"]["handover_offset_s"] = raw["traverse"].get("handover_offset_s", 0.0) \
             + handover_shift_s
         stages["simulate_experiment"] = _simulate(exp_raw, path, experiment, say)
 
-    say("3/5 rendering footage of the experiment")
+    say("3/6 rendering footage of the experiment")
     t0 = time.perf_counter()
     cal, shape = _camera(quick)
     cal_file = save_calibration(cal, out / "camera.toml")
@@ -253,7 +263,7 @@ def run_demo(out_dir: str | Path, *, quick: bool = False, full: bool = False,
     stages["render"] = time.perf_counter() - t0
     say(f"  {synth.n_frames} frames {shape[1]}x{shape[0]} px, {stages['render']:.1f} s")
 
-    say("4/5 tracking the footage")
+    say("4/6 tracking the footage")
     t0 = time.perf_counter()
     footage = open_footage(synth.footage)
     options = TrackOptions(filament_width_px=3.0, psf_px=0.8)
@@ -263,7 +273,7 @@ def run_demo(out_dir: str | Path, *, quick: bool = False, full: bool = False,
     stages["track"] = time.perf_counter() - t0
     say(f"  {result.status}: {result.n_ok}/{result.n_frames} frames, {stages['track']:.1f} s")
 
-    say("5/5 validating the model against the footage")
+    say("5/6 validating the model against the footage")
     t0 = time.perf_counter()
     # align on the approach to the reversal, where the experiment's different
     # handover cannot yet show; compare everything
@@ -282,9 +292,17 @@ def run_demo(out_dir: str | Path, *, quick: bool = False, full: bool = False,
         runs = runs if len(runs) >= 2 else []
     v = validate(out / "sim_model", out / "track", camera=cal, max_lag_s=MAX_LAG_S,
                  align_window_s=window, refinement=runs)
+    stages["validate"] = time.perf_counter() - t0
+
+    say(f"6/6 traverse camera: {gap_clips} clips of one reversal each (the reversing gap)")
+    t0 = time.perf_counter()
+    gap = measure_gap(out, experiment, out / "sim_model", n_clips=gap_clips, seed=seed,
+                      quick=quick, say=say)
+    stages["gap"] = time.perf_counter() - t0
+    say(f"  {gap.status}: {gap.message}; {stages['gap']:.1f} s")
+    v = _with_gap(v, gap)
     report = write_report(v, out / "report", title="filwind demo: paper reversing scene",
                           work_precision=work_precision)
-    stages["validate"] = time.perf_counter() - t0
 
     truth: dict[str, Any] = {"offset_s": offset_s, "handover_shift_s": handover_shift_s,
                              "noise_snr": 25.0, "exposure_s": 2.0e-5, "psf_sigma_px": 0.8}
@@ -314,17 +332,362 @@ def run_demo(out_dir: str | Path, *, quick: bool = False, full: bool = False,
                         float(np.sqrt(np.mean(e[ok] ** 2))) if ok.any() else math.nan
     recovered["statements"] = [{"quantity": s.quantity, "S": s.S, "D": s.D, "E": s.E,
                                 "u_val": s.u_val, "resolved": s.resolved} for s in v.statements]
+    truth["traverse_gap"] = gap.truth
+    recovered["traverse_gap"] = {
+        "status": gap.status, "message": gap.message,
+        **{f"{k}_s": e.duration_s for k, e in gap.estimates.items()},
+        **{f"u_{k}_s": e.u_duration_s for k, e in gap.estimates.items()},
+        "n_reversals": gap.estimates["counting"].n_events,
+        "phase_p_value": gap.estimates["counting"].phase_p_value,
+        "counting_error_s": gap.estimates["counting"].duration_s - gap.truth["gap_s"],
+        "seen_counting_error_s": gap.estimates["counting"].duration_s - gap.truth["seen_gap_s"],
+        "fitted_error_s": gap.estimates["fitted"].duration_s - gap.truth["gap_s"],
+        "statements": [{"quantity": st.quantity, "S": st.S, "D": st.D, "E": st.E,
+                        "u_val": st.u_val, "resolved": st.resolved} for st in gap.statement]}
     notes = [v.message]
+    c = gap.estimates["counting"]
+    f = gap.estimates["fitted"]
+    notes.insert(0, f"reversing gap (traverse camera, {gap.truth['n_clips']} reversals, footage "
+                    f"rendered through the parametric 2D vane model): fitted "
+                    f"{f.duration_s * 1e6:.1f} +- {f.u_duration_s * 1e6:.1f} us (truth "
+                    f"{gap.truth['gap_s'] * 1e6:.1f} us, {gap.truth['source']}); counting "
+                    f"{c.duration_s * 1e6:.1f} +- {c.u_duration_s * 1e6:.1f} us (truth as seen, "
+                    f"clearance > {SEEN_THRESHOLD_PX:g} px: {gap.truth['seen_gap_s'] * 1e6:.1f} us)")
     err = recovered["offset_s"] - offset_s if v.alignment else math.nan
     if v.alignment:
         notes.insert(0, f"offset recovered {recovered['offset_s'] * 1e6:.2f} us (truth "
                         f"{offset_s * 1e6:.2f} us, error {err * 1e6:+.2f} us, u "
                         f"{v.alignment.u_offset_s * 1e6:.2f} us)")
-    status = "ok" if v.status == "ok" else ("failed" if not v else "partial")
+    status = "ok" if (v.status == "ok" and gap.status == "ok") else \
+        ("failed" if not v else "partial")
     write_json({"status": status, "truth": truth, "recovered": recovered, "stages_s": stages,
                 "message": "; ".join(notes)}, out / "demo.json")
     say(f"report: {report}")
     return DemoResult(status, "; ".join(notes), report, truth, recovered, stages)
+
+
+# -- traverse camera: the reversing gap ---------------------------------------------------
+
+#: the paper's no-contact gap [s], rendered only when the experiment shows no complete handover
+DEFAULT_GAP_S = 2.1e-4
+#: clips (one reversal each) of the traverse camera: --quick / default
+N_CLIPS_QUICK = 16
+N_CLIPS = 40
+#: object-side pixel size of the traverse camera [m]
+TRAVERSE_PIXEL_M = 1.0e-4
+#: frames before the release and after the catch in each clip
+_PRE_FRAMES, _POST_FRAMES = 6, 7
+
+
+def handover_truth(folder: Path) -> tuple[float | None, float | None, str]:
+    """The first complete handover gap of a simulation folder (zero force of every vane).
+
+    Returns ``(gap_s, release_s, message)``; ``gap_s`` is None when the run
+    shows no complete gap (no contacts table, or no release followed by an
+    engagement within the simulated interval).
+    """
+    from ._gap import simulated_gaps
+
+    contacts = folder / "contacts"
+    if not any(contacts.with_suffix(s).exists() for s in (".parquet", ".csv")):
+        return None, None, f"no contacts table in {folder}"
+    g = simulated_gaps(read_table(contacts), file=str(contacts)).table
+    g = g[g["duration_s"] > 0]
+    if not len(g):
+        return None, None, f"{folder.name}: no complete handover gap in the simulated interval"
+    row = g.iloc[0]
+    return (float(row["duration_s"]), float(row["start_s"]),
+            f"{folder.name}: gap {row['duration_s'] * 1e6:.1f} us ({row['released']} -> "
+            f"{row['engaged']} at {row['start_s'] * 1e3:.3f} ms)")
+
+
+def _traverse_geometry(summary: dict) -> dict:
+    """Rotor geometry of the resolved scene, in traverse-camera pixels.
+
+    Pivot distance from the path ``d``, blade hub/tip radii, and the angular
+    speed ``omega = v_t d / r_tip^2`` at which a straight blade's tip corner
+    moves the rail point at the traverse speed ``v_t`` at the release.
+    """
+    tr = summary.get("scene", {}).get("traverse", {}) or {}
+    geo = summary.get("traverse", {}) or {}
+    v_t = float(tr.get("traverse_speed_m_s", 4.267))
+    rotor = (geo.get("rotors") or {}).get("A") or {}
+    path_y = float(geo.get("path_y_m", 0.0))
+    d = abs(float(rotor["pivot_m"][1]) - path_y) if "pivot_m" in rotor else 0.017
+    uw = rotor.get("blade_outline_uw_m") or geo.get("blade_outline_uw_m") or [[0.005, 0.0], [0.021, 0.0]]
+    hub, tip = float(uw[0][0]), float(uw[-1][0])
+    if not (0 < d < tip and hub < d):
+        raise UserError("the rotor geometry cannot carry the filament across the path in the "
+                        "parametric vane model (needs hub < pivot distance < tip)",
+                        field="traverse.hub_radius_m", value=(hub, d, tip))
+    s = TRAVERSE_PIXEL_M
+    return {"speed_px_s": v_t / s, "speed_m_s": v_t, "d_px": d / s, "hub_px": hub / s,
+            "tip_px": tip / s, "omega_rad_s": v_t * d / tip ** 2}
+
+
+def _clip_scene(gap_s: float, geo: dict, *, phase: float, seed: int, quick: bool) -> dict:
+    """A parametric handover scene (``filwind synth``) of one reversal with gap `gap_s`."""
+    T = 1.0 / FPS_HZ
+    rail, d = 60.0, geo["d_px"]
+    x_rel = 95.0
+    x_catch = x_rel + geo["speed_px_s"] * gap_s
+    width = int(max(160, math.ceil(x_catch + 35.0)))
+    release_s = (_PRE_FRAMES + 0.5) * T
+    n_frames = _PRE_FRAMES + int(math.ceil(gap_s / T)) + _POST_FRAMES
+    blade = {"hub_px": geo["hub_px"], "tip_px": geo["tip_px"], "half_width_px": 3.0,
+             "tip_bevel_px": 0.05 * geo["tip_px"]}
+    dx_tip = math.sqrt(geo["tip_px"] ** 2 - d ** 2)
+    return {
+        "camera": {"width_px": width, "height_px": 160, "fps_hz": FPS_HZ, "n_frames": n_frames,
+                   "t0_s": release_s - (_PRE_FRAMES + 0.5) * T + phase * T, "exposure_s": 2.0e-5,
+                   "subsamples": 2 if quick else 4, "psf_sigma_px": 0.8, "bit_depth": 12,
+                   "pixel_size_m": TRAVERSE_PIXEL_M},
+        "photometry": {"background_dn": 400.0, "contrast_dn": 1200.0, "polarity": "bright",
+                       "vane_contrast_dn": 600.0},
+        "noise": {"snr": 25.0, "seed": seed},
+        "filament": {"width_px": 3.0, "guide_px": [x_rel, -400.0], "rail_y_px": rail,
+                     "bottom_y_px": 400.0, "bottom_follow": 0.5, "bend_px": 12.0},
+        "traverse": {"release_s": release_s, "no_contact_s": gap_s, "profile": "vanes"},
+        "vane": [{"pivot_px": [x_rel - dx_tip, rail + d], "omega_rad_s": geo["omega_rad_s"], **blade},
+                 {"pivot_px": [x_catch - 0.28 * d, rail + d], "omega_rad_s": -geo["omega_rad_s"],
+                  **blade}],
+        "output": {"format": "tiff"},
+    }
+
+
+def seen_gap(gap_s: float, geo: dict, *, threshold_px: float) -> float:
+    """Duration [s] in which every vane's clearance exceeds `threshold_px` in the clip scene.
+
+    The like-for-like truth of the counting estimator with that detection
+    rule: after vane A's tip releases the filament its clearance grows
+    gradually (about quadratically), so a frame is *seen* as a gap frame
+    only once the clearance passes the threshold; vane B closes fast. Exact
+    (bisection on :class:`tracking.synthetic.ParametricScene`), at the
+    mid-exposure instant (exposure 20 us, centre detection).
+    """
+    from scipy.optimize import brentq
+
+    from tracking import parse_scene as parse_synth
+    from tracking.synthetic import parametric_scene
+
+    scene = parametric_scene(parse_synth(_clip_scene(gap_s, geo, phase=0.0, seed=0, quick=True)))
+    a, b = scene.vanes
+    t_r, t_c = scene.t_release, scene.t_catch
+
+    def gap_of(vane, t):
+        return scene._edge_gap(vane, t, scene.rail_x(t))[0] - threshold_px
+
+    if threshold_px <= 0:
+        return t_c - t_r
+    if gap_of(a, t_c) <= 0 or gap_of(b, t_r) <= 0:
+        return 0.0
+    t_a = brentq(lambda t: gap_of(a, t), t_r, t_c, xtol=1e-10)
+    t_b = brentq(lambda t: gap_of(b, t), t_r, t_c, xtol=1e-10)
+    return max(t_b - t_a, 0.0)
+
+
+#: a frame shows the gap when every vane's measured clearance exceeds this [px]: the
+#: tracker's contact band (TrackOptions.contact_band_px), applied without hysteresis
+SEEN_THRESHOLD_PX = 1.0
+
+
+@dataclass(frozen=True)
+class GapStage:
+    """What the traverse-camera stage measured (see :func:`measure_gap`).
+
+    Attributes
+    ----------
+    status, message : str
+        ``"ok"``, ``"partial"`` (some clips without a tracked handover, or no
+        model gap for S) or ``"failed"``.
+    truth : dict
+        ``gap_s`` rendered, ``source`` (``"experiment simulation"`` or
+        ``"default (paper)"``), model gap, geometry.
+    footage : DataFrame
+        One row per clip: frame phase, gap frames (tracked and in the
+        rendering's truth), fitted release/engage.
+    estimates : dict of str -> GapEstimate
+        ``"counting"`` and ``"fitted"``.
+    statement : tuple of ValidationStatement
+        V&V 20 for the gap: contact to contact (fitted events; S = the
+        model's zero-force gap) and as seen (counting; S = the model's gap
+        through the same detection rule), empty without a model gap.
+    """
+
+    status: str
+    message: str
+    truth: dict
+    footage: Any
+    estimates: dict
+    statement: tuple = ()
+
+
+def measure_gap(out: Path, experiment: Path, model: Path, *, n_clips: int, seed: int,
+                quick: bool, say: Callable[[str], None] = print) -> GapStage:
+    """Render, track and measure the reversing gap through a traverse camera.
+
+    The traverse camera looks along the rotor axis at the traverse plane:
+    the filament's rail point and the blades move in the image plane, the
+    geometry of :class:`tracking.synthetic.ParametricScene` (profile
+    ``"vanes"``), which the tracker's rotating-blade model measures. Each clip
+    shows one reversal: vane A releases the filament, it flies free for the
+    experiment's simulated gap, vane B catches it. The footage is rendered
+    from the simulated handover *timing* through this parametric 2D vane
+    model, not from the 3D vane geometry of the simulation (rotor pivot
+    distance, blade radii and traverse speed are taken from the resolved
+    scene; the blades are straight, 0.6 mm wide, the filament a smooth 2D
+    curve through its rail point). Each clip has its own frame phase, drawn
+    from ``default_rng(seed)``, so the counting (equivalent-time) estimator
+    of physics.md 3.4 applies: ``d = mean(n) T_f`` over the clips.
+
+    Parameters
+    ----------
+    out : Path
+        Receives ``traverse/clip_NN/{footage,truth}``, ``traverse/track/clip_NN``
+        and ``traverse/gap.csv``.
+    experiment, model : Path
+        Simulation folders: the experiment's gap is rendered (the truth), the
+        model's is S of the V&V 20 statement.
+    n_clips : int
+        Reversals filmed (>= 2).
+    seed : int
+    quick : bool
+        Two blur sub-samples per exposure instead of four.
+    """
+    import pandas as pd
+
+    from tracking import open_footage
+    from tracking import parse_scene as parse_synth
+    from tracking import synthesize
+    from tracking._cli_track import load_blades
+    from tracking._pipeline import TrackOptions, track, write_track
+
+    from ._gap import count_gap, fitted_gaps, handover_frames, pool_fitted
+    from ._uncertainty import validation_statement
+
+    if n_clips < 2:
+        raise UserError("the counting estimator needs >= 2 reversals", field="gap_clips", value=n_clips)
+    gap_exp, t_rel_exp, msg_exp = handover_truth(experiment)
+    gap_mod, _, msg_mod = handover_truth(model)
+    notes = []
+    if gap_exp is None:
+        truth_gap, source = DEFAULT_GAP_S, "default (paper 2.1e-4 s)"
+        notes.append(f"{msg_exp}: the traverse footage is rendered with the paper's "
+                     f"{DEFAULT_GAP_S * 1e6:.0f} us gap instead (truth source: default)")
+        say(f"  NOTE {notes[-1]}")
+    else:
+        truth_gap, source = gap_exp, "experiment simulation (zero vane contact force)"
+    summary = json.loads((experiment / "summary.json").read_text())
+    geo = _traverse_geometry(summary)
+    truth = {"gap_s": truth_gap, "source": source, "experiment": msg_exp,
+             "seen_gap_s": seen_gap(truth_gap, geo, threshold_px=SEEN_THRESHOLD_PX),
+             "seen_threshold_px": SEEN_THRESHOLD_PX,
+             "gap_model_s": gap_mod, "model": msg_mod, "n_clips": n_clips,
+             "pixel_size_m": TRAVERSE_PIXEL_M, "exposure_s": 2.0e-5, "frame_period_s": 1 / FPS_HZ,
+             "geometry": geo, "rendering": "parametric 2D vane model (tracking.synthetic."
+             "ParametricScene) driven by the simulated handover timing, not the 3D vanes"}
+    rng = np.random.default_rng(seed)
+    base = out / "traverse"
+    rows, fits = [], []
+    options = None
+    for i in range(n_clips):
+        phase, clip_seed = float(rng.uniform()), int(rng.integers(2 ** 31))
+        scene = _clip_scene(truth_gap, geo, phase=phase, seed=clip_seed, quick=quick)
+        clip = base / f"clip_{i:02d}"
+        synth = synthesize(parse_synth(scene), clip)
+        if synth.status != "ok":
+            raise UserError(f"rendering traverse clip {i} failed: {synth.message}", file=clip)
+        blades, rail = load_blades(clip / "truth" / "summary.json")
+        options = TrackOptions(filament_width_px=3.0, psf_px=0.8, blades=blades, rail_y_px=rail)
+        footage = open_footage(synth.footage)
+        res = track(footage, options=options, out_dir=base / "track" / clip.name)
+        write_track(res, base / "track" / clip.name, footage=footage, options=options,
+                    qa_frames=0)
+        footage.close()
+        tv = read_table(clip / "truth" / "vanes")
+        n_true = int((tv.groupby("frame")["gap_px"].min() > SEEN_THRESHOLD_PX).sum())
+        vanes = res.vanes
+        if len(vanes):
+            g = vanes["gap_px"].to_numpy(float)
+            vanes = vanes.assign(contact=np.where(np.isfinite(g), g <= SEEN_THRESHOLD_PX,
+                                                  vanes["contact"].to_numpy(bool)))
+        ho = handover_frames(vanes, frames=res.frames) if len(vanes) else pd.DataFrame()
+        ho = ho[(ho["released"] == 0) & (ho["engaged"] == 1)] if len(ho) else ho
+        fg = fitted_gaps(res.events) if len(res.events) else pd.DataFrame()
+        fg = fg[(fg["released"] == 0) & (fg["engaged"] == 1)] if len(fg) else fg
+        row = {"clip": i, "frame_phase": phase, "n_gap_frames_truth": n_true,
+               "n_gap_frames": int(ho["n_gap_frames"].iloc[0]) if len(ho) == 1 else -1,
+               "t_last_contact_s": float(ho["t_last_contact_s"].iloc[0]) if len(ho) == 1 else math.nan,
+               "t_first_contact_s": float(ho["t_first_contact_s"].iloc[0]) if len(ho) == 1 else math.nan,
+               "fitted_duration_s": math.nan, "fitted_u_s": math.nan,
+               "t_release_s": math.nan,  # fitted, from the clip's first frame
+               "release_s_truth": scene["traverse"]["release_s"]}
+        if len(fg) == 1:
+            row.update(fitted_duration_s=float(fg["duration_s"].iloc[0]),
+                       fitted_u_s=float(fg["u_duration_s"].iloc[0]),
+                       t_release_s=float(fg["t_release_s"].iloc[0]) - scene["camera"]["t0_s"])
+            fits.append(fg)
+        rows.append(row)
+    table = pd.DataFrame(rows)
+    from filwind._io import write_table
+
+    write_table(table, base / "gap", fmt="csv")
+    good = table[table["n_gap_frames"] >= 0]
+    if len(good) < len(table):
+        notes.append(f"{len(table) - len(good)} of {len(table)} clips without one tracked A->B "
+                     "handover (left out of the count)")
+    estimates = {
+        "counting": count_gap(good["n_gap_frames"].to_numpy(), frame_period_s=1 / FPS_HZ,
+                              exposure_s=2.0e-5, detection="centre",
+                              phases_s=good["t_release_s"].to_numpy(float)),
+        "fitted": pool_fitted(pd.concat(fits)) if fits else pool_fitted(pd.DataFrame(
+            columns=["duration_s", "u_duration_s"])),
+    }
+    statements = []
+    est, fit = estimates["counting"], estimates["fitted"]
+    src = {"u_num": "not evaluated (no refinement runs given)",
+           "u_input": "not evaluated (no input-parameter study given)"}
+    if gap_mod is not None:
+        truth["seen_gap_model_s"] = seen_gap(gap_mod, geo, threshold_px=SEEN_THRESHOLD_PX)
+        if fit:
+            statements.append(validation_statement(
+                gap_mod, fit.duration_s, u_num=0.0, u_input=0.0, u_D=fit.u_duration_s, k=2.0,
+                quantity="reversing gap, contact to contact (traverse camera, fitted events)",
+                unit="s", sources={**src, "u_D": f"pooled fitted events of {fit.n_events} "
+                                   "reversals (Birge-scaled)"}))
+        if est:
+            statements.append(validation_statement(
+                truth["seen_gap_model_s"], est.duration_s, u_num=0.0, u_input=0.0,
+                u_D=est.u_duration_s, k=2.0,
+                quantity=f"reversing gap seen by the traverse camera (counting, clearance > "
+                         f"{SEEN_THRESHOLD_PX:g} px)", unit="s",
+                sources={**src, "u_D": f"counting estimator SE over {est.n_events} reversals "
+                                       "with random frame phase"}))
+    else:
+        notes.append(f"{msg_mod}: no V&V 20 gap statement (no S)")
+    statement = tuple(statements)
+    status = "ok" if (est and fit and len(statements) == 2 and len(good) == len(table)) else \
+        ("failed" if not (est or fit) else "partial")
+    msg = "; ".join([f"counting: {est.message}", f"fitted: {estimates['fitted'].message}"] + notes)
+    return GapStage(status, msg, truth, table, estimates, statement)
+
+
+def _with_gap(v, gap: GapStage):
+    """The validation with the traverse camera's gap estimates and statement (for the report)."""
+    import dataclasses
+
+    if not (gap.estimates["counting"] or gap.estimates["fitted"]):
+        return v
+    statements = tuple(v.statements) + tuple(gap.statement)
+    note = "no V&V 20 gap statement (needs simulated contacts and tracked vanes)"
+    msg = "; ".join(p for p in v.message.split("; ") if p != note or not gap.statement)
+    failed = any(c.status in ("failed", "partial") for c in v.comparisons)
+    status = v.status
+    if v.status == "partial" and gap.statement and not failed and note in v.message:
+        status = "ok"
+    msg += f"; reversing gap measured by the traverse camera ({gap.status}): {gap.message}"
+    return dataclasses.replace(v, status=status, message=msg, gap_footage=gap.footage,
+                               gap_estimates=dict(gap.estimates), statements=statements)
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -345,11 +708,15 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="work_precision.csv (filwind bench work-precision) for the report")
     parser.add_argument("--refine", type=int, choices=(0, 1, 2), default=0,
                         help="coarser re-runs of the model for u_num (each as costly as the model)")
+    parser.add_argument("--gap-clips", type=int, default=None, metavar="N",
+                        help=f"reversals filmed by the traverse camera (default {N_CLIPS_QUICK} "
+                             f"with --quick, else {N_CLIPS})")
 
 
 def run(args: argparse.Namespace) -> int:
     res = run_demo(args.out, quick=args.quick, full=args.full, offset_s=args.offset,
                    handover_shift_s=args.handover_shift, seed=args.seed, scene=args.scene,
-                   t_end_s=args.t_end, work_precision=args.work_precision, refine=args.refine)
+                   t_end_s=args.t_end, work_precision=args.work_precision, refine=args.refine,
+                   gap_clips=args.gap_clips)
     print(f"{res.status}: {res.message}")
     return 0 if res else 1
