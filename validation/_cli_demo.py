@@ -19,18 +19,40 @@
    known truth (``DIR/demo.json``). The clock offset is found from the
    frames before the model's reversal (``align_window_s``), where the
    experiment's different handover cannot bias it.
+6. **Traverse camera** (:func:`measure_gap`, ``DIR/traverse``): the
+   reversing gap. A camera looking along the rotor axis at the traverse
+   plane, where the filament's rail point and the blades move in the image
+   plane, films ``--gap-clips`` reversals (one clip each, a random frame
+   phase per clip); the tracker measures blade angles, clearances and
+   contact events; the gap is estimated per reversal from the fitted events
+   and pooled, and by the counting (equivalent-time) estimator, against the
+   experiment's simulated gap; V&V 20 statements use the model's simulated
+   gap as S. **These clips are rendered from the simulated handover timing
+   through the parametric vane model** (``tracking.synthetic.ParametricScene``:
+   straight blades in a plane, geometry and speed from the resolved scene),
+   a 2D idealisation, **not** from the 3D vane geometry. When the
+   experiment shows no complete handover the paper's 2.1e-4 s is rendered
+   instead and ``demo.json`` names that truth source.
 
 Every stage calls the packages' Python APIs; a simulation whose output
 folder is complete for the same scene is reused (an interrupted demo resumes).
 
-Known limit: the camera looks along the horizontal ``y`` axis at the plane of
-the filament (side view), where the filament is tracked well; the vanes,
-which turn about vertical axes, appear edge-on as bars, which the tracker's
-rotating-blade model cannot measure. The footage therefore yields no vane
-tracks and no measured reversing gap; the demo reports the simulated gaps
-(model and experiment, checked against the simulator's own reversal
-summary) and the station trajectories, where the handover difference shows
-as a localised error.
+Known limit: the side camera looks along the horizontal ``y`` axis at the
+plane of the filament, where the filament is tracked well; the vanes, which
+turn about vertical axes, appear edge-on as bars, which the tracker's
+rotating-blade model cannot measure, so the side footage yields the
+trajectories and the clock offset but no gap. The measured gap comes from
+the traverse-camera stage, whose footage is idealised (see 6.): it tests
+the measurement chain (rendering, blade tracking, contact events, counting
+estimator) on the simulated timing, not whether the 3D vanes look like the
+parametric ones. The tracker flags contact only at a measured clearance
+<= 0, and a filament riding on a blade measures +0.1..0.5 px, so its
+``contact`` column starts contact 1-2 frames late (a count from it is
+biased long by about 150 us); the demo classifies frames by the measured
+clearance against the tracker's 1 px contact band instead, which makes the
+count an estimate of the gap *as seen* with that threshold
+(:func:`seen_gap`, shorter than contact to contact because vane A's
+clearance grows gradually after the release).
 """
 
 from __future__ import annotations
@@ -50,7 +72,7 @@ from filwind._io import read_table, write_json
 
 __all__ = ["configure", "run", "run_demo", "DemoResult", "DEFAULT_OFFSET_S",
            "DEFAULT_HANDOVER_SHIFT_S", "DEFAULT_GAP_S", "GapStage", "measure_gap",
-           "handover_truth"]
+           "handover_truth", "seen_gap"]
 
 #: known clock offset of the rendered footage (1.37 frames)
 DEFAULT_OFFSET_S = 1.37 / 4000.0
@@ -60,6 +82,8 @@ DEFAULT_HANDOVER_SHIFT_S = 1.5e-4
 FPS_HZ = 4000.0
 #: the demo assumes camera and simulation clocks agree to within this [s]
 MAX_LAG_S = 5.0e-4
+#: fewest frames before the model's reversal for aligning there only (else: whole record)
+MIN_ALIGN_FRAMES = 8
 
 
 @dataclass(frozen=True)
@@ -279,9 +303,17 @@ def run_demo(out_dir: str | Path, *, quick: bool = False, full: bool = False,
     # handover cannot yet show; compare everything
     window = None
     rev = json.loads((out / "sim_model" / "summary.json").read_text()).get("reversals") or []
+    align_note = None
     if rev and not quick:
         window = (0.0, float(rev[0]["time_s"]) - MAX_LAG_S)
-        say(f"  aligning on camera time {window[0]:.4g}..{window[1]:.4g} s (before the reversal)")
+        if (window[1] - window[0]) * FPS_HZ < MIN_ALIGN_FRAMES:
+            align_note = (f"the model's reversal at {rev[0]['time_s'] * 1e3:.3g} ms leaves fewer "
+                          f"than {MIN_ALIGN_FRAMES} frames before it: the offset is aligned on the "
+                          "whole record, where the experiment's different handover may bias it")
+            say(f"  NOTE {align_note}")
+            window = None
+        else:
+            say(f"  aligning on camera time {window[0]:.4g}..{window[1]:.4g} s (before the reversal)")
     runs = []
     if refine:
         from ._validate import refinement_runs
@@ -344,7 +376,8 @@ def run_demo(out_dir: str | Path, *, quick: bool = False, full: bool = False,
         "fitted_error_s": gap.estimates["fitted"].duration_s - gap.truth["gap_s"],
         "statements": [{"quantity": st.quantity, "S": st.S, "D": st.D, "E": st.E,
                         "u_val": st.u_val, "resolved": st.resolved} for st in gap.statement]}
-    notes = [v.message]
+    notes = [v.message] + ([align_note] if align_note else [])
+    recovered["align_window_s"] = list(window) if window else None
     c = gap.estimates["counting"]
     f = gap.estimates["fitted"]
     notes.insert(0, f"reversing gap (traverse camera, {gap.truth['n_clips']} reversals, footage "
