@@ -8,6 +8,7 @@ from .calibration import (CALIBRATIONS, CameraModel, HomographyCalibration, Scal
 from .synthetic import (Noise, Optics, Photometry, Renderer, SceneGeometry, load_scene,
                         parse_scene, render_frame, synthesize, write_synthetic)
 from ._link import Centreline, LinkOptions, link_centreline
+from ._cli_track import load_blades
 from ._pipeline import TrackOptions, TrackResult, track, write_track
 from ._ridge import DETECTORS, RidgeDetector, RidgePoints, detect_ridges, sigma_for_width
 from ._vanes import Blade, BladePose, blade_gap, contact_events, fit_angle, measure_blade
@@ -27,4 +28,5 @@ __all__: list[str] = [
     "track", "write_track", "TrackOptions", "TrackResult", "detect_ridges", "sigma_for_width",
     "RidgePoints", "RidgeDetector", "DETECTORS", "link_centreline", "LinkOptions", "Centreline",
     "Blade", "BladePose", "measure_blade", "fit_angle", "blade_gap", "contact_events",
+    "load_blades",
 ]
