@@ -52,7 +52,11 @@ biased long by about 150 us); the demo classifies frames by the measured
 clearance against the tracker's 1 px contact band instead, which makes the
 count an estimate of the gap *as seen* with that threshold
 (:func:`seen_gap`, shorter than contact to contact because vane A's
-clearance grows gradually after the release).
+clearance grows gradually after the release). The fitted events are biased
+short for the same reason: the tracker extrapolates A's opening clearance
+with a line, so the release comes late (measured -25 us = -1.0 u with the
+16 ``--quick`` clips, -47 us = -5.9 u with the default 40 clips of a
+1.5 ms gap); the fitted statement's u_D holds the event statistics only.
 """
 
 from __future__ import annotations
