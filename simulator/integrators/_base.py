@@ -38,7 +38,7 @@ from filwind import UserError
 
 from .._system import MechanicalSystem
 
-__all__ = ["Integrator", "IntegratorOptions", "FixedGrid"]
+__all__ = ["Integrator", "IntegratorOptions", "FixedGrid", "NewtonMonitor"]
 
 
 @dataclass(frozen=True)
@@ -282,3 +282,55 @@ class FixedGrid:
         """Halve the substeps after a failure; False once they would fall below the minimum."""
         self.parts *= 2
         return (self._grid() - t) / self.parts >= self.min_step_s
+
+
+class NewtonMonitor:
+    """Convergence test of a simplified (modified) Newton iteration.
+
+    The Hairer--Wanner test of RADAU5: with the contraction rate
+    ``rate = |dx_k| / |dx_{k-1}|`` the remaining error is estimated as
+    ``rate / (1 - rate) |dx_k|``; the iteration has converged when that is
+    below ``tol`` and is abandoned (the caller shrinks the step) when the
+    rate is >= 1 or the prediction after the remaining iterations still
+    exceeds ``tol``. The last measured rate is remembered across steps, so a
+    first increment far below ``tol`` may be accepted without a second
+    iteration, for at most ``reuse`` steps before the rate is measured again.
+    Call :meth:`forget` whenever the iteration matrix is refactorised.
+    """
+
+    CONVERGED, CONTINUE, DIVERGED = 1, 0, -1
+
+    def __init__(self, *, max_iter: int, reuse: int = 10) -> None:
+        self.max_iter = max_iter
+        self.reuse = reuse
+        self.rate: float | None = None
+        self._since_check = 0
+        self._dq_old: float | None = None
+
+    def forget(self) -> None:
+        """Drop the remembered rate (new iteration matrix)."""
+        self.rate = None
+
+    def start(self) -> None:
+        """Begin the iteration of a new step."""
+        self._dq_old = None
+
+    def verdict(self, k: int, dq: float, tol: float) -> int:
+        """Classify iteration ``k`` (0-based) with weighted increment norm ``dq``."""
+        if not math.isfinite(dq):
+            return self.DIVERGED
+        if dq == 0.0 or (k == 0 and dq < tol):
+            return self.CONVERGED
+        if k == 0 and dq < 1.0 and self.rate is not None and self._since_check < self.reuse \
+                and self.rate / (1.0 - self.rate) * dq < tol:
+            self._since_check += 1  # contraction known from a recent step
+            return self.CONVERGED
+        if self._dq_old is not None:
+            rate = dq / self._dq_old
+            if rate >= 1.0 or rate ** (self.max_iter - k) / (1.0 - rate) * dq > tol:
+                return self.DIVERGED
+            if rate / (1.0 - rate) * dq < tol:
+                self.rate, self._since_check = rate, 0
+                return self.CONVERGED
+        self._dq_old = dq
+        return self.CONTINUE

@@ -10,7 +10,7 @@ import scipy.sparse.linalg as spla
 from scipy.linalg.lapack import dgbtrf as _dgbtrf
 from scipy.linalg.lapack import dgbtrs as _dgbtrs
 
-from ._base import FixedGrid, Integrator
+from ._base import FixedGrid, Integrator, NewtonMonitor
 
 __all__ = ["GeneralizedAlpha", "galpha_coefficients"]
 
@@ -156,8 +156,7 @@ class GeneralizedAlpha(Integrator):
         self._jac_fresh = False   # evaluated for the current step attempt
         self._lu = None
         self._lu_h = math.nan
-        self._rate = None         # last measured Newton contraction rate
-        self._since_check = 0     # steps accepted after one iteration since it was measured
+        self._monitor = NewtonMonitor(max_iter=self.options.newton_max_iter)
         if options.step_s is not None:
             self.h = min(float(options.step_s), options.max_step_s)
         else:
@@ -298,7 +297,7 @@ class GeneralizedAlpha(Integrator):
         w += opts.atol
         np.divide(bp / math.sqrt(max(self.system.n, 1)), w, out=w)
         lam = self._lam.copy()
-        dq_old = None
+        self._monitor.start()
         k = 0
         try:
             for k in range(opts.newton_max_iter):
@@ -307,7 +306,7 @@ class GeneralizedAlpha(Integrator):
                 if self._lu is None or abs(self._lu_h - h) > 1e-6 * h:  # round-off in h: reuse
                     if not self._factorize(h, t1, q1):
                         return False, k, None
-                    self._rate = None
+                    self._monitor.forget()
                 self.n_newton += 1
                 self.n_rhs += 1
                 r = sysm.force(t1, q1, v1)
@@ -323,23 +322,11 @@ class GeneralizedAlpha(Integrator):
                 q1 += bp * dx
                 v1 += gp * dx
                 dx *= w
-                dq = math.sqrt(float(dx @ dx))
-                if not math.isfinite(dq):
+                verdict = self._monitor.verdict(k, math.sqrt(float(dx @ dx)), tol)
+                if verdict == NewtonMonitor.DIVERGED:
                     return False, k + 1, None
-                if dq == 0.0 or (k == 0 and dq < tol):
+                if verdict == NewtonMonitor.CONVERGED:
                     break
-                if k == 0 and dq < 1.0 and self._rate is not None and self._since_check < 10 \
-                        and self._rate / (1.0 - self._rate) * dq < tol:
-                    self._since_check += 1  # contraction known from a recent step
-                    break
-                if dq_old is not None:
-                    rate = dq / dq_old
-                    if rate >= 1.0 or rate ** (opts.newton_max_iter - k) / (1 - rate) * dq > tol:
-                        return False, k + 1, None
-                    if rate / (1.0 - rate) * dq < tol:
-                        self._rate, self._since_check = rate, 0
-                        break
-                dq_old = dq
             else:
                 return False, opts.newton_max_iter, None
         except FloatingPointError:

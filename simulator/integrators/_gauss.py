@@ -9,7 +9,7 @@ import scipy.sparse as sp
 
 from filwind import UserError
 
-from ._base import FixedGrid, Integrator
+from ._base import FixedGrid, Integrator, NewtonMonitor
 from ._galpha import _Factorization
 
 __all__ = ["GaussLegendre"]
@@ -78,15 +78,15 @@ class GaussLegendre(Integrator):
         self._jac = None
         self._lu = None
         self._lu_h = math.nan
-        self._rate = None
-        self._since_check = 0
+        self._monitor = NewtonMonitor(max_iter=self.options.newton_max_iter)
         self.a = self._accelerations(self.t, self.q, self.v)
 
     def _factorize(self, h: float) -> bool:
         K, D = self._jac
         S = (sp.kron(self._M, np.eye(2)) - h * h * sp.kron(K, _A2) - h * sp.kron(D, _A))
         lu = _Factorization(sp.csc_matrix(S), banded_ok=True)
-        self._lu, self._lu_h, self._rate = (lu, h, None) if lu.ok else (None, math.nan, None)
+        self._lu, self._lu_h = (lu, h) if lu.ok else (None, math.nan)
+        self._monitor.forget()
         return lu.ok
 
     def _step_impl(self) -> tuple[bool, str]:
@@ -140,7 +140,7 @@ class GaussLegendre(Integrator):
         w = (h * h) / ((opts.atol + opts.rtol * np.abs(self.q)) * math.sqrt(2 * n))
         ts = self.t + _C * h
         r = np.empty((n, 2))
-        dq_old = None
+        self._monitor.start()
         k = 0
         try:
             for k in range(opts.newton_max_iter):
@@ -153,24 +153,11 @@ class GaussLegendre(Integrator):
                 dK = self._lu.solve(r.ravel()).reshape(n, 2)   # stage-interleaved
                 K += dK
                 dQ = (dK @ _A2.T) * w[:, None]
-                dq = math.sqrt(float(np.sum(dQ * dQ)))
-                if not math.isfinite(dq):
+                verdict = self._monitor.verdict(k, math.sqrt(float(np.sum(dQ * dQ))), self._tol)
+                if verdict == NewtonMonitor.DIVERGED:
                     return False, k + 1, None
-                if dq == 0.0 or (k == 0 and dq < self._tol):
+                if verdict == NewtonMonitor.CONVERGED:
                     break
-                if k == 0 and dq < 1.0 and self._rate is not None and self._since_check < 10 \
-                        and self._rate / (1.0 - self._rate) * dq < self._tol:
-                    self._since_check += 1
-                    break
-                if dq_old is not None:
-                    rate = dq / dq_old
-                    if rate >= 1.0 or rate ** (opts.newton_max_iter - k) / (1 - rate) * dq \
-                            > self._tol:
-                        return False, k + 1, None
-                    if rate / (1.0 - rate) * dq < self._tol:
-                        self._rate, self._since_check = rate, 0
-                        break
-                dq_old = dq
             else:
                 return False, opts.newton_max_iter, None
         except FloatingPointError:
