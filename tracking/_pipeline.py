@@ -542,6 +542,41 @@ def _to_metres(calibration, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, n
     return uv[:, 0], uv[:, 1]
 
 
+def _slide(blade: Blade, theta: float, bx: float, by: float, gap: float, gap_err: float,
+           rail_y_px: float | None) -> tuple[float, float]:
+    """How far the rail point lies short of the blade's leading tip corner, px, and its error.
+
+    Along the blade axis, from the gap's blade point ``(bx, by)`` (on the
+    leading edge its axial coordinate is the rail point's). Model
+    assumptions: the filament rides the leading edge (true gap 0), and the
+    rail point, found on the rail row, errs only along the rail; a measured
+    ride offset ``gap`` then moves it by ``gap / n_x`` along the rail (``n``
+    the edge's outward normal), which shifts its axial coordinate by
+    ``gap d_x / n_x`` -- corrected here. Exactly 0 when the blade point is the
+    tip corner (the filament is past the tip); NaN without a rail, off the
+    leading edge, or for an edge within ~12 deg of the rail (``|n_x| < 0.2``).
+    """
+    if rail_y_px is None or not (math.isfinite(bx) and math.isfinite(theta) and math.isfinite(gap)):
+        return math.nan, math.nan
+    dx, dy = math.cos(theta), math.sin(theta)
+    sense = 1.0 if blade.omega_rad_s >= 0 else -1.0
+    nx, ny = -sense * dy, sense * dx
+    ax = (bx - blade.pivot_x_px) * dx + (by - blade.pivot_y_px) * dy
+    across = (bx - blade.pivot_x_px) * nx + (by - blade.pivot_y_px) * ny
+    if abs(nx) < 0.2:
+        return math.nan, math.nan
+    corner = blade.corners(theta)
+    e = corner[2] - corner[1]  # the tip end, leading to trailing corner
+    u = min(max(((bx - corner[1, 0]) * e[0] + (by - corner[1, 1]) * e[1]) / float(e @ e), 0.0), 1.0)
+    if math.hypot(bx - corner[1, 0] - u * e[0], by - corner[1, 1] - u * e[1]) <= 1e-6:
+        return 0.0, math.nan  # the tip corner or end: past the tip
+    if abs(across - blade.half_width_px) > 1e-6:
+        return math.nan, math.nan  # not on the leading edge
+    gain = dx / nx
+    err = abs(gain) * gap_err if math.isfinite(gap_err) else math.nan
+    return float(blade.tip_px - ax + gap * gain), float(err)
+
+
 def _vane_tables(poses: pd.DataFrame, centreline: pd.DataFrame, options: TrackOptions,
                  fps_hz: float, calibration) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Fitted angles, gaps and contact events for every blade (rows: frames it is in view)."""
@@ -561,7 +596,7 @@ def _vane_tables(poses: pd.DataFrame, centreline: pd.DataFrame, options: TrackOp
         ok = p["status"] == "ok"
         fit = fit_angle(p["t_s"].to_numpy()[ok.to_numpy()], p["theta_rad"].to_numpy()[ok.to_numpy()],
                         p["theta_err_rad"].to_numpy()[ok.to_numpy()], window_s=window)
-        t_all, g_all, ge_all = [], [], []
+        t_all, g_all, ge_all, sl_all, se_all = [], [], [], [], []
         for frame, t in zip(p["frame"].to_numpy(), p["t_s"].to_numpy()):
             theta, _, th_err = fit(t) if fit.t_s.size else (math.nan, math.nan, math.nan)
             a, b = np.searchsorted(cl_frame, frame), np.searchsorted(cl_frame, frame, "right")
@@ -575,10 +610,13 @@ def _vane_tables(poses: pd.DataFrame, centreline: pd.DataFrame, options: TrackOp
             gerr = math.hypot(th_err * r, res / math.sqrt(2.0)) if math.isfinite(gap) else math.nan
             rows.append((frame, t, blade.vane, theta, bx, by, gap))
             t_all.append(t), g_all.append(gap), ge_all.append(gerr)
+            sl, se = _slide(blade, theta, bx, by, gap, gerr, options.rail_y_px)
+            sl_all.append(sl), se_all.append(se)
         g_arr = np.array(g_all)
         contact += list(contact_state(g_arr, band_px=options.contact_band_px))
         events += contact_events(blade.vane, np.array(t_all), g_arr, np.array(ge_all),
-                                 n_fit=options.event_fit_frames, band_px=options.contact_band_px)
+                                 n_fit=options.event_fit_frames, band_px=options.contact_band_px,
+                                 slide_px=np.array(sl_all), slide_err_px=np.array(se_all))
     vanes = pd.DataFrame(rows, columns=["frame", "t_s", "vane", "theta_rad", "x_px", "y_px",
                                         "gap_px"])
     vanes["contact"] = np.array(contact, dtype=bool)

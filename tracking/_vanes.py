@@ -463,12 +463,14 @@ class ContactEvent:
 
 
 def _zero_of_fit(t: np.ndarray, g: np.ndarray, ge: np.ndarray, t_mid: float, dt: float, *,
-                 deg: int) -> tuple[float, float] | None:
-    """Zero of a weighted polynomial fit of ``g(t)`` near `t_mid`, in units of `dt`.
+                 deg: int, level: float = 0.0, level_err: float = 0.0
+                 ) -> tuple[float, float] | None:
+    """Crossing of a weighted polynomial fit of ``g(t)`` with `level` near `t_mid`, in units of `dt`.
 
-    Returns the root and its standard error ``sd(g(t*)) / |g'(t*)|`` (the
-    covariance scaled by the residual scatter when that exceeds the stated
-    errors), or None without a root within 1.5 `dt` of `t_mid`.
+    Returns the root and its standard error ``sqrt(var g(t*) + level_err^2) /
+    |g'(t*)|`` (the covariance scaled by the residual scatter when that
+    exceeds the stated errors), or None without a root within 1.5 `dt` of
+    `t_mid`.
     """
     tau = (t - t_mid) / dt
     w = 1.0 / ge
@@ -479,7 +481,9 @@ def _zero_of_fit(t: np.ndarray, g: np.ndarray, ge: np.ndarray, t_mid: float, dt:
     if dof > 0:
         chi2 = float(np.sum(((A @ coef - g) * w) ** 2)) / dof
         cov = cov * max(chi2, 1.0)
-    roots = np.roots(coef[::-1])
+    shifted = coef.copy()
+    shifted[0] -= level
+    roots = np.roots(shifted[::-1])
     roots = roots[np.isreal(roots)].real
     roots = roots[np.abs(roots) <= 1.5]
     if roots.size == 0:
@@ -489,7 +493,18 @@ def _zero_of_fit(t: np.ndarray, g: np.ndarray, ge: np.ndarray, t_mid: float, dt:
     if slope == 0:
         return None
     jac = r ** np.arange(deg + 1)
-    return r, math.sqrt(max(float(jac @ cov @ jac), 0.0)) / abs(slope)
+    var = max(float(jac @ cov @ jac), 0.0) + level_err ** 2
+    return r, math.sqrt(var) / abs(slope)
+
+
+def _curved(t: np.ndarray, g: np.ndarray, ge: np.ndarray) -> bool:
+    """Whether a weighted quadratic's curvature differs from zero by more than 3 sigma."""
+    tau = (t - t.mean()) / max(float(np.ptp(t)), 1e-300)
+    w = 1.0 / ge
+    A = np.vander(tau, 3, increasing=True) * w[:, None]
+    coef, *_ = np.linalg.lstsq(A, g * w, rcond=None)
+    cov = np.linalg.pinv(A.T @ A)
+    return bool(abs(coef[2]) > 3.0 * math.sqrt(max(cov[2, 2], 0.0)))
 
 
 def contact_state(gap_px: np.ndarray, *, band_px: float) -> np.ndarray:
@@ -509,21 +524,37 @@ def contact_state(gap_px: np.ndarray, *, band_px: float) -> np.ndarray:
 
 
 def contact_events(vane: int, t_s: np.ndarray, gap_px: np.ndarray, gap_err_px: np.ndarray,
-                   *, n_fit: int = 4, band_px: float = 0.5) -> list[ContactEvent]:
-    """Sub-frame contact start/end times from zero crossings of a fitted gap.
+                   *, n_fit: int = 4, band_px: float = 0.5, slide_px: np.ndarray | None = None,
+                   slide_err_px: np.ndarray | None = None) -> list[ContactEvent]:
+    """Sub-frame contact start/end times from crossings of a fitted gap.
 
     For every change of :func:`contact_state` (bracketed by the frames where
-    the gap itself changes sign) the gap is fitted by weighted least squares
-    and solved for zero. When the gap on the contact side keeps falling (by
-    more than 3 standard errors over the frames used: the blade overlaps the
-    filament in the image) a quadratic through ``max(2, n_fit // 2)`` frames
-    on each side interpolates the crossing (measured on rendered crossings:
-    0.032 frame RMS, against 0.04-0.10 for one line per side or free-side
-    lines); otherwise (a filament riding on the vane, gap pinned near zero)
-    up to `n_fit` free-side frames (``gap > 0``) are extrapolated with a line
-    (a quadratic from six frames). The standard error is ``sd(g(t*)) /
-    |g'(t*)|`` from the fit covariance (scaled by the residual scatter when
-    that exceeds the stated errors).
+    the gap itself changes sign) the time is found in one of three ways:
+
+    * *Overlap* (the gap on the contact side keeps falling by more than 3
+      standard errors over the frames used: the blade overlaps the filament in
+      the image): a quadratic through ``max(2, n_fit // 2)`` frames on each
+      side interpolates the zero crossing (measured on rendered crossings:
+      0.032 frame RMS, against 0.04-0.10 for one line per side or free-side
+      lines).
+    * *Slide-off* (a ``contact_end`` whose first free frame has the filament
+      past the blade's tip, ``slide_px == 0``): the filament rode the blade
+      until it slid off the tip, so the gap rises from zero with a kink and
+      the free side may already be driven by another vane. The release is
+      the zero of a fit (quadratic from four frames, else a line) of
+      `slide_px` (how far the rail point lies short of the tip, smooth while
+      riding) over up to ``max(n_fit, 6)`` contact-side frames.
+    * Otherwise (a filament riding on the vane, gap pinned near its contact
+      level): up to `n_fit` free-side frames with ``gap > band_px`` (frames
+      just above contact are skipped: the filament there is bending onto the
+      blade, or blurred over the transition) are extrapolated with a line (a
+      quadratic from six frames) to the *contact level*, the mean gap of the
+      ``max(2, n_fit // 2)`` contact frames next to the transition (a riding
+      filament may measure a small offset from zero).
+
+    The standard error is the crossing's ``sd / |slope|`` from the fit
+    covariance (scaled by the residual scatter when that exceeds the stated
+    errors), with the contact level's standard error added in quadrature.
 
     Parameters
     ----------
@@ -534,6 +565,12 @@ def contact_events(vane: int, t_s: np.ndarray, gap_px: np.ndarray, gap_err_px: n
         Frames used on the free side (>= 2).
     band_px : float
         Hysteresis of the contact state, px.
+    slide_px, slide_err_px : ndarray, shape (n,), optional
+        Per frame, the distance along the blade axis by which the rail point
+        lies short of the leading tip corner (corrected for the ride offset,
+        see :mod:`tracking._pipeline`), px, and its standard error; exactly 0
+        when the gap's blade point is the tip corner itself (the filament is
+        past the tip), NaN when not applicable.
 
     Returns
     -------
@@ -546,6 +583,11 @@ def contact_events(vane: int, t_s: np.ndarray, gap_px: np.ndarray, gap_err_px: n
     t, g = np.asarray(t_s, float)[ok], np.asarray(gap_px, float)[ok]
     ge = np.asarray(gap_err_px, float)[ok]
     ge = np.where(np.isfinite(ge) & (ge > 0), ge, np.nanmedian(ge) if np.isfinite(ge).any() else 1.0)
+    if slide_px is not None:
+        sl = np.asarray(slide_px, float)[ok]
+        se = (np.asarray(slide_err_px, float)[ok] if slide_err_px is not None
+              else np.full(sl.size, np.nan))
+        se = np.where(np.isfinite(se) & (se > 0), se, np.nanmedian(ge))
     contact = contact_state(g, band_px=band_px)
     events = []
     side = max(2, n_fit // 2)
@@ -559,17 +601,40 @@ def contact_events(vane: int, t_s: np.ndarray, gap_px: np.ndarray, gap_err_px: n
             j += step
         return np.array(out, dtype=int)
 
+    def run_free(begin: int, step: int) -> np.ndarray:
+        """Up to `n_fit` consecutive frames with gap > band_px, after those in (0, band_px]."""
+        j = begin
+        while 0 <= j < t.size and 0 < g[j] <= band_px:
+            j += step
+        out = []
+        while 0 <= j < t.size and len(out) < n_fit and g[j] > band_px:
+            out.append(j)
+            j += step
+        return np.array(out, dtype=int)
+
+    def run_contact(begin: int, step: int, limit: int, need=None) -> np.ndarray:
+        """Up to `limit` consecutive frames in contact from `begin` (where `need` holds)."""
+        out = []
+        j = begin
+        while (0 <= j < t.size and len(out) < limit and contact[j]
+               and (need is None or need(j))):
+            out.append(j)
+            j += step
+        return np.array(out, dtype=int)
+
     for k in np.flatnonzero(contact[1:] != contact[:-1]):
         start = bool(contact[k + 1])
         kind = "contact_start" if start else "contact_end"
         if start:  # entered at k + 1 with gap <= 0 from a free frame k
             lo_i, hi_i = k, k + 1
             free, cidx = run(lo_i, -1, True, n_fit), run(hi_i, 1, False, side)
+            free_far, level_idx = run_free(lo_i, -1), run_contact(hi_i, 1, side)
         else:  # left at k + 1; the crossing follows the last frame with gap <= 0
             below = np.flatnonzero(g[:k + 1] <= 0)
             lo_i = int(below[-1]) if below.size else k
             hi_i = lo_i + 1
             free, cidx = run(hi_i, 1, True, n_fit), run(lo_i, -1, False, side)
+            free_far, level_idx = run_free(hi_i, 1), run_contact(lo_i, -1, side)
         # contact side: usable when the gap keeps falling away from the crossing
         # (the blade overlaps the filament) rather than sitting at zero on a
         # vane that pushes the filament
@@ -578,11 +643,51 @@ def contact_events(vane: int, t_s: np.ndarray, gap_px: np.ndarray, gap_err_px: n
         lo, hi = t[lo_i], t[hi_i]
         dt = hi - lo
         t_mid, t_half = 0.5 * (lo + hi), 0.5 * dt
-        use = np.concatenate([free[:side], cidx]) if two_sided else free
         fit = None
-        if use.size >= 2:  # interpolate with a quadratic, extrapolate with a line
-            deg = 2 if use.size >= (4 if two_sided else 6) else 1
-            fit = _zero_of_fit(t[use], g[use], ge[use], t_mid, dt, deg=deg)
+        if not start and slide_px is not None:
+            # frames still in contact but already past the tip, then the riding ones
+            j, past = k, bool(k + 1 < t.size and sl[k + 1] == 0.0)
+            while j >= 0 and contact[j] and sl[j] == 0.0:
+                past, j = True, j - 1
+            sidx = run_contact(j, -1, max(n_fit, 6),
+                               need=lambda i: bool(np.isfinite(sl[i]) and sl[i] > 0))
+            if past and sidx.size >= 2:
+                s_lo, s_hi = t[sidx[0]], t[min(sidx[0] + 1, t.size - 1)]
+                t_mid, dt = 0.5 * (s_lo + s_hi), s_hi - s_lo
+                t_half = 0.5 * dt
+                fit = _zero_of_fit(t[sidx], sl[sidx], se[sidx], t_mid, dt,
+                                   deg=2 if sidx.size >= 4 else 1)
+        if fit is None and two_sided:  # interpolate with a quadratic
+            use = np.concatenate([free[:side], cidx])
+            if use.size >= 2:
+                fit = _zero_of_fit(t[use], g[use], ge[use], t_mid, dt,
+                                   deg=2 if use.size >= 4 else 1)
+        elif fit is None:
+            if free_far.size >= 2:  # extrapolate to the contact level
+                f0 = int(free_far[0])
+                f1 = f0 + 1 if start else f0 - 1
+                if 0 <= f1 < t.size:
+                    t_mid, dt = 0.5 * (t[f0] + t[f1]), abs(t[f1] - t[f0])
+                    t_half = 0.5 * dt
+                if level_idx.size:
+                    level = float(np.mean(g[level_idx]))
+                    n_l = level_idx.size
+                    spread = float(np.std(g[level_idx], ddof=1)) if n_l > 1 else 0.0
+                    level_err = max(spread, float(np.median(ge[level_idx]))) / math.sqrt(n_l)
+                    if abs(level) <= 3.0 * level_err:  # no measurable ride offset: nominal 0
+                        level, level_err = 0.0, max(level_err, abs(level))
+                else:
+                    level, level_err = 0.0, 0.0
+                deg = 2 if free_far.size >= 4 and _curved(t[free_far], g[free_far],
+                                                           ge[free_far]) else 1
+                fit = _zero_of_fit(t[free_far], g[free_far], ge[free_far], t_mid, dt,
+                                   deg=deg, level=level, level_err=level_err)
+                if fit is not None and deg == 2:
+                    # model error of the extrapolation: how far a line would put it
+                    line = _zero_of_fit(t[free_far], g[free_far], ge[free_far], t_mid, dt,
+                                        deg=1, level=level, level_err=level_err)
+                    if line is not None:
+                        fit = (fit[0], math.hypot(fit[1], line[0] - fit[0]))
         if fit is None:
             events.append(ContactEvent(vane, kind, t_mid, t_half))
             continue
