@@ -98,3 +98,26 @@ def write_folder(folder: Path, frames, *, fps_hz=4000.0, extra_toml="") -> Path:
             tifffile.imwrite(folder / f"frame_{k:05d}.tif", img)
     (folder / "footage.toml").write_text(f"fps_hz = {fps_hz}\n{extra_toml}")
     return folder
+
+
+def handover_scene(folder: Path, *, release_s: float, seed: int, n_frames: int = 24,
+                   fps_hz: float = 4000.0) -> Path:
+    """``filwind synth``'s default two-vane handover (vane A releases over its tip,
+    vane B catches ``no_contact_s`` later), frames ``-n_frames/2 .. n_frames/2 - 1``
+    around t = 0, rendered by :func:`tracking.synthetic.synthesize`; returns the
+    output folder (``footage/``, ``truth/`` with exact events)."""
+    import tomllib
+
+    import tomli_w
+
+    from tracking.synthetic import example_scene_toml, load_scene, synthesize
+
+    data = tomllib.loads(example_scene_toml())
+    data["camera"].update(n_frames=n_frames, t0_s=-(n_frames // 2) / fps_hz, fps_hz=fps_hz)
+    data["traverse"]["release_s"] = float(release_s)
+    data["noise"]["seed"] = int(seed)
+    folder.mkdir(parents=True, exist_ok=True)
+    scene = folder / "scene.toml"
+    scene.write_text(tomli_w.dumps(data))
+    synthesize(load_scene(scene), folder / "out")
+    return folder / "out"

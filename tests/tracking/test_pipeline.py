@@ -7,8 +7,9 @@ import pandas as pd
 import pytest
 from scipy.optimize import brentq
 
-from _track_scenes import Truth, render, renderer, straight_line, write_folder
+from _track_scenes import Truth, handover_scene, render, renderer, straight_line, write_folder
 from tracking import schema
+from tracking._cli_track import load_blades
 from tracking._footage import open_footage
 from tracking._pipeline import TrackOptions, track
 from tracking._vanes import Blade
@@ -148,3 +149,34 @@ def test_moving_filament_is_followed_frame_to_frame(tmp_path):
         err = Truth(lines[k]).signed(g["x_px"], g["y_px"])
         assert np.sqrt(np.mean(err ** 2)) <= 0.06
         assert g["s_px"].iloc[-1] >= 0.95 * 256 * math.hypot(1, 0.2) - 10
+
+
+def test_handover_release_and_catch_times_with_honest_errors(tmp_path):
+    """The ``filwind synth`` handover at random sub-frame phases (exposure 0.4 frame).
+
+    Vane A's release (the filament slides off its tip) and vane B's catch
+    0.84 frame later: issue target RMS <= 0.05 frame for both, and stated
+    errors that account for the scatter (RMS of error / t_err_s <= 3).
+    Before the slide-off estimator the release came out 0.94 frame late with a
+    stated 0.02 frame (the free side is already driven by vane B).
+    """
+    rng = np.random.default_rng(12)
+    err = {"contact_end": [], "contact_start": []}
+    z = {"contact_end": [], "contact_start": []}
+    for k in range(6):
+        out = handover_scene(tmp_path / f"h{k}", release_s=rng.uniform(-0.5, 0.5) / FPS,
+                             seed=int(rng.integers(1 << 30)))
+        blades, rail = load_blades(out / "truth" / "summary.json")
+        res = track(open_footage(out / "footage"),
+                    options=TrackOptions(blades=blades, rail_y_px=rail, psf_px=0.7),
+                    out_dir=tmp_path / f"t{k}")
+        truth = pd.read_parquet(out / "truth" / "events.parquet")
+        ev = res.events
+        assert sorted(zip(ev["vane"], ev["kind"])) == sorted(zip(truth["vane"], truth["kind"]))
+        for _, tr in truth.iterrows():
+            e = ev[(ev["vane"] == tr["vane"]) & (ev["kind"] == tr["kind"])].iloc[0]
+            err[tr["kind"]].append((e["t_s"] - tr["t_s"]) * FPS)
+            z[tr["kind"]].append((e["t_s"] - tr["t_s"]) / e["t_err_s"])
+    for kind in err:
+        assert math.sqrt(np.mean(np.square(err[kind]))) <= 0.05, (kind, err[kind])
+        assert math.sqrt(np.mean(np.square(z[kind]))) <= 3.0, (kind, z[kind])
