@@ -487,6 +487,25 @@ def _exudyn_settings(exu, *, t_end: float, h: float, rho: float):
     return s
 
 
+def _exudyn_pin_and_solve(exu, ei, mbs, m_ground, nodes, settings):
+    """Pin both end nodes (x, y), sense the middle node, solve with generalised-alpha.
+
+    Returns ``(sensor rows (n, 4) [t, x, y, z], wall_s)``; the wall time
+    covers ``SolveDynamic`` only.
+    """
+    for node in (nodes[0], nodes[-1]):
+        for coord in (0, 1):
+            m = mbs.AddMarker(ei.MarkerNodeCoordinate(nodeNumber=node, coordinate=coord))
+            mbs.AddObject(ei.CoordinateConstraint(markerNumbers=[m_ground, m]))
+    sens = mbs.AddSensor(ei.SensorNode(nodeNumber=nodes[(len(nodes) - 1) // 2], storeInternal=True,
+                                       outputVariableType=exu.OutputVariableType.Position))
+    mbs.Assemble()
+    t0 = time.perf_counter()
+    mbs.SolveDynamic(settings, solverType=exu.DynamicSolverType.GeneralizedAlpha)
+    wall = time.perf_counter() - t0
+    return mbs.GetSensorStoredData(sens), wall
+
+
 def _exudyn_string(case: Case, ne: int, div: int):
     """Exudyn ALECable2D span with the same filament, tension, span, pluck and v/c.
 
@@ -529,20 +548,9 @@ def _exudyn_string(case: Case, ne: int, div: int):
                                     bendingStiffness=raw["filament"]["bending_stiffness_N_m2"],
                                     axialStiffness=ea, movingMassFactor=1.0,
                                     nodeNumbers=[nodes[i], nodes[i + 1], n_ale]))
-    for node in (nodes[0], nodes[-1]):
-        for coord in (0, 1):
-            m = mbs.AddMarker(ei.MarkerNodeCoordinate(nodeNumber=node, coordinate=coord))
-            mbs.AddObject(ei.CoordinateConstraint(markerNumbers=[m_ground, m]))
-    sens = mbs.AddSensor(ei.SensorNode(nodeNumber=nodes[ne // 2], storeInternal=True,
-                                       outputVariableType=exu.OutputVariableType.Position))
-    mbs.Assemble()
     t_end = raw["scene"]["t_end_s"]
-    h = 1.0 / (f1 * div)
-    s = _exudyn_settings(exu, t_end=t_end, h=h, rho=1.0)
-    t0 = time.perf_counter()
-    mbs.SolveDynamic(s, solverType=exu.DynamicSolverType.GeneralizedAlpha)
-    wall = time.perf_counter() - t0
-    d = mbs.GetSensorStoredData(sens)
+    s = _exudyn_settings(exu, t_end=t_end, h=1.0 / (f1 * div), rho=1.0)
+    d, wall = _exudyn_pin_and_solve(exu, ei, mbs, m_ground, nodes, s)
     tg = np.arange(0.0, t_end * (1 - 1e-12), 1.0 / (64 * f1))
     yg = np.interp(tg, d[:, 0], d[:, 2])  # sensor rows are not always evenly spaced
     return abs(fundamental_frequency(tg, yg, f1) - f1) / f1, wall, s.timeIntegration.numberOfSteps
@@ -573,20 +581,10 @@ def _exudyn_catenary(case: Case, ne: int, h: float):
                                        nodeNumbers=[nodes[i], nodes[i + 1]]))
         mb = mbs.AddMarker(ei.MarkerBodyMass(bodyNumber=obj))
         mbs.AddLoad(ei.LoadMassProportional(markerNumber=mb, loadVector=[0.0, g, 0.0]))
-    for node in (nodes[0], nodes[-1]):
-        for coord in (0, 1):
-            m = mbs.AddMarker(ei.MarkerNodeCoordinate(nodeNumber=node, coordinate=coord))
-            mbs.AddObject(ei.CoordinateConstraint(markerNumbers=[m_ground, m]))
-    sens = mbs.AddSensor(ei.SensorNode(nodeNumber=nodes[ne // 2], storeInternal=True,
-                                       outputVariableType=exu.OutputVariableType.Position))
-    mbs.Assemble()
     t_end = raw["scene"]["t_end_s"]
     s = _exudyn_settings(exu, t_end=t_end, h=h, rho=0.8)
     s.timeIntegration.newton.relativeTolerance = 1e-10
-    t0 = time.perf_counter()
-    mbs.SolveDynamic(s, solverType=exu.DynamicSolverType.GeneralizedAlpha)
-    wall = time.perf_counter() - t0
-    d = mbs.GetSensorStoredData(sens)
+    d, wall = _exudyn_pin_and_solve(exu, ei, mbs, m_ground, nodes, s)
     tg = np.arange(0.0, t_end + 1e-12, raw["scene"]["output_dt_s"])
     mid = np.column_stack([np.interp(tg, d[:, 0], d[:, 1]), np.interp(tg, d[:, 0], d[:, 2])])
     return tg, mid, wall, s.timeIntegration.numberOfSteps
