@@ -41,6 +41,14 @@ prescribed coordinates; ``"baumgarte"``: DAE with Baumgarte stabilisation),
 
 ``[output]`` ``nodes`` (1-based list; empty = all), ``tension_at_nodes``.
 
+``[uncertain]`` (optional) marks uncertain input parameters by dotted key,
+``"filament.youngs_modulus_Pa" = { u = 0.25, relative = true }`` or
+``"traverse.handover_offset_s" = { u = 2.0e-5 }``: ``u`` the standard
+uncertainty (absolute, in the SI unit of the key, or a fraction of the
+value with ``relative = true``). The key must name a number the scene file
+sets. The section does not change the simulation; it tells the validation
+which input-parameter runs to make (:func:`perturb_scene`).
+
 Any other top-level table must be a section registered in
 :data:`simulator._sections.SECTIONS` (modules register theirs when
 ``simulator`` is imported); it is parsed by its ``parse`` and built into
@@ -50,6 +58,7 @@ components only when the scene declares it. Anything else is a
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 from dataclasses import dataclass
@@ -69,7 +78,7 @@ from ._sections import SECTIONS
 from . import _winder_sections  # noqa: F401  (registers the winder body sections)
 
 __all__ = ["Scene", "SceneRun", "load_scene", "parse_scene", "build_model", "simulate_scene",
-           "CORE_SECTIONS"]
+           "CORE_SECTIONS", "marked_parameters", "perturb_scene"]
 
 
 def _int_positive(x: Any) -> str | None:
@@ -217,13 +226,123 @@ def parse_scene(raw: Mapping[str, Any], *, file: Any = None) -> Scene:
             out[name] = parse_section(data, fields, where=name, file=file)
     _cross_check(out, file)
     for key, value in raw.items():
-        if key in CORE_SECTIONS:
+        if key in CORE_SECTIONS or key == "uncertain":
             continue
         if key not in SECTIONS:
             raise UserError(f"unknown section; core sections are {sorted(CORE_SECTIONS)}, "
                             f"registered sections are {sorted(SECTIONS)}", file=file, field=key)
         out[key] = SECTIONS[key].parse(value, file=file, scene=out)
+    if "uncertain" in raw:
+        out["uncertain"] = _parse_uncertain(raw, file)
     return Scene(out, None if file is None else str(file))
+
+
+def _finite_nonnegative(x: Any) -> str | None:
+    return None if math.isfinite(x) and x >= 0 else "must be finite and >= 0"
+
+
+_UNCERTAIN = (Field("u", float, check=_finite_nonnegative,
+                    doc="standard uncertainty (key's SI unit, or a fraction with relative)"),
+              Field("relative", bool, default=False))
+
+
+def _scene_value(raw: Mapping[str, Any], key: str, file: Any) -> float:
+    """The number at dotted `key` of a raw scene dict, or UserError naming ``uncertain.<key>``."""
+    node: Any = raw
+    for part in key.split("."):
+        if not isinstance(node, Mapping) or part not in node or part == "uncertain":
+            raise UserError("must name a number the scene sets (dotted key such as "
+                            "\"filament.youngs_modulus_Pa\"); not found", file=file,
+                            field=f"uncertain.{key}", value=key)
+        node = node[part]
+    if isinstance(node, bool) or not isinstance(node, (int, float)) or not math.isfinite(node):
+        raise UserError("must name a finite number of the scene", file=file,
+                        field=f"uncertain.{key}", value=node)
+    return float(node)
+
+
+def _parse_uncertain(raw: Mapping[str, Any], file: Any) -> dict[str, dict]:
+    table = raw["uncertain"]
+    if not isinstance(table, Mapping):
+        raise UserError("must be a table of dotted key = { u = ..., relative = ... }", file=file,
+                        field="uncertain", value=table)
+    out = {}
+    for key, spec in table.items():
+        _scene_value(raw, key, file)
+        if not isinstance(spec, Mapping):
+            raise UserError("must be a table { u = ..., relative = ... }", file=file,
+                            field=f"uncertain.{key}", value=spec)
+        out[key] = parse_section(spec, _UNCERTAIN, where=f"uncertain.{key}", file=file)
+    return out
+
+
+def marked_parameters(raw: Mapping[str, Any], *, file: Any = None) -> dict[str, tuple[float, float]]:
+    """The parameters a scene marks ``[uncertain]``: value and absolute standard uncertainty.
+
+    Parameters
+    ----------
+    raw : mapping
+        The scene as parsed from TOML (not the resolved scene: derived values
+        such as ``axial_stiffness_N`` from ``youngs_modulus_Pa`` are not inputs).
+    file : path, optional
+        For messages.
+
+    Returns
+    -------
+    dict
+        Dotted key -> ``(x0, u_x)`` in the SI unit of the key; ``u_x = u |x0|``
+        for ``relative = true``. Empty when the scene has no ``[uncertain]``.
+    """
+    spec = parse_scene(raw, file=file).resolved.get("uncertain") or {}
+    out = {}
+    for key, s in spec.items():
+        x0 = _scene_value(raw, key, file)
+        out[key] = (x0, s["u"] * abs(x0) if s["relative"] else s["u"])
+    return out
+
+
+def perturb_scene(raw: Mapping[str, Any], key: str, steps: float, *, file: Any = None) -> dict:
+    """The raw scene with one marked parameter moved by `steps` standard uncertainties.
+
+    For one-at-a-time central differences: ``steps = -1`` and ``+1`` give the
+    runs at ``x0 - u_x`` and ``x0 + u_x``, and ``(S+ - S-) / (2 u_x)`` the
+    sensitivity dS/dx (which assumes S is locally linear over +-u_x).
+
+    Parameters
+    ----------
+    raw : mapping
+        Scene as parsed from TOML, with `key` in its ``[uncertain]`` section.
+    key : str
+        Dotted key of the parameter.
+    steps : float
+        Perturbation in units of the parameter's standard uncertainty.
+    file : path, optional
+        For messages.
+
+    Returns
+    -------
+    dict
+        A deep copy of `raw` with the value replaced; validated again through
+        :func:`parse_scene` (UserError naming ``uncertain.<key>`` when the
+        perturbed value is not a valid scene, e.g. a negative stiffness).
+    """
+    params = marked_parameters(raw, file=file)
+    if key not in params:
+        raise UserError(f"is not marked in [uncertain] (marked: {sorted(params)})", file=file,
+                        field=f"uncertain.{key}", value=key)
+    x0, u = params[key]
+    out = copy.deepcopy(dict(raw))
+    node = out
+    parts = key.split(".")
+    for part in parts[:-1]:
+        node = node[part]
+    node[parts[-1]] = x0 + float(steps) * u
+    try:
+        parse_scene(out, file=file)
+    except UserError as exc:
+        raise UserError(f"perturbed by {steps:+g} u to {x0 + steps * u:.6g} gives an invalid "
+                        f"scene ({exc.field}: {exc.reason})", file=file, field=f"uncertain.{key}", value=x0) from exc
+    return out
 
 
 def _cross_check(s: dict, file: Any) -> None:
