@@ -51,8 +51,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--fps", type=float, default=None, help="frame rate [Hz] (default: metadata)")
     parser.add_argument("--refine", type=int, choices=(1, 2), default=0, metavar="LEVELS",
                         help="re-run the scene at 1 or 2 coarser time resolutions for u_num (GCI)")
+    parser.add_argument("--inputs", action="store_true",
+                        help="u_input from runs at x +- u of every parameter --scene marks "
+                        "[uncertain] (2 runs per parameter, into OUT/input_runs; resumable)")
     parser.add_argument("--scene", default=None,
-                        help="scene TOML of --sim (for --refine; default its resolved summary)")
+                        help="scene TOML of --sim (for --refine, default its resolved summary; "
+                        "required with --inputs)")
     parser.add_argument("--work-precision", default=None, metavar="CSV",
                         help="work-precision CSV to show what run time buys what accuracy")
 
@@ -74,6 +78,7 @@ def _footage_calibration(summary: Path):
 def run(args: argparse.Namespace) -> int:
     from ._camera import load_camera
     from ._report import write_report
+    from ._inputs import input_runs
     from ._validate import refinement_runs, validate
 
     if args.camera:
@@ -89,11 +94,22 @@ def run(args: argparse.Namespace) -> int:
         print(note)
         if len(runs) < 2:
             runs = []
+    inputs = []
+    if args.inputs:
+        if not args.scene:
+            raise UserError("--inputs needs --scene (the scene file with [uncertain])",
+                            field="--scene")
+        inputs = input_runs(args.scene, args.out, progress=print)
+        if not inputs:
+            print(f"{args.scene} marks no [uncertain] parameters: u_input not evaluated")
+        for r in inputs:
+            if r.status != "finished":
+                print(f"input runs of {r.key} failed: {r.message}")
     v = validate(args.sim, args.track, camera=camera, align=args.align, max_lag_s=args.max_lag,
                  threshold_px=args.threshold_px, detection=args.detection,
                  exposure_s=args.exposure, fps_hz=args.fps, refinement=runs,
                  align_window_s=args.align_window, tension_file=args.tension,
-                 tension_station_m=args.tension_station)
+                 tension_station_m=args.tension_station, inputs=inputs)
     path = write_report(v, args.out, work_precision=args.work_precision)
     a = v.alignment
     print(f"{v.status}: offset {a.offset_s * 1e6:.2f} +- {a.u_offset_s * 1e6:.2f} us ({a.method})")

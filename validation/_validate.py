@@ -44,6 +44,7 @@ from filwind._io import read_table
 
 from ._align import ALIGNERS, Alignment, AlignmentData
 from ._camera import exposed_signal, image_scale, project
+from ._inputs import input_entry, input_sensitivities
 from ._gap import (DETECTIONS, GapEstimate, SimulatedGaps, camera_gaps, count_gap, fitted_gaps,
                    handover_frames, pool_fitted, simulated_gaps)
 from ._scores import Scores, score
@@ -308,6 +309,9 @@ class Validation:
         Frame period, exposure, detection threshold, image scale.
     n_frames : int
     wall_s : float
+    inputs : dict
+        Input-parameter study per quantity (:func:`validation.input_sensitivities`;
+        empty without input runs).
     """
 
     status: str
@@ -328,6 +332,7 @@ class Validation:
     n_frames: int
     wall_s: float
     curves: dict = field(default_factory=dict, repr=False)
+    inputs: dict = field(default_factory=dict)
 
     @property
     def success(self) -> bool:
@@ -349,6 +354,7 @@ class Validation:
             "gap": {k: v.summary() for k, v in self.gap_estimates.items()},
             "vv20": [_statement_dict(s) for s in self.statements],
             "numerical": self.numerical,
+            "inputs": self.inputs,
             "n_frames": self.n_frames, "wall_s": self.wall_s,
         }
 
@@ -415,7 +421,8 @@ def validate(sim_dir: str | os.PathLike, track_dir: str | os.PathLike, *, camera
              refinement: Sequence[tuple[float, str | os.PathLike]] = (),
              align_window_s: tuple[float, float] | None = None,
              tension_file: str | os.PathLike | None = None, tension_station_m: float | None = None,
-             u_track_px: float = 0.1, u_input_s: float = 0.0, metrics: Sequence[str] | None = None) -> Validation:
+             u_track_px: float = 0.1, u_input_s: float = 0.0, inputs: Sequence[Any] = (),
+             metrics: Sequence[str] | None = None) -> Validation:
     """Align a simulation with tracked footage, compare, score and state V&V 20.
 
     Parameters
@@ -474,7 +481,15 @@ def validate(sim_dir: str | os.PathLike, track_dir: str | os.PathLike, *, camera
         default 0.1 px, the sub-pixel accuracy the tracker is benchmarked to).
     u_input_s : float
         Input-parameter standard uncertainty of the simulated gap [s], if
-        known (from sensitivities or Monte Carlo); 0 states "not evaluated".
+        known (from sensitivities or Monte Carlo); 0 takes it from `inputs`, or
+        states "not evaluated" without them.
+    inputs : sequence of InputRun
+        Runs of the same scene at x +- u of each parameter it marks
+        ``[uncertain]`` (:func:`validation.input_runs`); every scalar QoI is
+        processed as for `sim_dir` and its u_input is the central-difference
+        propagation (local linearity, uncorrelated inputs;
+        :func:`validation.input_sensitivities`). A failed run makes u_input
+        "not evaluated" with the reason.
     metrics : sequence of str, optional
         Metric names for :func:`validation.score` (default all).
 
@@ -633,11 +648,16 @@ def validate(sim_dir: str | os.PathLike, track_dir: str | os.PathLike, *, camera
                     valid=valid, scale=scale, exposure_s=exp, bodies=vane_bodies,
                     threshold_m=threshold_m, frame_period_s=T_f, window=(t0_sim, t1_sim))
     numerical = _refinement(refinement, lambda rec: _scalar_qois(rec, **qoi_args))
+    study = input_sensitivities(inputs, lambda rec: _scalar_qois(rec, **qoi_args))
+
+    def u_in(name: str) -> tuple[float, str]:
+        if u_input_s > 0:
+            return u_input_s, "from the scene's uncertain parameters (given)"
+        return input_entry(study, name)
+
     statements = []
-    in_src = ("from the scene's uncertain parameters (given)" if u_input_s > 0
-              else "not evaluated (no input-parameter study given)")
     statements += _vv_excursions(comparisons, numerical, scale=scale, camera=camera,
-                                 u_track_px=u_track_px)
+                                 u_track_px=u_track_px, inputs=study)
     if len(gap_sim):
         sel = gap_sim[gap_sim["in_footage"]] if gap_sim["in_footage"].any() else gap_sim
         u_cal = _threshold_sensitivity(gaps, sel, exposure_s=exp, threshold_m=threshold_m,
@@ -648,14 +668,16 @@ def validate(sim_dir: str | os.PathLike, track_dir: str | os.PathLike, *, camera
             statements.append(_vv_gap("reversing gap seen by the camera (counting estimator)",
                                       float(sel["visible_s"].mean()), est,
                                       u_num=num.get("u_num", 0.0), num_source=num.get("source", _NO_NUM),
-                                      u_cal=u_cal, u_input=u_input_s, input_source=in_src))
+                                      u_cal=u_cal, u_input=u_in("gap_camera_s")[0],
+                                      input_source=u_in("gap_camera_s")[1]))
         est = estimates.get("fitted")
         if est:
             num = numerical.get("gap_contact_s", {})
             statements.append(_vv_gap("reversing gap, contact to contact (fitted gap function)",
                                       float(sel["duration_s"].mean()), est,
                                       u_num=num.get("u_num", 0.0), num_source=num.get("source", _NO_NUM),
-                                      u_cal=0.0, u_input=u_input_s, input_source=in_src))
+                                      u_cal=0.0, u_input=u_in("gap_contact_s")[0],
+                                      input_source=u_in("gap_contact_s")[1]))
     elif sim.contacts is None:
         notes.append(f"no contacts table in {sim.path}: no simulated gap")
     failed = [c.name for c in comparisons if c.status == "failed"]
@@ -673,13 +695,13 @@ def validate(sim_dir: str | os.PathLike, track_dir: str | os.PathLike, *, camera
     return Validation(status, msg, str(sim.path), str(track.path), alignment, tuple(alignments),
                       tuple(comparisons), stations_px, station_axis, gap_sim, ho, estimates,
                       tuple(statements), numerical, camera_info, int(t_cam.size),
-                      time.perf_counter() - t_wall, curves)
+                      time.perf_counter() - t_wall, curves, study)
 
 
 _NO_NUM = "not evaluated (no refinement runs given)"
 
 
-def _vv_excursions(comparisons, numerical, *, scale, camera, u_track_px
+def _vv_excursions(comparisons, numerical, *, scale, camera, u_track_px, inputs=None
                    ) -> list[ValidationStatement]:
     """V&V 20 for the traverse excursion (peak-to-peak position) at each station [m].
 
@@ -705,12 +727,13 @@ def _vv_excursions(comparisons, numerical, *, scale, camera, u_track_px
         num = numerical.get(key, {})
         u_num = num.get("u_num", 0.0)
         u_num = u_num if math.isfinite(u_num) else 0.0
+        u_input, in_src = input_entry(inputs or {}, key)
         sources = {"u_num": num.get("source", _NO_NUM),
-                   "u_input": "not evaluated (no input-parameter study given)",
+                   "u_input": in_src,
                    "u_D": f"tracker localisation {u_track_px:g} px on the two extreme frames "
                           f"({u_noise:.3g} m); "
                           f"image scale {u_cal:.3g} m"}
-        out.append(validation_statement(S, D, u_num=u_num, u_input=0.0,
+        out.append(validation_statement(S, D, u_num=u_num, u_input=u_input,
                                         u_D=math.hypot(u_noise, u_cal), k=2.0,
                                         quantity=f"traverse excursion at {c.name}", unit="m",
                                         sources=sources))

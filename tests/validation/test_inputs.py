@@ -1,0 +1,138 @@
+"""Input-parameter uncertainty from runs at x +- u of marked scene parameters.
+
+Ground truth: a pinned-pinned pre-stretched string (data_samples taut_string)
+whose tension is T = EA eps with the strain eps set by the geometry, so its
+fundamental f1 = (1/2L) sqrt(T / rhoA) is proportional to sqrt(EA):
+dS/dEA = f1 / (2 EA) and u_input = f1 u_EA / (2 EA).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from filwind import UserError
+from filwind._schema import load_toml
+from simulator import marked_parameters, parse_scene, perturb_scene
+from validation import InputRun, input_runs, input_sensitivities, read_simulation
+
+SCENES = Path(__file__).resolve().parents[2] / "data_samples" / "scenes"
+REL_U = 0.05  # 5 % standard uncertainty on EA
+
+
+def _toml(d: dict) -> str:
+    """Minimal TOML writer for the scene dicts used here (tables, arrays of tables)."""
+    def val(v):
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, str):
+            return json.dumps(v)
+        if isinstance(v, list):
+            return "[" + ", ".join(val(x) for x in v) + "]"
+        if isinstance(v, dict):
+            return "{ " + ", ".join(f"{json.dumps(k)} = {val(x)}" for k, x in v.items()) + " }"
+        return repr(v)
+    lines = []
+    for name, sec in d.items():
+        for tab in (sec if isinstance(sec, list) else [sec]):
+            lines.append(f"[[{name}]]" if isinstance(sec, list) else f"[{name}]")
+            lines += [f"{json.dumps(k)} = {val(v)}" for k, v in tab.items()]
+    return "\n".join(lines) + "\n"
+
+
+def _string_scene(tmp_path: Path, uncertain: dict) -> Path:
+    raw = load_toml(SCENES / "taut_string.toml")
+    raw["scene"]["t_end_s"] = 0.14          # a little over two periods of f1 ~ 15.8 Hz
+    raw["output"]["nodes"] = [9]            # midspan
+    raw["uncertain"] = uncertain
+    path = tmp_path / "string.toml"
+    path.write_text(_toml(raw))
+    return path
+
+
+def _f1(rec) -> dict[str, float]:
+    """Fundamental [Hz] from the upward zero crossings of the midspan y (linear interpolation)."""
+    n = rec.nodes
+    mid = n[n["node"] == n["node"].max()].sort_values("t_s")
+    t, y = mid["t_s"].to_numpy(float), mid["y_m"].to_numpy(float)
+    i = np.nonzero((y[:-1] < 0) & (y[1:] >= 0))[0]
+    tc = t[i] - y[i] * (t[i + 1] - t[i]) / (y[i + 1] - y[i])
+    return {"f1_hz": float((len(tc) - 1) / (tc[-1] - tc[0]))} if len(tc) >= 2 else {}
+
+
+def test_string_sensitivity_matches_sqrt_ea(tmp_path):
+    from simulator import simulate_scene, write_outputs
+
+    path = _string_scene(tmp_path, {"filament.axial_stiffness_N": {"u": REL_U, "relative": True}})
+    sc = parse_scene(load_toml(path), file=path)
+    run = simulate_scene(sc)
+    write_outputs(tmp_path / "nominal", run.model, run.result, sc.resolved, recorder=run.recorder)
+    f1 = _f1(read_simulation(tmp_path / "nominal"))["f1_hz"]
+    assert f1 == pytest.approx(15.84, rel=0.01)  # c / 2L, c = sqrt(100.25 N / 0.1 kg/m)
+
+    runs = input_runs(path, tmp_path / "out")
+    assert [r.status for r in runs] == ["finished"]
+    for side in ("minus", "plus"):
+        assert (tmp_path / "out" / "input_runs" / f"filament.axial_stiffness_N_{side}"
+                / "summary.json").exists()
+    study = input_sensitivities(runs, _f1)["f1_hz"]
+    ea, u_ea = 1.0e5, REL_U * 1.0e5
+    # tolerance: central-difference curvature error of sqrt, (u/x)^2 / 8 = 3e-4, plus the
+    # generalized-alpha period error, (omega h)^2 / 12 = 5e-5 of f1, differenced: 1e-3 covers both
+    assert study["sensitivities"]["filament.axial_stiffness_N"] == pytest.approx(f1 / (2 * ea), rel=1e-3)
+    assert study["u_input"] == pytest.approx(f1 * u_ea / (2 * ea), rel=1e-3)
+    assert study["contributions"]["filament.axial_stiffness_N"] == pytest.approx(study["u_input"])
+    assert "central differences" in study["source"]
+
+    # resumable: a second call reuses the finished runs instead of simulating again
+    again = input_runs(path, tmp_path / "out")
+    assert again[0].message == "minus reused; plus reused"
+
+
+def test_failed_run_gives_not_evaluated(tmp_path):
+    bad = InputRun("filament.axial_stiffness_N", 1.0e5, 5.0e3, tmp_path / "a", tmp_path / "b",
+                   "failed", "minus run diverged")
+    study = input_sensitivities([bad], _f1)
+    assert math.isnan(study["_all"]["u_input"])
+    assert study["_all"]["source"].startswith("not evaluated") and "diverged" in study["_all"]["source"]
+
+
+def test_invalid_perturbation_is_a_failed_run_not_a_crash(tmp_path):
+    # u larger than the value: the minus run would need a negative stiffness
+    path = _string_scene(tmp_path, {"filament.axial_stiffness_N": {"u": 2.0e5}})
+    runs = input_runs(path, tmp_path / "out")
+    assert runs[0].status == "failed" and "must be positive" in runs[0].message
+
+
+@pytest.mark.parametrize("spec, field", [
+    ({"filament.no_such_key": {"u": 1.0}}, "uncertain.filament.no_such_key"),
+    ({"filament.axial_stiffness_N": {"u": -1.0}}, "uncertain.filament.axial_stiffness_N.u"),
+    ({"filament.axial_stiffness_N": {"u": 1.0, "sigma": 2.0}}, "uncertain.filament.axial_stiffness_N.sigma"),
+    ({"filament.axial_stiffness_N": {"u": math.nan}}, "uncertain.filament.axial_stiffness_N.u"),
+    ({"filament.start_m": {"u": 1.0}}, "uncertain.filament.start_m"),
+])
+def test_parser_rejects_bad_marks(spec, field):
+    raw = load_toml(SCENES / "taut_string.toml")
+    raw["uncertain"] = spec
+    with pytest.raises(UserError) as err:
+        parse_scene(raw, file="s.toml")
+    assert err.value.field == field and err.value.file == "s.toml"
+
+
+def test_marks_do_not_change_the_scene_and_perturb_moves_one_value():
+    raw = load_toml(SCENES / "taut_string.toml")
+    plain = parse_scene(raw).resolved
+    raw["uncertain"] = {"filament.axial_stiffness_N": {"u": 0.1, "relative": True}}
+    marked = parse_scene(raw).resolved
+    assert {k: v for k, v in marked.items() if k != "uncertain"} == plain
+    assert marked["uncertain"] == {"filament.axial_stiffness_N": {"u": 0.1, "relative": True}}
+    assert marked_parameters(raw) == {"filament.axial_stiffness_N": (1.0e5, 1.0e4)}
+    up = perturb_scene(raw, "filament.axial_stiffness_N", 1.0)
+    assert up["filament"]["axial_stiffness_N"] == pytest.approx(1.1e5)
+    assert raw["filament"]["axial_stiffness_N"] == 1.0e5   # the input is not modified
+    with pytest.raises(UserError, match="uncertain.filament.linear_density_kg_m"):
+        perturb_scene(raw, "filament.linear_density_kg_m", 1.0)
