@@ -45,6 +45,8 @@ from scipy.interpolate import CubicSpline
 
 from filwind import UserError
 
+from ._kernels import _polygon_signed_distance
+
 __all__ = ["Blade", "BladePose", "measure_blade", "fit_angle", "AngleFit", "blade_gap",
            "contact_events", "contact_state", "ContactEvent", "EVENT_KINDS"]
 
@@ -135,22 +137,11 @@ class Blade:
             Nearest point of the outline, px.
         """
         poly = self.corners(theta)
-        q = np.column_stack([np.ravel(x), np.ravel(y)]).astype(float)
-        best = np.full(q.shape[0], np.inf)
-        near = np.zeros_like(q)
-        inside = np.ones(q.shape[0], dtype=bool)
-        orient = np.sign(_cross(poly[1] - poly[0], poly[2] - poly[1]))
-        for a, b in zip(poly, np.roll(poly, -1, axis=0)):
-            e = b - a
-            u = np.clip(((q - a) @ e) / (e @ e), 0.0, 1.0)
-            foot = a + u[:, None] * e
-            dist = np.hypot(*(q - foot).T)
-            closer = dist < best
-            best = np.where(closer, dist, best)
-            near[closer] = foot[closer]
-            inside &= orient * _cross(e, q - a) > 0
-        d = np.where(inside, -best, best)
-        return d, near[:, 0], near[:, 1]
+        xs = np.ascontiguousarray(np.ravel(x), dtype=float)
+        ys = np.ascontiguousarray(np.ravel(y), dtype=float)
+        d, bx, by = np.empty(xs.size), np.empty(xs.size), np.empty(xs.size)
+        _polygon_signed_distance(poly, xs, ys, d, bx, by)
+        return d, bx, by
 
     def mask(self, theta: float, shape: tuple[int, int], *, grow_px: float,
              origin: tuple[int, int] = (0, 0)) -> np.ndarray:
@@ -172,6 +163,27 @@ class Blade:
         y = self.pivot_y_px + r * math.sin(theta)
         inside = (x >= 0) & (x <= shape[1] - 1) & (y >= 0) & (y <= shape[0] - 1)
         return bool(inside.mean() >= min_fraction)
+
+
+def _signed_distance_numpy(poly: np.ndarray, x: np.ndarray, y: np.ndarray
+                           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """NumPy twin of :func:`tracking._kernels._polygon_signed_distance` (the reference)."""
+    q = np.column_stack([np.ravel(x), np.ravel(y)]).astype(float)
+    best = np.full(q.shape[0], np.inf)
+    near = np.zeros_like(q)
+    inside = np.ones(q.shape[0], dtype=bool)
+    orient = np.sign(_cross(poly[1] - poly[0], poly[2] - poly[1]))
+    for a, b in zip(poly, np.roll(poly, -1, axis=0)):
+        e = b - a
+        u = np.clip(((q - a) @ e) / (e @ e), 0.0, 1.0)
+        foot = a + u[:, None] * e
+        dist = np.hypot(*(q - foot).T)
+        closer = dist < best
+        best = np.where(closer, dist, best)
+        near[closer] = foot[closer]
+        inside &= orient * _cross(e, q - a) > 0
+    d = np.where(inside, -best, best)
+    return d, near[:, 0], near[:, 1]
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -350,21 +362,33 @@ class AngleFit:
     theta_err_rad: np.ndarray
     window_s: float
 
+    def __post_init__(self) -> None:
+        # sorted times (the usual case): each evaluation looks only at the
+        # frames near t instead of all of them (the same frames are selected)
+        t = np.asarray(self.t_s, dtype=float)
+        object.__setattr__(self, "_sorted", bool(t.size < 2 or np.all(np.diff(t) >= 0)))
+
     def __call__(self, t: float) -> tuple[float, float, float]:
         """``theta(t)``, ``dtheta/dt`` and the standard error of ``theta(t)``."""
-        sel = np.abs(self.t_s - t) <= self.window_s
+        t_s, th_s, er_s = self.t_s, self.theta_rad, self.theta_err_rad
+        if self._sorted and t_s.size and math.isfinite(t):
+            slack = 1e-6 * self.window_s + 1e-12 * abs(t)
+            lo = int(np.searchsorted(t_s, t - self.window_s - slack, "left"))
+            hi = int(np.searchsorted(t_s, t + self.window_s + slack, "right"))
+            t_s, th_s, er_s = t_s[lo:hi], th_s[lo:hi], er_s[lo:hi]
+        sel = np.abs(t_s - t) <= self.window_s
         n = int(sel.sum())
         if n == 0:
             return math.nan, math.nan, math.nan
         deg = min(2, n - 1)
-        tau = (self.t_s[sel] - t) / self.window_s
-        w = 1.0 / np.maximum(self.theta_err_rad[sel], 1e-9)
+        tau = (t_s[sel] - t) / self.window_s
+        w = 1.0 / np.maximum(er_s[sel], 1e-9)
         A = np.vander(tau, deg + 1, increasing=True)
-        coef, *_ = np.linalg.lstsq(A * w[:, None], self.theta_rad[sel] * w, rcond=None)
+        coef, *_ = np.linalg.lstsq(A * w[:, None], th_s[sel] * w, rcond=None)
         cov = np.linalg.pinv((A * w[:, None]).T @ (A * w[:, None]))
         dof = n - deg - 1
         if dof > 0:  # scale by the observed scatter when it exceeds the stated errors
-            chi2 = float(np.sum(((A @ coef - self.theta_rad[sel]) * w) ** 2)) / dof
+            chi2 = float(np.sum(((A @ coef - th_s[sel]) * w) ** 2)) / dof
             cov = cov * max(chi2, 1.0)
         slope = coef[1] / self.window_s if deg >= 1 else 0.0
         return float(coef[0]), float(slope), float(math.sqrt(max(cov[0, 0], 0.0)))
