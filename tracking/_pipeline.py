@@ -52,7 +52,8 @@ from ._footage import FrameSequence, open_footage
 from ._link import Centreline, LinkOptions, link_centreline
 from ._ridge import (DETECTORS, POLARITIES, RidgePoints, choose_polarity, correct_edge_bias,
                      edge_bias, noise_sigma, sigma_for_width)
-from ._vanes import Blade, blade_gap, contact_events, contact_state, fit_angle, measure_blade
+from ._vanes import (Blade, _blade_gap_splines, _gap_splines, contact_events, contact_state,
+                     fit_angle, measure_blade)
 
 __all__ = ["TrackOptions", "TrackResult", "track", "write_track", "discard_chunks"]
 
@@ -590,21 +591,45 @@ def _vane_tables(poses: pd.DataFrame, centreline: pd.DataFrame, options: TrackOp
     cl_res = cl["residual_px"].to_numpy(float)
     rows, events, contact = [], [], []
     window = options.angle_window_frames / fps_hz
+    # pass 1, per blade: its frames and the fitted angle in each
+    per_blade = []
     for blade in options.blades:
         p = poses[(poses["vane"] == blade.vane) & (poses["status"] != "not_visible")]
         p = p.sort_values("frame")
         ok = p["status"] == "ok"
         fit = fit_angle(p["t_s"].to_numpy()[ok.to_numpy()], p["theta_rad"].to_numpy()[ok.to_numpy()],
                         p["theta_err_rad"].to_numpy()[ok.to_numpy()], window_s=window)
+        frames_b, t_b = p["frame"].to_numpy(), p["t_s"].to_numpy()
+        fitted = [fit(t) if fit.t_s.size else (math.nan, math.nan, math.nan) for t in t_b]
+        per_blade.append((blade, frames_b, t_b, fitted, np.full((len(t_b), 3), np.nan)))
+    # pass 2, frame by frame: the gaps of all blades from one spline of the frame's stations
+    req_b = np.concatenate([np.full(len(pb[1]), k, dtype=np.int64) for k, pb in enumerate(per_blade)]
+                           or [np.zeros(0, np.int64)])
+    req_j = np.concatenate([np.arange(len(pb[1])) for pb in per_blade] or [np.zeros(0, np.int64)])
+    req_f = np.concatenate([pb[1] for pb in per_blade] or [np.zeros(0, np.int64)])
+    order = np.argsort(req_f, kind="stable")
+    lo_all = np.searchsorted(cl_frame, req_f)
+    hi_all = np.searchsorted(cl_frame, req_f, "right")
+    cur_frame, splines = None, None
+    for q in order:
+        blade, _, _, fitted, out = per_blade[req_b[q]]
+        j = req_j[q]
+        theta = fitted[j][0]
+        a, b = lo_all[q], hi_all[q]
+        if a == b or not math.isfinite(theta) or b - a < 4:
+            continue  # gap NaN (blade_gap with fewer than 4 stations)
+        if req_f[q] != cur_frame:
+            cur_frame = req_f[q]
+            splines = _gap_splines(cl_s[a:b], cl_x[a:b], cl_y[a:b], options.rail_y_px)
+        out[j] = _blade_gap_splines(blade, theta, cl_s[a:b], cl_x[a:b], cl_y[a:b], splines,
+                                    radius_px=radius, rail_y_px=options.rail_y_px)
+    # pass 3, per blade: errors, slide-off distances, contact state and events
+    for blade, frames_b, t_b, fitted, out in per_blade:
         t_all, g_all, ge_all, sl_all, se_all = [], [], [], [], []
-        for frame, t in zip(p["frame"].to_numpy(), p["t_s"].to_numpy()):
-            theta, _, th_err = fit(t) if fit.t_s.size else (math.nan, math.nan, math.nan)
+        for j, (frame, t) in enumerate(zip(frames_b, t_b)):
+            theta, _, th_err = fitted[j]
             a, b = np.searchsorted(cl_frame, frame), np.searchsorted(cl_frame, frame, "right")
-            if a == b or not math.isfinite(theta):
-                gap, bx, by = math.nan, math.nan, math.nan
-            else:
-                gap, bx, by = blade_gap(blade, theta, cl_s[a:b], cl_x[a:b], cl_y[a:b],
-                                        radius_px=radius, rail_y_px=options.rail_y_px)
+            gap, bx, by = (float(v) for v in out[j])
             r = math.hypot(bx - blade.pivot_x_px, by - blade.pivot_y_px) if math.isfinite(bx) else 0.0
             res = float(cl_res[a]) if a < b else math.nan
             gerr = math.hypot(th_err * r, res / math.sqrt(2.0)) if math.isfinite(gap) else math.nan

@@ -447,13 +447,32 @@ def blade_gap(blade: Blade, theta: float, s: np.ndarray, x: np.ndarray, y: np.nd
     x_px, y_px : float
         Blade outline point nearest the filament (rail) point.
     """
-    nan3 = (math.nan, math.nan, math.nan)
     if len(x) < 4 or not math.isfinite(theta):
-        return nan3
+        return (math.nan, math.nan, math.nan)
+    return _blade_gap_splines(blade, theta, s, x, y, _gap_splines(s, x, y, rail_y_px),
+                              radius_px=radius_px, rail_y_px=rail_y_px,
+                              rail_extrapolate_px=rail_extrapolate_px)
+
+
+def _gap_splines(s: np.ndarray, x: np.ndarray, y: np.ndarray, rail_y_px: float | None
+                 ) -> tuple[CubicSpline, np.ndarray | None]:
+    """The filament spline of :func:`blade_gap` and its rail crossings (shared by all blades)."""
     cs = CubicSpline(s, np.column_stack([x, y]))
+    roots = None
     if rail_y_px is not None:
         roots = CubicSpline(s, y - rail_y_px).solve(0.0, extrapolate=False)
         roots = roots[np.isfinite(roots)]
+    return cs, roots
+
+
+def _blade_gap_splines(blade: Blade, theta: float, s: np.ndarray, x: np.ndarray, y: np.ndarray,
+                       splines: tuple[CubicSpline, np.ndarray | None], *, radius_px: float,
+                       rail_y_px: float | None, rail_extrapolate_px: float = 6.0
+                       ) -> tuple[float, float, float]:
+    """:func:`blade_gap` from the frame's precomputed :func:`_gap_splines` (``len(x) >= 4``)."""
+    nan3 = (math.nan, math.nan, math.nan)
+    cs, roots = splines
+    if rail_y_px is not None:
         if roots.size:
             fx, fy = cs(roots).T
         else:  # an end within `rail_extrapolate_px` of the rail: extend its tangent
