@@ -169,14 +169,18 @@ def order_chains(points: RidgePoints, *, link_px: float, max_turn_deg: float) ->
     comps = np.flatnonzero(sizes >= 3)  # pairs and single points are noise
     if comps.size == 0:
         return []
-    starts = np.array([np.flatnonzero(labels == c)[0] for c in comps])
+    _, first = np.unique(labels, return_index=True)  # labels run 0..ncomp-1
+    starts = first[comps]
     far = _farthest(mst, starts, labels, comps)[0]
     ends, pred = _farthest(mst, far, labels, comps)
     chains = []
     for k in range(comps.size):
-        path = [ends[k]]
-        while path[-1] != far[k]:
-            path.append(pred[k, path[-1]])
+        pk = pred[k].tolist()  # plain ints: the walk below is a Python loop
+        node, stop = int(ends[k]), int(far[k])
+        path = [node]
+        while node != stop:
+            node = pk[node]
+            path.append(node)
         chains.append(np.array(path[::-1], dtype=np.intp))
     chains.sort(key=len, reverse=True)
     return chains

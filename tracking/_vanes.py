@@ -305,7 +305,14 @@ def measure_blade(image: np.ndarray, blade: Blade, theta_guess: float, *,
             ax, ay = np.asarray(avoid[0], float), np.asarray(avoid[1], float)
             ar = np.hypot(ax - blade.pivot_x_px, ay - blade.pivot_y_px)
             aphi = np.arctan2(ay - blade.pivot_y_px, ax - blade.pivot_x_px)
-            au = np.angle(np.exp(1j * (aphi[None, :] - theta))) * r[:, None]  # arc length
+            wrapped = np.angle(np.exp(1j * (aphi - theta)))  # per point; times r: arc length
+            # points that cannot be near any arc window (float products and
+            # differences are monotonic, so the tests below would all fail)
+            r_lo, r_hi = float(r.min()), float(r.max())
+            may = ((np.abs(wrapped) * r_lo <= reach + avoid_px) & (ar - r_hi <= avoid_px)
+                   & (r_lo - ar <= avoid_px))
+            ar, wrapped = ar[may], wrapped[may]
+            au = wrapped[None, :] * r[:, None]  # arc length
             near_r = np.abs(ar[None, :] - r[:, None]) <= avoid_px
             clean_pos = ~(near_r & (au >= -avoid_px) & (au <= reach + avoid_px)).any(axis=1)
             clean_neg = ~(near_r & (au <= avoid_px) & (au >= -reach - avoid_px)).any(axis=1)
