@@ -137,8 +137,12 @@ def input_runs(scene: str | os.PathLike, out_dir: str | os.PathLike, *,
     return out
 
 
-def input_sensitivities(runs: Sequence[InputRun], qois: Callable[[Any], Mapping[str, float]]
-                        ) -> dict[str, dict]:
+#: second-order / first-order term ratio above which a statement's source warns
+NONLINEAR_RATIO = 0.1
+
+
+def input_sensitivities(runs: Sequence[InputRun], qois: Callable[[Any], Mapping[str, float]], *,
+                        nominal: Mapping[str, float] | None = None) -> dict[str, dict]:
     """Central-difference sensitivities and u_input of every scalar QoI.
 
     Parameters
@@ -149,6 +153,12 @@ def input_sensitivities(runs: Sequence[InputRun], qois: Callable[[Any], Mapping[
         ``qois(record) -> {name: value}`` for a
         :class:`validation.SimulationRecord` (the same processing as for the
         validated run, so S is the same quantity).
+    nominal : mapping, optional
+        The QoIs of the nominal run ``{name: S0}``: adds a linearity check,
+        ``nonlinearity`` = |S+ + S- - 2 S0| / |S+ - S-| per parameter (the
+        second-order term of S over the first-order one at +-u; x/4 for
+        ``S ~ sqrt`` at relative step x), and a warning in ``source`` when it
+        exceeds :data:`NONLINEAR_RATIO` (then prefer Monte Carlo).
 
     Returns
     -------
@@ -199,10 +209,23 @@ def input_sensitivities(runs: Sequence[InputRun], qois: Callable[[Any], Mapping[
             continue
         iu = input_uncertainty_from_sensitivities(sens, unc)
         parts = ", ".join(f"{k} +-{unc[k]:.3g}: {iu.contributions[k]:.3g}" for k in sens)
-        out[name] = {"u_input": iu.u, "sensitivities": sens, "contributions": dict(iu.contributions),
-                     "x0": {r.key: r.x0 for r in runs}, "u": unc, "values": vals,
-                     "source": f"central differences over x +- u of {len(sens)} marked scene "
-                               f"parameter(s), uncorrelated ({parts})"}
+        src = (f"central differences over x +- u of {len(sens)} marked scene parameter(s), "
+               f"uncorrelated ({parts})")
+        entry = {"u_input": iu.u, "sensitivities": sens, "contributions": dict(iu.contributions),
+                 "x0": {r.key: r.x0 for r in runs}, "u": unc, "values": vals}
+        s0 = (nominal or {}).get(name, math.nan)
+        if math.isfinite(s0):
+            ratio = {}
+            for k, (lo, hi) in vals.items():
+                second = abs(hi + lo - 2.0 * s0)
+                ratio[k] = second / abs(hi - lo) if hi != lo else (0.0 if second == 0 else math.inf)
+            entry["nominal"], entry["nonlinearity"] = s0, ratio
+            bad = [f"{k} {v:.2g}" for k, v in ratio.items() if not v <= NONLINEAR_RATIO]
+            if bad:
+                src += ("; local linearity doubtful (second- / first-order term: "
+                        + ", ".join(bad) + "): prefer Monte Carlo")
+        entry["source"] = src
+        out[name] = entry
     return out
 
 

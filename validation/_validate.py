@@ -648,7 +648,8 @@ def validate(sim_dir: str | os.PathLike, track_dir: str | os.PathLike, *, camera
                     valid=valid, scale=scale, exposure_s=exp, bodies=vane_bodies,
                     threshold_m=threshold_m, frame_period_s=T_f, window=(t0_sim, t1_sim))
     numerical = _refinement(refinement, lambda rec: _scalar_qois(rec, **qoi_args))
-    study = input_sensitivities(inputs, lambda rec: _scalar_qois(rec, **qoi_args))
+    study = input_sensitivities(inputs, lambda rec: _scalar_qois(rec, **qoi_args),
+                                nominal=_scalar_qois(sim, **qoi_args) if inputs else None)
 
     def u_in(name: str) -> tuple[float, str]:
         if u_input_s > 0:

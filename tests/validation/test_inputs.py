@@ -79,7 +79,7 @@ def test_string_sensitivity_matches_sqrt_ea(tmp_path):
     for side in ("minus", "plus"):
         assert (tmp_path / "out" / "input_runs" / f"filament.axial_stiffness_N_{side}"
                 / "summary.json").exists()
-    study = input_sensitivities(runs, _f1)["f1_hz"]
+    study = input_sensitivities(runs, _f1, nominal={"f1_hz": f1})["f1_hz"]
     ea, u_ea = 1.0e5, REL_U * 1.0e5
     # tolerance: central-difference curvature error of sqrt, (u/x)^2 / 8 = 3e-4, plus the
     # generalized-alpha period error, (omega h)^2 / 12 = 5e-5 of f1, differenced: 1e-3 covers both
@@ -87,6 +87,16 @@ def test_string_sensitivity_matches_sqrt_ea(tmp_path):
     assert study["u_input"] == pytest.approx(f1 * u_ea / (2 * ea), rel=1e-3)
     assert study["contributions"]["filament.axial_stiffness_N"] == pytest.approx(study["u_input"])
     assert "central differences" in study["source"]
+    # sqrt(1 +- d) = 1 +- d/2 - d^2/8: second- over first-order term d/4 (O(d^2) relative error)
+    assert study["nonlinearity"]["filament.axial_stiffness_N"] == pytest.approx(REL_U / 4, rel=0.05)
+    assert "linearity doubtful" not in study["source"]
+    # a QoI ~ EA^10 (f1^20) is far from linear over +-5 %: the check must say so
+    steep = input_sensitivities(runs, lambda rec: {"g": _f1(rec)["f1_hz"] ** 20},
+                                nominal={"g": f1 ** 20})["g"]
+    d = REL_U
+    expected = ((1 + d) ** 10 + (1 - d) ** 10 - 2) / ((1 + d) ** 10 - (1 - d) ** 10)
+    assert steep["nonlinearity"]["filament.axial_stiffness_N"] == pytest.approx(expected, rel=0.05)
+    assert "linearity doubtful" in steep["source"]
 
     # resumable: a second call reuses the finished runs instead of simulating again
     again = input_runs(path, tmp_path / "out")
