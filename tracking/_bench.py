@@ -73,6 +73,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--trials", type=int, default=8, help="vane timing trials")
     parser.add_argument("--quick", action="store_true",
                         help="1 seed, 3 trials, 2000 frames (a smoke run, not for the record)")
+    parser.add_argument("--only", choices=("all", "throughput"), default="all",
+                        help="run every part (default) or only the throughput part")
 
 
 # -- scenes -------------------------------------------------------------------------------
@@ -359,6 +361,18 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix="filwind-bench-tracking-"))
+    if getattr(args, "only", "all") == "throughput":
+        try:
+            thr = pd.DataFrame(_throughput(tmp, frames, args.workers))
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+        write_table(thr, out / "tracking_throughput", fmt="csv")
+        write_json({"machine": {"platform": platform.platform(), "processor": platform.processor(),
+                                "cpus": os.cpu_count(), "python": platform.python_version()},
+                    "frames": frames, "throughput": thr.to_dict(orient="records")},
+                   out / "tracking_throughput.json")
+        print(thr.to_string(index=False))
+        return 0
     try:
         t0 = time.perf_counter()
         acc = _accuracy(seeds)
