@@ -3,7 +3,9 @@
 Aligns a ``filwind simulate`` folder with a ``filwind track`` folder, applies
 the camera to the simulation, scores every compared quantity, states V&V 20
 for the reversing gap, and writes ``report.html``, ``scores.json`` and CSV
-tables into ``--out``. Exit codes: 0 validated; 1 the comparison could not be
+tables into ``--out``. ``--inputs --scene FILE`` adds u_input from runs at
+x +- u of every parameter the scene marks ``[uncertain]`` (2 runs per
+parameter into ``OUT/input_runs``, reused when finished). Exit codes: 0 validated; 1 the comparison could not be
 made (e.g. the clocks cannot be aligned; the report says why); 2 bad input.
 
 The camera file is a fiducial file (``[fiducials]`` with ``world_m`` and
