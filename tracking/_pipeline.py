@@ -478,10 +478,29 @@ def _chunk_files(out: Path, index: int) -> dict[str, Path]:
         "done": base / f"done_{index:06d}.json"}
 
 
+#: the footage of the running :func:`track`, by chunk key, when its reader
+#: holds no open file (it opens each frame): chunks -- in-process or in forked
+#: workers, which inherit it -- use it instead of opening the footage again,
+#: which probes every frame header of the sequence (per chunk: quadratic)
+_SHARED_FOOTAGE: dict[tuple, FrameSequence] = {}
+
+
+def _footage_key(path: str, sidecar: str | None, fps_hz: float) -> tuple:
+    return (path, sidecar, float(fps_hz))
+
+
+def _shareable(footage: FrameSequence) -> bool:
+    from ._readers import FrameReader
+    reader = getattr(footage, "_reader", None)
+    return reader is not None and type(reader).close is FrameReader.close
+
+
 def _run_chunk(spec: _ChunkSpec) -> dict:
     """Track frames ``start..stop-1`` and persist the chunk (worker entry point)."""
     cv2.setNumThreads(1)
-    seq = open_footage(spec.path, sidecar=spec.sidecar, fps_hz=spec.fps_hz)
+    shared = _SHARED_FOOTAGE.get(_footage_key(spec.path, spec.sidecar, spec.fps_hz))
+    seq = shared if shared is not None else open_footage(spec.path, sidecar=spec.sidecar,
+                                                         fps_hz=spec.fps_hz)
     tracker = _FrameTracker(spec.options, polarity=spec.polarity, shape=seq.shape, roi=seq.roi,
                             blades=spec.blades)
     cl_rows: list[tuple] = []
@@ -512,7 +531,8 @@ def _run_chunk(spec: _ChunkSpec) -> dict:
                             line.x, line.y, line.width, line.strength,
                             np.full(n, line.residual_sd)))
         tic = time.perf_counter()
-    seq.close()
+    if shared is None:
+        seq.close()
     files = _chunk_files(Path(spec.out), spec.index)
     cols = ("frame", "t_s", "point", "s_px", "x_px", "y_px", "width_px", "strength", "residual_px")
     if cl_rows:
@@ -729,23 +749,30 @@ def track(footage: FrameSequence, *, options: TrackOptions = TrackOptions(),
     done = resumed
     if progress:
         progress(done, len(specs))
-    if options.workers > 1 and len(todo) > 1:
-        ctx = mp.get_context("fork")
-        with ctx.Pool(min(options.workers, len(todo))) as pool:
-            for res in pool.imap_unordered(_safe_chunk, todo):
+    key = _footage_key(str(footage.path),
+                       None if footage.sidecar is None else str(footage.sidecar), footage.fps_hz)
+    if _shareable(footage):
+        _SHARED_FOOTAGE[key] = footage
+    try:
+        if options.workers > 1 and len(todo) > 1:
+            ctx = mp.get_context("fork")
+            with ctx.Pool(min(options.workers, len(todo))) as pool:
+                for res in pool.imap_unordered(_safe_chunk, todo):
+                    done += 1
+                    if "error" in res:
+                        failures.append(res["error"])
+                    if progress:
+                        progress(done, len(specs))
+        else:
+            for spec in todo:
+                res = _safe_chunk(spec)
                 done += 1
                 if "error" in res:
                     failures.append(res["error"])
                 if progress:
                     progress(done, len(specs))
-    else:
-        for spec in todo:
-            res = _safe_chunk(spec)
-            done += 1
-            if "error" in res:
-                failures.append(res["error"])
-            if progress:
-                progress(done, len(specs))
+    finally:
+        _SHARED_FOOTAGE.pop(key, None)
     # gather
     parts = {"centreline": [], "frames": [], "poses": []}
     dec = det = van = 0.0
