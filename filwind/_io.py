@@ -20,7 +20,8 @@ import pandas as pd
 
 from ._errors import UserError
 
-__all__ = ["FORMATS", "atomic_path", "write_table", "read_table", "write_json", "to_jsonable"]
+__all__ = ["FORMATS", "atomic_path", "write_table", "read_table", "write_json", "read_json",
+           "to_jsonable"]
 
 FORMATS = ("parquet", "csv")
 
@@ -121,3 +122,14 @@ def write_json(obj: Any, path: str | os.PathLike) -> Path:
     with atomic_path(path) as tmp:
         tmp.write_text(json.dumps(to_jsonable(obj), indent=2, sort_keys=False) + "\n")
     return path
+
+
+def read_json(path: str | os.PathLike) -> Any:
+    """Read a JSON file, turning a missing file or bad syntax into :class:`UserError`."""
+    path = Path(path)
+    try:
+        return json.loads(path.read_text())
+    except FileNotFoundError as err:
+        raise UserError("file not found", file=path) from err
+    except (OSError, ValueError) as err:  # JSONDecodeError and UnicodeDecodeError are ValueErrors
+        raise UserError(f"not valid JSON: {err}", file=path) from err

@@ -29,6 +29,7 @@ import sys
 from pathlib import Path
 
 from filwind import UserError
+from filwind._io import read_json
 from filwind._schema import REQUIRED, Field, load_toml, nonnegative, parse_section, positive, vector
 
 from ._footage import open_footage
@@ -61,12 +62,7 @@ def load_blades(path: str | Path) -> tuple[tuple[Blade, ...], float | None]:
     """
     path = Path(path)
     if path.suffix.lower() == ".json":
-        try:
-            data = json.loads(path.read_text())
-        except FileNotFoundError as err:
-            raise UserError("file not found", file=path) from err
-        except (OSError, ValueError) as err:
-            raise UserError(f"not valid JSON: {err}", file=path) from err
+        data = read_json(path)
         scene = data.get("scene") or {}
         tables = data.get("vanes", scene.get("vanes"))
         rail = data.get("rail_y_px", scene.get("rail_y_px"))

@@ -30,7 +30,6 @@ points to such a file.
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -40,7 +39,7 @@ import cv2
 import numpy as np
 
 from filwind import UserError
-from filwind._io import atomic_path, write_json
+from filwind._io import atomic_path, read_json, write_json
 
 __all__ = [
     "Calibration", "ScaleCalibration", "HomographyCalibration", "CameraModel", "CALIBRATIONS",
@@ -685,12 +684,7 @@ def load_calibration(path: str | Path) -> Calibration:
     """Read a calibration written by :func:`save_calibration` (or by hand)."""
     path = Path(path)
     if path.suffix == ".json":
-        try:
-            data = json.loads(path.read_text())
-        except FileNotFoundError as err:
-            raise UserError("file not found", file=path) from err
-        except (OSError, json.JSONDecodeError) as err:
-            raise UserError(f"not valid JSON: {err}", file=path) from err
+        data = read_json(path)
     else:
         from filwind._schema import load_toml
 

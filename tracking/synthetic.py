@@ -1312,9 +1312,7 @@ class SimulationScene:
 
     def __init__(self, folder: str | Path, *, calibration: Any, shape: tuple[int, int],
                  width_px: float, vane_width_px: float, time_offset_s: float = 0.0) -> None:
-        import json
-
-        from filwind._io import read_table
+        from filwind._io import read_json, read_table
 
         self.folder = Path(folder)
         self.shape = shape
@@ -1325,12 +1323,7 @@ class SimulationScene:
         cols = ("t_s", "node", "x_m", "y_m", "z_m", "rx_x", "rx_y", "rx_z")
         nodes = read_table(self.folder / "nodes", columns=cols).sort_values(["t_s", "node"])
         summary_path = self.folder / "summary.json"
-        try:
-            summary = json.loads(summary_path.read_text())
-        except FileNotFoundError as err:
-            raise UserError("file not found", file=summary_path) from err
-        except (OSError, json.JSONDecodeError) as err:
-            raise UserError(f"not valid JSON: {err}", file=summary_path) from err
+        summary = read_json(summary_path)
         try:
             self.element_length = float(summary["model"]["element_length_m"])
         except (KeyError, TypeError, ValueError) as err:

@@ -21,6 +21,7 @@ import argparse
 from pathlib import Path
 
 from filwind import UserError
+from filwind._io import read_json
 
 __all__ = ["configure", "run"]
 
@@ -64,13 +65,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def _footage_calibration(summary: Path):
-    import json
-
     from tracking.calibration import CALIBRATIONS
 
     cal = None
     if summary.exists():
-        cal = (json.loads(summary.read_text()).get("footage") or {}).get("calibration")
+        cal = (read_json(summary).get("footage") or {}).get("calibration")
     if not isinstance(cal, dict) or cal.get("kind") not in CALIBRATIONS:
         raise UserError("no footage calibration recorded; give --camera", file=summary,
                         field="footage.calibration")

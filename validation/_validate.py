@@ -40,7 +40,7 @@ import numpy as np
 import pandas as pd
 
 from filwind import UserError
-from filwind._io import read_table
+from filwind._io import read_json, read_table
 
 from ._align import ALIGNERS, Alignment, AlignmentData
 from ._camera import exposed_signal, image_scale, project
@@ -109,7 +109,7 @@ def read_simulation(sim_dir: str | os.PathLike) -> SimulationRecord:
     if not p.is_dir():
         raise UserError("simulation output folder not found", file=p)
     summary_path = p / "summary.json"
-    summary = json.loads(summary_path.read_text()) if summary_path.exists() else {}
+    summary = read_json(summary_path) if summary_path.exists() else {}
     nodes = read_table(p / "nodes", columns=("t_s", "node", "x_m", "y_m", "z_m"))
     nfile = next(p.glob("nodes.*"))
     if nodes.empty:
@@ -144,7 +144,7 @@ def read_track(track_dir: str | os.PathLike) -> TrackRecord:
         raise UserError("tracking output folder not found", file=p)
     meta: dict = {}
     if (p / "summary.json").exists():
-        meta = json.loads((p / "summary.json").read_text())
+        meta = read_json(p / "summary.json")
     cl = read_table(p / "centreline", columns=("frame", "t_s", "point", "x_px", "y_px"))
     cfile = next(p.glob("centreline.*"))
     if cl.empty:
@@ -998,7 +998,7 @@ def refinement_runs(sim_dir: str | os.PathLike, out_dir: str | os.PathLike, *, l
     from filwind._schema import load_toml
 
     if scene is None:
-        resolved = json.loads(summary_path.read_text()).get("scene")
+        resolved = read_json(summary_path).get("scene")
         if not isinstance(resolved, dict) or "integrator" not in resolved:
             raise UserError("no resolved scene in the summary; give the scene file",
                             file=summary_path, field="scene")

@@ -67,3 +67,16 @@ def test_cli_unknown_command_exits_2(capsys):
         main(["no-such-command"])
     assert exc.value.code == 2
     assert "invalid choice" in capsys.readouterr().err
+
+
+def test_read_json_names_file_for_missing_and_bad_syntax(tmp_path):
+    from filwind._io import read_json
+
+    bad = tmp_path / "summary.json"
+    bad.write_text("{not json")
+    with pytest.raises(UserError, match=r"summary\.json: not valid JSON"):
+        read_json(bad)
+    with pytest.raises(UserError, match=r"nope\.json: file not found"):
+        read_json(tmp_path / "nope.json")
+    write_json({"a": [1, 2]}, tmp_path / "ok.json")
+    assert read_json(tmp_path / "ok.json") == {"a": [1, 2]}
