@@ -287,26 +287,38 @@ def _check_chord_outside(c: dict, scene: dict, where: str, file) -> None:
                         field=f"{where}.centre_m", value=c["centre_m"])
 
 
-def parse_roller(raw, *, file=None, scene: dict) -> dict:
-    c = parse_section(raw, _ROLLER, where="contact_roller", file=file)
+def _parse_cylinder(raw, fields, *, where: str, file, scene: dict) -> dict:
+    """Parse a rotating cylinder section; the surface speed defaults to the line speed."""
+    c = parse_section(raw, fields, where=where, file=file)
     if c["surface_speed_m_s"] is None:
         c["surface_speed_m_s"] = _line_speed(scene)
-    _check_chord_outside(c, scene, "contact_roller", file)
-    c["contact"] = _parse_contact(c["contact"], where="contact_roller.contact", file=file, impact_default=1.0)
     return c
 
 
-def build_roller(c: dict, model) -> list:
+def _finish_cylinder(c: dict, *, where: str, file, scene: dict) -> dict:
+    """Refuse an initial filament inside the cylinder and parse its contact table."""
+    _check_chord_outside(c, scene, where, file)
+    c["contact"] = _parse_contact(c["contact"], where=f"{where}.contact", file=file, impact_default=1.0)
+    return c
+
+
+def _cylinder(c: dict, name: str) -> ContactRoller:
     law, friction = make_contact(c["contact"])
-    return [ContactRoller(law, friction, centre_m=c["centre_m"], axis=c["axis"], radius_m=c["radius_m"],
-                          length_m=c["length_m"], surface_speed_m_s=c["surface_speed_m_s"],
-                          name="contact_roller")]
+    return ContactRoller(law, friction, centre_m=c["centre_m"], axis=c["axis"], radius_m=c["radius_m"],
+                         length_m=c["length_m"], surface_speed_m_s=c["surface_speed_m_s"], name=name)
+
+
+def parse_roller(raw, *, file=None, scene: dict) -> dict:
+    c = _parse_cylinder(raw, _ROLLER, where="contact_roller", file=file, scene=scene)
+    return _finish_cylinder(c, where="contact_roller", file=file, scene=scene)
+
+
+def build_roller(c: dict, model) -> list:
+    return [_cylinder(c, "contact_roller")]
 
 
 def parse_package(raw, *, file=None, scene: dict) -> dict:
-    c = parse_section(raw, _PACKAGE, where="package", file=file)
-    if c["surface_speed_m_s"] is None:
-        c["surface_speed_m_s"] = _line_speed(scene)
+    c = _parse_cylinder(raw, _PACKAGE, where="package", file=file, scene=scene)
     if c["nip_force_N"] is None:
         roller = scene.get("contact_roller")
         if roller is None:
@@ -320,15 +332,11 @@ def parse_package(raw, *, file=None, scene: dict) -> dict:
         raise UserError(f"Node 1 (the winding point, filament.start_m) is {d:.6g} m from the package axis; "
                         f"it must lie on the surface at radius + filament radius = {c['radius_m'] + r_f:.6g} m",
                         file=file, field="package.radius_m", value=c["radius_m"])
-    _check_chord_outside(c, scene, "package", file)
-    c["contact"] = _parse_contact(c["contact"], where="package.contact", file=file, impact_default=1.0)
-    return c
+    return _finish_cylinder(c, where="package", file=file, scene=scene)
 
 
 def build_package(c: dict, model) -> list:
-    law, friction = make_contact(c["contact"])
-    return [ContactRoller(law, friction, centre_m=c["centre_m"], axis=c["axis"], radius_m=c["radius_m"],
-                          length_m=c["length_m"], surface_speed_m_s=c["surface_speed_m_s"], name="package"),
+    return [_cylinder(c, "package"),
             WindingPoint(axis=c["axis"], normal_force_N=c["nip_force_N"], mu=c["nip_mu"],
                          regularisation_m_s=c["nip_regularisation_m_s"])]
 
