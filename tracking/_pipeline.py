@@ -29,6 +29,7 @@ footage does not say ``vanes_in_view = false``; otherwise no vane work at all.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import math
@@ -754,18 +755,14 @@ def track(footage: FrameSequence, *, options: TrackOptions = TrackOptions(),
     if _shareable(footage):
         _SHARED_FOOTAGE[key] = footage
     try:
-        if options.workers > 1 and len(todo) > 1:
-            ctx = mp.get_context("fork")
-            with ctx.Pool(min(options.workers, len(todo))) as pool:
-                for res in pool.imap_unordered(_safe_chunk, todo):
-                    done += 1
-                    if "error" in res:
-                        failures.append(res["error"])
-                    if progress:
-                        progress(done, len(specs))
-        else:
-            for spec in todo:
-                res = _safe_chunk(spec)
+        with contextlib.ExitStack() as stack:
+            if options.workers > 1 and len(todo) > 1:
+                pool = stack.enter_context(
+                    mp.get_context("fork").Pool(min(options.workers, len(todo))))
+                results = pool.imap_unordered(_safe_chunk, todo)
+            else:
+                results = map(_safe_chunk, todo)
+            for res in results:
                 done += 1
                 if "error" in res:
                     failures.append(res["error"])
