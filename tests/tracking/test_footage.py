@@ -50,26 +50,18 @@ def test_sidecar_keys_reach_the_sequence(tmp_path):
     json.dumps(seq.describe())  # plain data for summaries
 
 
-def test_unknown_or_bad_sidecar_keys_are_named(tmp_path):
+@pytest.mark.parametrize("text, match", [
+    ("fps_hz = 4000.0\nframe_rate = 4000\n", "frame_rate: unknown key"),
+    ("fps_hz = -4000.0\n", "fps_hz: must be positive"),
+    ('polarity = "shiny"\n', "polarity"),
+    ("bit_depth = 20\n", "bit_depth"),
+    ('pixel_size_m = 1e-4\ncalibration = "c.toml"\n', "not both"),
+    ("fps_hz = 4000.0\nroi_px = [100, 0, 5, 5]\n", "roi_px starts outside"),
+])
+def test_unknown_or_bad_sidecar_keys_are_named(tmp_path, text, match):
     _folder(tmp_path)
-    side = tmp_path / "footage.toml"
-    side.write_text("fps_hz = 4000.0\nframe_rate = 4000\n")
-    with pytest.raises(UserError, match="frame_rate: unknown key"):
-        open_footage(tmp_path)
-    side.write_text("fps_hz = -4000.0\n")
-    with pytest.raises(UserError, match="fps_hz: must be positive"):
-        open_footage(tmp_path)
-    side.write_text('polarity = "shiny"\n')
-    with pytest.raises(UserError, match="polarity"):
-        open_footage(tmp_path)
-    side.write_text("bit_depth = 20\n")
-    with pytest.raises(UserError, match="bit_depth"):
-        open_footage(tmp_path)
-    side.write_text('pixel_size_m = 1e-4\ncalibration = "c.toml"\n')
-    with pytest.raises(UserError, match="not both"):
-        open_footage(tmp_path)
-    side.write_text("fps_hz = 4000.0\nroi_px = [100, 0, 5, 5]\n")
-    with pytest.raises(UserError, match="roi_px starts outside"):
+    (tmp_path / "footage.toml").write_text(text)
+    with pytest.raises(UserError, match=match):
         open_footage(tmp_path)
 
 
