@@ -46,7 +46,7 @@ from filwind import UserError
 
 from ._ridge import RidgePoints
 
-__all__ = ["LinkOptions", "Centreline", "link_centreline", "order_chains"]
+__all__ = ["LinkOptions", "Centreline", "link_centreline", "link_along", "order_chains"]
 
 
 @dataclass(frozen=True)
@@ -336,7 +336,121 @@ def link_centreline(points: RidgePoints, *, options: LinkOptions = LinkOptions()
                      hidden=hidden, max_hidden_gap_px=options.max_hidden_gap_px)
     if not chains or len(chains[0]) < options.min_points:
         return None
-    idx = chains[0]
+    return _smooth(points, chains[0], options=options, psf_px=psf_px)
+
+
+def link_along(points: RidgePoints, prior_x: np.ndarray, prior_y: np.ndarray, *,
+               band_px: float, options: LinkOptions = LinkOptions(), psf_px: float = 0.0
+               ) -> Centreline | None:
+    """Order the points by the predicted curve and smooth them (linear time).
+
+    The fast linker of a followed filament: each point is projected on the
+    prior polyline (the previous frame's stations), points are ordered by
+    the arc parameter of their projection, and the curve is smoothed as in
+    :func:`link_centreline`. Points are rejected when their normal deviates
+    from the prior's by more than ``options.max_turn_deg``, when they lie
+    farther than `band_px` from the prior, or when their offset from it
+    differs by more than 1.5 px from the running median of the offsets of
+    their 9 neighbours in order (noise points, a blade edge's response).
+
+    Parameters
+    ----------
+    points : RidgePoints
+        Unordered line points (frame coordinates, px), found near the prior.
+    prior_x, prior_y : ndarray, shape (m,)
+        The predicted curve, ordered, px (m >= 2).
+    band_px : float
+        Largest distance of a filament point from the prior, px.
+    options : LinkOptions
+    psf_px : float
+        Optical blur sigma, px, if known (curvature bias).
+
+    Returns
+    -------
+    Centreline or None
+        None when the prediction fails a check -- fewer than
+        ``options.min_points`` points, a gap longer than
+        ``options.max_gap_px`` along the curve, or more than 1.6 points per
+        pixel of arc (two parallel lines) -- and the caller should link the
+        frame with :func:`link_centreline`.
+    """
+    if len(points) < options.min_points or prior_x.size < 2:
+        return None
+    u, d, tx, ty = _project(points.x, points.y, prior_x, prior_y)
+    cos_min = math.sin(math.radians(options.max_turn_deg))  # |normal . tangent| bound
+    ok = (np.abs(d) <= band_px) & (np.abs(points.nx * tx + points.ny * ty) <= cos_min)
+    idx = np.flatnonzero(ok)
+    idx = idx[np.argsort(u[idx], kind="stable")]
+    if idx.size >= 9:
+        run = np.median(np.lib.stride_tricks.sliding_window_view(
+            np.pad(d[idx], 4, mode="edge"), 9), axis=1)
+        idx = idx[np.abs(d[idx] - run) <= 1.5]
+    if idx.size < options.min_points:
+        return None
+    uu = u[idx]
+    if idx.size > 1.6 * (uu[-1] - uu[0]) + 4:
+        return None
+    idx = _joined_runs(np.column_stack([points.x[idx], points.y[idx]]), idx, options)
+    if idx is None or idx.size < options.min_points:
+        return None
+    return _smooth(points, idx, options=options, psf_px=psf_px)
+
+
+def _joined_runs(xy: np.ndarray, idx: np.ndarray, options: LinkOptions) -> np.ndarray | None:
+    """The ordered points `idx` (positions `xy`, (n, 2)) as runs joined like :func:`_bridge`.
+
+    Consecutive points farther apart than ``link_px`` start a new run; runs
+    of fewer than 3 points are dropped (as the full linker drops such
+    components); every join must be at most ``max_gap_px`` long and turn by
+    at most ``max_turn_deg`` from the tangents of the runs it joins, else
+    None (the caller links the frame with the full linker).
+    """
+    step = np.hypot(*np.diff(xy, axis=0).T)
+    cuts = np.flatnonzero(step > options.link_px) + 1
+    bounds = np.concatenate([[0], cuts, [idx.size]])
+    runs = [np.arange(a, b) for a, b in zip(bounds[:-1], bounds[1:]) if b - a >= 3]
+    if not runs:
+        return None
+    cos_max = math.cos(math.radians(options.max_turn_deg))
+    for ra, rb in zip(runs[:-1], runs[1:]):
+        pa, ta = _end_state(xy, ra, True)
+        pb, tb = _end_state(xy, rb, False)
+        v = pb - pa
+        gap = float(np.hypot(*v))
+        if gap > options.max_gap_px:
+            return None
+        if gap > 0 and (np.dot(v, ta) < cos_max * gap or np.dot(v, -tb) < cos_max * gap):
+            return None
+    return idx[np.concatenate(runs)]
+
+
+def _project(x: np.ndarray, y: np.ndarray, px: np.ndarray, py: np.ndarray
+             ) -> tuple[np.ndarray, ...]:
+    """Projection of points on a polyline: arc parameter, signed offset, unit tangent.
+
+    The segment used is the nearer of the two next to the nearest vertex
+    (exact for a polyline whose vertex spacing is small against its radius
+    of curvature). Shapes: points (n,), polyline (m,), m >= 2; results (n,).
+    """
+    seg = np.hypot(np.diff(px), np.diff(py))
+    arc = np.concatenate([[0.0], np.cumsum(seg)])
+    _, k = cKDTree(np.column_stack([px, py])).query(np.column_stack([x, y]))
+    best = None
+    for j in (np.clip(k - 1, 0, px.size - 2), np.clip(k, 0, px.size - 2)):
+        ex, ey = px[j + 1] - px[j], py[j + 1] - py[j]
+        ln = np.maximum(seg[j], 1e-12)
+        t = np.clip(((x - px[j]) * ex + (y - py[j]) * ey) / (ln * ln), 0.0, 1.0)
+        dist = np.hypot(x - px[j] - t * ex, y - py[j] - t * ey)
+        cand = (dist, arc[j] + t * ln, (ex * (y - py[j]) - ey * (x - px[j])) / ln, ex / ln, ey / ln)
+        best = cand if best is None else tuple(np.where(dist < best[0], c, b)
+                                               for c, b in zip(cand, best))
+    return best[1], best[2], best[3], best[4]
+
+
+def _smooth(points: RidgePoints, idx: np.ndarray, *, options: LinkOptions, psf_px: float
+            ) -> Centreline:
+    """Spline, outliers, curvature correction and stations of the ordered points `idx`."""
+    xy = np.column_stack([points.x, points.y])
     span = np.ptp(xy[idx], axis=0)
     axis = 0 if span[0] >= span[1] else 1
     if xy[idx[-1], axis] < xy[idx[0], axis]:

@@ -50,7 +50,7 @@ from filwind._io import read_table, write_json, write_table
 
 from . import schema
 from ._footage import FrameSequence, open_footage
-from ._link import Centreline, LinkOptions, link_centreline
+from ._link import Centreline, LinkOptions, link_along, link_centreline
 from ._ridge import (DETECTORS, POLARITIES, RidgePoints, choose_polarity, correct_edge_bias,
                      edge_bias, noise_sigma, sigma_for_width)
 from ._vanes import (Blade, _blade_gap_splines, _gap_splines, contact_events, contact_state,
@@ -94,6 +94,12 @@ class TrackOptions:
         filament point.
     roi_margin_px : float
         Half width of the band searched around the previous centreline.
+    predict : bool
+        Follow the filament from frame to frame: search a band around the
+        previous centreline and order its points along it
+        (:func:`tracking._link.link_along`). False searches every frame
+        whole and links it with the full linker (slow; the reference the
+        fast path is tested against).
     edge_correction : bool
         Correct the pull of a blade edge on nearby centreline points; points
         on or within ``sigma + 1.5`` px of a blade are always masked.
@@ -125,6 +131,7 @@ class TrackOptions:
     blades: tuple[Blade, ...] = ()
     rail_y_px: float | None = None
     roi_margin_px: float = 10.0
+    predict: bool = True
     edge_correction: bool = True
     angle_window_frames: int = 8
     event_fit_frames: int = 4
@@ -235,6 +242,7 @@ class _FrameTracker:
         self.full_len = 0.0  # filament length found by the last whole-ROI search
         self.since_full = 0
         self.searched_full = True
+        self.n_fast = 0  # frames linked along the previous curve
 
     # vanes ---------------------------------------------------------------------------
     def _guess(self, image: np.ndarray, blade: Blade, t: float) -> tuple[float, float]:
@@ -320,8 +328,14 @@ class _FrameTracker:
             pts = self._points(image, self._mask([(b, p.theta_rad, p.contrast) for b, p in active]))
         if active and self.o.edge_correction and len(pts):
             pts = self._correct(pts, active)
-        line = link_centreline(pts, options=self.o.link, psf_px=self.o.psf_px,
-                               hidden=self._hidden(active) if active else None)
+        line = None
+        if not self.searched_full:  # followed in a band: order the points by the previous curve
+            line = link_along(pts, self.prev.x, self.prev.y, band_px=self.o.roi_margin_px,
+                              options=self.o.link, psf_px=self.o.psf_px)
+            self.n_fast += line is not None
+        if line is None:
+            line = link_centreline(pts, options=self.o.link, psf_px=self.o.psf_px,
+                                   hidden=self._hidden(active) if active else None)
         self.prev = line
         if line is not None and self.searched_full:
             self.full_len = float(line.s[-1])
@@ -336,7 +350,7 @@ class _FrameTracker:
         # search everything when there is nothing to follow, when the filament
         # followed has lost a piece (a tenth of its length, or an end inside
         # the view), and every REFRESH_FRAMES frames
-        if (self.prev is None or self.prev.s[-1] < 0.9 * self.full_len
+        if (not self.o.predict or self.prev is None or self.prev.s[-1] < 0.9 * self.full_len
                 or self.since_full >= REFRESH_FRAMES or not self._ends_at_border()):
             self.since_full = 0
             self.searched_full = True

@@ -5,7 +5,7 @@ import pytest
 
 from _track_scenes import Truth, interior, render, renderer, sine_curve, straight_line
 from filwind import UserError
-from tracking._link import LinkOptions, link_centreline
+from tracking._link import LinkOptions, link_along, link_centreline
 from tracking._ridge import RidgePoints, detect_ridges, sigma_for_width
 
 SHAPE = (256, 256)
@@ -111,3 +111,37 @@ def test_long_gap_is_bridged_only_through_hidden_pixels():
     inside = (line.x > 85) & (line.x < 135)
     assert np.abs(truth.signed(line.x[inside], line.y[inside])).max() <= 0.1
     assert link_centreline(cut, hidden=lambda p, q: False).s[-1] < 150
+
+
+def test_linking_along_a_prior_equals_the_full_linker():
+    """The fast linker (points ordered by a prior 3 px off) gives the full linker's curve."""
+    pts, truth = _points(8)
+    full = link_centreline(pts)
+    prior_x, prior_y = full.x + 2.0, full.y - 2.0  # last frame's curve, moved
+    fast = link_along(pts, prior_x, prior_y, band_px=10.0)
+    assert fast.points.x.size == full.points.x.size
+    np.testing.assert_allclose(fast.x, full.x, atol=1e-9)
+    np.testing.assert_allclose(fast.y, full.y, atol=1e-9)
+    # noise points off the curve are rejected by the running median of the offsets
+    rng = np.random.default_rng(8)
+    n = 15
+    sx = rng.uniform(20, 235, n)
+    sy = np.interp(sx, full.x, full.y) + rng.choice([-1, 1], n) * rng.uniform(3, 8, n)
+    extra = RidgePoints(sx, sy, np.zeros(n), np.ones(n), np.full(n, 3.0), np.full(n, 500.0),
+                        np.full(n, 100.0), "bright", SIGMA, 0.0)
+    both = RidgePoints.concatenate([pts, extra], polarity="bright", sigma=SIGMA, threshold=0.0)
+    noisy = link_along(both, prior_x, prior_y, band_px=10.0)
+    assert noisy.n_rejected >= n
+    assert np.abs(truth.signed(noisy.points.x, noisy.points.y)).max() <= 0.5
+
+
+def test_linking_along_a_prior_defers_to_the_full_linker_when_the_prediction_fails():
+    pts, _ = _points(9)
+    full = link_centreline(pts)
+    gap = pts.subset(~((pts.x > 100) & (pts.x < 130)))  # a 30 px gap > max_gap_px
+    assert link_along(gap, full.x, full.y, band_px=10.0) is None
+    far = link_along(pts, full.x, full.y + 15.0, band_px=10.0)  # prior beyond the band
+    assert far is None
+    twin = RidgePoints.concatenate([pts, pts.shifted(0.0, 4.0)], polarity="bright",
+                                   sigma=SIGMA, threshold=0.0)
+    assert link_along(twin, full.x, full.y + 2.0, band_px=10.0) is None  # two parallel lines
