@@ -66,3 +66,128 @@ def _polygon_signed_distance(poly, x, y, d, bx, by):  # pragma: no cover - jitte
         d[i] = -best if inside else best
         bx[i] = nx
         by[i] = ny
+
+
+@numba.njit(cache=True)
+def _span(t, k, x):  # pragma: no cover - jitted
+    """Knot interval ``t[i] <= x < t[i+1]`` with ``k <= i < len(t) - k - 1`` (clamped)."""
+    n = t.shape[0] - k - 1  # number of coefficients
+    if x >= t[n]:
+        return n - 1
+    if x <= t[k]:
+        return k
+    lo, hi = k, n
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if x < t[mid]:
+            hi = mid
+        else:
+            lo = mid
+    return lo
+
+
+@numba.njit(cache=True)
+def _basis(t, k, i, x, out, left, right):  # pragma: no cover - jitted
+    """The ``k + 1`` B-splines of degree `k` nonzero on interval `i` at `x` (Cox-de Boor).
+
+    `out`, `left`, `right`: float64 arrays of shape (k + 1,); `out` is the
+    result, the others scratch.
+    """
+    out[0] = 1.0
+    for j in range(1, k + 1):
+        left[j] = x - t[i + 1 - j]
+        right[j] = t[i + j] - x
+        saved = 0.0
+        for r in range(j):
+            tmp = out[r] / (right[r + 1] + left[j - r])
+            out[r] = saved + right[r + 1] * tmp
+            saved = left[j - r] * tmp
+        out[j] = saved
+
+
+@numba.njit(cache=True)
+def _bspline_lsq(t, x, v, coef):  # pragma: no cover - jitted
+    """Least-squares cubic spline coefficients on the full knot vector `t`.
+
+    Compiled twin of ``scipy.interpolate.LSQUnivariateSpline(x, v[:, j],
+    t[4:-4], k=3)`` (FITPACK, Givens rotations; the reference in the tests):
+    the same problem solved by its banded normal equations (bandwidth 4,
+    Cholesky), which for knots meeting the Schoenberg-Whitney condition (see
+    ``tracking._link._supported``) agree to rounding.
+
+    Parameters
+    ----------
+    t : float64 array of shape (m + 8,)
+        Knots: ``x[0]`` four times, the m interior knots, ``x[-1]`` four times.
+    x : float64 array of shape (n,)
+        Increasing abscissae.
+    v : float64 array of shape (n, r)
+        Data, r right-hand sides fitted with the same basis.
+    coef : float64 array of shape (m + 4, r), output
+    """
+    k = 3
+    nc = t.shape[0] - k - 1
+    r = v.shape[1]
+    band = np.zeros((nc, k + 1))  # band[j, d] = (B^T B)[j, j + d]
+    rhs = np.zeros((nc, r))
+    b = np.empty(k + 1)
+    left = np.empty(k + 1)
+    right = np.empty(k + 1)
+    for p in range(x.shape[0]):
+        i = _span(t, k, x[p])
+        _basis(t, k, i, x[p], b, left, right)
+        for a in range(k + 1):
+            ja = i - k + a
+            for c in range(a, k + 1):
+                band[ja, c - a] += b[a] * b[c]
+            for q in range(r):
+                rhs[ja, q] += b[a] * v[p, q]
+    # banded Cholesky: band[j, 0] = L[j, j], band[j, d] = L[j + d, j]
+    for j in range(nc):
+        s = band[j, 0]
+        for d in range(1, k + 1):
+            if j - d >= 0:
+                s -= band[j - d, d] ** 2
+        ljj = math.sqrt(s)
+        band[j, 0] = ljj
+        for d in range(1, k + 1):
+            if j + d < nc:
+                s = band[j, d]
+                for e in range(1, k + 1 - d):
+                    if j - e >= 0:
+                        s -= band[j - e, e] * band[j - e, e + d]
+                band[j, d] = s / ljj
+    for q in range(r):
+        for j in range(nc):  # forward: L y = rhs
+            s = rhs[j, q]
+            for d in range(1, k + 1):
+                if j - d >= 0:
+                    s -= band[j - d, d] * coef[j - d, q]
+            coef[j, q] = s / band[j, 0]
+        for j in range(nc - 1, -1, -1):  # back: L^T c = y
+            s = coef[j, q]
+            for d in range(1, k + 1):
+                if j + d < nc:
+                    s -= band[j, d] * coef[j + d, q]
+            coef[j, q] = s / band[j, 0]
+
+
+@numba.njit(cache=True)
+def _bspline_eval(t, k, coef, x, out):  # pragma: no cover - jitted
+    """Values of the degree-`k` spline ``(t, coef)`` at `x` (clamped to its interval).
+
+    Compiled twin of ``scipy.interpolate.BSpline(t, coef, k)(x)`` (the
+    reference in the tests). Shapes: `coef` (len(t) - k - 1, r), `x` (n,),
+    `out` (n, r), output.
+    """
+    b = np.empty(k + 1)
+    left = np.empty(k + 1)
+    right = np.empty(k + 1)
+    for p in range(x.shape[0]):
+        i = _span(t, k, x[p])
+        _basis(t, k, i, x[p], b, left, right)
+        for q in range(coef.shape[1]):
+            s = 0.0
+            for a in range(k + 1):
+                s += b[a] * coef[i - k + a, q]
+            out[p, q] = s

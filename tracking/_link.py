@@ -37,13 +37,13 @@ from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
-from scipy.interpolate import LSQUnivariateSpline
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components, dijkstra, minimum_spanning_tree
 from scipy.spatial import cKDTree
 
 from filwind import UserError
 
+from ._kernels import _bspline_eval, _bspline_lsq
 from ._ridge import RidgePoints
 
 __all__ = ["LinkOptions", "Centreline", "link_centreline", "link_along", "order_chains"]
@@ -286,18 +286,49 @@ def _supported(s: np.ndarray, knots: np.ndarray) -> np.ndarray:
     A bridged gap has no points; a knot inside it would break the
     Schoenberg-Whitney condition of the least-squares fit.
     """
-    kept, last = [], s[0]
-    for t in knots:
-        if np.count_nonzero((s > last) & (s < t)) >= 2:
-            kept.append(t)
-            last = t
-    while kept and np.count_nonzero(s > kept[-1]) < 2:
+    below = np.searchsorted(s, knots, "left").tolist()  # points < knot (s increasing)
+    upto = np.searchsorted(s, knots, "right").tolist()  # points <= knot
+    kept, last = [], int(np.searchsorted(s, s[0], "right"))
+    for k, t in enumerate(knots.tolist()):
+        if below[k] - last >= 2:  # points in (last knot, t)
+            kept.append(k)
+            last = upto[k]
+    while kept and s.size - upto[kept[-1]] < 2:
         kept.pop()
-    return np.asarray(kept)
+    return knots[kept]
 
 
-def _fit(s: np.ndarray, v: np.ndarray, knots: np.ndarray) -> LSQUnivariateSpline:
-    return LSQUnivariateSpline(s, v, knots, k=3)
+class _Curve:
+    """Least-squares cubic spline ``(x(s), y(s))`` (compiled, :mod:`tracking._kernels`).
+
+    Parameters
+    ----------
+    s : ndarray, shape (n,)
+        Increasing parameter, px.
+    xy : ndarray, shape (n, 2)
+        Points, px.
+    knots : ndarray, shape (m,)
+        Interior knots meeting the Schoenberg-Whitney condition (:func:`_supported`).
+    """
+
+    def __init__(self, s: np.ndarray, xy: np.ndarray, knots: np.ndarray) -> None:
+        t = np.concatenate([np.full(4, s[0]), knots, np.full(4, s[-1])])
+        coef = np.empty((t.size - 4, 2))
+        _bspline_lsq(t, np.ascontiguousarray(s, dtype=float),
+                     np.ascontiguousarray(xy, dtype=float), coef)
+        self._t = [t]
+        self._c = [coef]
+
+    def __call__(self, u: np.ndarray, nu: int = 0) -> np.ndarray:
+        """Derivative `nu` (0, 1, 2) at `u`, shape (len(u), 2)."""
+        while len(self._c) <= nu:  # differentiate the coefficients once per order
+            t, c, k = self._t[-1], self._c[-1], 4 - len(self._c)
+            self._c.append(k * np.diff(c, axis=0) / (t[k + 1:-1] - t[1:-k - 1])[:, None])
+            self._t.append(t[1:-1])
+        u = np.ascontiguousarray(u, dtype=float)
+        out = np.empty((u.size, 2))
+        _bspline_eval(self._t[nu], 3 - nu, self._c[nu], u, out)
+        return out
 
 
 def _chord(x: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -460,14 +491,12 @@ def _smooth(points: RidgePoints, idx: np.ndarray, *, options: LinkOptions, psf_p
         sel = idx[keep]
         s = _chord(points.x[sel], points.y[sel])
         knots = _knots(s, points.x[sel], points.y[sel], options.knot_px)
-        sx, sy = _fit(s, points.x[sel], knots), _fit(s, points.y[sel], knots)
+        curve = _Curve(s, xy[sel], knots)
         if attempt == 2:  # fitted without the outliers of two passes
             break
         s_all = np.interp(np.arange(idx.size), np.flatnonzero(keep), s)
-        rx = points.x[idx] - sx(s_all)
-        ry = points.y[idx] - sy(s_all)
         # residual across the curve (the along-curve part is the parametrisation)
-        res = _perp(rx, ry, sx.derivative()(s_all), sy.derivative()(s_all))
+        res = _perp(xy[idx] - curve(s_all), curve(s_all, 1))
         sd = 1.4826 * float(np.median(np.abs(res[keep])))
         new_keep = np.abs(res) <= max(options.outlier_sd * sd, 0.5)
         if np.array_equal(new_keep, keep) or new_keep.sum() < options.min_points:
@@ -478,37 +507,38 @@ def _smooth(points: RidgePoints, idx: np.ndarray, *, options: LinkOptions, psf_p
         # a curved ridge smoothed by a Gaussian of variance S moves by S kappa / 2
         # towards its centre of curvature (S = sigma^2 + psf^2); move it back
         c = 0.5 * (points.sigma ** 2 + psf_px ** 2)
-        dx, dy = sx.derivative()(s), sy.derivative()(s)
-        ddx, ddy = sx.derivative(2)(s), sy.derivative(2)(s)
-        t2 = np.maximum(dx * dx + dy * dy, 1e-12)
+        d1, d2 = curve(s, 1), curve(s, 2)
+        t2 = np.maximum(np.einsum("ij,ij->i", d1, d1), 1e-12)
         # curvature vector: the part of the second derivative normal to the tangent
-        proj = (ddx * dx + ddy * dy) / t2
-        kx, ky = (ddx - proj * dx) / t2, (ddy - proj * dy) / t2
-        kept = RidgePoints(kept.x - c * kx, kept.y - c * ky, kept.nx, kept.ny, kept.width,
-                           kept.strength, kept.response, kept.polarity, kept.sigma,
-                           kept.threshold)
-        sx, sy = _fit(s, kept.x, knots), _fit(s, kept.y, knots)
+        proj = np.einsum("ij,ij->i", d2, d1) / t2
+        kv = (d2 - proj[:, None] * d1) / t2[:, None]
+        kept = RidgePoints(kept.x - c * kv[:, 0], kept.y - c * kv[:, 1], kept.nx, kept.ny,
+                           kept.width, kept.strength, kept.response, kept.polarity,
+                           kept.sigma, kept.threshold)
+        curve = _Curve(s, np.column_stack([kept.x, kept.y]), knots)
     # true arc length of the spline on a fine grid, then equal stations
     fine = np.linspace(s[0], s[-1], max(int((s[-1] - s[0]) * 4), 2))
-    fx, fy = sx(fine), sy(fine)
-    arc = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(fx), np.diff(fy)))])
+    f = curve(fine)
+    arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(f, axis=0).T))])
     st = np.arange(0.0, arc[-1] + 1e-9, options.station_px)
-    u = np.interp(st, arc, fine)
+    stations = curve(np.interp(st, arc, fine))
     # per-station width and contrast: mean over the points nearest each station
     pos = np.interp(s, fine, arc)
     bins = np.clip(np.rint(pos / options.station_px).astype(int), 0, st.size - 1)
     width = _binned_mean(kept.width, bins, st.size)
     strength = _binned_mean(kept.strength, bins, st.size)
-    res_final = _perp(kept.x - sx(s), kept.y - sy(s), sx.derivative()(s), sy.derivative()(s))
-    return Centreline(points=kept, fit_x=sx(s), fit_y=sy(s), s=st, x=sx(u),
-                      y=sy(u), width=width, strength=strength,
+    fit = curve(s)
+    res_final = _perp(np.column_stack([kept.x, kept.y]) - fit, curve(s, 1))
+    return Centreline(points=kept, fit_x=fit[:, 0], fit_y=fit[:, 1], s=st, x=stations[:, 0],
+                      y=stations[:, 1], width=width, strength=strength,
                       residual_sd=1.4826 * float(np.median(np.abs(res_final))),
                       n_rejected=len(points) - sel.size)
 
 
-def _perp(rx, ry, tx, ty):
-    tn = np.hypot(tx, ty)
-    return (rx * ty - ry * tx) / np.where(tn > 0, tn, 1.0)
+def _perp(r: np.ndarray, tangent: np.ndarray) -> np.ndarray:
+    """Component of the residuals `r` (n, 2) across the tangents (n, 2), px."""
+    tn = np.hypot(tangent[:, 0], tangent[:, 1])
+    return (r[:, 0] * tangent[:, 1] - r[:, 1] * tangent[:, 0]) / np.where(tn > 0, tn, 1.0)
 
 
 def _binned_mean(values: np.ndarray, bins: np.ndarray, n: int) -> np.ndarray:

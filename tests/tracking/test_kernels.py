@@ -46,3 +46,43 @@ def test_angle_fit_window_lookup_selects_the_same_frames():
     for tq in np.concatenate([t[::37], np.arange(0, 3000, 53) / fps, [-1.0, 10.0]]):
         a, b = fit(tq), ref(tq)
         np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-12, equal_nan=True)
+
+
+def test_bspline_least_squares_and_evaluation_match_scipy():
+    """The compiled cubic least-squares spline against FITPACK (its reference twin)."""
+    from scipy.interpolate import BSpline, LSQUnivariateSpline
+
+    from tracking._kernels import _bspline_eval, _bspline_lsq
+    from tracking._link import _Curve, _supported
+
+    rng = np.random.default_rng(43)
+    for n in (12, 60, 400):
+        s = np.sort(rng.uniform(0, 300, n))
+        xy = np.column_stack([np.sin(s / 30), np.cos(s / 17) * 5]) + rng.normal(0, 0.05, (n, 2))
+        knots = _supported(s, np.linspace(s[0], s[-1], n // 6 + 2)[1:-1])
+        t = np.concatenate([np.full(4, s[0]), knots, np.full(4, s[-1])])
+        coef = np.empty((t.size - 4, 2))
+        _bspline_lsq(t, s, xy, coef)
+        u = np.concatenate([np.linspace(s[0], s[-1], 333), knots, s[[0, -1]]])
+        curve = _Curve(s, xy, knots)
+        for j in range(2):
+            ref = LSQUnivariateSpline(s, xy[:, j], knots, k=3)
+            np.testing.assert_allclose(coef[:, j], ref.get_coeffs(), rtol=0, atol=1e-9)
+            for nu in range(3):
+                np.testing.assert_allclose(curve(u, nu)[:, j], ref.derivative(nu)(u) if nu else ref(u),
+                                           rtol=0, atol=1e-8 * 10 ** nu)
+        out = np.empty((u.size, 2))
+        _bspline_eval(t, 3, coef, u, out)
+        np.testing.assert_allclose(out, BSpline(t, coef, 3)(u), rtol=0, atol=1e-12)
+
+
+def test_supported_knots_keep_two_points_per_interval():
+    from tracking._link import _supported
+
+    s = np.r_[np.arange(0.0, 10.0), np.arange(30.0, 40.0)]  # a 20 px gap without points
+    knots = np.arange(2.0, 40.0, 3.0)
+    kept = _supported(s, knots)
+    edges = np.concatenate([[s[0]], kept, [np.inf]])
+    counts = [np.count_nonzero((s > a) & (s < b)) for a, b in zip(edges[:-1], edges[1:])]
+    assert min(counts) >= 2 and kept.size >= 4
+    assert not np.any((kept > 11.0) & (kept < 30.0))  # no knot alone inside the gap
