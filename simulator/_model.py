@@ -65,6 +65,8 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from ._core_kernels import (CompiledCore, accelerations, build_core, cholesky_solve, full_force,
+                            jacobian_blocks, reduce_full, reduced_force)
 from ._element import (axial_force_at, element_matrices, internal_forces, make_basis,
                        shape_functions)
 from ._loads import EndTension, Gravity, HarmonicMotion, Restraint, TransportSpeed
@@ -256,6 +258,7 @@ class FilamentModel:
             self._solver = spla.splu(kkt)
         else:
             self._solver = spla.splu(self.mass)
+        self._me = me
         self.components: tuple[ForceComponent, ...] = ()
         self.add_components(components)
 
@@ -266,6 +269,45 @@ class FilamentModel:
                 raise TypeError(f"components must be ForceComponent instances, got {type(comp).__name__}")
             comp.bind(self)
         self.components = self.components + tuple(components)
+        self._build_core()
+
+    def _build_core(self) -> None:
+        """The fused compiled core (``constraint_method="eliminate"`` only; else None).
+
+        End tensions (:class:`EndTension` itself, not subclasses) are fused: dead loads
+        into the constant load, follower loads as compiled terms; every other component
+        stays in :attr:`_python_components` and adds through the Python contract.
+        """
+        fused = [c for c in self.components if type(c) is EndTension]
+        self._python_components = tuple(c for c in self.components if type(c) is not EndTension)
+        self._core_blocks = None
+        if self.n_constraints:
+            self._core = None
+            return
+        qc = self._qg.copy()
+        fol_idx, fol_f = [], []
+        for comp in fused:
+            if comp.direction is not None:
+                qc[comp.idx[:3]] += comp.force_N * comp.direction
+            else:
+                fol_idx.append(comp.idx[3])
+                fol_f.append(comp.sign * comp.force_N)
+        amp, omega, phase = self._kin_harmonic
+        fp = [self.ea_N, self.ei_N_m2, self.axial_damping_N_s, self.bending_damping_N_m2_s,
+              self.transport.speed_m_s, self.transport.ramp_s]
+        self._core = build_core(
+            fp=fp, basis=self._basis, mats=np.stack([self._me, self._g1e, self._g2e]), qc=qc,
+            fol_idx=fol_idx, fol_f=fol_f, free=self.free, kinematic=self.kinematic,
+            kinp=np.stack([self._kin_base, amp, omega, phase, self._kin_sin0]) if len(self.kinematic)
+            else np.zeros((5, 0)), mass_full=self.mass_full)
+
+    def compiled_core(self) -> CompiledCore | None:
+        """The fused compiled core when it covers the whole model, else None.
+
+        Integrators with a compiled path use it (no Python component, exact
+        elimination); otherwise they use the :class:`MechanicalSystem` methods.
+        """
+        return self._core if self._core is not None and not self._python_components else None
 
     # ------------------------------------------------------------------ helpers
     def _prescribed(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -342,26 +384,56 @@ class FilamentModel:
         return self._reduce(x), self._reduce(xd)
 
     def force(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-        x, xd = self.full_state(t, q, v)
-        return self._reduced_force(t, self._full_force(t, x, xd))
+        """Reduced generalised force; the fused compiled core plus any Python components."""
+        core = self._core
+        if core is None:
+            x, xd = self.full_state(t, q, v)
+            return self._reduced_force(t, self._full_force(t, x, xd))
+        q = np.ascontiguousarray(q, dtype=float)
+        v = np.ascontiguousarray(v, dtype=float)
+        out = np.empty(self.n)
+        if not self._python_components:
+            reduced_force(core.data, float(t), q, v, out)
+            return out
+        full_force(core.data, float(t), q, v)
+        total = core.data.qf.copy()
+        x, xd = core.data.x.copy(), core.data.xd.copy()
+        for comp in self._python_components:
+            comp.add_force(t, x, xd, total)
+        reduce_full(core.data, total, out)
+        return out
 
     def jacobians(self, t: float, q: np.ndarray, v: np.ndarray) -> tuple[sp.csc_matrix, sp.csc_matrix]:
         x, xd = self.full_state(t, q, v)
+        if self._core is not None:
+            if self._core_blocks is None:
+                self._core_blocks = self._core.new_blocks()
+            stiff, damp = self._core_blocks
+            jacobian_blocks(self._core.data, float(t), np.ascontiguousarray(q, dtype=float),
+                            np.ascontiguousarray(v, dtype=float), stiff, damp)
+            comps = self._python_components
+        else:
+            stiff, damp = self._element_jacobians(t, x, xd)
+            comps = self.components
+        kq, kv = self._pattern.matrix(stiff), self._pattern.matrix(damp)
+        if comps:
+            acc = TripletAccumulator()
+            for comp in comps:
+                if not comp.add_jacobians(t, x, xd, acc):
+                    self._difference(comp, t, x, xd, acc)
+            kq = kq + self._triplets(acc.q)
+            kv = kv + self._triplets(acc.v)
+        return kq.tocsc(), kv.tocsc()
+
+    def _element_jacobians(self, t: float, x: np.ndarray, xd: np.ndarray):
+        """Element blocks ``dQ/dx``, ``dQ/dxd`` (internal + ALE), Python path."""
         speed, accel = self.transport(t)
         res = self._internal(x, xd, speed, True)
         stiff, damp = res.stiffness, res.damping
         if speed != 0.0 or accel != 0.0:
             stiff = stiff - (accel * self._g1e + speed**2 * self._g2e)
             damp = damp - 2.0 * speed * self._g1e
-        kq, kv = self._pattern.matrix(stiff), self._pattern.matrix(damp)
-        if self.components:
-            acc = TripletAccumulator()
-            for comp in self.components:
-                if not comp.add_jacobians(t, x, xd, acc):
-                    self._difference(comp, t, x, xd, acc)
-            kq = kq + self._triplets(acc.q)
-            kv = kv + self._triplets(acc.v)
-        return kq.tocsc(), kv.tocsc()
+        return stiff, damp
 
     def _triplets(self, items) -> sp.csc_matrix:
         if not items:
@@ -406,8 +478,18 @@ class FilamentModel:
         return self._solver.solve(np.concatenate([rhs, rhs_c]))[:self.n]
 
     def accelerations(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-        x, xd = self.full_state(t, q, v)
-        return self._solve(t, q, v, self._full_force(t, x, xd))
+        """``qdd``: compiled core and banded Cholesky solve when eliminated and component-free."""
+        if self._core is None or self._python_components:
+            if self._core is not None:
+                out = self.force(t, q, v)
+                cholesky_solve(self._core.data.chol, out)
+                return out
+            x, xd = self.full_state(t, q, v)
+            return self._solve(t, q, v, self._full_force(t, x, xd))
+        out = np.empty(self.n)
+        accelerations(self._core.data, float(t), np.ascontiguousarray(q, dtype=float),
+                      np.ascontiguousarray(v, dtype=float), out)
+        return out
 
     def constraint(self, t: float, q: np.ndarray) -> np.ndarray:
         if not self.n_constraints:

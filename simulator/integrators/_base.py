@@ -36,9 +36,10 @@ import numpy as np
 
 from filwind import UserError
 
+from .._core_kernels import newton_verdict
 from .._system import MechanicalSystem
 
-__all__ = ["Integrator", "IntegratorOptions", "FixedGrid", "NewtonMonitor"]
+__all__ = ["Integrator", "IntegratorOptions", "FixedGrid", "NewtonMonitor", "compiled_core_of"]
 
 
 @dataclass(frozen=True)
@@ -248,6 +249,17 @@ class Integrator:
         return self.system.accelerations(t, q, v)
 
 
+def compiled_core_of(system: MechanicalSystem):
+    """The system's :class:`~simulator._core_kernels.CompiledCore`, or None.
+
+    Optional extension of the :class:`~simulator.MechanicalSystem` protocol: a
+    system may offer ``compiled_core()``; integrators with compiled kernels use it
+    and fall back to the protocol methods otherwise.
+    """
+    getter = getattr(system, "compiled_core", None)
+    return getter() if callable(getter) else None
+
+
 class FixedGrid:
     """Steps of a fixed-step implicit method: the grid ``t0 + k h``, with recovery.
 
@@ -303,34 +315,23 @@ class NewtonMonitor:
     def __init__(self, *, max_iter: int, reuse: int = 10) -> None:
         self.max_iter = max_iter
         self.reuse = reuse
-        self.rate: float | None = None
-        self._since_check = 0
-        self._dq_old: float | None = None
+        #: ``[rate, steps since it was measured, previous |dq|]`` (NaN: none), shared
+        #: with the compiled Newton loops
+        self.state = np.array([math.nan, 0.0, math.nan])
+
+    @property
+    def rate(self) -> float | None:
+        """Last measured contraction rate (None if none is remembered)."""
+        return None if math.isnan(self.state[0]) else float(self.state[0])
 
     def forget(self) -> None:
         """Drop the remembered rate (new iteration matrix)."""
-        self.rate = None
+        self.state[0] = math.nan
 
     def start(self) -> None:
         """Begin the iteration of a new step."""
-        self._dq_old = None
+        self.state[2] = math.nan
 
     def verdict(self, k: int, dq: float, tol: float) -> int:
         """Classify iteration ``k`` (0-based) with weighted increment norm ``dq``."""
-        if not math.isfinite(dq):
-            return self.DIVERGED
-        if dq == 0.0 or (k == 0 and dq < tol):
-            return self.CONVERGED
-        if k == 0 and dq < 1.0 and self.rate is not None and self._since_check < self.reuse \
-                and self.rate / (1.0 - self.rate) * dq < tol:
-            self._since_check += 1  # contraction known from a recent step
-            return self.CONVERGED
-        if self._dq_old is not None:
-            rate = dq / self._dq_old
-            if rate >= 1.0 or rate ** (self.max_iter - k) / (1.0 - rate) * dq > tol:
-                return self.DIVERGED
-            if rate / (1.0 - rate) * dq < tol:
-                self.rate, self._since_check = rate, 0
-                return self.CONVERGED
-        self._dq_old = dq
-        return self.CONTINUE
+        return int(newton_verdict(self.state, k, float(dq), float(tol), self.max_iter, self.reuse))

@@ -10,7 +10,9 @@ import scipy.sparse.linalg as spla
 from scipy.linalg.lapack import dgbtrf as _dgbtrf
 from scipy.linalg.lapack import dgbtrs as _dgbtrs
 
-from ._base import FixedGrid, Integrator, NewtonMonitor
+from .._core_kernels import assemble_iteration_band, band_lu, jacobian_blocks
+from ._base import FixedGrid, Integrator, NewtonMonitor, compiled_core_of
+from ._compiled import galpha_newton
 
 __all__ = ["GeneralizedAlpha", "galpha_coefficients"]
 
@@ -157,6 +159,8 @@ class GeneralizedAlpha(Integrator):
         self._lu = None
         self._lu_h = math.nan
         self._monitor = NewtonMonitor(max_iter=self.options.newton_max_iter)
+        core = compiled_core_of(system) if options.jacobian_reuse and not self._m else None
+        self._fast = _CompiledIteration(core) if core is not None else None
         if options.step_s is not None:
             self.h = min(float(options.step_s), options.max_step_s)
         else:
@@ -188,16 +192,24 @@ class GeneralizedAlpha(Integrator):
 
     # -- linear algebra ---------------------------------------------------------------
     def _evaluate_jacobians(self, t: float, q: np.ndarray, v: np.ndarray) -> None:
-        K, D = self.system.jacobians(t, q, v)
         self.n_jacobian += 1
-        self._jac = (sp.csc_matrix(K), sp.csc_matrix(D))
         self._jac_fresh = True
         self._lu = None
+        if self._fast is not None:
+            self._fast.jacobians(t, q, v)
+            self._jac = True
+            return
+        K, D = self.system.jacobians(t, q, v)
+        self._jac = (sp.csc_matrix(K), sp.csc_matrix(D))
 
     def _factorize(self, h: float, t: float, q: np.ndarray) -> bool:
-        K, D = self._jac
         c = (1.0 - self.alpha_f) / (1.0 - self.alpha_m)
         bp, gp = h * h * self.beta * c, h * self.gamma * c
+        if self._fast is not None:
+            ok = self._fast.factorize(bp, gp)
+            self._lu, self._lu_h = (self._fast, h) if ok else (None, self._lu_h)
+            return ok
+        K, D = self._jac
         S = self._M - bp * K - gp * D
         if self._m:
             G = sp.csc_matrix(self.system.constraint_jacobian(t, q))
@@ -298,6 +310,18 @@ class GeneralizedAlpha(Integrator):
         np.divide(bp / math.sqrt(max(self.system.n, 1)), w, out=w)
         lam = self._lam.copy()
         self._monitor.start()
+        if self._fast is not None:
+            if self._lu is None or abs(self._lu_h - h) > 1e-6 * h:
+                if not self._factorize(h, t1, q1):
+                    return False, 0, None
+                self._monitor.forget()
+            verdict, its = self._fast.newton(t1, q1, v1, x, w, bp, gp, self._monitor, tol)
+            self.n_newton += its
+            self.n_rhs += its
+            if verdict != NewtonMonitor.CONVERGED:
+                return False, its, None
+            c0 += c * x
+            return True, its, (q1, v1, x, c0, lam)
         k = 0
         try:
             for k in range(opts.newton_max_iter):
@@ -333,3 +357,30 @@ class GeneralizedAlpha(Integrator):
             return False, k + 1, None
         c0 += c * x  # the new pseudo-acceleration a1
         return True, k + 1, (q1, v1, x, c0, lam)
+
+
+class _CompiledIteration:
+    """Jacobian blocks, banded factor of ``M - beta' K - gamma' D`` and Newton loop on a
+    compiled core (:func:`~simulator.integrators._compiled.galpha_newton`)."""
+
+    def __init__(self, core) -> None:
+        self.core = core
+        self.stiff, self.damp = core.new_blocks()
+        self.kl, self.ku, shape = core.band_shape(1)
+        self.ab = np.zeros(shape)
+        self.piv = np.zeros(core.n, np.int64)
+        self.work = np.zeros((2, core.n))
+        self._one = np.ones((1, 1))
+
+    def jacobians(self, t: float, q: np.ndarray, v: np.ndarray) -> None:
+        jacobian_blocks(self.core.data, t, q, v, self.stiff, self.damp)
+
+    def factorize(self, bp: float, gp: float) -> bool:
+        assemble_iteration_band(self.core.data, self.stiff, self.damp, self._one, bp * self._one,
+                                gp * self._one, self.ab, self.kl, self.ku)
+        return band_lu(self.ab, self.kl, self.ku, self.piv) == 0
+
+    def newton(self, t1, q1, v1, x, w, bp, gp, monitor, tol) -> tuple[int, int]:
+        return galpha_newton(self.core.data, t1, q1, v1, x, w, bp, gp, self.ab, self.kl, self.ku,
+                             self.piv, monitor.state, tol, monitor.max_iter, monitor.reuse,
+                             self.work[0], self.work[1])

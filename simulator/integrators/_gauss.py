@@ -9,7 +9,9 @@ import scipy.sparse as sp
 
 from filwind import UserError
 
-from ._base import FixedGrid, Integrator, NewtonMonitor
+from .._core_kernels import assemble_iteration_band, band_lu, jacobian_blocks
+from ._base import FixedGrid, Integrator, NewtonMonitor, compiled_core_of
+from ._compiled import gauss_newton
 from ._galpha import _Factorization
 
 __all__ = ["GaussLegendre"]
@@ -79,9 +81,16 @@ class GaussLegendre(Integrator):
         self._lu = None
         self._lu_h = math.nan
         self._monitor = NewtonMonitor(max_iter=self.options.newton_max_iter)
+        core = compiled_core_of(system) if options.jacobian_reuse else None
+        self._fast = _CompiledStages(core) if core is not None else None
         self.a = self._accelerations(self.t, self.q, self.v)
 
     def _factorize(self, h: float) -> bool:
+        if self._fast is not None:
+            ok = self._fast.factorize(h)
+            self._lu, self._lu_h = (self._fast, h) if ok else (None, math.nan)
+            self._monitor.forget()
+            return ok
         K, D = self._jac
         S = (sp.kron(self._M, np.eye(2)) - h * h * sp.kron(K, _A2) - h * sp.kron(D, _A))
         lu = _Factorization(sp.csc_matrix(S), banded_ok=True)
@@ -120,8 +129,13 @@ class GaussLegendre(Integrator):
         return True, ""
 
     def _evaluate_jacobians(self) -> None:
-        K, D = self.system.jacobians(self.t, self.q, self.v)
         self.n_jacobian += 1
+        self._lu = None
+        if self._fast is not None:
+            self._fast.jacobians(self.t, self.q, self.v)
+            self._jac = True
+            return
+        K, D = self.system.jacobians(self.t, self.q, self.v)
         self._jac = (sp.csc_matrix(K), sp.csc_matrix(D))
         self._lu = None
 
@@ -136,8 +150,15 @@ class GaussLegendre(Integrator):
         K = np.repeat(self.a[:, None], 2, axis=1)
         if self.a_old is not None and self.t_old is not None and self.t > self.t_old:
             K += np.outer((self.a - self.a_old) / (self.t - self.t_old), _C * h)
-        base_q = self.q[:, None] + np.outer(h * self.v, _C)  # q + c_i h v
         w = (h * h) / ((opts.atol + opts.rtol * np.abs(self.q)) * math.sqrt(2 * n))
+        if self._fast is not None:
+            self._monitor.start()
+            verdict, its = self._fast.newton(self.t, h, self.q, self.v, K, w, self._monitor,
+                                             self._tol)
+            self.n_rhs += 2 * its
+            self.n_newton += its
+            return verdict == NewtonMonitor.CONVERGED, its, (K if verdict == 1 else None)
+        base_q = self.q[:, None] + np.outer(h * self.v, _C)  # q + c_i h v
         ts = self.t + _C * h
         r = np.empty((n, 2))
         self._monitor.start()
@@ -163,3 +184,37 @@ class GaussLegendre(Integrator):
         except FloatingPointError:
             return False, k + 1, None
         return True, k + 1, K
+
+
+class _CompiledStages:
+    """Jacobian blocks, banded stage-interleaved factor and Newton loop on a compiled core.
+
+    The iteration matrix ``I (x) M - h^2 A^2 (x) K - h A (x) D`` is assembled from
+    the element blocks straight into band storage and factorised by
+    :func:`~simulator._core_kernels.band_lu`; :func:`~simulator.integrators._compiled.gauss_newton`
+    iterates.
+    """
+
+    def __init__(self, core) -> None:
+        self.core = core
+        n = core.n
+        self.stiff, self.damp = core.new_blocks()
+        self.kl, self.ku, shape = core.band_shape(2)
+        self.ab = np.zeros(shape)
+        self.piv = np.zeros(2 * n, np.int64)
+        self.work = np.zeros((5, n))
+        self.rhs = np.zeros(2 * n)
+
+    def jacobians(self, t: float, q: np.ndarray, v: np.ndarray) -> None:
+        jacobian_blocks(self.core.data, t, q, v, self.stiff, self.damp)
+
+    def factorize(self, h: float) -> bool:
+        assemble_iteration_band(self.core.data, self.stiff, self.damp, np.eye(2), (h * h) * _A2,
+                                h * _A, self.ab, self.kl, self.ku)
+        return band_lu(self.ab, self.kl, self.ku, self.piv) == 0
+
+    def newton(self, t, h, q, v, K, w, monitor, tol) -> tuple[int, int]:
+        wk = self.work
+        return gauss_newton(self.core.data, t, h, q, v, K, w, _A2, _A, _C, self.ab, self.kl, self.ku,
+                            self.piv, monitor.state, tol, monitor.max_iter, monitor.reuse, wk[0],
+                            wk[1], wk[2], wk[3], wk[4], self.rhs)

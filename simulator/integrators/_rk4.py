@@ -6,7 +6,8 @@ import numpy as np
 
 from filwind import UserError
 
-from ._base import Integrator
+from ._base import Integrator, compiled_core_of
+from ._compiled import rk4_step
 
 __all__ = ["RK4"]
 
@@ -30,6 +31,10 @@ class RK4(Integrator):
     (``|lambda| h <= 2.785``). Beyond it the run diverges and the driver stops
     it at the first non-finite state. The last step is shortened to land on
     ``t_bound``.
+
+    With a fully compiled system (``system.compiled_core()``) each step runs as
+    one numba call (:func:`~simulator.integrators._compiled.rk4_step`): same
+    arithmetic, same evaluation count.
     """
 
     name = "rk4"
@@ -41,14 +46,18 @@ class RK4(Integrator):
             raise UserError("rk4 is a fixed-step method and needs a step",
                             field="integrator.step_s", value=None)
         self._t0 = self.t
+        self._core = compiled_core_of(system)
+        self._work = None if self._core is None else np.empty((6, system.n))
         self.a = self._accelerations(self.t, self.q, self.v)
 
     def _step_impl(self) -> tuple[bool, str]:
-        t, q, v, a1 = self.t, self.q, self.v, self.a
         # step ends on the grid t0 + k h (no round-off accumulation); the last one on t_bound
         t_next = self._t0 + (self.n_steps + 1) * self.h
         if t_next > self.t_bound - 1e-9 * self.h:
             t_next = self.t_bound
+        if self._core is not None:
+            return self._compiled_step(t_next)
+        t, q, v, a1 = self.t, self.q, self.v, self.a
         h = t_next - t
         hh = 0.5 * h
         q2 = q + hh * v
@@ -67,4 +76,13 @@ class RK4(Integrator):
         if not (np.all(np.isfinite(self.q)) and np.all(np.isfinite(self.v))):
             return True, ""  # the driver reports the non-finite state with its time
         self.a = self._accelerations(self.t, self.q, self.v)
+        return True, ""
+
+    def _compiled_step(self, t_next: float) -> tuple[bool, str]:
+        """The same step by :func:`~simulator.integrators._compiled.rk4_step` on the fused core."""
+        n = self.system.n
+        q1, v1, a1 = np.empty(n), np.empty(n), np.empty(n)
+        self.n_rhs += rk4_step(self._core.data, self.t, t_next - self.t, self.q, self.v, self.a,
+                               q1, v1, a1, self._work)
+        self.q, self.v, self.a, self.t = q1, v1, a1, t_next
         return True, ""

@@ -8,7 +8,8 @@ import numpy as np
 from scipy.integrate import DOP853 as _ScipyDOP853
 from scipy.integrate import RK45 as _ScipyRK45
 
-from ._base import Integrator
+from ._base import Integrator, compiled_core_of
+from ._compiled import DOP853_TABLES, dop853_attempts, dop853_dense
 
 __all__ = ["RK45", "DOP853"]
 
@@ -86,8 +87,76 @@ class RK45(_ScipyRungeKutta):
 
 
 class DOP853(_ScipyRungeKutta):
-    """Adaptive Dormand-Prince 8(5,3) (scipy ``DOP853``), 12 evaluations per attempt."""
+    """Adaptive Dormand-Prince 8(5,3) (scipy ``DOP853``), 12 evaluations per attempt.
+
+    Fast path: on a fully compiled system (``system.compiled_core()``) the steps
+    run in numba (:func:`~simulator.integrators._compiled.dop853_attempts`,
+    :func:`~simulator.integrators._compiled.dop853_dense`): scipy's algorithm
+    with its coefficients, error norm, step controller and dense output, so the
+    accepted steps and the states are scipy's up to round-off; scipy's solver
+    object is only used for the initial step selection.
+    """
 
     name = "dop853"
     order = 8
     _solver_class = _ScipyDOP853
+
+    def __init__(self, system, t0, q0, v0, *, t_bound, options) -> None:
+        super().__init__(system, t0, q0, v0, t_bound=t_bound, options=options)
+        core = compiled_core_of(system)
+        self._core = core
+        if core is None:
+            return
+        m = 2 * system.n
+        solver = self._solver
+        self._y, self._f, self._h_abs = solver.y.copy(), solver.f.copy(), float(solver.h_abs)
+        self._K = np.zeros((16, m))
+        self._work = np.zeros((2, m))   # y_new, stage state
+        self._F = np.zeros((7, m))
+        self._y_old = None
+        self._t_old = t0
+        self._h_prev = 0.0
+
+    def _step_impl(self) -> tuple[bool, str]:
+        if self._core is None:
+            return super()._step_impl()
+        A, B, C, E3, E5, _ = DOP853_TABLES
+        y_new, dy = self._work[0], self._work[1]
+        ok, t_new, h, h_abs, attempts = dop853_attempts(
+            self._core.data, self.t, self._y, self._f, self._h_abs, self.t_bound,
+            self.options.max_step_s, float(self._solver.rtol), float(self._solver.atol), A, B, C, E3, E5,
+            self._K, y_new, dy)
+        self.n_rhs += 12 * attempts
+        self.n_rejected += max(attempts - 1, 0)
+        if not ok:
+            return False, f"Required step size is less than spacing between numbers. (step {h_abs:.3g} s)"
+        if abs(t_new - self.t) < self._min_step and t_new < self.t_bound:
+            return False, (f"step-size collapse: h = {abs(t_new - self.t):.3g} s below "
+                           f"integrator.min_step_s = {self._min_step:.3g} s")
+        n = self.system.n
+        self._y_old, self._t_old, self._h_prev = self._y, self.t, h
+        self._f_old = self._f
+        self._y, self._f, self._h_abs = y_new.copy(), self._K[12].copy(), h_abs
+        self.t = t_new
+        self.q, self.v = self._y[:n].copy(), self._y[n:].copy()
+        self.h = h_abs
+        self._dense = None
+        return True, ""
+
+    def _dense_impl(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        if self._core is None:
+            return super()._dense_impl(t)
+        A, _, C, _, _, D = DOP853_TABLES
+        if self._dense is None:
+            dop853_dense(self._core.data, self._t_old, self._h_prev, self._y_old, self._y,
+                         self._f_old, self._f, A, C, D, self._K, self._F, self._work[1])
+            self.n_rhs += 3
+            self._dense = self._F
+        x = (t - self._t_old) / self._h_prev
+        y = np.zeros_like(self._y)
+        for i, f in enumerate(self._F[::-1]):   # scipy's Dop853DenseOutput
+            y += f
+            y *= x if i % 2 == 0 else 1.0 - x
+        y += self._y_old
+        n = self.system.n
+        return y[:n], y[n:]

@@ -1,0 +1,410 @@
+"""Fused compiled core of the filament model: one numba call from ``(t, q, v)`` to the
+reduced force, the accelerations or the banded iteration matrix.
+
+What the core fuses (everything a string-only scene has): the element elastic and
+Kelvin--Voigt forces (:func:`simulator._element._kernel`), the ALE convective and
+gyroscopic terms, the assembly, gravity and dead end loads (one constant vector),
+follower end tensions, and the exact elimination of fixed and prescribed
+coordinates (``M_ff qdd = Q_f - M_fp xdd_p(t)``). Python
+:class:`~simulator._system.ForceComponent` instances that the core does not know
+(contact, bodies) still add into the full force through the usual contract (see
+:meth:`simulator._model.FilamentModel.force`); a model that has any of them gives
+no :class:`CompiledCore` to the integrators, which then use their Python paths.
+
+Linear algebra, all in band storage (reduced coordinates in node order have
+half-bandwidth ``kd <= 11``):
+
+- mass solve: banded Cholesky factor of ``M_ff``, factorised once (scipy's
+  ``cholesky_banded``, lower form), solved by :func:`cholesky_solve`;
+- iteration matrices: assembled from the element blocks straight into LAPACK's
+  general band layout ``ab[kl + ku + i - j, j] = A[i, j]`` (2 kl + ku + 1 rows)
+  by :func:`assemble_iteration_band`, factorised by :func:`band_lu` (partial
+  pivoting, the unblocked algorithm of LAPACK ``dgbtf2``) and solved by
+  :func:`band_solve` (``dgbtrs``); tests hold both to scipy's LAPACK.
+
+The NumPy twin of the fused force is the model's Python path
+(``FilamentModel._full_force`` + ``_reduced_force``), which the tests compare with.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numba
+import numpy as np
+import scipy.linalg as sla
+
+from ._element import _kernel
+
+__all__ = ["Core", "CompiledCore", "build_core", "reduced_force", "accelerations",
+           "full_force", "jacobian_blocks", "assemble_iteration_band", "band_lu", "band_solve",
+           "cholesky_solve", "band_matvec", "newton_verdict"]
+
+
+class Core(NamedTuple):
+    """Arrays of the compiled core (numba passes a named tuple by reference).
+
+    fp : (6,) ``[EA, EI, d_eps, d_kappa, v_end, t_ramp]``; bn, bw : Gauss basis
+    ``(4, g, 4)`` and weights ``(g,)``; mats : ``(3, 12, 12)`` element ``M, G1, G2``;
+    qc : ``(n_full,)`` constant load (gravity + dead end loads) [N];
+    fol_idx, fol_f : follower tensions (index of the node's first slope coordinate,
+    signed force [N]); free, kin, red : index maps (``red[j]`` reduced index of full
+    coordinate ``j`` or -1); kinp : ``(5, m)`` prescribed ``base, amp, omega, phase,
+    sin(phase)``; mfk : ``(n, m)`` ``M_fp``; chol : ``(kd+1, n)`` lower Cholesky band of
+    ``M_ff``; mband : ``(2 kd + 1, n)`` general band of ``M_ff``; the rest is work space.
+    """
+
+    fp: np.ndarray
+    bn: np.ndarray
+    bw: np.ndarray
+    mats: np.ndarray
+    qc: np.ndarray
+    fol_idx: np.ndarray
+    fol_f: np.ndarray
+    free: np.ndarray
+    kin: np.ndarray
+    red: np.ndarray
+    kinp: np.ndarray
+    mfk: np.ndarray
+    chol: np.ndarray
+    mband: np.ndarray
+    x: np.ndarray
+    xd: np.ndarray
+    qf: np.ndarray
+    pre: np.ndarray
+    e: np.ndarray
+    ed: np.ndarray
+    ef: np.ndarray
+    none: np.ndarray
+
+
+class CompiledCore:
+    """A built :class:`Core` with its sizes, as handed to the integrators.
+
+    Attributes
+    ----------
+    data : Core
+    n : int
+        Free coordinates.
+    kd : int
+        Half-bandwidth of the reduced matrices.
+    n_elements : int
+    """
+
+    def __init__(self, data: Core, kd: int) -> None:
+        self.data = data
+        self.n = data.free.size
+        self.kd = kd
+        self.n_elements = data.ef.shape[0]
+
+    def new_blocks(self) -> tuple[np.ndarray, np.ndarray]:
+        """Zeroed element Jacobian blocks ``(dQ/dx, dQ/dxd)``, each ``(n_e, 12, 12)``."""
+        return np.zeros((self.n_elements, 12, 12)), np.zeros((self.n_elements, 12, 12))
+
+    def band_shape(self, stages: int) -> tuple[int, int, tuple[int, int]]:
+        """``(kl, ku, ab shape)`` of a `stages`-interleaved iteration matrix."""
+        k = stages * self.kd + stages - 1
+        return k, k, (3 * k + 1, stages * self.n)
+
+
+def build_core(*, fp, basis, mats, qc, fol_idx, fol_f, free, kinematic, kinp, mass_full) -> CompiledCore:
+    """Assemble the :class:`CompiledCore` of a model (see :class:`Core` for the fields)."""
+    n_full = qc.size
+    free = np.asarray(free, np.int64)
+    kinematic = np.asarray(kinematic, np.int64)
+    red = -np.ones(n_full, np.int64)
+    red[free] = np.arange(free.size)
+    mff = mass_full[free][:, free].tocoo()
+    kd = int(np.max(np.abs(mff.row - mff.col), initial=0))
+    n = free.size
+    mband = np.zeros((2 * kd + 1, n))
+    np.add.at(mband, (kd + mff.row - mff.col, mff.col), mff.data)
+    lower = mband[kd:].copy()                       # lower[i - j, j] = M[i, j], i >= j
+    chol = sla.cholesky_banded(lower, lower=True)
+    ne = n_full // 6 - 1
+    data = Core(np.asarray(fp, float), basis.n, basis.weights, np.asarray(mats, float),
+                np.asarray(qc, float), np.asarray(fol_idx, np.int64), np.asarray(fol_f, float),
+                free, kinematic, red, np.asarray(kinp, float).reshape(5, kinematic.size),
+                mass_full[free][:, kinematic].toarray(), chol, mband,
+                np.zeros(n_full), np.zeros(n_full), np.zeros(n_full), np.zeros((3, kinematic.size)),
+                np.zeros((ne, 4, 3)), np.zeros((ne, 4, 3)), np.zeros((ne, 12)), np.zeros((0, 12, 12)))
+    return CompiledCore(data, kd)
+
+
+# ------------------------------------------------------------------ model evaluation
+@numba.njit(cache=True)
+def _transport(vmax, ramp, t):  # pragma: no cover - jitted
+    """``(v, dv/dt)`` of :class:`simulator._loads.TransportSpeed`."""
+    if ramp <= 0.0 or t >= ramp:
+        return vmax, 0.0
+    if t <= 0.0:
+        return 0.0, 0.0
+    w = math.pi / ramp
+    return 0.5 * vmax * (1.0 - math.cos(w * t)), 0.5 * vmax * w * math.sin(w * t)
+
+
+@numba.njit(cache=True)
+def _set_state(c, t, q, v):  # pragma: no cover - jitted
+    """Full ``x, xd`` (and prescribed value, rate, acceleration in ``c.pre``) from ``q, v``."""
+    kp, pre = c.kinp, c.pre
+    for j in range(c.kin.size):
+        arg = kp[2, j] * t + kp[3, j]
+        s = math.sin(arg)
+        pre[0, j] = kp[0, j] + kp[1, j] * (s - kp[4, j])
+        pre[1, j] = kp[1, j] * kp[2, j] * math.cos(arg)
+        pre[2, j] = -kp[1, j] * kp[2, j] * kp[2, j] * s
+        c.x[c.kin[j]] = pre[0, j]
+        c.xd[c.kin[j]] = pre[1, j]
+    for i in range(c.free.size):
+        c.x[c.free[i]] = q[i]
+        c.xd[c.free[i]] = v[i]
+
+
+@numba.njit(cache=True)
+def _element_forces(c, t, jac, stiff, damp):  # pragma: no cover - jitted
+    """Element forces ``c.ef`` (and, with `jac`, the blocks) from ``c.x, c.xd``.
+
+    Internal + ALE inertia + follower tensions (added to the element that owns the
+    node). Returns ``(strain energy, dissipation)``.
+    """
+    ne = c.ef.shape[0]
+    x, xd, e, ed, ef = c.x, c.xd, c.e, c.ed, c.ef
+    for el in range(ne):
+        for k in range(4):
+            for i in range(3):
+                e[el, k, i] = x[6 * el + 3 * k + i]
+                ed[el, k, i] = xd[6 * el + 3 * k + i]
+                ef[el, 3 * k + i] = 0.0
+    if jac:
+        stiff[:] = 0.0
+        damp[:] = 0.0
+    fp = c.fp
+    speed, accel = _transport(fp[4], fp[5], t)
+    strain, diss = _kernel(e, ed, c.bn, c.bw, fp[0], fp[1], fp[2], fp[3], speed, jac, ef,
+                           stiff, damp)
+    if speed != 0.0 or accel != 0.0:
+        g1, g2 = c.mats[1], c.mats[2]
+        s2 = speed * speed
+        for el in range(ne):
+            b = 6 * el
+            for r in range(12):
+                s = 0.0
+                for col in range(12):
+                    kq = accel * g1[r, col] + s2 * g2[r, col]
+                    s += 2.0 * speed * g1[r, col] * xd[b + col] + kq * x[b + col]
+                    if jac:
+                        stiff[el, r, col] -= kq
+                        damp[el, r, col] -= 2.0 * speed * g1[r, col]
+                ef[el, r] -= s
+    for k in range(c.fol_idx.size):
+        j = c.fol_idx[k]
+        el = min(j // 6, ne - 1)
+        off = j - 3 - 6 * el
+        ns = math.sqrt(x[j] ** 2 + x[j + 1] ** 2 + x[j + 2] ** 2)
+        f = c.fol_f[k]
+        for i in range(3):
+            ef[el, off + i] += f * x[j + i] / ns
+            if jac:
+                for m in range(3):
+                    tt = x[j + i] * x[j + m] / (ns * ns)
+                    stiff[el, off + i, off + 3 + m] += f * ((1.0 if i == m else 0.0) - tt) / ns
+    return strain, diss
+
+
+@numba.njit(cache=True)
+def _assemble(c):  # pragma: no cover - jitted
+    qf, ef = c.qf, c.ef
+    for i in range(qf.size):
+        qf[i] = c.qc[i]
+    for el in range(ef.shape[0]):
+        for r in range(12):
+            qf[6 * el + r] += ef[el, r]
+
+
+@numba.njit(cache=True)
+def full_force(c, t, q, v):  # pragma: no cover - jitted
+    """Full force ``c.qf`` at the state (``c.x``, ``c.xd`` hold the full state after)."""
+    _set_state(c, t, q, v)
+    _element_forces(c, t, False, c.none, c.none)
+    _assemble(c)
+
+
+@numba.njit(cache=True)
+def reduce_full(c, full, out):  # pragma: no cover - jitted
+    """``out = full[free] - M_fp xdd_p`` (the prescribed accelerations are in ``c.pre``)."""
+    for i in range(c.free.size):
+        s = full[c.free[i]]
+        for j in range(c.kin.size):
+            s -= c.mfk[i, j] * c.pre[2, j]
+        out[i] = s
+
+
+@numba.njit(cache=True)
+def reduced_force(c, t, q, v, out):  # pragma: no cover - jitted
+    """Reduced generalised force ``Q_f - M_fp xdd_p(t)``, shape ``(n,)`` [N, N m]."""
+    full_force(c, t, q, v)
+    reduce_full(c, c.qf, out)
+
+
+@numba.njit(cache=True)
+def cholesky_solve(cb, b):  # pragma: no cover - jitted
+    """Solve ``L L^T x = b`` in place; ``cb[i - j, j] = L[i, j]`` (scipy lower band form)."""
+    kd = cb.shape[0] - 1
+    n = b.size
+    for i in range(n):
+        s = b[i]
+        for j in range(max(0, i - kd), i):
+            s -= cb[i - j, j] * b[j]
+        b[i] = s / cb[0, i]
+    for i in range(n - 1, -1, -1):
+        s = b[i]
+        for j in range(i + 1, min(n, i + kd + 1)):
+            s -= cb[j - i, i] * b[j]
+        b[i] = s / cb[0, i]
+
+
+@numba.njit(cache=True)
+def accelerations(c, t, q, v, out):  # pragma: no cover - jitted
+    """``qdd = M_ff^-1 (Q_f - M_fp xdd_p)`` into `out`."""
+    reduced_force(c, t, q, v, out)
+    cholesky_solve(c.chol, out)
+
+
+@numba.njit(cache=True)
+def band_matvec(mb, x, out):  # pragma: no cover - jitted
+    """``out = A x`` for a square band ``mb[kd + i - j, j] = A[i, j]`` (``2 kd + 1`` rows)."""
+    kd = (mb.shape[0] - 1) // 2
+    n = x.size
+    for i in range(n):
+        s = 0.0
+        for j in range(max(0, i - kd), min(n, i + kd + 1)):
+            s += mb[kd + i - j, j] * x[j]
+        out[i] = s
+
+
+@numba.njit(cache=True)
+def jacobian_blocks(c, t, q, v, stiff, damp):  # pragma: no cover - jitted
+    """Element blocks ``dQ/dx``, ``dQ/dxd`` ``(n_e, 12, 12)`` (internal, ALE, follower)."""
+    _set_state(c, t, q, v)
+    _element_forces(c, t, True, stiff, damp)
+
+
+@numba.njit(cache=True)
+def assemble_iteration_band(c, stiff, damp, cm, ck, cd, ab, kl, ku):  # pragma: no cover - jitted
+    """``ab <- sum_e  cm (x) M_e - ck (x) K_e - cd (x) D_e`` on the reduced coordinates.
+
+    ``cm, ck, cd`` are ``(s, s)`` stage matrices; reduced coordinate ``i`` of stage
+    ``a`` is row ``s i + a`` (stage-interleaved, so the matrix stays banded). `ab` is
+    LAPACK's general band layout with ``2 kl + ku + 1`` rows (zeroed here).
+    """
+    ns = cm.shape[0]
+    me = c.mats[0]
+    red = c.red
+    ab[:] = 0.0
+    d0 = kl + ku
+    for el in range(stiff.shape[0]):
+        b = 6 * el
+        for r in range(12):
+            rr = red[b + r]
+            if rr < 0:
+                continue
+            for col in range(12):
+                cc = red[b + col]
+                if cc < 0:
+                    continue
+                m, k, d = me[r, col], stiff[el, r, col], damp[el, r, col]
+                for sa in range(ns):
+                    row = ns * rr + sa
+                    for sb in range(ns):
+                        cx = ns * cc + sb
+                        ab[d0 + row - cx, cx] += cm[sa, sb] * m - ck[sa, sb] * k - cd[sa, sb] * d
+
+
+@numba.njit(cache=True)
+def band_lu(ab, kl, ku, piv):  # pragma: no cover - jitted
+    """LU with partial pivoting of a band matrix in place (LAPACK ``dgbtf2``).
+
+    Returns 0, or ``j + 1`` if the pivot of column ``j`` is exactly zero.
+    """
+    n = ab.shape[1]
+    kv = kl + ku
+    ju = 0
+    for j in range(n):
+        km = min(kl, n - 1 - j)
+        jp = 0
+        best = abs(ab[kv, j])
+        for i in range(1, km + 1):
+            if abs(ab[kv + i, j]) > best:
+                best = abs(ab[kv + i, j])
+                jp = i
+        piv[j] = j + jp
+        if ab[kv + jp, j] == 0.0:
+            return j + 1
+        ju = max(ju, min(j + ku + jp, n - 1))
+        if jp != 0:
+            for cx in range(j, ju + 1):
+                tmp = ab[kv + j - cx, cx]
+                ab[kv + j - cx, cx] = ab[kv + j + jp - cx, cx]
+                ab[kv + j + jp - cx, cx] = tmp
+        if km > 0:
+            p = ab[kv, j]
+            for i in range(1, km + 1):
+                ab[kv + i, j] /= p
+            for cx in range(j + 1, ju + 1):
+                f = ab[kv + j - cx, cx]
+                if f != 0.0:
+                    for i in range(1, km + 1):
+                        ab[kv + j + i - cx, cx] -= ab[kv + i, j] * f
+    return 0
+
+
+@numba.njit(cache=True)
+def band_solve(ab, kl, ku, piv, b):  # pragma: no cover - jitted
+    """Solve ``A x = b`` in place with the factors of :func:`band_lu` (LAPACK ``dgbtrs``)."""
+    n = ab.shape[1]
+    kv = kl + ku
+    for j in range(n - 1):
+        lm = min(kl, n - 1 - j)
+        p = piv[j]
+        if p != j:
+            tmp = b[p]
+            b[p] = b[j]
+            b[j] = tmp
+        for i in range(1, lm + 1):
+            b[j + i] -= ab[kv + i, j] * b[j]
+    for j in range(n - 1, -1, -1):
+        if b[j] != 0.0:
+            b[j] /= ab[kv, j]
+            tmp = b[j]
+            for i in range(max(0, j - kv), j):
+                b[i] -= tmp * ab[kv + i - j, j]
+
+
+# ------------------------------------------------------------------ Newton control
+@numba.njit(cache=True)
+def newton_verdict(state, k, dq, tol, max_iter, reuse):  # pragma: no cover - jitted
+    """Hairer--Wanner convergence test of :class:`~simulator.integrators._base.NewtonMonitor`.
+
+    ``state = [rate, steps since the rate was measured, previous |dq|]`` (NaN: none).
+    Returns 1 (converged), 0 (continue) or -1 (diverged).
+    """
+    if not math.isfinite(dq):
+        return -1
+    if dq == 0.0 or (k == 0 and dq < tol):
+        return 1
+    rate = state[0]
+    if k == 0 and dq < 1.0 and not math.isnan(rate) and state[1] < reuse \
+            and rate / (1.0 - rate) * dq < tol:
+        state[1] += 1.0
+        return 1
+    if not math.isnan(state[2]):
+        r = dq / state[2]
+        if r >= 1.0 or r ** (max_iter - k) / (1.0 - r) * dq > tol:
+            return -1
+        if r / (1.0 - r) * dq < tol:
+            state[0] = r
+            state[1] = 0.0
+            return 1
+    state[2] = dq
+    return 0

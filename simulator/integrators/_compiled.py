@@ -1,0 +1,254 @@
+"""Compiled (numba) step kernels of the integrators, driving the fused model core.
+
+Used when the system offers a :class:`~simulator._core_kernels.CompiledCore`
+(``system.compiled_core()`` not None: exact elimination, no Python force
+component); the integrator classes keep their Python paths for every other
+system, and the tests hold both paths to each other. Each kernel is the loop of
+the corresponding Python method, written without per-iteration allocation:
+
+- :func:`galpha_newton`, :func:`gauss_newton`: the simplified-Newton iterations
+  of ``generalized-alpha`` and ``gauss-legendre`` (residual, banded
+  back-substitution, the :func:`~simulator._core_kernels.newton_verdict` test);
+- :func:`rk4_step`: one classical RK4 step plus the end acceleration;
+- :func:`dop853_attempts`, :func:`dop853_dense`: scipy's ``DOP853`` step
+  (``RungeKutta._step_impl`` with ``rk_step`` and the 5th/3rd-order error
+  norm) and its 7th-order continuous extension, with the same coefficients
+  (``scipy.integrate._ivp.dop853_coefficients``), safety factor 0.9, factor
+  limits 0.2..10 and minimum step ``10 ulp(t)``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+from scipy.integrate._ivp import dop853_coefficients as _dop
+
+from .._core_kernels import accelerations, band_matvec, band_solve, newton_verdict, reduced_force
+
+__all__ = ["galpha_newton", "gauss_newton", "rk4_step", "dop853_attempts", "dop853_dense",
+           "DOP853_TABLES"]
+
+#: (A, B, C, E3, E5, D) of scipy's DOP853 (A and C extended by the 3 dense-output stages)
+DOP853_TABLES = tuple(np.ascontiguousarray(a, dtype=float) for a in (
+    _dop.A, _dop.B, _dop.C, _dop.E3, _dop.E5, _dop.D))
+_DOP_STAGES = _dop.N_STAGES
+
+
+@numba.njit(cache=True)
+def galpha_newton(c, t1, q1, v1, x, w, bp, gp, lu, kl, ku, piv, mon, tol, max_iter, reuse,
+                  r, mx):  # pragma: no cover - jitted
+    """Iterate ``M x - Q(t1, q1, v1) = 0`` for the acceleration ``x`` (updates q1, v1, x).
+
+    ``q1 += bp dx``, ``v1 += gp dx`` per iteration; `w` weights the increment
+    for the convergence norm. Returns ``(verdict, iterations)``: 1 converged,
+    -1 diverged, 0 not converged in `max_iter`.
+    """
+    n = x.size
+    for k in range(max_iter):
+        reduced_force(c, t1, q1, v1, r)
+        band_matvec(c.mband, x, mx)
+        for i in range(n):
+            r[i] -= mx[i]
+        band_solve(lu, kl, ku, piv, r)
+        s = 0.0
+        for i in range(n):
+            d = r[i]
+            x[i] += d
+            q1[i] += bp * d
+            v1[i] += gp * d
+            d *= w[i]
+            s += d * d
+        verdict = newton_verdict(mon, k, math.sqrt(s), tol, max_iter, reuse)
+        if verdict != 0:
+            return verdict, k + 1
+    return 0, max_iter
+
+
+@numba.njit(cache=True)
+def gauss_newton(c, t, h, q, v, K, w, a2, ac, cc, lu, kl, ku, piv, mon, tol, max_iter, reuse,
+                 qs, vs, fs, ks, mk, rhs):  # pragma: no cover - jitted
+    """Stage accelerations ``K (n, 2)`` of two-stage Gauss--Legendre (updated in place).
+
+    ``a2 = A^2``, ``ac = A``, ``cc = c``: the tableau; residual of stage ``i``:
+    ``Q(t + c_i h, q + c_i h v + h^2 (A^2 K)_i, v + h (A K)_i) - M K_i``,
+    stage-interleaved (row ``2 j + i``) as the band factor `lu`. Returns
+    ``(verdict, iterations)`` as :func:`galpha_newton`.
+    """
+    n = q.size
+    hh = h * h
+    for k in range(max_iter):
+        for st in range(2):
+            for i in range(n):
+                qs[i] = q[i] + cc[st] * h * v[i] + hh * (a2[st, 0] * K[i, 0] + a2[st, 1] * K[i, 1])
+                vs[i] = v[i] + h * (ac[st, 0] * K[i, 0] + ac[st, 1] * K[i, 1])
+                ks[i] = K[i, st]
+            reduced_force(c, t + cc[st] * h, qs, vs, fs)
+            band_matvec(c.mband, ks, mk)
+            for i in range(n):
+                rhs[2 * i + st] = fs[i] - mk[i]
+        band_solve(lu, kl, ku, piv, rhs)
+        s = 0.0
+        for i in range(n):
+            d0, d1 = rhs[2 * i], rhs[2 * i + 1]
+            K[i, 0] += d0
+            K[i, 1] += d1
+            e0 = (a2[0, 0] * d0 + a2[0, 1] * d1) * w[i]
+            e1 = (a2[1, 0] * d0 + a2[1, 1] * d1) * w[i]
+            s += e0 * e0 + e1 * e1
+        verdict = newton_verdict(mon, k, math.sqrt(s), tol, max_iter, reuse)
+        if verdict != 0:
+            return verdict, k + 1
+    return 0, max_iter
+
+
+@numba.njit(cache=True)
+def rk4_step(c, t, h, q, v, a, q1, v1, a1, work):  # pragma: no cover - jitted
+    """One classical RK4 step from ``(q, v)`` with ``a = qdd(t)``; returns evaluations.
+
+    Writes ``q1, v1`` and, when they are finite, ``a1 = qdd(t + h)`` (the next
+    step's first stage). `work` is ``(6, n)``.
+    """
+    n = q.size
+    hh = 0.5 * h
+    q2, v2, a2, q3, v3, a3 = work[0], work[1], work[2], work[3], work[4], work[5]
+    for i in range(n):
+        q2[i] = q[i] + hh * v[i]
+        v2[i] = v[i] + hh * a[i]
+    accelerations(c, t + hh, q2, v2, a2)
+    for i in range(n):
+        q3[i] = q[i] + hh * v2[i]
+        v3[i] = v[i] + hh * a2[i]
+    accelerations(c, t + hh, q3, v3, a3)
+    for i in range(n):      # stage 4 state into q1, v1; its acceleration into a1
+        q1[i] = q[i] + h * v3[i]
+        v1[i] = v[i] + h * a3[i]
+    accelerations(c, t + h, q1, v1, a1)
+    h6 = h / 6.0
+    finite = True
+    for i in range(n):
+        qn = q[i] + h6 * (v[i] + 2.0 * v2[i] + 2.0 * v3[i] + v1[i])
+        vn = v[i] + h6 * (a[i] + 2.0 * a2[i] + 2.0 * a3[i] + a1[i])
+        q1[i], v1[i] = qn, vn
+        finite = finite and math.isfinite(qn) and math.isfinite(vn)
+    if not finite:
+        return 3
+    accelerations(c, t + h, q1, v1, a1)
+    return 4
+
+
+@numba.njit(cache=True)
+def _ydot(c, t, y, out):  # pragma: no cover - jitted
+    """``y' = (v, qdd(t, q, v))`` for ``y = (q, v)``."""
+    n = y.size // 2
+    for i in range(n):
+        out[i] = y[n + i]
+    accelerations(c, t, y[:n], y[n:], out[n:])
+
+
+@numba.njit(cache=True)
+def _ulp(t):  # pragma: no cover - jitted
+    """``nextafter(t, +inf) - t`` for ``t >= 0``."""
+    if t == 0.0:
+        return 5e-324
+    m, e = math.frexp(t)
+    return math.ldexp(1.0, e - 53)
+
+
+@numba.njit(cache=True)
+def _rk_stages(c, t, y, f, h, A, B, C, K, y_new, dy):  # pragma: no cover - jitted
+    """scipy's ``rk_step`` for the first 12 stages; ``K[12] = f(t + h, y_new)``."""
+    ns = B.size
+    m = y.size
+    for j in range(m):
+        K[0, j] = f[j]
+    for s in range(1, ns):
+        for j in range(m):
+            acc = 0.0
+            for l in range(s):
+                acc += K[l, j] * A[s, l]
+            dy[j] = y[j] + acc * h
+        _ydot(c, t + C[s] * h, dy, K[s])
+    for j in range(m):
+        acc = 0.0
+        for l in range(ns):
+            acc += K[l, j] * B[l]
+        y_new[j] = y[j] + h * acc
+    _ydot(c, t + h, y_new, K[ns])
+
+
+@numba.njit(cache=True)
+def dop853_attempts(c, t, y, f, h_abs, t_bound, max_step, rtol, atol, A, B, C, E3, E5, K,
+                    y_new, dy):  # pragma: no cover - jitted
+    """One accepted DOP853 step as scipy takes it (rejected attempts inside).
+
+    Returns ``(ok, t_new, h, h_abs_next, attempts)``; ``ok`` is False when the
+    step falls below scipy's minimum ``10 ulp(t)``. On success ``y_new`` is the
+    new state and ``K[12]`` its derivative.
+    """
+    ns = B.size
+    m = y.size
+    min_step = 10.0 * _ulp(t)
+    if h_abs > max_step:
+        h_abs = max_step
+    elif h_abs < min_step:
+        h_abs = min_step
+    rejected = False
+    attempts = 0
+    exponent = -1.0 / 8.0
+    while True:
+        if h_abs < min_step:
+            return False, t, 0.0, h_abs, attempts
+        t_new = t + h_abs
+        if t_new - t_bound > 0.0:
+            t_new = t_bound
+        h = t_new - t
+        h_abs = abs(h)
+        _rk_stages(c, t, y, f, h, A, B, C, K, y_new, dy)
+        attempts += 1
+        e5 = 0.0
+        e3 = 0.0
+        for j in range(m):
+            sc = atol + max(abs(y[j]), abs(y_new[j])) * rtol
+            a5 = 0.0
+            a3 = 0.0
+            for l in range(ns + 1):
+                a5 += K[l, j] * E5[l]
+                a3 += K[l, j] * E3[l]
+            e5 += (a5 / sc) ** 2
+            e3 += (a3 / sc) ** 2
+        if e5 == 0.0 and e3 == 0.0:
+            err = 0.0
+        else:
+            err = h_abs * e5 / math.sqrt((e5 + 0.01 * e3) * m)
+        if err < 1.0:
+            factor = 10.0 if err == 0.0 else min(10.0, 0.9 * err ** exponent)
+            if rejected:
+                factor = min(1.0, factor)
+            return True, t_new, h, h_abs * factor, attempts
+        h_abs *= max(0.2, 0.9 * err ** exponent)
+        rejected = True
+
+
+@numba.njit(cache=True)
+def dop853_dense(c, t_old, h, y_old, y, f_old, f, A, C, D, K, F, dy):  # pragma: no cover - jitted
+    """scipy's ``DOP853._dense_output_impl``: 3 extra stages into ``K[13:16]``, then ``F (7, m)``."""
+    m = y.size
+    for s in range(13, 16):
+        for j in range(m):
+            acc = 0.0
+            for l in range(s):
+                acc += K[l, j] * A[s, l]
+            dy[j] = y_old[j] + acc * h
+        _ydot(c, t_old + C[s] * h, dy, K[s])
+    for j in range(m):
+        delta = y[j] - y_old[j]
+        F[0, j] = delta
+        F[1, j] = h * f_old[j] - delta
+        F[2, j] = 2.0 * delta - h * (f[j] + f_old[j])
+        for r in range(D.shape[0]):
+            acc = 0.0
+            for l in range(16):
+                acc += D[r, l] * K[l, j]
+            F[3 + r, j] = h * acc
