@@ -191,3 +191,76 @@ def _bspline_eval(t, k, coef, x, out):  # pragma: no cover - jitted
             for a in range(k + 1):
                 s += b[a] * coef[i - k + a, q]
             out[p, q] = s
+
+
+@numba.njit(cache=True)
+def _arc_edge_centroids(prof, u, sign, half_px, up, un):  # pragma: no cover - jitted
+    """Both long-edge crossings of a blade on each arc, from its intensity profile.
+
+    Compiled twin of ``tracking._vanes._edge_centroids_numpy`` (the
+    reference): per row the gradient along `u` (``numpy.gradient``'s
+    second-order formula, rounded to float32 like it), times `sign`; on the
+    ``u > 0`` side the centroid of the gradient, on the ``u < 0`` side of its
+    negative, over ``+-half_px`` about the maximum, the window's floor
+    subtracted. Sums are accumulated in float64 (the twin sums float32), so
+    the centroids agree to ~1e-6 px.
+
+    Parameters
+    ----------
+    prof : float32 array of shape (n, m)
+        Intensity sampled on n arcs at arc positions `u`, counts.
+    u : float64 array of shape (m,)
+        Increasing arc positions, px (m >= 3).
+    sign : float
+        -1 for a blade brighter than the background, +1 for a darker one.
+    half_px : float
+        Half window of the centroid, px.
+    up, un : float64 arrays of shape (n,), output
+        Edge positions on the ``u > 0`` and ``u < 0`` sides, px (NaN when the
+        window carries no gradient).
+    """
+    n, m = prof.shape
+    du = u[1] - u[0]
+    uniform = True
+    for j in range(1, m - 1):
+        if u[j + 1] - u[j] != du:
+            uniform = False
+    nwin = int(math.ceil(half_px / du))
+    g = np.empty(m, dtype=np.float32)
+    for i in range(n):
+        f = prof[i]
+        g[0] = np.float32((f[1] - f[0]) / (u[1] - u[0])) * sign
+        g[m - 1] = np.float32((f[m - 1] - f[m - 2]) / (u[m - 1] - u[m - 2])) * sign
+        for j in range(1, m - 1):
+            if uniform:
+                v = (f[j + 1] - f[j - 1]) / (2.0 * du)
+            else:
+                h1, h2 = u[j] - u[j - 1], u[j + 1] - u[j]
+                v = (-h2 / (h1 * (h1 + h2)) * f[j - 1] + (h2 - h1) / (h1 * h2) * f[j]
+                     + h1 / (h2 * (h1 + h2)) * f[j + 1])
+            g[j] = np.float32(v) * sign
+        for side in (1.0, -1.0):
+            best, k = -np.inf, -1
+            for j in range(m):
+                if side * u[j] > 0 and side * g[j] > best:
+                    best, k = side * g[j], j
+            lo = 0.0
+            first = True
+            for o in range(-nwin, nwin + 1):
+                j = min(max(k + o, 0), m - 1)
+                w = side * g[j] if side * u[j] > 0 else 0.0
+                if first or w < lo:
+                    lo, first = w, False
+            tot = 0.0
+            mom = 0.0
+            for o in range(-nwin, nwin + 1):
+                j = min(max(k + o, 0), m - 1)
+                w = side * g[j] if side * u[j] > 0 else 0.0
+                w = max(w - lo, 0.0)
+                tot += w
+                mom += w * u[j]
+            c = mom / tot if tot > 0 else np.nan
+            if side > 0:
+                up[i] = c
+            else:
+                un[i] = c

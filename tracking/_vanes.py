@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import cv2
 import numpy as np
@@ -45,7 +46,7 @@ from scipy.interpolate import CubicSpline
 
 from filwind import UserError
 
-from ._kernels import _polygon_signed_distance
+from ._kernels import _arc_edge_centroids, _polygon_signed_distance
 
 __all__ = ["Blade", "BladePose", "measure_blade", "fit_angle", "AngleFit", "blade_gap",
            "contact_events", "contact_state", "ContactEvent", "EVENT_KINDS"]
@@ -245,6 +246,38 @@ def _edge_centroids(grad: np.ndarray, u: np.ndarray, side: np.ndarray, half_px: 
         return np.where(tot > 0, (w * u[idx]).sum(axis=1) / tot, np.nan)
 
 
+@lru_cache(maxsize=16)
+def _arc_grid(hub_px: float, end_px: float, half_px: float, reach_px: float, step_px: float
+              ) -> tuple[np.ndarray, ...]:
+    """Arcs on which a blade's edges are located, in the blade's frame.
+
+    Radii (n,) every `step_px` from ``hub + 3`` to ``end - 3`` px (and beyond
+    twice the half width: near the pivot the edges are not on one arc), arc
+    positions u (m,) every 0.25 px over ``+-reach_px``, and ``r cos(u / r)``,
+    ``r sin(u / r)`` (n, m), px. Read-only arrays (cached).
+    """
+    radii = np.arange(hub_px + 3.0, end_px - 3.0 + 1e-9, step_px)
+    radii = radii[radii > 2.0 * half_px]
+    u = np.arange(-reach_px, reach_px + 1e-9, 0.25)
+    a = u[None, :] / radii[:, None]
+    out = (radii, u, radii[:, None] * np.cos(a), radii[:, None] * np.sin(a))
+    for arr in out:
+        arr.flags.writeable = False
+    return out
+
+
+def _edge_centroids_numpy(prof: np.ndarray, u: np.ndarray, sign: float, half_px: float
+                          ) -> tuple[np.ndarray, np.ndarray]:
+    """NumPy twin of :func:`tracking._kernels._arc_edge_centroids` (the reference).
+
+    Edge positions on the ``u > 0`` and ``u < 0`` sides of every arc, px:
+    `prof` (n, m) float32 profiles at arc positions `u` (m,), `sign` -1 for a
+    bright blade; returns two (n,) arrays.
+    """
+    grad = np.gradient(prof, u, axis=1) * sign
+    return _edge_centroids(grad, u, u > 0, half_px), _edge_centroids(-grad, u, u < 0, half_px)
+
+
 def measure_blade(image: np.ndarray, blade: Blade, theta_guess: float, *,
                   search_px: float = 6.0, arc_step_px: float = 1.0,
                   avoid: tuple[np.ndarray, np.ndarray] | None = None,
@@ -282,18 +315,16 @@ def measure_blade(image: np.ndarray, blade: Blade, theta_guess: float, *,
         return BladePose(math.nan, math.nan, math.nan, 0, "not_visible")
     img = np.ascontiguousarray(image, dtype=np.float32)
     h = blade.half_width_px
-    # arcs away from both ends (and the chamfer), where both long edges cross them
-    radii = np.arange(blade.hub_px + 3.0, blade.tip_px - blade.tip_bevel_px - 3.0 + 1e-9,
-                      arc_step_px)
-    radii = radii[radii > 2.0 * h]  # near the pivot the edges are not on one arc
     reach = h + search_px + 4.0
-    u = np.arange(-reach, reach + 1e-9, 0.25)
+    radii, u, rc, rs = _arc_grid(blade.hub_px, blade.tip_px - blade.tip_bevel_px, h, reach,
+                                 arc_step_px)
     theta = theta_guess
     pose = BladePose(math.nan, math.nan, math.nan, 0, "lost")
     for _ in range(2 if refine else 1):
-        phi = theta + u[None, :] / radii[:, None]
-        mx = (blade.pivot_x_px + radii[:, None] * np.cos(phi)).astype(np.float32)
-        my = (blade.pivot_y_px + radii[:, None] * np.sin(phi)).astype(np.float32)
+        # r cos(theta + u / r) and r sin(theta + u / r) by the angle-sum rule
+        ct, st = math.cos(theta), math.sin(theta)
+        mx = (blade.pivot_x_px + (ct * rc - st * rs)).astype(np.float32)
+        my = (blade.pivot_y_px + (st * rc + ct * rs)).astype(np.float32)
         inside = ((mx >= 1) & (mx <= shape[1] - 2) & (my >= 1) & (my <= shape[0] - 2)).all(axis=1)
         if inside.sum() < 8:
             return BladePose(math.nan, math.nan, math.nan, 0, "not_visible")
@@ -322,10 +353,9 @@ def measure_blade(image: np.ndarray, blade: Blade, theta_guess: float, *,
         contrast = float(np.median(prof[:, centre]) - np.median(prof[:, outer]))
         if contrast == 0:
             return pose
-        grad = np.gradient(prof, u, axis=1) * (-math.copysign(1.0, contrast))
         # edge on the u > 0 side: intensity falls outward for a bright blade
-        up = _edge_centroids(grad, u, u > 0, 2.0)
-        un = _edge_centroids(-grad, u, u < 0, 2.0)
+        up, un = np.empty(r.size), np.empty(r.size)
+        _arc_edge_centroids(prof, u, -math.copysign(1.0, contrast), 2.0, up, un)
         both = np.isfinite(up) & np.isfinite(un) & (up - un > h) & clean_pos & clean_neg
         if both.sum() >= 8:
             # the half width from arcs with both edges clean: the single-edge
