@@ -38,8 +38,10 @@ from filwind import UserError
 
 from .._core_kernels import newton_verdict
 from .._system import MechanicalSystem
+from ._compiled import hermite5
 
-__all__ = ["Integrator", "IntegratorOptions", "FixedGrid", "NewtonMonitor", "compiled_core_of"]
+__all__ = ["Integrator", "IntegratorOptions", "FixedGrid", "NewtonMonitor", "compiled_core_of",
+           "hermite5_numpy"]
 
 
 @dataclass(frozen=True)
@@ -218,35 +220,42 @@ class Integrator:
         """Quintic Hermite in q through ``(q, v, a)`` at both ends; its derivative for v.
 
         Interpolation error ``O(h^6)`` in q and ``O(h^5)`` in v, below the
-        local error of every method here.
+        local error of every method here. Compiled
+        (:func:`~simulator.integrators._compiled.hermite5`; NumPy twin
+        :func:`hermite5_numpy`).
         """
-        h = self.t - self.t_old
-        s = (t - self.t_old) / h
-        s2, s3 = s * s, s * s * s
-        # quintic Hermite basis (value, first, second derivative at each end)
-        h00 = 1 - 10 * s3 + 15 * s3 * s - 6 * s3 * s2
-        h10 = s - 6 * s3 + 8 * s3 * s - 3 * s3 * s2
-        h20 = 0.5 * s2 - 1.5 * s3 + 1.5 * s3 * s - 0.5 * s3 * s2
-        h01 = 10 * s3 - 15 * s3 * s + 6 * s3 * s2
-        h11 = -4 * s3 + 7 * s3 * s - 3 * s3 * s2
-        h21 = 0.5 * s3 - s3 * s + 0.5 * s3 * s2
-        # derivatives with respect to s
-        d00 = -30 * s2 + 60 * s3 - 30 * s3 * s
-        d10 = 1 - 18 * s2 + 32 * s3 - 15 * s3 * s
-        d20 = s - 4.5 * s2 + 6 * s3 - 2.5 * s3 * s
-        d01 = 30 * s2 - 60 * s3 + 30 * s3 * s
-        d11 = -12 * s2 + 28 * s3 - 15 * s3 * s
-        d21 = 1.5 * s2 - 4 * s3 + 2.5 * s3 * s
-        q0, v0, a0, q1, v1, a1 = self.q_old, self.v_old, self.a_old, self.q, self.v, self.a
-        q = h00 * q0 + h * h10 * v0 + h * h * h20 * a0 + h01 * q1 + h * h11 * v1 + h * h * h21 * a1
-        v = (d00 * q0 + h * d10 * v0 + h * h * d20 * a0 + d01 * q1 + h * d11 * v1
-             + h * h * d21 * a1) / h
+        q, v = np.empty_like(self.q), np.empty_like(self.q)
+        hermite5(self.q_old, self.v_old, self.a_old, self.q, self.v, self.a, self.t - self.t_old,
+                 (t - self.t_old) / (self.t - self.t_old), q, v)
         return q, v
 
     def _accelerations(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """``system.accelerations`` with the evaluation counted."""
         self.n_rhs += 1
         return self.system.accelerations(t, q, v)
+
+
+def _hermite5_weights(s: float) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """Quintic Hermite basis (value, first, second derivative at each end) and its
+    s-derivative at ``s`` in [0, 1], in the order ``(q0, v0, a0, q1, v1, a1)``."""
+    s2, s3 = s * s, s * s * s
+    h = (1 - 10 * s3 + 15 * s3 * s - 6 * s3 * s2, s - 6 * s3 + 8 * s3 * s - 3 * s3 * s2,
+         0.5 * s2 - 1.5 * s3 + 1.5 * s3 * s - 0.5 * s3 * s2, 10 * s3 - 15 * s3 * s + 6 * s3 * s2,
+         -4 * s3 + 7 * s3 * s - 3 * s3 * s2, 0.5 * s3 - s3 * s + 0.5 * s3 * s2)
+    d = (-30 * s2 + 60 * s3 - 30 * s3 * s, 1 - 18 * s2 + 32 * s3 - 15 * s3 * s,
+         s - 4.5 * s2 + 6 * s3 - 2.5 * s3 * s, 30 * s2 - 60 * s3 + 30 * s3 * s,
+         -12 * s2 + 28 * s3 - 15 * s3 * s, 1.5 * s2 - 4 * s3 + 2.5 * s3 * s)
+    return h, d
+
+
+def hermite5_numpy(q0, v0, a0, q1, v1, a1, h: float, s: float) -> tuple[np.ndarray, np.ndarray]:
+    """NumPy twin of :func:`~simulator.integrators._compiled.hermite5`: ``(q, v)`` at
+    fraction `s` of a step of length `h` [s] from the end states."""
+    w, d = _hermite5_weights(s)
+    q = w[0] * q0 + h * w[1] * v0 + h * h * w[2] * a0 + w[3] * q1 + h * w[4] * v1 + h * h * w[5] * a1
+    v = (d[0] * q0 + h * d[1] * v0 + h * h * d[2] * a0 + d[3] * q1 + h * d[4] * v1
+         + h * h * d[5] * a1) / h
+    return q, v
 
 
 def compiled_core_of(system: MechanicalSystem):

@@ -27,13 +27,33 @@ from scipy.integrate._ivp import dop853_coefficients as _dop
 
 from .._core_kernels import accelerations, band_matvec, band_solve, newton_verdict, reduced_force
 
-__all__ = ["galpha_newton", "gauss_newton", "rk4_step", "dop853_attempts", "dop853_dense",
+__all__ = ["hermite5", "galpha_newton", "gauss_newton", "rk4_step", "dop853_attempts", "dop853_dense",
            "DOP853_TABLES"]
 
 #: (A, B, C, E3, E5, D) of scipy's DOP853 (A and C extended by the 3 dense-output stages)
 DOP853_TABLES = tuple(np.ascontiguousarray(a, dtype=float) for a in (
     _dop.A, _dop.B, _dop.C, _dop.E3, _dop.E5, _dop.D))
 _DOP_STAGES = _dop.N_STAGES
+
+
+@numba.njit(cache=True)
+def hermite5(q0, v0, a0, q1, v1, a1, h, s, q, v):  # pragma: no cover - jitted
+    """Quintic Hermite ``q`` and its derivative ``v`` at fraction `s` of a step `h` [s]
+    through ``(q, v, a)`` at both ends (NumPy twin:
+    :func:`simulator.integrators._base.hermite5_numpy`)."""
+    s2, s3 = s * s, s * s * s
+    s4, s5 = s3 * s, s3 * s2
+    w0, w1 = 1 - 10 * s3 + 15 * s4 - 6 * s5, h * (s - 6 * s3 + 8 * s4 - 3 * s5)
+    w2 = h * h * (0.5 * s2 - 1.5 * s3 + 1.5 * s4 - 0.5 * s5)
+    w3, w4 = 10 * s3 - 15 * s4 + 6 * s5, h * (-4 * s3 + 7 * s4 - 3 * s5)
+    w5 = h * h * (0.5 * s3 - s4 + 0.5 * s5)
+    d0, d1 = (-30 * s2 + 60 * s3 - 30 * s4) / h, 1 - 18 * s2 + 32 * s3 - 15 * s4
+    d2 = h * (s - 4.5 * s2 + 6 * s3 - 2.5 * s4)
+    d3, d4 = (30 * s2 - 60 * s3 + 30 * s4) / h, -12 * s2 + 28 * s3 - 15 * s4
+    d5 = h * (1.5 * s2 - 4 * s3 + 2.5 * s4)
+    for i in range(q.size):
+        q[i] = w0 * q0[i] + w1 * v0[i] + w2 * a0[i] + w3 * q1[i] + w4 * v1[i] + w5 * a1[i]
+        v[i] = d0 * q0[i] + d1 * v0[i] + d2 * a0[i] + d3 * q1[i] + d4 * v1[i] + d5 * a1[i]
 
 
 @numba.njit(cache=True)
