@@ -264,3 +264,57 @@ def _arc_edge_centroids(prof, u, sign, half_px, up, un):  # pragma: no cover - j
                 up[i] = c
             else:
                 un[i] = c
+
+
+@numba.njit(cache=True)
+def _steger_candidates(rx, ry, rxx, rxy, ryy, sign, thr, mask, edge, out):  # pragma: no cover
+    """Pixels of a line and their Steger step, in one pass over a region.
+
+    Compiled twin of ``tracking._ridge._candidates_numpy`` (the reference):
+    per pixel (row-major, not within `edge` px of the border, not in `mask`)
+    the most negative Hessian eigenvalue ``lam`` of the responses times
+    `sign` (+1 bright, -1 dark line); where ``lam < -thr`` the unit normal
+    and the step ``t`` along it to the zero of the first derivative; pixels
+    with ``|t| <= 1`` are kept. float32 arithmetic as in the twin (libm
+    ``atan2f``/``sinf`` may differ from NumPy's in the last bit).
+
+    Parameters
+    ----------
+    rx, ry, rxx, rxy, ryy : float32 arrays of shape (h, w)
+        Gaussian-derivative responses, counts/px^k.
+    sign : float
+    thr : float
+        Threshold on ``-lam``, counts/px^2.
+    mask : bool array of shape (h, w), or (0, 0) for none
+        Pixels whose points are rejected.
+    edge : int
+    out : float32 array of shape (6, h * w), output
+        Rows ``iy, ix, nx, ny, t, lam`` of the kept pixels.
+
+    Returns
+    -------
+    int
+        Number of kept pixels (the first columns of `out`).
+    """
+    h, w = rx.shape
+    sg = np.float32(sign)
+    half = np.float32(0.5)
+    neg_thr = np.float32(-thr)
+    use_mask = mask.shape[0] > 0
+    n = 0
+    for i in range(edge, h - edge):
+        for j in range(edge, w - edge):
+            a, b, c = sg * rxx[i, j], sg * rxy[i, j], sg * ryy[i, j]
+            hd = half * (a - c)
+            lam = half * (a + c) - np.float32(math.sqrt(hd * hd + b * b))
+            if not lam < neg_thr or (use_mask and mask[i, j]):
+                continue
+            phi = half * np.float32(math.atan2(np.float32(2.0) * b, a - c))
+            nx = -np.float32(math.sin(phi))
+            ny = np.float32(math.cos(phi))
+            t = -(sg * rx[i, j] * nx + sg * ry[i, j] * ny) / lam
+            if abs(t) <= 1.0:
+                out[0, n], out[1, n], out[2, n] = i, j, nx
+                out[3, n], out[4, n], out[5, n] = ny, t, lam
+                n += 1
+    return n

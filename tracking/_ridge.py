@@ -42,6 +42,8 @@ from scipy.special import ndtr
 
 from filwind import UserError
 
+from ._kernels import _steger_candidates
+
 __all__ = [
     "RidgePoints", "RidgeDetector", "StegerDetector", "DETECTORS",
     "sigma_for_width", "integrated_kernels", "detect_ridges", "choose_polarity", "noise_sigma",
@@ -221,38 +223,30 @@ def _bilinear(img: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
             + (img[y0 + 1, x0] * (1 - fx) + img[y0 + 1, x0 + 1] * fx) * fy)
 
 
-def _points(image: np.ndarray, *, sigma: float, polarity: str, threshold: float | None,
-            known_noise: float | None, psf_px: float, width_px: float,
-            mask: np.ndarray | None) -> tuple[RidgePoints, float]:
-    """Steger points of one polarity; returns the points and their summed response."""
-    img = np.ascontiguousarray(image, dtype=np.float32)
-    r, rx, ry, rxx, rxy, ryy = _responses(img, sigma)
-    if polarity == "dark":
-        r, rx, ry, rxx, rxy, ryy = -r, -rx, -ry, -rxx, -rxy, -ryy
+_NO_MASK = np.zeros((0, 0), dtype=bool)
+
+
+def _eigen_lam(rxx: np.ndarray, rxy: np.ndarray, ryy: np.ndarray) -> np.ndarray:
+    """Most negative eigenvalue of the Hessian ``[[rxx, rxy], [rxy, ryy]]`` per pixel."""
     half_diff = 0.5 * (rxx - ryy)
-    root = np.sqrt(half_diff * half_diff + rxy * rxy)
-    lam = 0.5 * (rxx + ryy) - root  # most negative eigenvalue
-    if threshold is None:
-        thr = _noise_threshold(noise_sigma(img) if known_noise is None else known_noise, sigma)
-        if known_noise is None:  # guard against an underestimated noise
-            neg = -lam[lam < 0]
-            if neg.size:
-                thr = max(thr, 0.1 * float(np.percentile(neg, 99.9)))
-        # floor for noise-free images: float32 rounding of a flat frame is not a line
-        thr = max(thr, 1e-4 * float(np.abs(img).max()) / sigma**2)
-    else:
-        thr = float(threshold)
+    return 0.5 * (rxx + ryy) - np.sqrt(half_diff * half_diff + rxy * rxy)
+
+
+def _candidates_numpy(rx, ry, rxx, rxy, ryy, sign: float, thr: float, mask, edge: int
+                      ) -> tuple[np.ndarray, ...]:
+    """NumPy twin of :func:`tracking._kernels._steger_candidates` (the reference).
+
+    Returns ``iy, ix, nx, ny, t, lam`` (each (n,)) of the line pixels of a
+    region; see the kernel for the arguments (`mask` may be None).
+    """
+    rx, ry, rxx, rxy, ryy = (sign * v for v in (rx, ry, rxx, rxy, ryy))
+    lam = _eigen_lam(rxx, rxy, ryy)
     cand = lam < -thr
     if mask is not None:
         cand &= ~mask
-    # the kernels reach past the image within ~3 sigma of its border, where the
-    # reflected extension fakes ridges (e.g. on a background gradient)
-    edge = max(int(math.ceil(3.0 * sigma)), 1)
     cand[:edge, :] = cand[-edge:, :] = False
     cand[:, :edge] = cand[:, -edge:] = False
     iy, ix = np.nonzero(cand)
-    if iy.size == 0:
-        return RidgePoints.concatenate([], polarity=polarity, sigma=sigma, threshold=thr), 0.0
     a, b, c = rxx[iy, ix], rxy[iy, ix], ryy[iy, ix]
     lm = lam[iy, ix]
     # eigenvector of the larger eigenvalue at angle phi; the normal is perpendicular
@@ -260,7 +254,40 @@ def _points(image: np.ndarray, *, sigma: float, polarity: str, threshold: float 
     nx, ny = -np.sin(phi), np.cos(phi)
     t = -(rx[iy, ix] * nx + ry[iy, ix] * ny) / lm
     near = np.abs(t) <= 1.0
-    iy, ix, nx, ny, t, lm = (v[near] for v in (iy, ix, nx, ny, t, lm))
+    return tuple(v[near] for v in (iy, ix, nx, ny, t, lm))
+
+
+def _points(image: np.ndarray, *, sigma: float, polarity: str, threshold: float | None,
+            known_noise: float | None, psf_px: float, width_px: float,
+            mask: np.ndarray | None) -> tuple[RidgePoints, float]:
+    """Steger points of one polarity; returns the points and their summed response."""
+    img = np.ascontiguousarray(image, dtype=np.float32)
+    r, rx, ry, rxx, rxy, ryy = _responses(img, sigma)
+    sign = -1.0 if polarity == "dark" else 1.0
+    if threshold is None:
+        thr = _noise_threshold(noise_sigma(img) if known_noise is None else known_noise, sigma)
+        if known_noise is None:  # guard against an underestimated noise
+            lam = _eigen_lam(rxx * sign, rxy * sign, ryy * sign)
+            neg = -lam[lam < 0]
+            if neg.size:
+                thr = max(thr, 0.1 * float(np.percentile(neg, 99.9)))
+        # floor for noise-free images: float32 rounding of a flat frame is not a line
+        thr = max(thr, 1e-4 * float(np.abs(img).max()) / sigma**2)
+    else:
+        thr = float(threshold)
+    # the kernels reach past the image within ~3 sigma of its border, where the
+    # reflected extension fakes ridges (e.g. on a background gradient)
+    edge = max(int(math.ceil(3.0 * sigma)), 1)
+    out = np.empty((6, img.size), dtype=np.float32)
+    n = _steger_candidates(rx, ry, rxx, rxy, ryy, sign, thr,
+                           _NO_MASK if mask is None else np.ascontiguousarray(mask, dtype=bool),
+                           edge, out)
+    if n == 0:
+        return RidgePoints.concatenate([], polarity=polarity, sigma=sigma, threshold=thr), 0.0
+    iy, ix = out[0, :n].astype(np.intp), out[1, :n].astype(np.intp)
+    nx, ny, t, lm = out[2, :n], out[3, :n], out[4, :n], out[5, :n]
+    if sign < 0:
+        r = -r
     # width and contrast from the ratio r''/contrast of a blurred bar
     s2 = sigma * sigma + psf_px * psf_px + 1.0 / 6.0
     s = math.sqrt(s2)

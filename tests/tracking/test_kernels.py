@@ -110,3 +110,28 @@ def test_arc_edge_centroids_match_numpy_twin():
             np.testing.assert_allclose(un, un0, rtol=0, atol=1e-5, equal_nan=True)
             assert np.isnan(up[0]) and np.isfinite(up[1:]).all()
             np.testing.assert_allclose(up[1:], hi[1:], atol=0.3)  # near the true edges
+
+
+def test_steger_candidates_match_numpy_twin():
+    from _track_scenes import render, renderer, sine_curve
+
+    from tracking._kernels import _steger_candidates
+    from tracking._ridge import _candidates_numpy, _responses, sigma_for_width
+
+    sigma = sigma_for_width(3.0)
+    for polarity, sign in (("bright", 1.0), ("dark", -1.0)):
+        img = render(renderer(snr=10, polarity=polarity), sine_curve(),
+                     rng=np.random.default_rng(45)).astype(np.float32)
+        _, rx, ry, rxx, rxy, ryy = _responses(img, sigma)
+        mask = np.zeros(img.shape, dtype=bool)
+        mask[100:140, 60:120] = True
+        for m in (None, mask):
+            ref = _candidates_numpy(rx, ry, rxx, rxy, ryy, sign, 20.0, m, 5)
+            out = np.empty((6, img.size), dtype=np.float32)
+            n = _steger_candidates(rx, ry, rxx, rxy, ryy, sign, 20.0,
+                                   np.zeros((0, 0), bool) if m is None else m, 5, out)
+            assert n == ref[0].size > 300
+            np.testing.assert_array_equal(out[0, :n], ref[0])
+            np.testing.assert_array_equal(out[1, :n], ref[1])
+            for k in range(2, 6):  # normal, step, eigenvalue (libm rounding)
+                np.testing.assert_allclose(out[k, :n], ref[k], rtol=1e-5, atol=1e-6)
