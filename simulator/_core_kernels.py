@@ -184,19 +184,23 @@ def _element_forces(c, t, jac, stiff, damp):  # pragma: no cover - jitted
     strain, diss = _kernel(e, ed, c.bn, c.bw, fp[0], fp[1], fp[2], fp[3], speed, jac, ef,
                            stiff, damp)
     if speed != 0.0 or accel != 0.0:
+        # G1, G2 are (4 x 4) scalar matrices times I3 (element_matrices): use the scalars
         g1, g2 = c.mats[1], c.mats[2]
         s2 = speed * speed
         for el in range(ne):
-            b = 6 * el
-            for r in range(12):
-                s = 0.0
-                for col in range(12):
-                    kq = accel * g1[r, col] + s2 * g2[r, col]
-                    s += 2.0 * speed * g1[r, col] * xd[b + col] + kq * x[b + col]
-                    if jac:
-                        stiff[el, r, col] -= kq
+            for i in range(4):
+                for m in range(3):
+                    s = 0.0
+                    for j in range(4):
+                        s += (2.0 * speed * g1[3 * i, 3 * j] * ed[el, j, m]
+                              + (accel * g1[3 * i, 3 * j] + s2 * g2[3 * i, 3 * j]) * e[el, j, m])
+                    ef[el, 3 * i + m] -= s
+        if jac:
+            for el in range(ne):
+                for r in range(12):
+                    for col in range(12):
+                        stiff[el, r, col] -= accel * g1[r, col] + s2 * g2[r, col]
                         damp[el, r, col] -= 2.0 * speed * g1[r, col]
-                ef[el, r] -= s
     for k in range(c.fol_idx.size):
         j = c.fol_idx[k]
         el = min(j // 6, ne - 1)
