@@ -52,7 +52,7 @@ class Core(NamedTuple):
     signed force [N]); free, kin, red : index maps (``red[j]`` reduced index of full
     coordinate ``j`` or -1); kinp : ``(5, m)`` prescribed ``base, amp, omega, phase,
     sin(phase)``; mfk : ``(n, m)`` ``M_fp``; chol : ``(kd+1, n)`` lower Cholesky band of
-    ``M_ff``; mband : ``(2 kd + 1, n)`` general band of ``M_ff``; the rest is work space.
+    ``M_ff`` and dinv ``(n,)`` the inverse of its diagonal; mband : ``(2 kd + 1, n)`` general band of ``M_ff``; the rest is work space.
     """
 
     fp: np.ndarray
@@ -68,6 +68,7 @@ class Core(NamedTuple):
     kinp: np.ndarray
     mfk: np.ndarray
     chol: np.ndarray
+    dinv: np.ndarray
     mband: np.ndarray
     x: np.ndarray
     xd: np.ndarray
@@ -121,12 +122,12 @@ def build_core(*, fp, basis, mats, qc, fol_idx, fol_f, free, kinematic, kinp, ma
     mband = np.zeros((2 * kd + 1, n))
     np.add.at(mband, (kd + mff.row - mff.col, mff.col), mff.data)
     lower = mband[kd:].copy()                       # lower[i - j, j] = M[i, j], i >= j
-    chol = sla.cholesky_banded(lower, lower=True)
+    chol = np.ascontiguousarray(sla.cholesky_banded(lower, lower=True))
     ne = n_full // 6 - 1
     data = Core(np.asarray(fp, float), basis.n, basis.weights, np.asarray(mats, float),
                 np.asarray(qc, float), np.asarray(fol_idx, np.int64), np.asarray(fol_f, float),
                 free, kinematic, red, np.asarray(kinp, float).reshape(5, kinematic.size),
-                mass_full[free][:, kinematic].toarray(), chol, mband,
+                mass_full[free][:, kinematic].toarray(), chol, 1.0 / chol[0], mband,
                 np.zeros(n_full), np.zeros(n_full), np.zeros(n_full), np.zeros((3, kinematic.size)),
                 np.zeros((ne, 4, 3)), np.zeros((ne, 4, 3)), np.zeros((ne, 12)), np.zeros((0, 12, 12)))
     return CompiledCore(data, kd)
@@ -252,27 +253,28 @@ def reduced_force(c, t, q, v, out):  # pragma: no cover - jitted
 
 
 @numba.njit(cache=True)
-def cholesky_solve(cb, b):  # pragma: no cover - jitted
-    """Solve ``L L^T x = b`` in place; ``cb[i - j, j] = L[i, j]`` (scipy lower band form)."""
+def cholesky_solve(cb, dinv, b):  # pragma: no cover - jitted
+    """Solve ``L L^T x = b`` in place; ``cb[i - j, j] = L[i, j]`` (scipy lower band form),
+    ``dinv = 1 / cb[0]``."""
     kd = cb.shape[0] - 1
     n = b.size
     for i in range(n):
         s = b[i]
         for j in range(max(0, i - kd), i):
             s -= cb[i - j, j] * b[j]
-        b[i] = s / cb[0, i]
+        b[i] = s * dinv[i]
     for i in range(n - 1, -1, -1):
         s = b[i]
         for j in range(i + 1, min(n, i + kd + 1)):
             s -= cb[j - i, i] * b[j]
-        b[i] = s / cb[0, i]
+        b[i] = s * dinv[i]
 
 
 @numba.njit(cache=True)
 def accelerations(c, t, q, v, out):  # pragma: no cover - jitted
     """``qdd = M_ff^-1 (Q_f - M_fp xdd_p)`` into `out`."""
     reduced_force(c, t, q, v, out)
-    cholesky_solve(c.chol, out)
+    cholesky_solve(c.chol, c.dinv, out)
 
 
 @numba.njit(cache=True)

@@ -16,6 +16,7 @@ from ._result import SimulationResult
 from ._system import MechanicalSystem
 from .integrators import IntegratorOptions, get_integrator
 from .integrators._base import Integrator
+from .integrators._compiled import all_finite
 
 __all__ = ["simulate", "output_times"]
 
@@ -130,7 +131,7 @@ def simulate(system: MechanicalSystem, *, t_end_s: float, output_dt_s: float,
                 if not ok:
                     status, message = "failed", f"{cls.name} stopped at t = {solver.t:.6g} s: {why}"
                     break
-                if not (np.all(np.isfinite(solver.q)) and np.all(np.isfinite(solver.v))):
+                if not all_finite(solver.q, solver.v):
                     status, message = "failed", (
                         f"diverged: non-finite state on the step from t = {solver.t_old:.6g} s "
                         f"to {solver.t:.6g} s (h = {solver.t - solver.t_old:.3g} s); "

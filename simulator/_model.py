@@ -482,7 +482,7 @@ class FilamentModel:
         if self._core is None or self._python_components:
             if self._core is not None:
                 out = self.force(t, q, v)
-                cholesky_solve(self._core.data.chol, out)
+                cholesky_solve(self._core.data.chol, self._core.data.dinv, out)
                 return out
             x, xd = self.full_state(t, q, v)
             return self._solve(t, q, v, self._full_force(t, x, xd))

@@ -27,13 +27,25 @@ from scipy.integrate._ivp import dop853_coefficients as _dop
 
 from .._core_kernels import accelerations, band_matvec, band_solve, newton_verdict, reduced_force
 
-__all__ = ["hermite5", "galpha_newton", "gauss_newton", "rk4_step", "dop853_attempts", "dop853_dense",
+__all__ = ["all_finite", "hermite5", "dop853_eval", "galpha_newton", "gauss_newton", "rk4_step", "dop853_attempts", "dop853_dense",
            "DOP853_TABLES"]
 
 #: (A, B, C, E3, E5, D) of scipy's DOP853 (A and C extended by the 3 dense-output stages)
 DOP853_TABLES = tuple(np.ascontiguousarray(a, dtype=float) for a in (
     _dop.A, _dop.B, _dop.C, _dop.E3, _dop.E5, _dop.D))
 _DOP_STAGES = _dop.N_STAGES
+
+
+@numba.njit(cache=True)
+def all_finite(q, v):  # pragma: no cover - jitted
+    """True when every entry of `q` and `v` is finite (``np.isfinite(...).all()`` of both)."""
+    for i in range(q.size):
+        if not math.isfinite(q[i]):
+            return False
+    for i in range(v.size):
+        if not math.isfinite(v[i]):
+            return False
+    return True
 
 
 @numba.njit(cache=True)
@@ -272,3 +284,14 @@ def dop853_dense(c, t_old, h, y_old, y, f_old, f, A, C, D, K, F, dy):  # pragma:
             for l in range(16):
                 acc += D[r, l] * K[l, j]
             F[3 + r, j] = h * acc
+
+
+@numba.njit(cache=True)
+def dop853_eval(F, y_old, x, out):  # pragma: no cover - jitted
+    """scipy's ``Dop853DenseOutput`` at the step fraction `x`: Horner in ``x`` and ``1 - x``."""
+    for j in range(out.size):
+        y = 0.0
+        for i in range(F.shape[0]):
+            y += F[F.shape[0] - 1 - i, j]
+            y *= x if i % 2 == 0 else 1.0 - x
+        out[j] = y + y_old[j]

@@ -11,7 +11,7 @@ from filwind import UserError
 
 from .._core_kernels import assemble_iteration_band, band_lu, jacobian_blocks
 from ._base import FixedGrid, Integrator, NewtonMonitor, compiled_core_of
-from ._compiled import gauss_newton
+from ._compiled import all_finite, gauss_newton
 from ._galpha import _Factorization
 
 __all__ = ["GaussLegendre"]
@@ -124,7 +124,7 @@ class GaussLegendre(Integrator):
         self.t = t1
         if n_iter > 3:
             self._jac = None
-        if np.all(np.isfinite(self.q)) and np.all(np.isfinite(self.v)):
+        if all_finite(self.q, self.v):
             self.a = self._accelerations(self.t, self.q, self.v)
         return True, ""
 

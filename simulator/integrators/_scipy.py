@@ -9,7 +9,7 @@ from scipy.integrate import DOP853 as _ScipyDOP853
 from scipy.integrate import RK45 as _ScipyRK45
 
 from ._base import Integrator, compiled_core_of
-from ._compiled import DOP853_TABLES, dop853_attempts, dop853_dense
+from ._compiled import DOP853_TABLES, dop853_attempts, dop853_dense, dop853_eval
 
 __all__ = ["RK45", "DOP853"]
 
@@ -152,11 +152,7 @@ class DOP853(_ScipyRungeKutta):
                          self._f_old, self._f, A, C, D, self._K, self._F, self._work[1])
             self.n_rhs += 3
             self._dense = self._F
-        x = (t - self._t_old) / self._h_prev
-        y = np.zeros_like(self._y)
-        for i, f in enumerate(self._F[::-1]):   # scipy's Dop853DenseOutput
-            y += f
-            y *= x if i % 2 == 0 else 1.0 - x
-        y += self._y_old
+        y = np.empty_like(self._y)
+        dop853_eval(self._F, self._y_old, (t - self._t_old) / self._h_prev, y)
         n = self.system.n
         return y[:n], y[n:]

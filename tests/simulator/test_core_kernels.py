@@ -159,7 +159,7 @@ def test_banded_cholesky_solve_matches_scipy():
     cb = sla.cholesky_banded(lower, lower=True)
     b = rng.normal(size=n)
     x = b.copy()
-    cholesky_solve(cb, x)
+    cholesky_solve(cb, 1.0 / cb[0], x)
     np.testing.assert_allclose(x, sla.cho_solve_banded((cb, True), b), rtol=1e-12, atol=1e-14)
 
 
