@@ -30,6 +30,7 @@ footage does not say ``vanes_in_view = false``; otherwise no vane work at all.
 from __future__ import annotations
 
 import contextlib
+import functools
 import hashlib
 import json
 import math
@@ -46,7 +47,7 @@ import numpy as np
 import pandas as pd
 
 from filwind import UserError
-from filwind._io import read_table, write_json, write_table
+from filwind._io import atomic_path, read_table, write_json, write_table
 
 from . import schema
 from ._footage import FrameSequence, open_footage
@@ -178,7 +179,11 @@ class TrackResult:
 
     Attributes
     ----------
-    centreline, vanes, frames, events : DataFrame
+    centreline : DataFrame
+        Read on first access from `centreline_file` (the main process never
+        holds the whole table during the run); :meth:`centreline_of` reads
+        only some frames.
+    vanes, frames, events : DataFrame
         Tables in the :mod:`tracking.schema` columns (``frames`` has an extra
         ``reason`` column).
     status : str
@@ -195,9 +200,12 @@ class TrackResult:
     decode_s, detect_s, vanes_s, wall_s : float
         Time spent decoding frames, finding/linking the filament, measuring
         blades (summed over workers), and the wall time of the call.
+    centreline_file : Path or None
+        The gathered centreline table (Parquet, in ``<out_dir>/.track-chunks``),
+        or None when it is held in memory (`centreline_table`).
+    centreline_table : DataFrame or None
     """
 
-    centreline: pd.DataFrame
     vanes: pd.DataFrame
     frames: pd.DataFrame
     events: pd.DataFrame
@@ -217,6 +225,24 @@ class TrackResult:
     vanes_s: float
     wall_s: float
     counters: dict = field(default_factory=dict)
+    centreline_file: Path | None = None
+    centreline_table: pd.DataFrame | None = field(default=None, repr=False)
+
+    @functools.cached_property
+    def centreline(self) -> pd.DataFrame:
+        """The centreline table (:data:`tracking.schema.CENTRELINE` columns)."""
+        if self.centreline_table is not None:
+            return self.centreline_table
+        return read_table(self.centreline_file)
+
+    def centreline_of(self, frames: list[int]) -> pd.DataFrame:
+        """The centreline rows of `frames` only."""
+        if self.centreline_table is not None or "centreline" in self.__dict__:
+            cl = self.centreline
+            return cl[cl["frame"].isin(frames)].reset_index(drop=True)
+        import pyarrow.parquet as pq
+        return pq.read_table(self.centreline_file, filters=[("frame", "in", list(frames))]
+                             ).to_pandas()
 
 
 # -- per-frame work ----------------------------------------------------------------------
@@ -549,7 +575,7 @@ def _run_chunk(spec: _ChunkSpec) -> dict:
     if shared is None:
         seq.close()
     files = _chunk_files(Path(spec.out), spec.index)
-    cols = ("frame", "t_s", "point", "s_px", "x_px", "y_px", "width_px", "strength", "residual_px")
+    cols = _CL_COLS
     if cl_rows:
         cl = pd.DataFrame({c: np.concatenate([r[i] for r in cl_rows]) for i, c in enumerate(cols)})
     else:
@@ -784,34 +810,34 @@ def track(footage: FrameSequence, *, options: TrackOptions = TrackOptions(),
                     progress(done, len(specs))
     finally:
         _SHARED_FOOTAGE.pop(key, None)
-    # gather
-    parts = {"centreline": [], "frames": [], "poses": []}
+    # gather: frames and poses in memory, the centreline streamed to one file
+    parts = {"frames": [], "poses": []}
     dec = det = van = 0.0
+    done_chunks = []
     for spec in specs:
         files = _chunk_files(out, spec.index)
         if not files["done"].exists():
             continue
         stats = json.loads(files["done"].read_text())
         dec, det, van = dec + stats["decode_s"], det + stats["detect_s"], van + stats["vanes_s"]
+        done_chunks.append(spec.index)
         for k in parts:
             parts[k].append(read_table(files[k]))
     cat = lambda k: pd.concat(parts[k], ignore_index=True) if parts[k] else None  # noqa: E731
-    cl, frames, poses = cat("centreline"), cat("frames"), cat("poses")
-    parts.clear()  # the concatenated tables are the only copies kept
+    frames, poses = cat("frames"), cat("poses")
+    parts.clear()
     if frames is None:
         frames = pd.DataFrame(columns=["frame", "t_s", "status", "n_points", "reason"])
-        cl = pd.DataFrame(columns=["frame", "t_s", "point", "s_px", "x_px", "y_px", "width_px",
-                                   "strength", "residual_px"])
         poses = pd.DataFrame(columns=["frame", "t_s", "vane", "theta_rad", "theta_err_rad",
                                       "contrast", "status"])
-    xm, ym = _to_metres(footage.calibration, cl["x_px"].to_numpy(float), cl["y_px"].to_numpy(float))
-    centreline = cl.assign(x_m=xm, y_m=ym)[list(schema.CENTRELINE)]
+    cl_file, stations = _gather_centreline(out, done_chunks, footage.calibration)
     if blades:
-        vanes, events = _vane_tables(poses, cl, replace(options, blades=blades), footage.fps_hz,
-                                     footage.calibration)
+        vanes, events = _vane_tables(poses, stations, replace(options, blades=blades),
+                                     footage.fps_hz, footage.calibration)
     else:
         vanes = pd.DataFrame({c: pd.Series(dtype=float) for c in schema.VANES})
         events = pd.DataFrame({c: pd.Series(dtype=float) for c in schema.EVENTS})
+    del stations
     counts = frames["status"].value_counts().to_dict() if len(frames) else {}
     notes = []
     if options.blades and not vanes_on:
@@ -823,16 +849,66 @@ def track(footage: FrameSequence, *, options: TrackOptions = TrackOptions(),
         notes.insert(0, f"{len(failures)} chunk(s) failed: {failures[0]}")
     else:
         status = "ok"
-    if tmp is not None:
+    cl_table = None
+    if tmp is not None:  # nowhere to keep the file: hold the table
+        cl_table, cl_file = read_table(cl_file), None
         shutil.rmtree(tmp, ignore_errors=True)
     return TrackResult(
-        centreline=centreline, vanes=vanes, frames=frames.sort_values("frame").reset_index(drop=True),
+        vanes=vanes, frames=frames.sort_values("frame").reset_index(drop=True),
         events=events, status=status, message="; ".join(notes), polarity=polarity,
         sigma_px=options.sigma, n_frames=n, n_ok=int(counts.get("ok", 0)),
         n_no_filament=int(counts.get("no_filament", 0)), n_dropped=int(counts.get("dropped", 0)),
         n_corrupt=int(counts.get("corrupt", 0)), n_chunks=len(specs), n_chunks_resumed=resumed,
         decode_s=dec, detect_s=det, vanes_s=van, wall_s=time.perf_counter() - wall0,
-        counters={"vanes_detected": bool(blades), "n_events": int(len(events))})
+        counters={"vanes_detected": bool(blades), "n_events": int(len(events))},
+        centreline_file=cl_file, centreline_table=cl_table)
+
+
+_CL_COLS = ("frame", "t_s", "point", "s_px", "x_px", "y_px", "width_px", "strength",
+            "residual_px")
+
+
+def _gather_centreline(out: Path, chunks: list[int], calibration
+                       ) -> tuple[Path, pd.DataFrame]:
+    """Stream the chunks' centrelines into ``<out>/.track-chunks/centreline.parquet``.
+
+    One chunk at a time (``pyarrow.parquet.ParquetWriter``, written under a
+    temporary name and renamed when complete), in chunk order, so rows are
+    sorted by frame and point; metres are added per chunk. Memory: one
+    chunk, plus the stations the vane stage needs.
+
+    Returns
+    -------
+    path : Path
+    stations : DataFrame
+        ``frame, s_px, x_px, y_px, residual_px`` of every row (for the gaps).
+    """
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    keep = ("frame", "s_px", "x_px", "y_px", "residual_px")
+    cols: dict[str, list] = {k: [] for k in keep}
+    dest = out / CHUNK_DIR / "centreline.parquet"
+    writer = None
+    with atomic_path(dest) as tmp:
+        for index in chunks:
+            cl = read_table(_chunk_files(out, index)["centreline"])
+            xm, ym = _to_metres(calibration, cl["x_px"].to_numpy(float), cl["y_px"].to_numpy(float))
+            table = pa.Table.from_pandas(cl.assign(x_m=xm, y_m=ym)[list(schema.CENTRELINE)],
+                                         preserve_index=False)
+            if writer is None:
+                writer = pq.ParquetWriter(tmp, table.schema)
+            writer.write_table(table)
+            for k in keep:
+                cols[k].append(cl[k].to_numpy())
+        if writer is None:  # no chunk: an empty table of the schema
+            empty = pd.DataFrame({c: np.empty(0) for c in schema.CENTRELINE}).astype(
+                {"frame": "int64", "point": "int64"})
+            empty.to_parquet(tmp, index=False)
+        else:
+            writer.close()
+    stations = pd.DataFrame({k: np.concatenate(v) if v else np.empty(0) for k, v in cols.items()})
+    return dest, stations.astype({"frame": "int64"})
 
 
 def _safe_chunk(spec: _ChunkSpec) -> dict:
@@ -859,19 +935,33 @@ def write_track(result: TrackResult, out_dir: str | os.PathLike, *, footage: Fra
     ``summary.json`` (counts, status, timings, options, footage metadata,
     conventions) and ``qa/`` (see :mod:`tracking._qa`). When the run is
     ``ok`` the persisted chunks are removed; otherwise they stay so that a
-    rerun only redoes the failed chunks.
+    rerun only redoes the failed chunks. The centreline, streamed to a file
+    by :func:`track`, is copied (Parquet) without loading it; afterwards
+    ``result.centreline`` reads the copy.
 
     Returns
     -------
     list of Path
     """
+    from ._qa import qa_frames as qa_pick
     from ._qa import write_qa
 
     out = Path(out_dir)
-    written = [write_table(getattr(result, name), out / name, fmt=fmt)
-               for name in ("centreline", "vanes", "frames", "events")]
+    if fmt == "parquet" and result.centreline_file is not None:
+        written = [out / "centreline.parquet"]
+        if Path(result.centreline_file) != written[0]:
+            with atomic_path(written[0]) as tmp:  # streamed file: copied, never loaded
+                shutil.copyfile(result.centreline_file, tmp)
+            # the chunk folder (and the gathered file in it) may go below: the
+            # result reads its centreline from the written copy from now on
+            object.__setattr__(result, "centreline_file", written[0])
+    else:
+        written = [write_table(result.centreline, out / "centreline", fmt=fmt)]
+    written += [write_table(getattr(result, name), out / name, fmt=fmt)
+                for name in ("vanes", "frames", "events")]
     if qa_frames > 0:
-        written += write_qa(footage, out, centreline=result.centreline, vanes=result.vanes,
+        picks = qa_pick(result.frames, result.events, n_samples=qa_frames)
+        written += write_qa(footage, out, centreline=result.centreline_of(picks), vanes=result.vanes,
                             frames=result.frames, events=result.events,
                             blades=options.blades if result.counters.get("vanes_detected") else (),
                             n_samples=qa_frames)

@@ -180,3 +180,43 @@ def test_handover_release_and_catch_times_with_honest_errors(tmp_path):
     for kind in err:
         assert math.sqrt(np.mean(np.square(err[kind]))) <= 0.05, (kind, err[kind])
         assert math.sqrt(np.mean(np.square(z[kind]))) <= 3.0, (kind, z[kind])
+
+
+def test_predicted_band_path_agrees_with_the_whole_frame_path(footage, tmp_path):
+    """Fast path (band around the last curve, linked along it) vs whole-frame search + full linker.
+
+    On the blade-crossing footage (SNR 10; the filament is masked next to
+    the blade in some frames) the two paths find the same frames and agree
+    well inside the noise: stations within 0.05 px (measured 0.026; the
+    per-point noise is 0.053 px), gaps within 0.05 px (0.022), blade angles
+    within 1e-3 rad (4e-4: the blade fit avoids arcs near every third
+    filament point, and the two searches list the points in different
+    orders) and contact times within 0.025 frame (0.018; target 0.05).
+    """
+    fast = _run(footage, tmp_path / "f")
+    full = _run(footage, tmp_path / "w", predict=False)
+    pd.testing.assert_frame_equal(fast.frames, full.frames)
+    m = fast.centreline.merge(full.centreline, on=["frame", "point"], suffixes=("", "_w"))
+    assert len(m) >= 0.99 * len(full.centreline)
+    assert np.hypot(m["x_px"] - m["x_px_w"], m["y_px"] - m["y_px_w"]).max() <= 0.05
+    np.testing.assert_allclose(fast.vanes["theta_rad"], full.vanes["theta_rad"], atol=1e-3)
+    np.testing.assert_allclose(fast.vanes["gap_px"], full.vanes["gap_px"], atol=0.05)
+    assert len(fast.events) == len(full.events) == 2
+    np.testing.assert_allclose(fast.events["t_s"], full.events["t_s"], atol=0.025 / FPS)
+
+
+def test_centreline_is_streamed_to_one_file_and_written_without_loading(footage, tmp_path):
+    from tracking._pipeline import write_track
+
+    res = _run(footage, tmp_path / "o")
+    assert res.centreline_file.exists() and "centreline" not in res.__dict__
+    part = res.centreline_of([3, 40])
+    assert set(part["frame"]) == {3, 40} and list(part.columns) == list(schema.CENTRELINE)
+    write_track(res, tmp_path / "o", footage=open_footage(footage), options=TrackOptions(
+        blades=(BLADE,), chunk_frames=16), qa_frames=0)
+    assert not (tmp_path / "o" / ".track-chunks").exists()
+    written = pd.read_parquet(tmp_path / "o" / "centreline.parquet")
+    pd.testing.assert_frame_equal(res.centreline, written)  # now read from the copy
+    assert written.sort_values(["frame", "point"]).index.equals(written.index)
+    pd.testing.assert_frame_equal(part, written[written["frame"].isin([3, 40])]
+                                  .reset_index(drop=True))
