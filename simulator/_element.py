@@ -370,17 +370,18 @@ def _force_kernel(e, ed, n, w, ea, ei, da, db, speed, force):  # pragma: no cove
             epsd = a0 * u0 + a1 * u1 + a2 * u2
             nax = ea * eps + da * epsd
             c0, c1, c2 = a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
-            f = aa ** p
-            fs = 2.0 * p * f / aa                        # f_a = fs a
+            inv = 1.0 / aa
+            f = inv if p == -1.0 else aa ** p            # _P = -1: no pow call
+            fs = 2.0 * p * f * inv                       # f_a = fs a
             k0, k1, k2 = c0 * f, c1 * f, c2 * f
             fu = fs * (a0 * u0 + a1 * u1 + a2 * u2)      # f_a . u1
-            ku = (k0 * u0 + k1 * u1 + k2 * u2) / aa      # kappa . u1 / |a|^2
+            ku = (k0 * u0 + k1 * u1 + k2 * u2) * inv     # kappa . u1 / |a|^2
             kd0 = f * (u1 * b2 - u2 * b1 + a1 * s2 - a2 * s1) + c0 * fu + a0 * ku
             kd1 = f * (u2 * b0 - u0 * b2 + a2 * s0 - a0 * s2) + c1 * fu + a1 * ku
             kd2 = f * (u0 * b1 - u1 * b0 + a0 * s1 - a1 * s0) + c2 * fu + a2 * ku
             m0, m1, m2 = ei * k0 + db * kd0, ei * k1 + db * kd1, ei * k2 + db * kd2
             cm = fs * (c0 * m0 + c1 * m1 + c2 * m2)
-            am = (a0 * m0 + a1 * m1 + a2 * m2) / aa
+            am = (a0 * m0 + a1 * m1 + a2 * m2) * inv
             fa0 = -(f * (b1 * m2 - b2 * m1) + a0 * cm + k0 * am) - nax * a0
             fa1 = -(f * (b2 * m0 - b0 * m2) + a1 * cm + k1 * am) - nax * a1
             fa2 = -(f * (b0 * m1 - b1 * m0) + a2 * cm + k2 * am) - nax * a2
