@@ -115,16 +115,10 @@ class Blade:
 
         Order: hub-leading, tip-leading, tip-trailing, hub-trailing.
         """
-        d = np.array([math.cos(theta), math.sin(theta)])
-        n = (1.0 if self.omega_rad_s >= 0 else -1.0) * np.array([-d[1], d[0]])
-        p = np.array([self.pivot_x_px, self.pivot_y_px])
-        h = self.half_width_px
-        poly = np.array([p + self.hub_px * d + h * n, p + self.tip_px * d + h * n,
-                         p + (self.tip_px - self.tip_bevel_px) * d - h * n,
-                         p + self.hub_px * d - h * n])
-        if grow_px:
-            poly = _offset_convex(poly, grow_px)
-        return poly
+        c, s = math.cos(theta), math.sin(theta)
+        local = _local_outline(self, float(grow_px))  # the outline at theta = 0, pivot at 0
+        return np.column_stack([self.pivot_x_px + c * local[:, 0] - s * local[:, 1],
+                                self.pivot_y_px + s * local[:, 0] + c * local[:, 1]])
 
     def signed_distance(self, theta: float, x: np.ndarray, y: np.ndarray
                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -159,11 +153,36 @@ class Blade:
 
     def visible(self, theta: float, shape: tuple[int, int], *, min_fraction: float = 0.3) -> bool:
         """Whether at least `min_fraction` of the blade axis lies in the image."""
-        r = np.linspace(self.hub_px, self.tip_px, 32)
+        r = _axis_samples(self.hub_px, self.tip_px)
         x = self.pivot_x_px + r * math.cos(theta)
         y = self.pivot_y_px + r * math.sin(theta)
         inside = (x >= 0) & (x <= shape[1] - 1) & (y >= 0) & (y <= shape[0] - 1)
         return bool(inside.mean() >= min_fraction)
+
+
+@lru_cache(maxsize=256)
+def _local_outline(blade: Blade, grow_px: float) -> np.ndarray:
+    """The outline of `blade` at angle 0 about a pivot at the origin, grown by `grow_px`.
+
+    Shape (4, 2), px; the order of :meth:`Blade.corners`, which rotates it
+    (read-only, cached per blade and growth).
+    """
+    n = 1.0 if blade.omega_rad_s >= 0 else -1.0  # unit normal (0, n) of the axis (1, 0)
+    h = blade.half_width_px
+    poly = np.array([[blade.hub_px, n * h], [blade.tip_px, n * h],
+                     [blade.tip_px - blade.tip_bevel_px, -n * h], [blade.hub_px, -n * h]])
+    if grow_px:
+        poly = _offset_convex(poly, grow_px)
+    poly.flags.writeable = False
+    return poly
+
+
+@lru_cache(maxsize=64)
+def _axis_samples(hub_px: float, tip_px: float) -> np.ndarray:
+    """32 radii from hub to tip, px (read-only, cached)."""
+    r = np.linspace(hub_px, tip_px, 32)
+    r.flags.writeable = False
+    return r
 
 
 def _signed_distance_numpy(poly: np.ndarray, x: np.ndarray, y: np.ndarray

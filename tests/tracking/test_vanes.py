@@ -37,6 +37,16 @@ def test_signed_distance_of_the_blade_outline():
     grown = bev.corners(0.0, grow_px=1.0)
     dg, _, _ = bev.signed_distance(0.0, grown[:, 0], grown[:, 1])
     assert np.all(dg >= 1.0 - 1e-9)
+    # at any angle and pivot: corner = pivot + r (cos, sin) + side h (-sin, cos)
+    moved = Blade(vane=5, pivot_x_px=7.0, pivot_y_px=-3.0, hub_px=10.0, tip_px=50.0,
+                  half_width_px=4.0, tip_bevel_px=6.0, omega_rad_s=-1.0)
+    d_, n_ = np.array([c, s]), -np.array([-s, c])  # omega < 0: leading side is -n
+    expect = [np.array([7.0, -3.0]) + r * d_ + side * 4.0 * n_
+              for r, side in ((10, 1), (50, 1), (44, -1), (10, -1))]
+    np.testing.assert_allclose(moved.corners(th), expect, atol=1e-12)
+    grown = moved.corners(th, grow_px=1.5)
+    dg, _, _ = moved.signed_distance(th, grown[:, 0], grown[:, 1])
+    assert np.all(dg >= 1.5 - 1e-9)
 
 
 def test_blade_angle_per_frame_at_snr10():
