@@ -189,6 +189,17 @@ def _ulp(t):  # pragma: no cover - jitted
 
 
 @numba.njit(cache=True)
+def _stage(c, t, h, y, A, C, K, s, dy):  # pragma: no cover - jitted
+    """``K[s] = f(t + C[s] h, y + h sum_l A[s, l] K[l])`` (scipy's stage update)."""
+    for j in range(y.size):
+        acc = 0.0
+        for l in range(s):
+            acc += K[l, j] * A[s, l]
+        dy[j] = y[j] + acc * h
+    _ydot(c, t + C[s] * h, dy, K[s])
+
+
+@numba.njit(cache=True)
 def _rk_stages(c, t, y, f, h, A, B, C, K, y_new, dy):  # pragma: no cover - jitted
     """scipy's ``rk_step`` for the first 12 stages; ``K[12] = f(t + h, y_new)``."""
     ns = B.size
@@ -196,12 +207,7 @@ def _rk_stages(c, t, y, f, h, A, B, C, K, y_new, dy):  # pragma: no cover - jitt
     for j in range(m):
         K[0, j] = f[j]
     for s in range(1, ns):
-        for j in range(m):
-            acc = 0.0
-            for l in range(s):
-                acc += K[l, j] * A[s, l]
-            dy[j] = y[j] + acc * h
-        _ydot(c, t + C[s] * h, dy, K[s])
+        _stage(c, t, h, y, A, C, K, s, dy)
     for j in range(m):
         acc = 0.0
         for l in range(ns):
@@ -268,12 +274,7 @@ def dop853_dense(c, t_old, h, y_old, y, f_old, f, A, C, D, K, F, dy):  # pragma:
     """scipy's ``DOP853._dense_output_impl``: 3 extra stages into ``K[13:16]``, then ``F (7, m)``."""
     m = y.size
     for s in range(13, 16):
-        for j in range(m):
-            acc = 0.0
-            for l in range(s):
-                acc += K[l, j] * A[s, l]
-            dy[j] = y_old[j] + acc * h
-        _ydot(c, t_old + C[s] * h, dy, K[s])
+        _stage(c, t_old, h, y_old, A, C, K, s, dy)
     for j in range(m):
         delta = y[j] - y_old[j]
         F[0, j] = delta

@@ -22,6 +22,8 @@ from simulator._system import ForceComponent
 from simulator.integrators._base import NewtonMonitor, hermite5_numpy
 from simulator.integrators._compiled import hermite5
 
+from _differences import force_differences
+
 
 def _model(rng, *, ne=5, speed=4.0, ramp=0.05, components=None):
     l = 0.2
@@ -106,16 +108,7 @@ def test_banded_iteration_matrix_matches_central_differences_of_the_compiled_for
         assemble_iteration_band(core.data, stiff, damp, np.zeros((1, 1)), np.full((1, 1), ck),
                                 np.full((1, 1), cd), ab, kl, ku)
         mats[name] = _band_to_dense(ab, kl, ku, m.n)
-    h = 1e-7
-    for which, mat in mats.items():
-        fd = np.zeros_like(mat)
-        for j in range(m.n):
-            d = np.zeros(m.n)
-            d[j] = h
-            if which == "q":
-                fd[:, j] = (m.force(t, q + d, v) - m.force(t, q - d, v)) / (2 * h)
-            else:
-                fd[:, j] = (m.force(t, q, v + d) - m.force(t, q, v - d)) / (2 * h)
+    for mat, fd in zip((mats["q"], mats["v"]), force_differences(m, t, q, v)):
         np.testing.assert_allclose(mat, fd, rtol=0, atol=2e-6 * abs(fd).max())
     kq, kv = m.jacobians(t, q, v)   # the sparse API gives the same matrices
     np.testing.assert_allclose(kq.toarray(), mats["q"], rtol=0, atol=1e-12 * abs(mats["q"]).max())

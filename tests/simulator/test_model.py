@@ -8,6 +8,8 @@ from simulator._loads import EndTension, Gravity, HarmonicMotion, Restraint, Tra
 from simulator._model import FilamentModel, solve_static
 from simulator._system import ForceComponent, MechanicalSystem
 
+from _differences import force_differences
+
 
 def _model(rng, *, ne=5, method="eliminate", speed=0.0, ramp=0.0, motions=True, components=(),
            gravity=True):
@@ -66,16 +68,7 @@ def test_jacobians_match_central_differences(speed, ramp):
     t = 0.02
     q, v = _state(m, rng, t)
     kq, kv = m.jacobians(t, q, v)
-    h = 1e-7
-    for which, mat in (("q", kq.toarray()), ("v", kv.toarray())):
-        fd = np.zeros_like(mat)
-        for j in range(m.n):
-            d = np.zeros(m.n)
-            d[j] = h
-            if which == "q":
-                fd[:, j] = (m.force(t, q + d, v) - m.force(t, q - d, v)) / (2 * h)
-            else:
-                fd[:, j] = (m.force(t, q, v + d) - m.force(t, q, v - d)) / (2 * h)
+    for mat, fd in zip((kq.toarray(), kv.toarray()), force_differences(m, t, q, v)):
         np.testing.assert_allclose(mat, fd, rtol=0, atol=2e-6 * abs(fd).max())
     if speed:
         asym = kv.toarray() - kv.toarray().T
