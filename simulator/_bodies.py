@@ -33,6 +33,7 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
+from . import _contact_kernels as K
 from ._contact import CoulombFriction, NormalLaw
 from ._geometry import (ArcTarget, PointTarget, SegmentsTarget, boxes_overlap, closest_on_elements,
                         closest_on_elements_fast, element_aabbs)
@@ -46,6 +47,37 @@ _MARGIN_M = 2e-3
 
 
 @dataclass(frozen=True)
+class RigidMotion:
+    """Velocity field of a rigid body surface: ``v(P) = u + w x (P - o)``.
+
+    Attributes
+    ----------
+    u : ndarray of shape (3,)
+        Velocity of the point ``o`` [m/s].
+    w : ndarray of shape (3,)
+        Angular velocity [rad/s].
+    o : ndarray of shape (3,)
+        Reference point [m].
+    """
+
+    u: np.ndarray
+    w: np.ndarray
+    o: np.ndarray
+
+    def __call__(self, points: np.ndarray) -> np.ndarray:
+        """Velocities (k, 3) [m/s] at `points` (k, 3) [m]."""
+        return self.u + np.cross(self.w[None], points - self.o)
+
+
+_ZERO3 = np.zeros(3)
+_EVERYWHERE = (np.full(3, -np.inf), np.full(3, np.inf))
+
+
+def _still() -> RigidMotion:
+    return RigidMotion(_ZERO3, _ZERO3, _ZERO3)
+
+
+@dataclass(frozen=True)
 class Shape:
     """One piece of body geometry at one instant.
 
@@ -56,8 +88,10 @@ class Shape:
     target : PointTarget or SegmentsTarget or ArcTarget
     radius_m : float
         Thickness offset (edge half thickness, cylinder radius, eyelet bore radius) [m].
-    velocity : callable
-        ``velocity(points (k, 3)) -> (k, 3)`` surface velocity [m/s] at contact points.
+    velocity : RigidMotion or callable
+        ``velocity(points (k, 3)) -> (k, 3)`` surface velocity [m/s] at contact points;
+        a :class:`RigidMotion` (with a point or segments target) lets the body be
+        evaluated by the compiled kernels.
     inside : bool
         The filament is inside the bore (eyelet) rather than outside the body.
     axis : ndarray of shape (3,) or None
@@ -70,6 +104,34 @@ class Shape:
     velocity: Callable[[np.ndarray], np.ndarray]
     inside: bool = False
     axis: np.ndarray | None = None
+
+
+def frame_from_shapes(shapes: Sequence[Shape]) -> K.Frame | None:
+    """The :class:`~simulator._contact_kernels.Frame` of `shapes`, or None if one of them is
+    not compiled (an arc target or a velocity that is not a :class:`RigidMotion`)."""
+    segs, ranges, rows = [], [], []
+    m = 0
+    for sh in shapes:
+        tg = sh.target
+        if not isinstance(sh.velocity, RigidMotion):
+            return None
+        if isinstance(tg, SegmentsTarget):
+            seg = np.concatenate([tg.A, tg.B], axis=1)
+        elif isinstance(tg, PointTarget):
+            seg = np.concatenate([tg.p, tg.p])[None]
+        else:
+            return None
+        lo, hi = tg.aabb()
+        axis = sh.axis if sh.inside else _ZERO3
+        v = sh.velocity
+        rows.append(np.concatenate([[sh.radius_m, float(sh.inside)], axis, v.u, v.w, v.o, lo, hi]))
+        segs.append(seg)
+        ranges.append((m, m + len(seg)))
+        m += len(seg)
+    if not rows:
+        return K.Frame(np.zeros((0, 6)), np.zeros((0, 2), np.int64), np.zeros((0, K.SH_SIZE)), ())
+    return K.Frame(np.concatenate(segs), np.asarray(ranges, np.int64), np.stack(rows),
+                   tuple(sh.label for sh in shapes))
 
 
 @dataclass(frozen=True)
@@ -85,6 +147,25 @@ class _Hits:
     contact: np.ndarray      # surface points (k, 3)
     shape: Shape
     param: np.ndarray        # body parameter at the nearest point (arc length along a polyline/arc)
+
+
+@dataclass(frozen=True)
+class _Contacts:
+    """The contact points of one body at one state (either evaluation path).
+
+    ``rows`` (k, ``_contact_kernels.N_COLS``) as laid out by the ``COL_*``
+    columns; ``labels[owners[p]]`` is the body name of point ``p``;
+    ``dissipated`` the dissipated power [W]; ``nearest`` holds ``(label, gap_m,
+    element, xi)`` per queried shape (element -1: none; filled when recording).
+    """
+
+    rows: np.ndarray
+    elements: np.ndarray
+    owners: np.ndarray
+    labels: tuple
+    speed: float
+    dissipated: float
+    nearest: tuple = ()
 
 
 def _element_boxes(model, x: np.ndarray):
@@ -122,11 +203,26 @@ class ContactBody(ForceComponent):
     law : NormalLaw
     friction : CoulombFriction or None
 
+    Two evaluation paths give the same contact points to rounding: the compiled one
+    (``simulator._contact_kernels``: one kernel call per body and state does the
+    broad phase, the nearest points, the laws and the nodal loads) when
+    :attr:`compiled` is true and the geometry (points and polylines with a
+    :class:`RigidMotion`) and the laws (the registered normal laws, constant or
+    linear-fit ``mu``) are of the compiled kinds; otherwise the NumPy path
+    (:meth:`_detect`, :meth:`_forces`), which stays the reference.
+
+    One evaluation serves every call at the same ``(t, x, xd)`` (force, Jacobian,
+    power); the body geometry is built once per ``t`` (once for static bodies).
+
     Work counters: ``n_narrow`` (element narrow-phase queries), ``n_evaluations``
     (contact evaluations that were not served from the one-state cache).
     """
 
     table = "contacts"
+    #: use the compiled kernels where possible (False: always the NumPy reference path)
+    compiled = True
+    #: the geometry does not depend on time (the frame is built once)
+    static = False
 
     def __init__(self, law: NormalLaw, friction: CoulombFriction | None) -> None:
         self.law = law
@@ -142,11 +238,32 @@ class ContactBody(ForceComponent):
         self.n_evaluations = 0
         self._cache_key = None
         self._cache = None
+        self._frame_t: float | None = None
+        self._frame_val: K.Frame | None = None
+        self._law_k = K.law_parameters(self.law)
+        self._fric_k = K.friction_parameters(self.friction)
 
     def shapes(self, t: float, box: tuple[np.ndarray, np.ndarray]) -> Sequence[Shape]:
         """Body geometry at time `t`; bodies may omit parts outside `box` (the padded
         bounding box of the whole filament, ``(lo, hi)`` [m])."""
         raise NotImplementedError
+
+    def frame(self, t: float) -> K.Frame | None:
+        """All of the geometry at `t` as a compiled frame (None: not compilable).
+
+        Default: :func:`frame_from_shapes` of ``shapes(t, everywhere)``; a body may
+        build it directly, in the same shape order.
+        """
+        return frame_from_shapes(self.shapes(t, _EVERYWHERE))
+
+    def _compiled_frame(self, t: float) -> K.Frame | None:
+        if not self.compiled or self._law_k is None or self._fric_k is None:
+            return None
+        t = float(t)
+        if self._frame_t != t and not (self.static and self._frame_t is not None):
+            self._frame_val = self.frame(t)
+            self._frame_t = t
+        return self._frame_val
 
     # ------------------------------------------------------------------ detection
     def _detect(self, t: float, x: np.ndarray, *, all_elements: bool = False) -> list[_Hits]:
@@ -155,7 +272,7 @@ class ContactBody(ForceComponent):
         pad = self.r_f + _MARGIN_M
         box = (lo.min(axis=0) - pad, hi.max(axis=0) + pad)
         if all_elements:           # recording: report the gap of every body, however far
-            box = (np.full(3, -np.inf), np.full(3, np.inf))
+            box = _EVERYWHERE
         for shape in self.shapes(t, box):
             if all_elements:
                 idx = np.arange(self.ne)
@@ -228,86 +345,99 @@ class ContactBody(ForceComponent):
                     speed=speed, inside=inside, v_rel=v_rel, delta_dot=delta_dot, delta=delta, tb=tb,
                     owner=owner, labels=[h.label for h, _ in parts])
 
-    def _all(self, t, x, xd):
+    def _pack(self, c) -> np.ndarray:
+        """Contact rows (k, N_COLS) of a :meth:`_forces` result (the NumPy path)."""
+        k = c["el"].size
+        rows = np.zeros((k, K.N_COLS))
+        rows[:, K.COL_XI] = c["xi"]
+        rows[:, K.COL_N:K.COL_N + 3] = c["n"]
+        rows[:, K.COL_F], rows[:, K.COL_FD], rows[:, K.COL_FV] = c["f"], c["fd"], c["fv"]
+        rows[:, K.COL_LOAD:K.COL_LOAD + 3] = c["F"]
+        rows[:, K.COL_FT:K.COL_FT + 3] = c["ft"]
+        if c["fric"] is not None:
+            rows[:, K.COL_DFT_DV:K.COL_DFT_DV + 9] = c["fric"][0].reshape(k, 9)
+            rows[:, K.COL_DFT_DFN:K.COL_DFT_DFN + 3] = c["fric"][1]
+        rows[:, K.COL_DIST] = c["dist"]
+        rows[:, K.COL_INSIDE] = c["inside"]
+        rows[:, K.COL_TB:K.COL_TB + 3] = c["tb"]
+        rows[:, K.COL_SLOPE:K.COL_SLOPE + 3] = c["kin"].slope
+        rows[:, K.COL_VREL:K.COL_VREL + 3] = c["v_rel"]
+        rows[:, K.COL_DELTA], rows[:, K.COL_DELTA_DOT] = c["delta"], c["delta_dot"]
+        rows[:, K.COL_ELASTIC] = self.law.evaluate(c["delta"], np.zeros_like(c["delta"]))[0]
+        n0 = self.model.shape_functions(c["xi"])[0]
+        rows[:, K.COL_NODAL:] = (n0[:, :, None] * c["F"][:, None, :]).reshape(k, 12)
+        return rows
+
+    def _evaluate(self, t: float, x: np.ndarray, xd: np.ndarray, *, record: bool = False) -> _Contacts:
+        """The contact points at one state, by the compiled path if possible."""
+        speed = self.model.transport(t)[0]
+        frame = self._compiled_frame(t)
+        if frame is None:
+            hits = self._detect(t, x, all_elements=record)
+            nearest = tuple(_nearest_of(h) for h in hits)
+            c = self._forces(t, x, xd, hits)
+            if c is None:
+                return _Contacts(np.zeros((0, K.N_COLS)), np.zeros(0, int), np.zeros(0, int), (), speed, 0.0,
+                                 nearest)
+            rows = self._pack(c)
+            diss = float(np.sum((rows[:, K.COL_F] - rows[:, K.COL_ELASTIC]) * rows[:, K.COL_DELTA_DOT]))
+            diss -= float(np.sum(np.einsum("ki,ki->k", c["ft"], c["v_rel"])))
+            return _Contacts(rows, c["el"], c["owner"], tuple(c["labels"]), speed, diss, nearest)
+        rows, el, owners, best, n_narrow, n_clamped, first, diss = K.evaluate_frame(
+            frame, x, xd, n_elements=self.ne, length_m=self.l, radius_m=self.r_f, speed_m_s=speed,
+            margin_m=_MARGIN_M, law=self._law_k, friction=self._fric_k, all_elements=record)
+        self.n_narrow += n_narrow
+        if n_clamped:
+            self.friction.mu.count_clamped(n_clamped, first)
+        nearest = tuple((label, b[0], int(b[1]), b[2]) for label, b in zip(frame.labels, best)) if record else ()
+        return _Contacts(rows, el, owners, frame.labels, speed, diss, nearest)
+
+    def _all(self, t, x, xd) -> _Contacts:
         key = (float(t), x.tobytes(), xd.tobytes())
         if key != self._cache_key:
             self.n_evaluations += 1
-            self._cache = self._forces(t, x, xd, self._detect(t, x))
+            self._cache = self._evaluate(t, x, xd)
             self._cache_key = key
         return self._cache
 
     # ------------------------------------------------------------- ForceComponent
     def add_force(self, t, q, v, Q) -> None:
         c = self._all(t, q, v)
-        if c is not None:
-            self.model.add_point_forces(Q, c["el"], c["xi"], c["F"])
+        if c.elements.size:
+            np.add.at(Q, (6 * c.elements[:, None] + _DOF12).ravel(), c.rows[:, K.COL_NODAL:].ravel())
 
     def add_jacobians(self, t, q, v, acc) -> bool:
         c = self._all(t, q, v)
-        if c is None:
+        k = c.elements.size
+        if k == 0:
             return True
-        k = c["el"].size
-        n, f = c["n"], c["f"]
-        nn = np.einsum("ki,kj->kij", n, n)
-        eye = np.eye(3)[None]
-        sgn = np.where(c["inside"], -1.0, 1.0)
-        # geometric stiffness: n turns only about the directions the nearest points cannot
-        # slide along (the filament tangent t and the body tangent tb)
-        slope = c["kin"].slope
-        sn = np.linalg.norm(slope, axis=1)
-        tf = slope / sn[:, None]
-        bvec = np.cross(n, tf)
-        bn = np.linalg.norm(bvec, axis=1)
-        bvec = bvec / np.maximum(bn, 1e-300)[:, None]
-        w_geo = sgn * f / c["dist"] * (1.0 - np.einsum("ki,ki->k", bvec, c["tb"]) ** 2)
-        Kr = -c["fd"][:, None, None] * nn + w_geo[:, None, None] * np.einsum("ki,kj->kij", bvec, bvec)
-        Cv = -c["fv"][:, None, None] * nn
-        Ks = np.zeros((k, 3, 3))
-        if c["fric"] is not None:
-            dft_dv, dft_dfn = c["fric"]
-            dvt = np.einsum("kij,kjl->kil", dft_dv, eye - nn)
-            Kr = Kr + np.einsum("ki,kj->kij", dft_dfn, -c["fd"][:, None] * n)
-            Cv = Cv + dvt + np.einsum("ki,kj->kij", dft_dfn, -c["fv"][:, None] * n)
-            Ks = c["speed"] * dvt          # the material velocity depends on the slope
-        shp = self.model.shape_functions(c["xi"])
-        N0, N1 = shp[0], shp[1]
-        dofs = c["kin"].dofs.reshape(k, 4, 3)
+        blocks = K.jacobian_blocks if self.compiled else K.jacobian_blocks_numpy
+        kq, kv = blocks(c.rows, self.l, c.speed, self.friction is not None)
+        dofs = (6 * c.elements[:, None] + _DOF12).reshape(k, 4, 3)
         rows = np.broadcast_to(dofs[:, :, :, None, None], (k, 4, 3, 4, 3))
         cols = np.broadcast_to(dofs[:, None, None, :, :], (k, 4, 3, 4, 3))
-        kq = np.einsum("ka,kb,kij->kaibj", N0, N0, Kr) + np.einsum("ka,kb,kij->kaibj", N0, N1, Ks)
-        # the load slides along the element: xi moves by -t.dr / (l |r'|) (dN/dxi = l dN/dx)
-        dxi = -tf / (self.l * sn)[:, None]
-        kq += np.einsum("ka,ki,kj,kb->kaibj", N1 * self.l, c["F"], dxi, N0)
-        kv = np.einsum("ka,kb,kij->kaibj", N0, N0, Cv)
         acc.add_q(rows, cols, kq)
         acc.add_v(rows, cols, kv)
         return True
 
     def power(self, t, q, v) -> Mapping[str, float]:
         """Dissipated power [W]: the damping part of the normal force and friction."""
-        c = self._all(t, q, v)
-        if c is None:
-            return {"dissipated": 0.0}
-        elastic = self.law.evaluate(c["delta"], np.zeros_like(c["delta"]))[0]
-        diss = float(np.sum((c["f"] - elastic) * c["delta_dot"]))
-        diss -= float(np.sum(np.einsum("ki,ki->k", c["ft"], c["v_rel"])))
-        return {"dissipated": diss}
+        return {"dissipated": self._all(t, q, v).dissipated}
 
     def record(self, t, q, v) -> list[dict]:
-        hits = self._detect(t, q, all_elements=True)
-        c = self._forces(t, q, v, hits)
+        c = self._evaluate(t, q, v, record=True)
+        point_labels = [c.labels[o] for o in c.owners]
         rows = []
-        for h in hits:
-            normal = friction = 0.0
-            if c is not None and h.label in c["labels"]:
-                mine = c["owner"] == c["labels"].index(h.label)
-                normal = float(np.sum(c["f"][mine]))
-                friction = float(np.sum(np.linalg.norm(c["ft"][mine], axis=1)))
-            i = int(np.argmin(h.gap)) if h.gap.size else None
-            rows.append({"t_s": float(t), "body": h.label, "normal_N": normal, "friction_N": friction,
-                         "gap_m": float(h.gap[i]) if i is not None else math.inf,
-                         "s_m": float((h.element[i] + h.xi[i]) * self.l) if i is not None else math.nan})
-        seen = {h.label for h in hits}
+        for label, gap, element, xi in c.nearest:
+            mine = np.array([lb == label for lb in point_labels], dtype=bool)
+            normal = float(np.sum(c.rows[mine, K.COL_F])) if mine.any() else 0.0
+            friction = float(np.sum(np.linalg.norm(c.rows[mine, K.COL_FT:K.COL_FT + 3], axis=1))) \
+                if mine.any() else 0.0
+            found = element >= 0
+            rows.append({"t_s": float(t), "body": label, "normal_N": normal, "friction_N": friction,
+                         "gap_m": float(gap) if found else math.inf,
+                         "s_m": float((element + xi) * self.l) if found else math.nan})
+        seen = {row["body"] for row in rows}
         for label in self.labels:
             if label not in seen:
                 rows.append({"t_s": float(t), "body": label, "normal_N": 0.0, "friction_N": 0.0,
@@ -315,8 +445,15 @@ class ContactBody(ForceComponent):
         return rows
 
 
-def _constant_velocity(vel: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
-    return lambda P: np.broadcast_to(vel, (len(P), 3))
+_DOF12 = np.arange(12)
+
+
+def _nearest_of(h: _Hits) -> tuple:
+    """``(label, gap, element, xi)`` of the nearest point of one shape's hits (element -1 if none)."""
+    if not h.gap.size:
+        return h.label, math.inf, -1, 0.0
+    i = int(np.argmin(h.gap))
+    return h.label, float(h.gap[i]), int(h.element[i]), float(h.xi[i])
 
 
 class Eyelet(ContactBody):
@@ -338,14 +475,15 @@ class Eyelet(ContactBody):
         self.w = 2 * math.pi * float(frequency_hz)
         self.name = name
         self.labels = (name,)
+        self.static = not (np.any(self.amp) and self.w)
 
     def position(self, t: float) -> np.ndarray:
         return self.centre + self.amp * math.sin(self.w * t)
 
     def shapes(self, t, box):
         vel = self.amp * self.w * math.cos(self.w * t)
-        return [Shape(self.name, PointTarget(self.position(t)), self.bore, _constant_velocity(vel), True,
-                      self.axis)]
+        return [Shape(self.name, PointTarget(self.position(t)), self.bore, RigidMotion(vel, _ZERO3, _ZERO3),
+                      True, self.axis)]
 
 
 class ContactRoller(ContactBody):
@@ -364,6 +502,8 @@ class ContactRoller(ContactBody):
         the surface moves with the filament material where it is nearest to
         Node 1 (a roller driven without slip by the filament/package).
     """
+
+    static = True
 
     def __init__(self, law, friction, *, centre_m, axis, radius_m: float, length_m: float,
                  surface_speed_m_s: float, name: str) -> None:
@@ -386,12 +526,10 @@ class ContactRoller(ContactBody):
         radial = rel - (rel @ self.axis) * self.axis
         sense = np.sign(np.cross(self.axis, radial) @ flow) or 1.0
         self.omega = sense * self.surface_speed / self.radius
-
-    def velocity(self, P: np.ndarray) -> np.ndarray:
-        return self.omega * np.cross(self.axis[None], P - self.centre)
+        self.motion = RigidMotion(_ZERO3, self.omega * self.axis, self.centre)
 
     def shapes(self, t, box):
-        return [Shape(self.name, self.target, self.radius, self.velocity)]
+        return [Shape(self.name, self.target, self.radius, self.motion)]
 
 
 class Traverse(ContactBody):
@@ -426,7 +564,22 @@ class Traverse(ContactBody):
             for sgn, label in ((1.0, "slot_1"), (-1.0, "slot_2")):
                 y = g.y_path_m + sgn * off
                 seg = SegmentsTarget([[-half, y, z] for z in zs], [[half, y, z] for z in zs])
-                self.slots.append(Shape(label, seg, self.slot_edge, _constant_velocity(np.zeros(3))))
+                self.slots.append(Shape(label, seg, self.slot_edge, _still()))
+        self._slot_frame = frame_from_shapes(self.slots)
+        self._template = self._frame_template()
+
+    def _vanes(self, rotor, t: float):
+        """Vane angles (n,) [rad], blade vertices (n, p, 3) [m] and surface motion of all
+        vanes of `rotor` at `t` (the one description of the vane geometry)."""
+        blade = rotor.blade
+        phis = rotor.vane_angles(t)
+        c, s_ = np.cos(phis)[:, None], np.sin(phis)[:, None]
+        u, w = blade.points_uw[:, 0][None], blade.points_uw[:, 1][None]
+        px = rotor.pivot[0] + u * c - w * s_
+        py = rotor.pivot[1] + u * s_ + w * c
+        pts = np.stack([px, py, np.full(px.shape, rotor.pivot[2])], axis=2)
+        motion = RigidMotion(_ZERO3, np.array([0.0, 0.0, rotor.omega_rad_s * rotor.clock(t)[1]]), rotor.pivot)
+        return phis, pts, motion
 
     def shapes(self, t, box):
         out = list(self.slots)
@@ -434,28 +587,60 @@ class Traverse(ContactBody):
         for rotor in self.geometry.rotors:
             blade = rotor.blade
             r_out = blade.edge_radius_m
-            phis = rotor.vane_angles(t)
+            phis, pts, motion = self._vanes(rotor, t)
             # blade ends at every vane angle at once; skip vanes whose box misses the filament's
-            c, s_ = np.cos(phis)[:, None], np.sin(phis)[:, None]
-            u, w = blade.points_uw[:, 0][None], blade.points_uw[:, 1][None]
-            px = rotor.pivot[0] + u * c - w * s_
-            py = rotor.pivot[1] + u * s_ + w * c
             for k, phi in enumerate(phis):
-                if (px[k].max() + r_out < lo[0] or px[k].min() - r_out > hi[0] or
-                        py[k].max() + r_out < lo[1] or py[k].min() - r_out > hi[1] or
+                px, py = pts[k, :, 0], pts[k, :, 1]
+                if (px.max() + r_out < lo[0] or px.min() - r_out > hi[0] or
+                        py.max() + r_out < lo[1] or py.min() - r_out > hi[1] or
                         rotor.pivot[2] + r_out < lo[2] or rotor.pivot[2] - r_out > hi[2]):
                     continue
                 if blade.arc is None:
-                    pts = np.stack([px[k], py[k], np.full(px.shape[1], rotor.pivot[2])], axis=1)
-                    target = SegmentsTarget.polyline(pts)
+                    target = SegmentsTarget.polyline(pts[k])
                 else:
                     uc, wc, R, a0, a1 = blade.arc
                     cen = rotor.to_world(np.array([[uc, wc]]), float(phi))[0]
                     cs, sn = math.cos(phi), math.sin(phi)
                     target = ArcTarget(cen, R, [cs, sn, 0.0], [-sn, cs, 0.0], a0, a1)
-                out.append(Shape(f"vane_{rotor.name}{k + 1}", target, blade.edge_radius_m,
-                                 lambda P, rotor=rotor: rotor.world_velocity(P, t)))
+                out.append(Shape(f"vane_{rotor.name}{k + 1}", target, blade.edge_radius_m, motion))
         return out
+
+    def frame(self, t):
+        """:func:`frame_from_shapes` of ``shapes(t, everywhere)``, with the vane rows written by
+        one kernel per rotor into a copy of the time-independent rows (None for arc blades)."""
+        if self._template is None:
+            return None
+        seg, ranges, shp, labels = self._template
+        seg, shp = seg.copy(), shp.copy()
+        j, g = len(self._slot_frame.segments), len(self._slot_frame.labels)
+        for rotor in self.geometry.rotors:
+            uw = rotor.blade.points_uw
+            K.place_vanes(rotor.vane_angles(t), uw, rotor.pivot, rotor.omega_rad_s * rotor.clock(t)[1],
+                          seg, shp, j, g)
+            j += rotor.n_vanes * (len(uw) - 1)
+            g += rotor.n_vanes
+        return K.Frame(seg, ranges, shp, labels)
+
+    def _frame_template(self):
+        """Time-independent part of :meth:`frame` (slots; vane radii, pivots; ranges; labels)."""
+        rotors = self.geometry.rotors
+        if any(r.blade.arc is not None for r in rotors):
+            return None
+        segs, ranges, rows = [self._slot_frame.segments], [self._slot_frame.ranges], [self._slot_frame.shapes]
+        labels = self._slot_frame.labels
+        m = len(self._slot_frame.segments)
+        for rotor in rotors:
+            n, p = rotor.n_vanes, len(rotor.blade.points_uw)
+            segs.append(np.zeros((n * (p - 1), 6)))
+            start = m + (p - 1) * np.arange(n)
+            ranges.append(np.stack([start, start + p - 1], axis=1))
+            m += n * (p - 1)
+            row = np.zeros(K.SH_SIZE)
+            row[K.SH_RADIUS] = rotor.blade.edge_radius_m
+            row[K.SH_O:K.SH_O + 3] = rotor.pivot
+            rows.append(np.tile(row, (n, 1)))
+            labels += tuple(f"vane_{rotor.name}{k + 1}" for k in range(n))
+        return (np.concatenate(segs), np.concatenate(ranges).astype(np.int64), np.concatenate(rows), labels)
 
 
 class VanePoses(ForceComponent):

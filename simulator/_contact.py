@@ -286,17 +286,24 @@ class LinearMu(MuLaw):
         outside = clipped != speed
         n_out = int(np.count_nonzero(outside))
         if n_out:
-            self.n_extrapolated += n_out
-            if not self._warned:
-                self._warned = True
-                warnings.warn(
-                    f"sliding speed {float(speed[outside][0]):.4g} m/s is outside the measured "
-                    f"friction range [{self.v_min_m_s:.4g}, {self.v_max_m_s:.4g}] m/s"
-                    f"{' of ' + self.source if self.source else ''}; mu is clamped at the range end",
-                    FrictionExtrapolationWarning, stacklevel=3)
+            self.count_clamped(n_out, float(speed[outside][0]))
         mu = self.mu0 + self.slope_s_m * clipped
         dmu = np.where(outside, 0.0, self.slope_s_m)
         return mu, dmu
+
+    def count_clamped(self, n_out: int, first_speed: float) -> None:
+        """Book `n_out` clamped evaluations (the first at `first_speed` [m/s]); warn once.
+
+        Also called by the compiled contact evaluation, which clamps in the kernel.
+        """
+        self.n_extrapolated += n_out
+        if not self._warned:
+            self._warned = True
+            warnings.warn(
+                f"sliding speed {first_speed:.4g} m/s is outside the measured "
+                f"friction range [{self.v_min_m_s:.4g}, {self.v_max_m_s:.4g}] m/s"
+                f"{' of ' + self.source if self.source else ''}; mu is clamped at the range end",
+                FrictionExtrapolationWarning, stacklevel=4)
 
     def describe(self) -> dict:
         return {"kind": "linear_fit", "mu0": self.mu0, "slope_s_m": self.slope_s_m,

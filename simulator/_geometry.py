@@ -311,135 +311,157 @@ def closest_on_elements(E: np.ndarray, l, target, *, elements: np.ndarray | None
 
 import numba as _nb  # noqa: E402  (declared dependency; the numpy path above stays the reference)
 
+#: layout of the result row of :func:`_closest_element`
+CP_XI, CP_R, CP_C, CP_DIST, CP_PARAM, CP_SEGMENT, CP_S = 0, 1, 4, 7, 8, 9, 10
+CP_SIZE = 11
 
-def _segments_kernel_py(E, l, A, B, n_samples, n_newton, out_xi, out_r, out_c, out_d, out_p):
-    """Nearest point of each element in `E` (k, 4, 3) to the segments A[m] -> B[m] (m, 3).
+
+def _closest_element_py(Ee, l, A, B, n_samples, n_newton, res):
+    """Nearest point of one element `Ee` (4, 3) to the segments A[m] -> B[m] (m, 3).
 
     Same algorithm as :func:`closest_on_elements` (samples, two best local minima,
-    bracketed Newton with the target's tangent projector), written as scalar loops.
+    bracketed Newton with the target's tangent projector), written as scalar loops;
+    a point target is a segment with ``A == B``. Writes ``res`` (:data:`CP_SIZE`,):
+    ``xi``, ``r`` (3), ``c`` (3), distance, arc length along the segments, index of
+    the nearest segment and the segment parameter ``s`` in [0, 1] there.
     """
-    k = E.shape[0]
     m = A.shape[0]
     h = 1.0 / (n_samples - 1)
-    for e in range(k):
-        best_val = np.empty(2)
-        best_xi = np.empty(2)
-        best_val[:] = 1e300
-        best_xi[:] = 0.0
-        prev2 = 1e300
-        prev = 1e300
-        for si in range(n_samples + 1):
-            if si < n_samples:
-                xi = si * h
-                x2 = xi * xi
-                x3 = x2 * xi
-                n1, n2, n3, n4 = 1 - 3 * x2 + 2 * x3, l * (xi - 2 * x2 + x3), 3 * x2 - 2 * x3, l * (x3 - x2)
-                d2min = 1e300
-                for j in range(m):
-                    dx = B[j, 0] - A[j, 0]
-                    dy = B[j, 1] - A[j, 1]
-                    dz = B[j, 2] - A[j, 2]
-                    rx = n1 * E[e, 0, 0] + n2 * E[e, 1, 0] + n3 * E[e, 2, 0] + n4 * E[e, 3, 0]
-                    ry = n1 * E[e, 0, 1] + n2 * E[e, 1, 1] + n3 * E[e, 2, 1] + n4 * E[e, 3, 1]
-                    rz = n1 * E[e, 0, 2] + n2 * E[e, 1, 2] + n3 * E[e, 2, 2] + n4 * E[e, 3, 2]
-                    ll = dx * dx + dy * dy + dz * dz
-                    s = 0.0
-                    if ll > 0:
-                        s = ((rx - A[j, 0]) * dx + (ry - A[j, 1]) * dy + (rz - A[j, 2]) * dz) / ll
-                        s = min(max(s, 0.0), 1.0)
-                    cx, cy, cz = A[j, 0] + s * dx, A[j, 1] + s * dy, A[j, 2] + s * dz
-                    d2 = (rx - cx) ** 2 + (ry - cy) ** 2 + (rz - cz) ** 2
-                    d2min = min(d2min, d2)
-                cur = d2min
-            else:
-                cur = 1e300
-            # sample si-1 is a local minimum if prev <= prev2 and prev <= cur
-            if si >= 1 and prev <= prev2 and prev <= cur:
-                xi_prev = (si - 1) * h
-                if prev < best_val[0]:
-                    best_val[1], best_xi[1] = best_val[0], best_xi[0]
-                    best_val[0], best_xi[0] = prev, xi_prev
-                elif prev < best_val[1]:
-                    best_val[1], best_xi[1] = prev, xi_prev
-            prev2, prev = prev, cur
-        if best_val[1] >= 1e299:
-            best_xi[1] = best_xi[0]
-        final_d = 1e300
-        for start in range(2):
-            xi = best_xi[start]
-            lo, hi = max(xi - h, 0.0), min(xi + h, 1.0)
-            converged = False
-            for it in range(n_newton + 1):
-                x2 = xi * xi
-                x3 = x2 * xi
-                n1, n2, n3, n4 = 1 - 3 * x2 + 2 * x3, l * (xi - 2 * x2 + x3), 3 * x2 - 2 * x3, l * (x3 - x2)
-                d1, d2_, d3, d4 = -6 * xi + 6 * x2, l * (1 - 4 * xi + 3 * x2), 6 * xi - 6 * x2, l * (3 * x2 - 2 * xi)
-                e1, e2, e3, e4 = -6 + 12 * xi, l * (-4 + 6 * xi), 6 - 12 * xi, l * (6 * xi - 2)
-                r = np.empty(3)
-                r1 = np.empty(3)
-                r2 = np.empty(3)
-                for c in range(3):
-                    r[c] = n1 * E[e, 0, c] + n2 * E[e, 1, c] + n3 * E[e, 2, c] + n4 * E[e, 3, c]
-                    r1[c] = d1 * E[e, 0, c] + d2_ * E[e, 1, c] + d3 * E[e, 2, c] + d4 * E[e, 3, c]
-                    r2[c] = e1 * E[e, 0, c] + e2 * E[e, 1, c] + e3 * E[e, 2, c] + e4 * E[e, 3, c]
-                bd = 1e300
-                bs = 0.0
-                bj = 0
-                for j in range(m):
-                    ll = 0.0
-                    dot = 0.0
-                    for c in range(3):
-                        dc = B[j, c] - A[j, c]
-                        ll += dc * dc
-                        dot += (r[c] - A[j, c]) * dc
-                    s = 0.0
-                    if ll > 0:
-                        s = min(max(dot / ll, 0.0), 1.0)
-                    d2 = 0.0
-                    for c in range(3):
-                        dc = r[c] - (A[j, c] + s * (B[j, c] - A[j, c]))
-                        d2 += dc * dc
-                    if d2 < bd:
-                        bd, bs, bj = d2, s, j
-                cpt = np.empty(3)
-                tan = np.zeros(3)
+    r = np.empty(3)
+    r1 = np.empty(3)
+    r2 = np.empty(3)
+    cpt = np.empty(3)
+    tan = np.empty(3)
+    best_val = np.empty(2)
+    best_xi = np.empty(2)
+    best_val[:] = 1e300
+    best_xi[:] = 0.0
+    prev2 = 1e300
+    prev = 1e300
+    for si in range(n_samples + 1):
+        if si < n_samples:
+            xi = si * h
+            x2 = xi * xi
+            x3 = x2 * xi
+            n1, n2, n3, n4 = 1 - 3 * x2 + 2 * x3, l * (xi - 2 * x2 + x3), 3 * x2 - 2 * x3, l * (x3 - x2)
+            d2min = 1e300
+            for j in range(m):
+                dx = B[j, 0] - A[j, 0]
+                dy = B[j, 1] - A[j, 1]
+                dz = B[j, 2] - A[j, 2]
+                rx = n1 * Ee[0, 0] + n2 * Ee[1, 0] + n3 * Ee[2, 0] + n4 * Ee[3, 0]
+                ry = n1 * Ee[0, 1] + n2 * Ee[1, 1] + n3 * Ee[2, 1] + n4 * Ee[3, 1]
+                rz = n1 * Ee[0, 2] + n2 * Ee[1, 2] + n3 * Ee[2, 2] + n4 * Ee[3, 2]
+                ll = dx * dx + dy * dy + dz * dz
+                s = 0.0
+                if ll > 0:
+                    s = ((rx - A[j, 0]) * dx + (ry - A[j, 1]) * dy + (rz - A[j, 2]) * dz) / ll
+                    s = min(max(s, 0.0), 1.0)
+                cx, cy, cz = A[j, 0] + s * dx, A[j, 1] + s * dy, A[j, 2] + s * dz
+                d2 = (rx - cx) ** 2 + (ry - cy) ** 2 + (rz - cz) ** 2
+                d2min = min(d2min, d2)
+            cur = d2min
+        else:
+            cur = 1e300
+        # sample si-1 is a local minimum if prev <= prev2 and prev <= cur
+        if si >= 1 and prev <= prev2 and prev <= cur:
+            xi_prev = (si - 1) * h
+            if prev < best_val[0]:
+                best_val[1], best_xi[1] = best_val[0], best_xi[0]
+                best_val[0], best_xi[0] = prev, xi_prev
+            elif prev < best_val[1]:
+                best_val[1], best_xi[1] = prev, xi_prev
+        prev2, prev = prev, cur
+    if best_val[1] >= 1e299:
+        best_xi[1] = best_xi[0]
+    final_d = 1e300
+    for start in range(2):
+        xi = best_xi[start]
+        lo, hi = max(xi - h, 0.0), min(xi + h, 1.0)
+        converged = False
+        for it in range(n_newton + 1):
+            x2 = xi * xi
+            x3 = x2 * xi
+            n1, n2, n3, n4 = 1 - 3 * x2 + 2 * x3, l * (xi - 2 * x2 + x3), 3 * x2 - 2 * x3, l * (x3 - x2)
+            d1, d2_, d3, d4 = -6 * xi + 6 * x2, l * (1 - 4 * xi + 3 * x2), 6 * xi - 6 * x2, l * (3 * x2 - 2 * xi)
+            e1, e2, e3, e4 = -6 + 12 * xi, l * (-4 + 6 * xi), 6 - 12 * xi, l * (6 * xi - 2)
+            for c in range(3):
+                r[c] = n1 * Ee[0, c] + n2 * Ee[1, c] + n3 * Ee[2, c] + n4 * Ee[3, c]
+                r1[c] = d1 * Ee[0, c] + d2_ * Ee[1, c] + d3 * Ee[2, c] + d4 * Ee[3, c]
+                r2[c] = e1 * Ee[0, c] + e2 * Ee[1, c] + e3 * Ee[2, c] + e4 * Ee[3, c]
+            bd = 1e300
+            bs = 0.0
+            bj = 0
+            for j in range(m):
                 ll = 0.0
+                dot = 0.0
                 for c in range(3):
-                    cpt[c] = A[bj, c] + bs * (B[bj, c] - A[bj, c])
-                    ll += (B[bj, c] - A[bj, c]) ** 2
-                if it == n_newton or converged:
-                    break
-                if 0.0 < bs < 1.0 and ll > 0:
-                    for c in range(3):
-                        tan[c] = (B[bj, c] - A[bj, c]) / np.sqrt(ll)
-                g1 = 0.0
-                g2 = 0.0
-                r1t = r1[0] * tan[0] + r1[1] * tan[1] + r1[2] * tan[2]
-                r11 = 0.0
+                    dc = B[j, c] - A[j, c]
+                    ll += dc * dc
+                    dot += (r[c] - A[j, c]) * dc
+                s = 0.0
+                if ll > 0:
+                    s = min(max(dot / ll, 0.0), 1.0)
+                d2 = 0.0
                 for c in range(3):
-                    g1 += (r[c] - cpt[c]) * r1[c]
-                    g2 += r1[c] * (r1[c] - r1t * tan[c]) + (r[c] - cpt[c]) * r2[c]
-                    r11 += r1[c] * r1[c]
-                if g2 <= 1e-30:
-                    g2 = r11 + 1e-30
-                new = min(max(xi - g1 / g2, lo), hi)
-                converged = abs(new - xi) < 1e-13     # one more pass evaluates r, c there
-                xi = new
-            d = np.sqrt(bd)
-            if d < final_d:
-                final_d = d
-                out_xi[e] = xi
-                out_d[e] = d
-                s0 = 0.0
-                for j in range(bj):
-                    s0 += np.sqrt((B[j, 0] - A[j, 0]) ** 2 + (B[j, 1] - A[j, 1]) ** 2 + (B[j, 2] - A[j, 2]) ** 2)
-                out_p[e] = s0 + bs * np.sqrt(ll)
+                    dc = r[c] - (A[j, c] + s * (B[j, c] - A[j, c]))
+                    d2 += dc * dc
+                if d2 < bd:
+                    bd, bs, bj = d2, s, j
+            tan[:] = 0.0
+            ll = 0.0
+            for c in range(3):
+                cpt[c] = A[bj, c] + bs * (B[bj, c] - A[bj, c])
+                ll += (B[bj, c] - A[bj, c]) ** 2
+            if it == n_newton or converged:
+                break
+            if 0.0 < bs < 1.0 and ll > 0:
                 for c in range(3):
-                    out_r[e, c] = r[c]
-                    out_c[e, c] = cpt[c]
+                    tan[c] = (B[bj, c] - A[bj, c]) / np.sqrt(ll)
+            g1 = 0.0
+            g2 = 0.0
+            r1t = r1[0] * tan[0] + r1[1] * tan[1] + r1[2] * tan[2]
+            r11 = 0.0
+            for c in range(3):
+                g1 += (r[c] - cpt[c]) * r1[c]
+                g2 += r1[c] * (r1[c] - r1t * tan[c]) + (r[c] - cpt[c]) * r2[c]
+                r11 += r1[c] * r1[c]
+            if g2 <= 1e-30:
+                g2 = r11 + 1e-30
+            new = min(max(xi - g1 / g2, lo), hi)
+            converged = abs(new - xi) < 1e-13     # one more pass evaluates r, c there
+            xi = new
+        d = np.sqrt(bd)
+        if d < final_d:
+            final_d = d
+            s0 = 0.0
+            for j in range(bj):
+                s0 += np.sqrt((B[j, 0] - A[j, 0]) ** 2 + (B[j, 1] - A[j, 1]) ** 2 + (B[j, 2] - A[j, 2]) ** 2)
+            res[CP_XI] = xi
+            res[CP_DIST] = d
+            res[CP_PARAM] = s0 + bs * np.sqrt(ll)
+            res[CP_SEGMENT] = bj
+            res[CP_S] = bs
+            for c in range(3):
+                res[CP_R + c] = r[c]
+                res[CP_C + c] = cpt[c]
 
 
-_segments_kernel = _nb.njit(cache=True)(_segments_kernel_py)
+_closest_element = _nb.njit(cache=True)(_closest_element_py)
+
+
+@_nb.njit(cache=True)
+def _segments_kernel(E, l, A, B, n_samples, n_newton, out_xi, out_r, out_c, out_d, out_p):  # pragma: no cover
+    """:func:`_closest_element` for every element of `E` (k, 4, 3); writes the outputs (k,), (k, 3)."""
+    res = np.empty(CP_SIZE)
+    for e in range(E.shape[0]):
+        _closest_element(E[e], l, A, B, n_samples, n_newton, res)
+        out_xi[e] = res[CP_XI]
+        out_d[e] = res[CP_DIST]
+        out_p[e] = res[CP_PARAM]
+        for c in range(3):
+            out_r[e, c] = res[CP_R + c]
+            out_c[e, c] = res[CP_C + c]
 
 
 def closest_on_elements_fast(E: np.ndarray, l: float, A: np.ndarray, B: np.ndarray,
