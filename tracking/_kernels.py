@@ -318,3 +318,45 @@ def _steger_candidates(rx, ry, rxx, rxy, ryy, sign, thr, mask, edge, out):  # pr
                 out[3, n], out[4, n], out[5, n] = ny, t, lam
                 n += 1
     return n
+
+
+@numba.njit(cache=True)
+def _project_on_polyline(px, py, arc, x, y, k, out):  # pragma: no cover - jitted
+    """Projection of points on a polyline near their nearest vertex.
+
+    Compiled twin of ``tracking._link._project_numpy`` (the reference): for
+    point i the segments ``k[i] - 1`` and ``k[i]`` (clamped) are tried, in
+    that order, and the nearer projection wins (the later one only when
+    strictly nearer).
+
+    Parameters
+    ----------
+    px, py : float64 arrays of shape (m,)
+        Polyline vertices, px (m >= 2).
+    arc : float64 array of shape (m,)
+        Arc length at the vertices, px.
+    x, y : float64 arrays of shape (n,)
+        Points, px.
+    k : int64 array of shape (n,)
+        Nearest vertex of each point.
+    out : float64 array of shape (4, n), output
+        Rows: arc parameter of the projection, signed offset (positive to the
+        left of the direction of travel in image axes, i.e. ``e x (q - a)``),
+        unit tangent x and y of the segment used.
+    """
+    m = px.shape[0]
+    for i in range(x.shape[0]):
+        best = np.inf
+        for j in (k[i] - 1, k[i]):
+            j = min(max(j, 0), m - 2)
+            ex, ey = px[j + 1] - px[j], py[j + 1] - py[j]
+            ln = max(math.hypot(ex, ey), 1e-12)
+            t = ((x[i] - px[j]) * ex + (y[i] - py[j]) * ey) / (ln * ln)
+            t = min(max(t, 0.0), 1.0)
+            dist = math.hypot(x[i] - px[j] - t * ex, y[i] - py[j] - t * ey)
+            if dist < best:
+                best = dist
+                out[0, i] = arc[j] + t * ln
+                out[1, i] = (ex * (y[i] - py[j]) - ey * (x[i] - px[j])) / ln
+                out[2, i] = ex / ln
+                out[3, i] = ey / ln

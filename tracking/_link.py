@@ -43,7 +43,7 @@ from scipy.spatial import cKDTree
 
 from filwind import UserError
 
-from ._kernels import _bspline_eval, _bspline_lsq
+from ._kernels import _bspline_eval, _bspline_lsq, _project_on_polyline
 from ._ridge import RidgePoints
 
 __all__ = ["LinkOptions", "Centreline", "link_centreline", "link_along", "order_chains"]
@@ -462,14 +462,32 @@ def _project(x: np.ndarray, y: np.ndarray, px: np.ndarray, py: np.ndarray
     The segment used is the nearer of the two next to the nearest vertex
     (exact for a polyline whose vertex spacing is small against its radius
     of curvature). Shapes: points (n,), polyline (m,), m >= 2; results (n,).
+    Compiled (:func:`tracking._kernels._project_on_polyline`).
     """
-    seg = np.hypot(np.diff(px), np.diff(py))
-    arc = np.concatenate([[0.0], np.cumsum(seg)])
+    arc, k = _nearest_vertex(x, y, px, py)
+    out = np.empty((4, x.size))
+    _project_on_polyline(np.ascontiguousarray(px, dtype=float),
+                         np.ascontiguousarray(py, dtype=float), arc,
+                         np.ascontiguousarray(x, dtype=float),
+                         np.ascontiguousarray(y, dtype=float), k, out)
+    return out[0], out[1], out[2], out[3]
+
+
+def _nearest_vertex(x, y, px, py) -> tuple[np.ndarray, np.ndarray]:
+    """Arc length at the polyline's vertices (m,) and each point's nearest vertex (n,)."""
+    arc = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(px), np.diff(py)))])
     _, k = cKDTree(np.column_stack([px, py])).query(np.column_stack([x, y]))
+    return arc, k.astype(np.int64)
+
+
+def _project_numpy(x: np.ndarray, y: np.ndarray, px: np.ndarray, py: np.ndarray
+                   ) -> tuple[np.ndarray, ...]:
+    """NumPy twin of :func:`tracking._kernels._project_on_polyline` (the reference)."""
+    arc, k = _nearest_vertex(x, y, px, py)
     best = None
     for j in (np.clip(k - 1, 0, px.size - 2), np.clip(k, 0, px.size - 2)):
         ex, ey = px[j + 1] - px[j], py[j + 1] - py[j]
-        ln = np.maximum(seg[j], 1e-12)
+        ln = np.maximum(np.hypot(ex, ey), 1e-12)
         t = np.clip(((x - px[j]) * ex + (y - py[j]) * ey) / (ln * ln), 0.0, 1.0)
         dist = np.hypot(x - px[j] - t * ex, y - py[j] - t * ey)
         cand = (dist, arc[j] + t * ln, (ex * (y - py[j]) - ey * (x - px[j])) / ln, ex / ln, ey / ln)

@@ -135,3 +135,23 @@ def test_steger_candidates_match_numpy_twin():
             np.testing.assert_array_equal(out[1, :n], ref[1])
             for k in range(2, 6):  # normal, step, eigenvalue (libm rounding)
                 np.testing.assert_allclose(out[k, :n], ref[k], rtol=1e-5, atol=1e-6)
+
+
+def test_projection_on_a_polyline_matches_numpy_twin():
+    from tracking._link import _project, _project_numpy
+
+    rng = np.random.default_rng(46)
+    s = np.arange(0.0, 400.0, 4.0)
+    px, py = 30 + s, 200 + 60 * np.sin(s / 60)  # stations 4 px apart along arc
+    x = rng.uniform(20, 440, 2000)
+    y = np.interp(x, px, py) + rng.uniform(-12, 12, x.size)
+    got, ref = _project(x, y, px, py), _project_numpy(x, y, px, py)
+    for a, b in zip(got, ref):
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
+    # a point on the curve projects onto itself: offset 0, arc parameter along it
+    u, d, tx, ty = _project(px[10:12] * 0.5 + px[11:13] * 0.5, py[10:12] * 0.5 + py[11:13] * 0.5,
+                            px, py)
+    np.testing.assert_allclose(d, 0.0, atol=1e-12)
+    seg = np.hypot(np.diff(px), np.diff(py))
+    np.testing.assert_allclose(u, np.cumsum(seg)[9:11] + 0.5 * seg[10:12], atol=1e-9)
+    np.testing.assert_allclose(np.hypot(tx, ty), 1.0)
