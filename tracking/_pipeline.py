@@ -61,7 +61,7 @@ __all__ = ["TrackOptions", "TrackResult", "track", "write_track", "discard_chunk
 
 CHUNK_DIR = ".track-chunks"
 #: frames between whole-ROI searches while the filament is followed in a band
-REFRESH_FRAMES = 50
+REFRESH_FRAMES = 200
 
 
 @dataclass(frozen=True)
