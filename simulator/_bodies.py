@@ -242,6 +242,7 @@ class ContactBody(ForceComponent):
         self._frame_val: K.Frame | None = None
         self._law_k = K.law_parameters(self.law)
         self._fric_k = K.friction_parameters(self.friction)
+        self._work: dict[bool, tuple] = {}      # kernel outputs per mode (forces / recording)
 
     def shapes(self, t: float, box: tuple[np.ndarray, np.ndarray]) -> Sequence[Shape]:
         """Body geometry at time `t`; bodies may omit parts outside `box` (the padded
@@ -383,9 +384,12 @@ class ContactBody(ForceComponent):
             diss = float(np.sum((rows[:, K.COL_F] - rows[:, K.COL_ELASTIC]) * rows[:, K.COL_DELTA_DOT]))
             diss -= float(np.sum(np.einsum("ki,ki->k", c["ft"], c["v_rel"])))
             return _Contacts(rows, c["el"], c["owner"], tuple(c["labels"]), speed, diss, nearest)
+        work = self._work.get(record)
+        if work is None or len(work[3]) != len(frame.labels):
+            work = self._work[record] = K.work_arrays(len(frame.labels), self.ne)
         rows, el, owners, best, n_narrow, n_clamped, first, diss = K.evaluate_frame(
             frame, x, xd, n_elements=self.ne, length_m=self.l, radius_m=self.r_f, speed_m_s=speed,
-            margin_m=_MARGIN_M, law=self._law_k, friction=self._fric_k, all_elements=record)
+            margin_m=_MARGIN_M, law=self._law_k, friction=self._fric_k, all_elements=record, out=work)
         self.n_narrow += n_narrow
         if n_clamped:
             self.friction.mu.count_clamped(n_clamped, first)
@@ -403,7 +407,11 @@ class ContactBody(ForceComponent):
     # ------------------------------------------------------------- ForceComponent
     def add_force(self, t, q, v, Q) -> None:
         c = self._all(t, q, v)
-        if c.elements.size:
+        if not c.elements.size:
+            return
+        if self.compiled:
+            K.add_nodal_loads(Q, c.elements, c.rows)
+        else:
             np.add.at(Q, (6 * c.elements[:, None] + _DOF12).ravel(), c.rows[:, K.COL_NODAL:].ravel())
 
     def add_jacobians(self, t, q, v, acc) -> bool:

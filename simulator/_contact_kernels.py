@@ -361,7 +361,7 @@ def _evaluate_frame(x, xd, n_e, l, r_f, speed, margin, seg, ranges, shapes, law,
 
 def evaluate_frame(frame: Frame, x: np.ndarray, xd: np.ndarray, *, n_elements: int, length_m: float,
                    radius_m: float, speed_m_s: float, margin_m: float, law: np.ndarray, friction: np.ndarray,
-                   all_elements: bool):
+                   all_elements: bool, out: tuple | None = None):
     """Contact points of one body at one state, compiled.
 
     Parameters
@@ -380,6 +380,9 @@ def evaluate_frame(frame: Frame, x: np.ndarray, xd: np.ndarray, *, n_elements: i
         From :func:`law_parameters` and :func:`friction_parameters`.
     all_elements : bool
         Query every element of every shape (recording) instead of the broad phase.
+    out : tuple, optional
+        Work arrays from :func:`work_arrays` for this frame's shape count (reused
+        between calls: the returned arrays are views into them).
 
     Returns
     -------
@@ -398,12 +401,7 @@ def evaluate_frame(frame: Frame, x: np.ndarray, xd: np.ndarray, *, n_elements: i
     dissipated : float
         Dissipated power [W]: ``sum (f - f_elastic) delta_dot - sum F_t . v_rel``.
     """
-    g = frame.ranges.shape[0]
-    cap = max(g * n_elements, 1)
-    rows = np.empty((cap, N_COLS))
-    elements = np.empty(cap, dtype=np.int64)
-    owners = np.empty(cap, dtype=np.int64)
-    best = np.empty((g, 3))
+    rows, elements, owners, best = out if out is not None else work_arrays(frame.ranges.shape[0], n_elements)
     k, n_narrow, n_clamped, first, dissipated = _evaluate_frame(
         x, xd, n_elements, length_m, radius_m, speed_m_s, margin_m, frame.segments, frame.ranges,
         frame.shapes, law, friction, all_elements, rows, elements, owners, best)
@@ -457,6 +455,23 @@ def place_vanes(phis: np.ndarray, uw: np.ndarray, pivot: np.ndarray, w_z: float,
     first_segment, first_shape : int
     """
     _place_vanes(np.cos(phis), np.sin(phis), uw, pivot, w_z, segments, shapes, first_segment, first_shape)
+
+
+def work_arrays(n_shapes: int, n_elements: int) -> tuple:
+    """Output arrays of :func:`evaluate_frame` for up to one point per shape and element."""
+    cap = max(n_shapes * n_elements, 1)
+    return (np.empty((cap, N_COLS)), np.empty(cap, dtype=np.int64), np.empty(cap, dtype=np.int64),
+            np.empty((n_shapes, 3)))
+
+
+@nb.njit(cache=True)
+def add_nodal_loads(Q, elements, rows):  # pragma: no cover - jitted
+    """``Q[6 e + j] += rows[p, COL_NODAL + j]`` point by point, in order (compiled twin of
+    ``np.add.at`` over the same indices)."""
+    for p in range(elements.shape[0]):
+        b = 6 * elements[p]
+        for j in range(12):
+            Q[b + j] += rows[p, COL_NODAL + j]
 
 
 # --- Jacobian blocks -----------------------------------------------------------------------
