@@ -322,17 +322,23 @@ def _throughput(tmp: Path, n_frames: int, workers: int) -> list[dict]:
     decode = time.perf_counter() - t0
     rows = [{"run": "decode only", "frames": n_frames, "workers": 1, "wall_s": decode,
              "fps": n_frames / decode}]
-    opts = TrackOptions(blades=blades, chunk_frames=500, workers=workers)
+    opts = TrackOptions(blades=blades, chunk_frames=1000, workers=workers)
     for label, options, n in (("track", opts, n_frames),
                               ("track, 1 worker (first 2000 frames)",
-                               TrackOptions(blades=blades, chunk_frames=500, workers=1),
+                               TrackOptions(blades=blades, chunk_frames=1000, workers=1),
                                min(n_frames, 2000)),
                               ("track, workers (first 2000 frames)", opts, min(n_frames, 2000))):
         sub = folder if n == n_frames else _subset(folder, tmp / f"sub_{len(rows)}", n)
+        load0 = os.getloadavg()[0]
         res = track(open_footage(sub), options=options, out_dir=tmp / f"track_{len(rows)}")
         rows.append({"run": label, "frames": n, "workers": options.workers, "wall_s": res.wall_s,
                      "fps": n / res.wall_s, "decode_s": res.decode_s, "detect_s": res.detect_s,
-                     "vanes_s": res.vanes_s, "n_ok": res.n_ok, "status": res.status,
+                     "vanes_s": res.vanes_s,
+                     "decode_ms_per_frame": 1e3 * res.decode_s / n,
+                     "detect_ms_per_frame": 1e3 * res.detect_s / n,
+                     "vanes_ms_per_frame": 1e3 * res.vanes_s / n,
+                     "load_1min_before": load0, "load_1min_after": os.getloadavg()[0],
+                     "n_ok": res.n_ok, "status": res.status,
                      "peak_rss_main_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
                      "peak_rss_worker_mb":
                          resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024})

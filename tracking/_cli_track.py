@@ -120,7 +120,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="search band around the previous centreline [px]")
     parser.add_argument("--no-edge-correction", action="store_true",
                         help="mask vanes but do not correct the edge pull")
-    parser.add_argument("--chunk-frames", type=int, default=400, help="frames per chunk")
+    parser.add_argument("--chunk-frames", type=int, default=1000, help="frames per chunk")
     parser.add_argument("--workers", type=int, default=2, help="worker processes")
     parser.add_argument("--qa-frames", type=int, default=8, help="QA overlays (0 = none)")
     parser.add_argument("--format", choices=["parquet", "csv"], default="parquet")

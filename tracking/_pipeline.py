@@ -139,7 +139,7 @@ class TrackOptions:
     contact_band_px: float = 1.0
     vane_search_deg: float = 20.0
     arc_step_px: float = 2.0
-    chunk_frames: int = 400
+    chunk_frames: int = 1000
     workers: int = 1
 
     def __post_init__(self) -> None:
