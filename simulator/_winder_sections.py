@@ -19,7 +19,10 @@ equal the value implied by speed and stroke), ``eccentric_m`` (0.01),
 ``plane_gap_m`` (0.004), ``hub_radius_m`` (0.02), ``edge_radius_m``
 (5e-4), ``profile_points_m`` (optional blade polyline ``[[u, w], ...]`` in the
 rotor frame) or ``profile_arc`` (optional ``{centre_m = [u, w], radius_m,
-start_rad, end_rad}``), ``slot`` (true), ``slot_clearance_m`` (1e-4).
+start_rad, end_rad}``), ``slot`` (true), ``slot_clearance_m`` (1e-4),
+``path_radius_m`` (default: a straight path; required for a stroke above 90 mm:
+the signed radius of the circular guide rail of the paper's Fig. 8b, see
+``simulator._traverse.TraversePath``; ``|R|`` must exceed half the stroke).
 
 ``[eyelet]``: ``centre_m``, ``bore_radius_m``, ``amplitude_m`` ([0, 0, 0]),
 ``frequency_hz`` (0).
@@ -38,6 +41,7 @@ coordinates across the package axis should be fixed by ``[[fixed]]``.
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Any
 
@@ -46,12 +50,13 @@ import numpy as np
 from filwind._errors import UserError
 from filwind._schema import Field, nonnegative, one_of, parse_section, positive, vector
 
-from ._bodies import ContactRoller, Eyelet, Traverse, VanePoses, WinderSummary, WindingPoint
+from ._bodies import ContactBody, ContactRoller, Eyelet, Shape, Traverse, VanePoses, WinderSummary, WindingPoint
 from ._contact import NORMAL_LAWS, ConstantMu, CoulombFriction, LinearMu, make_normal_law
+from ._geometry import SegmentsTarget
 from ._sections import Section, register_section
 from ._traverse import Blade, design_traverse
 
-__all__ = ["CONTACT_FIELDS", "make_contact"]
+__all__ = ["CONTACT_FIELDS", "GuideRail", "make_contact"]
 
 
 def _restitution(x: Any) -> str | None:
@@ -134,6 +139,7 @@ _TRAVERSE = (
     Field("ramp_s", float, default=0.0, check=nonnegative),
     Field("slot", bool, default=True),
     Field("slot_clearance_m", float, default=1e-4, check=nonnegative),
+    Field("path_radius_m", float, default=None, check=lambda r: None if r != 0 else "must not be 0"),
     Field("contact", dict, default=None),
 )
 _ARC = (Field("centre_m", list, check=vector(2)), Field("radius_m", float, check=positive),
@@ -161,6 +167,11 @@ def _blade(t: dict, file) -> Blade | None:
     return None
 
 
+def _path_radius(t: dict) -> float:
+    r = t.get("path_radius_m")
+    return math.inf if r is None else float(r)
+
+
 def _traverse_geometry(t: dict, *, file=None):
     blade = _blade(t, file)
     try:
@@ -170,11 +181,13 @@ def _traverse_geometry(t: dict, *, file=None):
             handover_offset_s=t["handover_offset_s"], phase_error_rad=t["phase_error_rad"],
             n_vanes=t["n_vanes"], eccentric_m=t["eccentric_m"], plane_gap_m=t["plane_gap_m"],
             hub_radius_m=t["hub_radius_m"], edge_radius_m=t["edge_radius_m"], blade=blade,
-            ramp_s=t["ramp_s"])
+            ramp_s=t["ramp_s"], contact_offset_m=t.get("filament_radius_m", 0.0) + t["edge_radius_m"],
+            path_radius_m=_path_radius(t))
     except ValueError as err:
         msg = str(err)
         fld = ("traverse.stroke_m" if "package width" in msg else
                "traverse.start_position_m" if "start position" in msg else
+               "traverse.path_radius_m" if "path radius" in msg or "curved path" in msg else
                "traverse.profile_points_m" if blade is not None and t["profile_points_m"] is not None else
                "traverse.profile_arc" if blade is not None else "traverse.hub_radius_m")
         raise UserError(msg, file=file, field=fld) from err
@@ -182,6 +195,8 @@ def _traverse_geometry(t: dict, *, file=None):
 
 def parse_traverse(raw, *, file=None, scene: dict) -> dict:
     t = parse_section(raw, _TRAVERSE, where="traverse", file=file)
+    # resolved only: the handover is timed between the blade faces at the filament
+    t["filament_radius_m"] = scene["filament"]["radius_m"]
     start, end = _chord(scene)
     if (start[2] - t["plane_z_m"]) * (end[2] - t["plane_z_m"]) > 0:
         raise UserError(f"the filament chord (z from {start[2]:.6g} to {end[2]:.6g} m) never crosses the "
@@ -199,7 +214,7 @@ def parse_traverse(raw, *, file=None, scene: dict) -> dict:
     if t["start_position_m"] is None:
         t["start_position_m"] = float(cross[0]) - contact_offset
     slack = t["slot_clearance_m"] / 2 + 1e-9 if t["slot"] else t["edge_radius_m"]
-    if abs(cross[1] - t["path_y_m"]) > slack:
+    if abs(cross[1] - float(probe.path.y(cross[0]))) > slack:
         raise UserError(f"the filament crosses the traverse plane at y = {cross[1]:.6g} m, off the vane "
                         "path", file=file, field="traverse.path_y_m", value=t["path_y_m"])
     if t["rotor_speed_rpm"] is not None:
@@ -221,12 +236,63 @@ def parse_traverse(raw, *, file=None, scene: dict) -> dict:
     return t
 
 
+class GuideRail(ContactBody):
+    """The guide slot along a curved traverse path: two rails, labelled ``slot_1`` (``+n``
+    side) and ``slot_2``, concentric with the path arc at ``+-(r_f + clearance/2 + edge)``,
+    at the traverse plane and both blade planes, over the stroke and 10 mm beyond each end
+    (the straight slot of :class:`~simulator._bodies.Traverse`, bent to the arc).
+
+    Parameters
+    ----------
+    law, friction
+        The traverse's contact law.
+    geometry : TraverseGeometry
+        With a finite ``path_radius_m``.
+    clearance_m, edge_radius_m : float
+        Slot play across the path and rail edge half thickness [m].
+    """
+
+    def __init__(self, law, friction, geometry, *, clearance_m: float, edge_radius_m: float) -> None:
+        super().__init__(law, friction)
+        self.geometry = geometry
+        self.clearance = float(clearance_m)
+        self.edge = float(edge_radius_m)
+        self.labels = ("slot_1", "slot_2")
+
+    def bind(self, model) -> None:
+        super().bind(model)
+        g = self.geometry
+        r = g.path_radius_m
+        centre = np.array([0.0, g.y_path_m + r])
+        off = self.r_f + self.clearance / 2 + self.edge
+        half = math.asin(min((g.stroke_m / 2 + 0.01) / abs(r), 1.0))
+        # angles of the arc about its centre (the path at -sgn(R) e_y from the centre)
+        a = np.linspace(-half, half, 65) - math.copysign(math.pi / 2, r)
+        zs = sorted({g.z_plane_m} | {float(rot.pivot[2]) for rot in g.rotors})
+        still = lambda P: np.zeros((len(P), 3))
+        self.rails = []
+        for sgn, label in ((1.0, "slot_1"), (-1.0, "slot_2")):
+            rad = abs(r) - math.copysign(1.0, r) * sgn * off      # the +y side is nearer the centre for R > 0
+            xy = centre + rad * np.stack([np.cos(a), np.sin(a)], axis=1)
+            A = np.concatenate([np.column_stack([xy[:-1], np.full(len(xy) - 1, z)]) for z in zs])
+            B = np.concatenate([np.column_stack([xy[1:], np.full(len(xy) - 1, z)]) for z in zs])
+            self.rails.append(Shape(label, SegmentsTarget(A, B), self.edge, still))
+
+    def shapes(self, t, box):
+        return self.rails
+
+
 def build_traverse(t: dict, model) -> list:
     geometry = _traverse_geometry(t)
     law, friction = make_contact(t["contact"])
-    clearance = t["slot_clearance_m"] if t["slot"] else -1.0
-    return [Traverse(law, friction, geometry, slot_clearance_m=clearance,
-                     slot_edge_radius_m=t["edge_radius_m"]), VanePoses(geometry)]
+    curved = math.isfinite(geometry.path_radius_m)
+    clearance = t["slot_clearance_m"] if t["slot"] and not curved else -1.0
+    out = [Traverse(law, friction, geometry, slot_clearance_m=clearance,
+                    slot_edge_radius_m=t["edge_radius_m"]), VanePoses(geometry)]
+    if curved and t["slot"]:
+        out.append(GuideRail(law, friction, geometry, clearance_m=t["slot_clearance_m"],
+                             edge_radius_m=t["edge_radius_m"]))
+    return out
 
 
 # ------------------------------------------------------------------------ eyelet

@@ -11,6 +11,10 @@ V_T = 0.0607 / 0.014226          # physics.md §3.1: 4.267 m/s
 LINE = 3180 / 60
 
 
+def _cross2(u, w):
+    return u[0] * w[1] - u[1] * w[0]
+
+
 def _paper(**kw):
     args = dict(stroke_m=0.090, traverse_speed_m_s=V_T, z_plane_m=0.09, y_path_m=0.0,
                 start_position_m=0.0117)
@@ -77,8 +81,39 @@ def test_bad_blades_are_rejected():
 
 
 def test_wide_package_is_refused_not_silently_straightened():
-    with pytest.raises(ValueError, match="spatial-curve"):
+    with pytest.raises(ValueError, match="curved traverse path"):
         _paper(stroke_m=0.15)
+    with pytest.raises(ValueError, match="path radius"):
+        _paper(stroke_m=0.15, start_position_m=0.0, path_radius_m=0.07)
+
+
+@pytest.mark.parametrize("radius", [0.25, -0.25])
+def test_curved_path_pushing_point_follows_the_arc(radius):
+    """Fig. 8b substitute: a 150 mm stroke on an arc of radius |R| through (0, 0) with its
+    centre at (0, R). The kinematic pushing point stays on the circle, runs from M to N in
+    one stroke time, and the ends sit at the sagitta |R| - sqrt(R^2 - B^2/4)."""
+    B = 0.150
+    g = _paper(stroke_m=B, start_position_m=-B / 2 + 1e-9, path_radius_m=radius, eccentric_m=0.01)
+    centre = np.array([0.0, radius])
+    sagitta = abs(radius) - math.sqrt(radius ** 2 - B ** 2 / 4)
+    assert g.path.y(B / 2) == pytest.approx(math.copysign(sagitta, radius), abs=1e-15)
+    t = np.linspace(0, B / V_T * (1 - 1e-7), 201)
+    x = g.path_crossings(t)[:, 0]
+    assert x[0] == pytest.approx(-B / 2, abs=1e-6) and x[-1] == pytest.approx(B / 2, abs=1e-6)
+    assert np.all(np.diff(x) > 0)
+    # the crossing point of the vane blade with the arc, in the world: on the circle
+    a = g.rotors[0]
+    for ti, xi in zip(t[::20], x[::20]):
+        pts = [a.to_world(a.blade.points_uw, phi)[:, :2] for phi in a.vane_angles(float(ti))]
+        p = np.array([xi, g.path.y(xi)])
+        assert abs(np.linalg.norm(p - centre) - abs(radius)) < 1e-12
+        # p lies on one of the blades (distance to the blade line)
+        d = min(abs(_cross2(q[1] - q[0], p - q[0])) / np.linalg.norm(q[1] - q[0]) for q in pts)
+        assert d < 1e-12
+    # still one stroke per 60 deg of rotation, and the rotor speed of the straight design
+    assert math.degrees(g.arrive_angle["A"] - g.release_angle["A"]) == pytest.approx(60.0, abs=1e-6)
+    assert g.omega_rad_s == pytest.approx(math.pi * V_T / (3 * B))
+    assert np.allclose(g.path_xy[:, 1], g.path.y(g.path_xy[:, 0]))
 
 
 def test_rotor_ramp_starts_from_rest_and_delays_reach_times_by_half_the_ramp():

@@ -8,12 +8,13 @@ import pytest
 from filwind import UserError
 from filwind._schema import load_toml
 from simulator import simulate
-from simulator._bodies import ContactBody, ContactRoller, Shape, WindingPoint
+from simulator._bodies import ContactBody, ContactRoller, Shape, Traverse, WindingPoint
 from simulator._contact import ConstantMu, CoulombFriction, HertzLankaraniNikravesh
 from simulator._geometry import PointTarget
 from simulator._model import FilamentModel, TripletAccumulator, solve_static
 from simulator._loads import Restraint, TransportSpeed
-from simulator._scene import parse_scene
+from simulator._scene import build_model, parse_scene
+from simulator._winder_sections import GuideRail
 
 QUICK = "data_samples/scenes/paper_reversing_quick.toml"
 
@@ -158,3 +159,24 @@ def test_quick_scene_parses_with_documented_kinematics():
     t = sc.resolved["traverse"]
     assert t["rotor_speed_rpm"] == pytest.approx(30 * 4.267 / (3 * 0.020), rel=1e-9)
     assert t["contact"]["fit"]["v_max_m_s"] == pytest.approx(100 / 60)
+
+
+def test_wide_package_with_a_curved_path_builds_rails_on_the_arc():
+    """A 150 mm stroke needs traverse.path_radius_m; the guide rails then follow the arc
+    at +-(r_f + clearance/2 + edge) from the path (concentric circles about (0, R))."""
+    raw = _quick_raw()
+    raw["traverse"].update(stroke_m=0.15, path_radius_m=0.3)
+    sc = parse_scene(raw, file=QUICK)
+    model = build_model(sc)
+    rails = [c for c in model.components if isinstance(c, GuideRail)]
+    trav = [c for c in model.components if isinstance(c, Traverse)]
+    assert len(rails) == 1 and "slot_1" not in trav[0].labels
+    t = sc.resolved["traverse"]
+    off = raw["filament"]["radius_m"] + t["slot_clearance_m"] / 2 + t["edge_radius_m"]
+    for shape, rad in zip(rails[0].shapes(0.0, None), (0.3 - off, 0.3 + off)):
+        pts = np.concatenate([shape.target.A, shape.target.B])
+        np.testing.assert_allclose(np.hypot(pts[:, 0], pts[:, 1] - 0.3), rad, rtol=0, atol=1e-12)
+        assert pts[:, 0].min() < -0.075 and pts[:, 0].max() > 0.075
+    raw["traverse"].update(path_radius_m=0.07)
+    with pytest.raises(UserError, match=r"traverse\.path_radius_m"):
+        parse_scene(raw, file=QUICK)
