@@ -4,7 +4,8 @@ Runs ``data_samples/scenes/paper_reversing.toml`` (or ``--scene``; ``--quick``
 for the quick variant) into ``DIR/run`` and writes, in ``DIR``:
 
 - ``fig10_shape.png``: filament shape at t = 0.0045, 0.0078, 0.0101, 0.0119 s
-  (front view x-z and side view y-z; instants beyond the run are skipped);
+  (front view x-z and side view y-z; instants beyond the run are skipped, and a
+  run shorter than 4.5 ms shows four instants spread over it);
 - ``fig11_nodes.png``: displacements of Node 1 and Node 3 (x, y, z);
 - ``fig12a_tension.png``: tension at the node nearest the traverse plane
   (the paper's Node 10 in the 22-element mesh);
@@ -160,6 +161,14 @@ def paper_comparison(run_dir: str | Path) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=["quantity", "paper", "filwind", "explanation"])
 
 
+def _shape_instants(times: np.ndarray) -> np.ndarray:
+    """Output instants nearest the paper's Figure-10 times; for a run shorter than the first,
+    four instants spread over the run (its 20, 40, 60 and 80 %)."""
+    inside = [t for t in FIG10_TIMES if t <= times[-1] + 1e-12]
+    wanted = inside or list(np.linspace(0.2, 0.8, 4) * times[-1])
+    return np.unique([times[np.argmin(np.abs(times - t))] for t in wanted])
+
+
 def write_figures(run_dir: str | Path, out: str | Path) -> list[Path]:
     """Figures 10, 11, 12a, 12b of the paper from one run folder."""
     import matplotlib
@@ -183,10 +192,7 @@ def write_figures(run_dir: str | Path, out: str | Path) -> list[Path]:
         written.append(path)
 
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(8, 4.5), sharey=True)
-    for t in FIG10_TIMES:
-        if t > times[-1] + 1e-12:
-            continue
-        ti = times[np.argmin(np.abs(times - t))]
+    for ti in _shape_instants(times):
         snap = nodes[nodes["t_s"] == ti].sort_values("node")
         ax1.plot(snap["x_m"] * 1e3, snap["z_m"] * 1e3, ".-", label=f"t = {ti:.4f} s")
         ax2.plot(snap["y_m"] * 1e3, snap["z_m"] * 1e3, ".-")

@@ -1,40 +1,28 @@
-"""filwind paper end to end on a short reversing scene: tables, figures, schema, sweep."""
+"""filwind paper end to end on the quick reversing scene: tables, handover, figures, schema, sweep."""
 
 import json
 import math
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
-import tomli_w
 
-from filwind._schema import load_toml
 from filwind.cli import main
 from simulator import schema
 from simulator._cli_paper import paper_comparison, reversal_metrics
+from simulator._traverse import handover_time_scale_s
 from simulator._winder_sections import _traverse_geometry
 
 QUICK = "data_samples/scenes/paper_reversing_quick.toml"
-pytestmark = pytest.mark.slow          # two short contact simulations (~10-30 s on 2 shared cores)
+pytestmark = pytest.mark.slow          # two 4 ms contact simulations (a few seconds each on 2 shared cores)
 
 
 @pytest.fixture(scope="module")
 def paper_dir(tmp_path_factory):
-    """The quick scene shortened to 0.6 ms, started 2.5 mm before N so that rotor A
-    pushes for ~0.4 ms and the handover at N lies inside the run."""
+    """``filwind paper --quick`` with a one-offset sweep: the quick scene (4 ms, one reversal
+    at N near 2.4 ms) and one sweep run."""
     tmp = tmp_path_factory.mktemp("paper")
-    raw = load_toml(QUICK)
-    raw["scene"].update(t_end_s=6e-4, output_dt_s=1e-5)
-    raw["filament"].update(start_m=[0.0075, 0.0, 0.0], end_m=[0.0075, 0.0, 0.22])
-    del raw["eyelet"]
-    raw["traverse"]["ramp_s"] = 0.0
-    for sec in ("traverse", "contact_roller"):
-        raw[sec]["contact"]["friction_fit"] = str((Path(QUICK).parent / raw[sec]["contact"]["friction_fit"]).resolve())
-    scene = tmp / "short.toml"
-    scene.write_bytes(tomli_w.dumps(raw).encode())
-    code = main(["paper", "--scene", str(scene), "--sweep-scene", str(scene), "--offsets=1e-4",
-                 "--out", str(tmp / "out")])
+    code = main(["paper", "--quick", "--sweep-scene", QUICK, "--offsets=1e-4", "--out", str(tmp / "out")])
     assert code == 0
     return tmp / "out"
 
@@ -62,21 +50,37 @@ def test_tables_keep_the_declared_schema(paper_dir):
                                atol=1e-12)
 
 
-def test_reversal_and_comparison_numbers(paper_dir):
+def test_one_handover_of_the_order_of_the_lay_lag_then_b_carries(paper_dir):
+    """The quick scene: A pushes to N, lets go, and after a no-contact interval of the order
+    of the lay-lag time a/v (free length a = 45 mm, docs/winder.md) vane B carries the
+    filament back: exactly one reversal, A -> B, near the kinematic one."""
     run = paper_dir / "run"
     m = reversal_metrics(run)
     summary = json.loads((run / "summary.json").read_text())
     g = _traverse_geometry(summary["scene"]["traverse"])
-    assert m["t_reversal_s"] == pytest.approx(g.reach_times(6e-4, "A")[0], abs=1e-12)
-    assert 2e-4 < m["t_reversal_s"] < 6e-4
-    assert m["node"] == 6                      # z = 0.10 m is nearest the plane z = 0.092 m
-    # the contact record shows the handover A -> B near the kinematic reversal
-    rev = [r for r in summary["reversals"] if r["from"] == "A" and r["to"] == "B"]
-    assert rev and abs(rev[0]["time_s"] - m["t_reversal_s"]) < 2e-4
-    assert m["gap_s"] >= 0 and math.isfinite(m["tension_fluctuation_N"])
-    table = paper_comparison(run).set_index("quantity")
-    assert table.loc["transport distance [mm]", "filwind"] == pytest.approx(53.0 * 6e-4 * 1e3)
-    assert table.loc["traverse distance [mm]", "filwind"] == pytest.approx(4.267 * 6e-4 * 1e3)
+    assert m["t_reversal_s"] == pytest.approx(g.reach_times(4e-3, "A")[0], abs=1e-12)
+    assert 2.2e-3 < m["t_reversal_s"] < 2.6e-3
+    assert m["node"] == 2                      # z = 0.045 m: the traverse plane
+    rev = summary["reversals"]
+    assert [(r["from"], r["to"]) for r in rev] == [("A", "B")]
+    assert abs(rev[0]["time_s"] - m["t_reversal_s"]) < 2e-4
+    a_over_v = handover_time_scale_s(0.045, 53.0)
+    assert 0.1 * a_over_v < m["gap_s"] < 1.5 * a_over_v
+    contacts = pd.read_parquet(run / "contacts.parquet")
+    on = contacts.pivot_table(index="t_s", columns="body", values="normal_N", aggfunc="sum") > 0
+    t = on.index.to_numpy()
+    b_on = on[[c for c in on.columns if c.startswith("vane_B")]].any(axis=1).to_numpy()
+    a_on = on[[c for c in on.columns if c.startswith("vane_A")]].any(axis=1).to_numpy()
+    # after the catch B may bounce once or twice; A never touches again; over the last
+    # 0.5 ms B carries the filament
+    assert not a_on[t > rev[0]["gap_end_s"]].any()
+    assert b_on[t > 3.5e-3].mean() > 0.95
+
+
+def test_comparison_numbers(paper_dir):
+    table = paper_comparison(paper_dir / "run").set_index("quantity")
+    assert table.loc["transport distance [mm]", "filwind"] == pytest.approx(53.0 * 4e-3 * 1e3)
+    assert table.loc["traverse distance [mm]", "filwind"] == pytest.approx(4.267 * (4e-3 - 5e-5) * 1e3)
     assert table["explanation"].str.len().min() > 30
     assert pd.read_csv(paper_dir / "comparison.csv").shape[0] == 6
 
