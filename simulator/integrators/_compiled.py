@@ -30,9 +30,11 @@ from .._core_kernels import accelerations, band_matvec, band_solve, newton_verdi
 __all__ = ["all_finite", "hermite5", "dop853_eval", "galpha_newton", "gauss_newton", "rk4_step", "dop853_attempts", "dop853_dense",
            "DOP853_TABLES"]
 
-#: (A, B, C, E3, E5, D) of scipy's DOP853 (A and C extended by the 3 dense-output stages)
+#: (A, B, C, E3, E5, D) of scipy's DOP853 (A and C extended by the 3 dense-output stages);
+#: compiled in as constants
 DOP853_TABLES = tuple(np.ascontiguousarray(a, dtype=float) for a in (
     _dop.A, _dop.B, _dop.C, _dop.E3, _dop.E5, _dop.D))
+_TA, _TB, _TC, _TE3, _TE5, _TD = DOP853_TABLES
 _DOP_STAGES = _dop.N_STAGES
 
 
@@ -217,14 +219,15 @@ def _rk_stages(c, t, y, f, h, A, B, C, K, y_new, dy):  # pragma: no cover - jitt
 
 
 @numba.njit(cache=True)
-def dop853_attempts(c, t, y, f, h_abs, t_bound, max_step, rtol, atol, A, B, C, E3, E5, K,
-                    y_new, dy):  # pragma: no cover - jitted
+def dop853_attempts(c, t, y, f, h_abs, t_bound, max_step, rtol, atol, K, y_new,
+                    dy):  # pragma: no cover - jitted
     """One accepted DOP853 step as scipy takes it (rejected attempts inside).
 
     Returns ``(ok, t_new, h, h_abs_next, attempts)``; ``ok`` is False when the
     step falls below scipy's minimum ``10 ulp(t)``. On success ``y_new`` is the
     new state and ``K[12]`` its derivative.
     """
+    A, B, C, E3, E5 = _TA, _TB, _TC, _TE3, _TE5
     ns = B.size
     m = y.size
     min_step = 10.0 * _ulp(t)
@@ -270,8 +273,9 @@ def dop853_attempts(c, t, y, f, h_abs, t_bound, max_step, rtol, atol, A, B, C, E
 
 
 @numba.njit(cache=True)
-def dop853_dense(c, t_old, h, y_old, y, f_old, f, A, C, D, K, F, dy):  # pragma: no cover - jitted
+def dop853_dense(c, t_old, h, y_old, y, f_old, f, K, F, dy):  # pragma: no cover - jitted
     """scipy's ``DOP853._dense_output_impl``: 3 extra stages into ``K[13:16]``, then ``F (7, m)``."""
+    A, C, D = _TA, _TC, _TD
     m = y.size
     for s in range(13, 16):
         _stage(c, t_old, h, y_old, A, C, K, s, dy)

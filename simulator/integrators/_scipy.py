@@ -9,7 +9,7 @@ from scipy.integrate import DOP853 as _ScipyDOP853
 from scipy.integrate import RK45 as _ScipyRK45
 
 from ._base import Integrator, compiled_core_of
-from ._compiled import DOP853_TABLES, dop853_attempts, dop853_dense, dop853_eval
+from ._compiled import dop853_attempts, dop853_dense, dop853_eval
 
 __all__ = ["RK45", "DOP853"]
 
@@ -116,16 +116,15 @@ class DOP853(_ScipyRungeKutta):
         self._y_old = None
         self._t_old = t0
         self._h_prev = 0.0
+        self._tols = (float(solver.rtol), float(solver.atol))   # as scipy validated them
 
     def _step_impl(self) -> tuple[bool, str]:
         if self._core is None:
             return super()._step_impl()
-        A, B, C, E3, E5, _ = DOP853_TABLES
         y_new, dy = self._work[0], self._work[1]
         ok, t_new, h, h_abs, attempts = dop853_attempts(
             self._core.data, self.t, self._y, self._f, self._h_abs, self.t_bound,
-            self.options.max_step_s, float(self._solver.rtol), float(self._solver.atol), A, B, C, E3, E5,
-            self._K, y_new, dy)
+            self.options.max_step_s, self._tols[0], self._tols[1], self._K, y_new, dy)
         self.n_rhs += 12 * attempts
         self.n_rejected += max(attempts - 1, 0)
         if not ok:
@@ -138,7 +137,7 @@ class DOP853(_ScipyRungeKutta):
         self._f_old = self._f
         self._y, self._f, self._h_abs = y_new.copy(), self._K[12].copy(), h_abs
         self.t = t_new
-        self.q, self.v = self._y[:n].copy(), self._y[n:].copy()
+        self.q, self.v = self._y[:n], self._y[n:]   # views of this step's own state
         self.h = h_abs
         self._dense = None
         return True, ""
@@ -146,10 +145,9 @@ class DOP853(_ScipyRungeKutta):
     def _dense_impl(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         if self._core is None:
             return super()._dense_impl(t)
-        A, _, C, _, _, D = DOP853_TABLES
         if self._dense is None:
             dop853_dense(self._core.data, self._t_old, self._h_prev, self._y_old, self._y,
-                         self._f_old, self._f, A, C, D, self._K, self._F, self._work[1])
+                         self._f_old, self._f, self._K, self._F, self._work[1])
             self.n_rhs += 3
             self._dense = self._F
         y = np.empty_like(self._y)
