@@ -122,7 +122,7 @@ def build_core(*, fp, basis, mats, qc, fol_idx, fol_f, free, kinematic, kinp, ma
     mband = np.zeros((2 * kd + 1, n))
     np.add.at(mband, (kd + mff.row - mff.col, mff.col), mff.data)
     lower = mband[kd:].copy()                       # lower[i - j, j] = M[i, j], i >= j
-    chol = np.ascontiguousarray(sla.cholesky_banded(lower, lower=True))
+    chol = np.asfortranarray(sla.cholesky_banded(lower, lower=True))   # columns contiguous
     ne = n_full // 6 - 1
     data = Core(np.asarray(fp, float), basis.n, basis.weights, np.asarray(mats, float),
                 np.asarray(qc, float), np.asarray(fol_idx, np.int64), np.asarray(fol_f, float),
@@ -258,16 +258,23 @@ def cholesky_solve(cb, dinv, b):  # pragma: no cover - jitted
     ``dinv = 1 / cb[0]``."""
     kd = cb.shape[0] - 1
     n = b.size
-    for i in range(n):
-        s = b[i]
-        for j in range(max(0, i - kd), i):
-            s -= cb[i - j, j] * b[j]
-        b[i] = s * dinv[i]
-    for i in range(n - 1, -1, -1):
-        s = b[i]
-        for j in range(i + 1, min(n, i + kd + 1)):
-            s -= cb[j - i, i] * b[j]
-        b[i] = s * dinv[i]
+    for j in range(n):              # L y = b, column by column: independent updates
+        bj = b[j] * dinv[j]
+        b[j] = bj
+        for i in range(1, min(kd, n - 1 - j) + 1):
+            b[j + i] -= cb[i, j] * bj
+    for i in range(n - 1, -1, -1):  # L^T x = y, row by row: two partial sums break the chain
+        s0 = b[i]
+        s1 = 0.0
+        top = min(kd, n - 1 - i)
+        k = 1
+        while k + 1 <= top:
+            s0 -= cb[k, i] * b[i + k]
+            s1 -= cb[k + 1, i] * b[i + k + 1]
+            k += 2
+        if k <= top:
+            s0 -= cb[k, i] * b[i + k]
+        b[i] = (s0 + s1) * dinv[i]
 
 
 @numba.njit(cache=True)
