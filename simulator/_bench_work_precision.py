@@ -34,11 +34,12 @@ free sinusoids (plus offset) to the midspan displacement over two periods,
 started at the analytic harmonics; the fit resolves the frequency of a
 clean run to ~1e-10, so the error is the integrator's and the mesh's.
 
-Each integrator runs over a sweep: ``rk4`` at 0.9 and 0.45 of its stability
-limit ``2.8 / omega_max`` (``omega_max`` from the model's Arnoldi estimate);
-``rk45`` and ``dop853`` over tolerances; ``generalized-alpha`` adaptive over
-tolerances and with a fixed step over fractions of the case's period;
-``gauss-legendre`` over fractions of the period. Time is
+Each integrator runs over a sweep (:data:`RK4_FRACTIONS` etc.): ``rk4`` at
+0.9, 0.45 and 0.225 of its stability limit ``2.8 / omega_max`` (``omega_max``
+from the model's Arnoldi estimate); ``rk45`` (rtol 1e-4 ... 1e-7) and
+``dop853`` (1e-5 ... 1e-8) over tolerances; ``generalized-alpha`` adaptive
+over tolerances and with a fixed step of T/20 ... T/1280 of the case's period
+T (Exudyn the same steps); ``gauss-legendre`` at T/5 ... T/320. Time is
 the median over ``--repeats`` runs of ``simulate(..., energy=False)`` (a run
 longer than 2 s is timed once). ``--compare`` adds Exudyn 1.13 (extra
 ``[compare]``) on the moving strings (``ALECable2D``) and the catenary
@@ -89,6 +90,14 @@ COLUMNS = ("case", "integrator", "setting", "n_elements", "error", "wall_s", "rh
            "status", "repeats", "error_metric")
 #: error levels at which integrators are compared
 LEVELS = (1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8)
+#: full sweeps: rk4 step as a fraction of its limit 2.8 / omega_max; tolerances of the
+#: explicit pairs; steps per period of the fixed-step implicit methods (Exudyn's GA gets
+#: the generalised-alpha divisions)
+RK4_FRACTIONS = (0.9, 0.45, 0.225)
+RK45_TOLERANCES = (1e-4, 1e-5, 1e-6, 1e-7)
+DOP853_TOLERANCES = (1e-5, 1e-6, 1e-7, 1e-8)
+GA_DIVISIONS = (20, 40, 80, 160, 320, 640, 1280)
+GAUSS_DIVISIONS = (5, 10, 20, 40, 80, 160, 320)
 
 
 def stretch_for_tension(ea_N: float, tension_N: float) -> float:
@@ -317,19 +326,19 @@ def sweeps(case: Case, model, *, quick: bool) -> list[tuple[str, str, Integrator
     s = case.scale_m
     quick = quick or case.light
     out = []
-    for f in ((0.9,) if quick else (0.9, 0.45)):
+    for f in ((0.9,) if quick else RK4_FRACTIONS):
         out.append(("rk4", f"h={f * h_lim:.3g}", IntegratorOptions(step_s=f * h_lim)))
-    for name, tols in (("rk45", (1e-4,) if quick else (1e-4, 1e-7)),
-                       ("dop853", (1e-6,) if quick else (1e-5, 1e-8))):
+    for name, tols in (("rk45", (1e-4,) if quick else RK45_TOLERANCES),
+                       ("dop853", (1e-6,) if quick else DOP853_TOLERANCES)):
         for tol in tols:
             out.append((name, f"rtol={tol:g}", IntegratorOptions(rtol=tol, atol=tol * s)))
     for tol in ((1e-4,) if quick else (1e-3, 1e-4, 1e-5, 1e-6)):
         out.append(("generalized-alpha", f"rtol={tol:g}", IntegratorOptions(rtol=tol, atol=tol * s)))
-    for div in ((40,) if quick else (20, 40, 80, 160, 320, 640)):
+    for div in ((40,) if quick else GA_DIVISIONS):
         h = case.period_s / div
         out.append(("generalized-alpha-fixed", f"h={h:.3g}",
                     IntegratorOptions(step_s=h, fixed_step=True)))
-    for div in ((10,) if quick else (5, 10, 20, 40, 80)):
+    for div in ((10,) if quick else GAUSS_DIVISIONS):
         h = case.period_s / div
         out.append(("gauss-legendre", f"h={h:.3g}", IntegratorOptions(step_s=h)))
     return out
@@ -471,6 +480,8 @@ def run(args: argparse.Namespace) -> int:
 
 #: cases Exudyn runs, and how
 EXUDYN_CASES = ("moving-string-0.45", "moving-string-0.90", "taut-string", "catenary")
+#: Exudyn's own catenary reference: its GA at T/5120 (h/8 of the T/640 of the original sweep)
+EXUDYN_REFERENCE_DIVISIONS = 5120
 
 
 def _exudyn_settings(exu, *, t_end: float, h: float, rho: float):
@@ -601,13 +612,13 @@ def exudyn_rows(name: str, *, quick: bool, repeats: int, log) -> list[dict]:
         return []
     case = CASES[name]
     rows = []
-    divs = (40,) if quick else (20, 40, 80, 160, 320, 640)
+    divs = (40,) if quick else GA_DIVISIONS
     for ne in (case.quick_meshes or case.meshes[:1]) if quick else case.meshes:
         ref = None
         if name == "catenary":
-            h_ref = case.period_s / (8 * divs[-1])
+            h_ref = case.period_s / EXUDYN_REFERENCE_DIVISIONS
             ref = _exudyn_catenary(case, ne, h_ref)[1]
-            metric = "max midspan position error / sag vs Exudyn GA at h/8 of the finest"
+            metric = "max midspan position error / sag vs Exudyn GA at T/5120"
         else:
             metric = case.metric
         for div in divs:
