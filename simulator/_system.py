@@ -17,6 +17,12 @@ are part of ``Q``). Explicit integrators use the Baumgarte-stabilised
 acceleration-level form ``Phi_q qdd = gamma - 2 alpha Phid - beta^2 Phi``
 through :meth:`MechanicalSystem.accelerations`; implicit integrators may use
 ``force``, ``jacobians`` and the constraint functions directly.
+
+Optional extension: a system may also offer ``compiled_core()`` returning a
+:class:`simulator._core_kernels.CompiledCore` (or None). Integrators with
+compiled kernels then run their loops on it without calling back into Python,
+with the same arithmetic and counters; every system without it (or returning
+None) gets the protocol path above.
 """
 
 from __future__ import annotations
