@@ -216,6 +216,12 @@ class ContactBody(ForceComponent):
 
     Work counters: ``n_narrow`` (element narrow-phase queries), ``n_evaluations``
     (contact evaluations that were not served from the one-state cache).
+
+    ``peak_normal_N`` maps each body name to the largest summed normal force [N]
+    over the states whose power was asked for: the driver books the dissipated
+    power at the end of every accepted step and at every output instant, so this
+    is the peak over the accepted trajectory (not over Newton iterates or rejected
+    steps), however short the impact; empty when the run books no energy.
     """
 
     table = "contacts"
@@ -243,6 +249,7 @@ class ContactBody(ForceComponent):
         self._law_k = K.law_parameters(self.law)
         self._fric_k = K.friction_parameters(self.friction)
         self._work: dict[bool, tuple] = {}      # kernel outputs per mode (forces / recording)
+        self.peak_normal_N: dict[str, float] = {}
 
     def shapes(self, t: float, box: tuple[np.ndarray, np.ndarray]) -> Sequence[Shape]:
         """Body geometry at time `t`; bodies may omit parts outside `box` (the padded
@@ -429,8 +436,18 @@ class ContactBody(ForceComponent):
         return True
 
     def power(self, t, q, v) -> Mapping[str, float]:
-        """Dissipated power [W]: the damping part of the normal force and friction."""
-        return {"dissipated": self._all(t, q, v).dissipated}
+        """Dissipated power [W]: the damping part of the normal force and friction.
+
+        Also books :attr:`peak_normal_N` (the driver asks at every accepted step)."""
+        c = self._all(t, q, v)
+        if c.elements.size:
+            per_label: dict[str, float] = {}
+            for owner, f in zip(c.owners.tolist(), c.rows[:, K.COL_F].tolist()):
+                per_label[c.labels[owner]] = per_label.get(c.labels[owner], 0.0) + f
+            for label, f in per_label.items():
+                if f > self.peak_normal_N.get(label, 0.0):
+                    self.peak_normal_N[label] = f
+        return {"dissipated": c.dissipated}
 
     def record(self, t, q, v) -> list[dict]:
         c = self._evaluate(t, q, v, record=True)
@@ -747,10 +764,12 @@ class WinderSummary(ForceComponent):
     Added once per model by the winder sections. ``summarise`` returns the
     ``events`` table (``simulator._events.contact_events``) and the summary keys
     ``reversing_gaps_s`` (list [s]), ``reversals``, ``max_vane_contact_force_N``
-    (over the output samples: an impact shorter than the output interval is
-    under-sampled), ``tension_statistics`` (per node, over the run and after the
-    start-up) and ``traverse`` (geometry of the vanes for rendering, see
-    ``simulator.schema``).
+    (the largest normal force of one vane at the end of any accepted step or at
+    an output instant, from :attr:`ContactBody.peak_normal_N`; over the output
+    instants only if the run books no energy, and then an impact shorter than
+    the output interval is under-sampled), ``tension_statistics`` (per node,
+    over the run and after the start-up) and ``traverse`` (geometry of the vanes
+    for rendering, see ``simulator.schema``).
     """
 
     name = "winder_summary"
@@ -777,7 +796,10 @@ class WinderSummary(ForceComponent):
         summary["reversals"] = rev
         summary["reversing_gaps_s"] = [r["gap_s"] for r in rev]
         vane = contacts[contacts["body"].astype(str).str.startswith("vane_")]
-        summary["max_vane_contact_force_N"] = float(vane["normal_N"].max()) if len(vane) else 0.0
+        peaks = [f for comp in self.model.components if isinstance(comp, ContactBody)
+                 for label, f in comp.peak_normal_N.items() if label.startswith("vane_")]
+        sampled = [float(vane["normal_N"].max())] if len(vane) else []
+        summary["max_vane_contact_force_N"] = max(sampled + peaks + [0.0])
         t_s = np.asarray(result.t_s)
         if t_s.size:
             ne = self.model.n_elements

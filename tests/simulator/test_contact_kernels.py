@@ -16,7 +16,7 @@ from simulator._bodies import (ContactBody, ContactRoller, Eyelet, RigidMotion, 
                                frame_from_shapes)
 from simulator._contact import (ConstantMu, CoulombFriction, FrictionExtrapolationWarning,
                                 HertzLankaraniNikravesh, LinearMu)
-from simulator._geometry import SegmentsTarget
+from simulator._geometry import PointTarget, SegmentsTarget
 from simulator._loads import Restraint, TransportSpeed
 from simulator._model import FilamentModel, TripletAccumulator
 from simulator._traverse import design_traverse
@@ -222,3 +222,47 @@ def test_clamped_friction_is_booked_alike():
                 body.add_force(T_PUSH, x, xd, np.zeros(model.n_full))
         counts.append([b.friction.mu.n_extrapolated for b in bodies if isinstance(b.friction.mu, LinearMu)])
     assert counts[0] == counts[1] and sum(counts[0]) > 0
+
+
+class _Vane(ContactBody):
+    """A fixed point named like a vane (test body for the summary)."""
+
+    def __init__(self, law, p):
+        super().__init__(law, None)
+        self.p = np.asarray(p, float)
+        self.labels = ("vane_A1",)
+
+    def shapes(self, t, box):
+        z = np.zeros(3)
+        return [Shape("vane_A1", PointTarget(self.p), 0.0, RigidMotion(z, z, z))]
+
+
+def test_max_vane_force_is_the_peak_over_accepted_steps():
+    """A one-element filament (rigid mass rhoA l at v0) hits a point between its nodes. The
+    output instants (0, 1.2 and 1.25 contact times) all miss the impact, but the summary's
+    maximum is the step-resolved peak: the Hertz closed form K delta_max^1.5 (Johnson 1985
+    §11.4) to 1 %."""
+    from simulator import simulate
+    from simulator._bodies import WinderSummary
+
+    l, rho_a, v0, K_h, r_f = 0.01, 2.2e-5, 2.0, 2e4, 1e-4
+    law = HertzLankaraniNikravesh(stiffness=K_h, restitution=1.0, impact_speed_m_s=v0)
+    vane = _Vane(law, [0.5 * l, -r_f - 1e-6, 0.0])
+    summary = WinderSummary()
+    model = FilamentModel(np.array([[0, 0, 0], [l, 0, 0.0]]), np.array([[1, 0, 0], [1, 0, 0.0]]),
+                          element_length_m=l, rho_a_kg_m=rho_a, ea_N=10.0, ei_N_m2=1e-4, radius_m=r_f,
+                          components=[vane, summary])
+    q, v = model.initial_state()
+    v.reshape(-1, 6)[:, 1] = -v0
+    model.initial_state = lambda: (q, v)
+    dmax = (5 * rho_a * l * v0 ** 2 / (4 * K_h)) ** 0.4
+    tc = 2.9432 * dmax / v0
+    rows = []
+    res = simulate(model, t_end_s=1.25 * tc, output_dt_s=1.2 * tc, integrator="generalized-alpha", rtol=1e-5,
+                   atol=1e-12,
+                   recorder=lambda t, q_, v_: rows.extend(vane.record(t, *model.full_state(t, q_, v_))))
+    assert res.status == "finished"
+    f_max = K_h * dmax ** 1.5
+    assert max(r["normal_N"] for r in rows) < 0.9 * f_max          # the samples miss the peak
+    _, out = summary.summarise({"contacts": rows}, res)
+    assert out["max_vane_contact_force_N"] == pytest.approx(f_max, rel=1e-2)
