@@ -7,15 +7,15 @@ for the quick variant) into ``DIR/run`` and writes, in ``DIR``:
   (front view x-z and side view y-z; instants beyond the run are skipped, and a
   run shorter than 4.5 ms shows four instants spread over it);
 - ``fig11_nodes.png``: displacements of Node 1 and Node 3 (x, y, z);
-- ``fig12a_tension.png``: tension at the node nearest the traverse plane
-  (the paper's Node 10 in the 22-element mesh);
+- ``fig12a_tension.png``: tension at Node 10 (the paper's node) and at the
+  node nearest the traverse plane;
 - ``fig12b_vane_force.png``: contact force of every vane;
 - ``comparison.csv`` / ``comparison.md``: our numbers beside the paper's, each
   difference explained;
 - unless ``--no-sweep``: ``sweep.csv``, ``sweep.md`` and ``sweep.png``: the
   no-contact time at the reversal and the tension fluctuation against the
   handover offset (and the equivalent rotor-B phase error), from runs of the
-  quick scene (``--sweep-scene``) with ``traverse.handover_offset_s`` set to
+  main scene (or ``--sweep-scene``) with ``traverse.handover_offset_s`` set to
   each of ``--offsets`` (into ``DIR/sweep/<offset>``).
 
 Exit 0 when every run finished, 1 if one failed (its partial outputs are
@@ -47,9 +47,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scene", default=None, help="scene (default data_samples/scenes/paper_reversing.toml)")
     parser.add_argument("--quick", action="store_true", help="use paper_reversing_quick.toml as the main run")
     parser.add_argument("--no-sweep", action="store_true", help="skip the handover-offset sweep")
-    parser.add_argument("--sweep-scene", default=None,
-                        help="scene for the sweep (default data_samples/scenes/paper_reversing_quick.toml)")
-    parser.add_argument("--offsets", default="-4.2e-4,-2.1e-4,-1e-4,0,1e-4,2.1e-4",
+    parser.add_argument("--sweep-scene", default=None, help="scene for the sweep (default: the main scene)")
+    parser.add_argument("--offsets", default="-4.2e-4,-2.1e-4,-1e-4,0,5e-5,1e-4,2.1e-4,4.2e-4",
                         help="handover offsets [s], comma separated (negative: the arriving vane is early)")
 
 
@@ -122,12 +121,22 @@ def reversal_metrics(run_dir: str | Path) -> dict:
             "status": summary["status"]}
 
 
+def _paper_node(summary: dict) -> int:
+    """Node 10 of the paper's numbering (the last node if the mesh is shorter)."""
+    return min(10, summary["scene"]["filament"]["n_elements"] + 1)
+
+
 def paper_comparison(run_dir: str | Path) -> pd.DataFrame:
-    """Our numbers beside the paper's, with the physical explanation of each difference."""
+    """Our numbers beside the paper's, with the physical explanation of each difference.
+
+    Tensions are those of Node 10 (the paper's node; in our mesh the span above
+    the traverse, whose tension is uniform there), the no-contact time is the
+    first A -> B handover gap of the contact record.
+    """
     run_dir = Path(run_dir)
     summary = json.loads((run_dir / "summary.json").read_text())
     sc = summary["scene"]
-    node = _node_near_plane(summary)
+    node = _paper_node(summary)
     ten = _nodal_tension(run_dir, node, summary)
     t_last = summary["t_last_s"] or 0.0
     ramp = sc["transport"]["ramp_s"]
@@ -135,27 +144,45 @@ def paper_comparison(run_dir: str | Path) -> pd.DataFrame:
     late = ten[ten["t_s"] >= min(2e-3, 0.5 * t_last)]
     rev = reversal_metrics(run_dir)
     v = abs(sc["transport"]["speed_m_s"])
-    vt = sc["traverse"]["traverse_speed_m_s"]
+    tr = sc["traverse"]
+    vt = tr["traverse_speed_m_s"]
     rho_a, ea = sc["filament"]["linear_density_kg_m"], sc["filament"]["axial_stiffness_N"]
     step = v * math.sqrt(ea * rho_a)          # v A sqrt(E rho) = v sqrt(EA rhoA)
     T = sc["tension"]["force_N"]
+    a = tr["plane_z_m"] - sc["filament"]["start_m"][2]
+    b = sc["eyelet"]["centre_m"][2] - tr["plane_z_m"] if sc.get("eyelet") else math.inf
+    half = tr["stroke_m"] / 2
+    push = T * (vt / v + half / b)
+    start = (f"our line runs at speed from t = 0 (ramp {ramp:.2g} s): an abrupt start gives the axial wave "
+             f"dT = v sqrt(EA rhoA) = {step:.3g} N (physics.md §3.3; 1.40 N at E = 2 GPa, the paper's peak), "
+             "which the force-controlled supply end reflects as compression below rhoA v^2: the moving span "
+             "turns supercritical and buckles, so we start in the running state and the peak is that of the "
+             "vane engagement" if ramp == 0 else
+             f"a velocity-step artefact: an instantaneous start gives dT = v sqrt(EA rhoA) = {step:.3g} N "
+             f"(physics.md §3.3); our line speed ramps over {ramp:.2g} s, so the peak depends on the ramp")
     rows = [
-        ("start-up tension peak [N]", PAPER["startup_peak_N"], float(early["tension_N"].max()) if len(early) else math.nan,
-         f"a velocity-step artefact: an instantaneous start gives dT = v sqrt(EA rhoA) = {step:.3g} N "
-         f"(physics.md §3.3); our line speed ramps over {ramp:.2g} s, so the peak depends on the ramp"),
+        ("start-up tension peak [N]", PAPER["startup_peak_N"], float(early["tension_N"].max()) if len(early)
+         else math.nan, start),
         ("plateau tension [N]", PAPER["plateau_N"], float(late["tension_N"].median()) if len(late) else math.nan,
-         f"below the {T} N applied at the tension node: T - rhoA v^2 = {T - rho_a * v * v:.3g} N in the moving "
-         "span, minus capstan friction at eyelet and vanes; the paper's 0.2 N fits the same reasoning"),
+         f"our Node {node} carries the {T} N applied at the supply end (uniform in the steady moving span; "
+         "friction at eyelet, vanes and slot adds about 0.02 N toward the package). The paper's 0.2 N is "
+         f"near T - rhoA v^2 = {T - rho_a * v * v:.3g} N, the effective tension of the moving span, i.e. its "
+         "'static equivalent' load is not the material tension"),
         ("no-contact time at reversing [s]", PAPER["gap_s"], rev["gap_s"],
-         "set by the vane handover timing (handover_offset_s) and by how far the released filament springs "
-         "back before the arriving vane catches it; see the sweep; not measurable from one 4000 Hz reversal"),
+         f"released at N, the filament relaxes toward the line to the lay point, which trails by v_t a/v = "
+         f"{vt * a / v * 1e3:.2g} mm over our free length a = {a * 1e3:.3g} mm; the returning vane catches it "
+         f"within a/v = {a / v * 1e3:.2g} ms; shorter when it arrives early (down to a pinch), longer when "
+         f"late: see the sweep (handover offset {tr['handover_offset_s']:.2g} s here); the paper's 0.21 ms "
+         "needs a ~10 mm free length; not measurable from one 4000 Hz reversal"),
         ("maximum vane contact force [N]", PAPER["max_vane_force_N"], rev["max_vane_force_N"],
-         f"an impact: quasi-statically a {T} N string can push back at most 2T sin(theta/2) <= {2 * T:.2g} N; "
-         "the impact peak scales as K^0.4 (m v^2)^0.6 with the element mass, so it is mesh- and K-dependent "
-         "(physics.md §3.3), and output sampling under-resolves impacts shorter than output_dt_s"),
+         f"the quasi-static push is only T (v_t/v + x/b) <= {push:.2g} N (b = {b:.3g} m apex height); every "
+         "peak above it is an impact (the vane engaging at t = 0, the arriving vane at the reversal), of order "
+         "K^(1/(n+1)) (m v^2)^(n/(n+1)) for the law K delta^n and the element mass m: mesh- and law-dependent "
+         "(physics.md §3.3); our soft bundle law gives lower peaks than a solid-PET Hertz law, and output "
+         "sampling under-resolves impacts shorter than output_dt_s"),
         ("transport distance [mm]", PAPER["transport_mm"], v * t_last * 1e3,
          "kinematics: line speed x simulated time"),
-        ("traverse distance [mm]", PAPER["traverse_mm"], vt * max(t_last - sc["traverse"]["ramp_s"] / 2, 0.0) * 1e3,
+        ("traverse distance [mm]", PAPER["traverse_mm"], vt * max(t_last - tr["ramp_s"] / 2, 0.0) * 1e3,
          "kinematics: mean traverse speed x time on the rotor clock (the rotor ramp costs half its length)"),
     ]
     return pd.DataFrame(rows, columns=["quantity", "paper", "filwind", "explanation"])
@@ -215,13 +242,15 @@ def write_figures(run_dir: str | Path, out: str | Path) -> list[Path]:
     fig.suptitle("Node displacements (cf. paper Fig. 11)")
     save(fig, "fig11_nodes.png")
 
-    node = _node_near_plane(summary)
-    ten = _nodal_tension(run_dir, node, summary)
     fig, ax = plt.subplots(figsize=(6, 3.5))
-    ax.plot(ten["t_s"], ten["tension_N"], lw=0.8)
+    for node, what in ((_paper_node(summary), "span above the traverse"),
+                       (_node_near_plane(summary), "at the traverse")):
+        ten = _nodal_tension(run_dir, node, summary)
+        ax.plot(ten["t_s"], ten["tension_N"], lw=0.8, label=f"Node {node} ({what})")
     ax.set_xlabel("t [s]")
-    ax.set_ylabel(f"tension at Node {node} [N]")
-    ax.set_title("Tension near the traverse guide (cf. paper Fig. 12a)")
+    ax.set_ylabel("tension [N]")
+    ax.legend(fontsize=7)
+    ax.set_title("Filament tension (cf. paper Fig. 12a, Node 10)")
     fig.tight_layout()
     save(fig, "fig12a_tension.png")
 
@@ -276,18 +305,25 @@ def _sweep(scene_path, offsets, out: Path) -> tuple[pd.DataFrame, bool]:
 
 
 def _plot_sweep(df: pd.DataFrame, path: Path) -> None:
+    """No-contact time (top) and tension fluctuation and peak vane force (bottom, log scale)
+    against the handover offset."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     from filwind._io import atomic_path
 
-    fig, ax = plt.subplots(figsize=(6, 3.8))
-    ax.plot(df["handover_offset_s"] * 1e3, df["no_contact_s"] * 1e3, "o-", label="no-contact time [ms]")
-    ax.plot(df["handover_offset_s"] * 1e3, df["tension_fluctuation_N"], "s-", label="tension fluctuation [N]")
-    ax.axvline(-0.21, color="0.6", ls="--", lw=0.8, label="paper: arrive 0.21 ms early")
-    ax.set_xlabel("handover offset [ms] (arriving vane late > 0)")
-    ax.legend(fontsize=7)
+    off = df["handover_offset_s"] * 1e3
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(6, 5.5), sharex=True)
+    ax1.plot(off, df["no_contact_s"] * 1e3, "o-", label="no-contact time (0: pinch or knock)")
+    ax1.set_ylabel("no-contact time [ms]")
+    ax2.semilogy(off, df["tension_fluctuation_N"], "s-", label="tension fluctuation (max - min)")
+    ax2.semilogy(off, df["max_vane_force_N"], "^-", label="max vane force")
+    ax2.set_ylabel("[N]")
+    for ax in (ax1, ax2):
+        ax.axvline(-0.21, color="0.6", ls="--", lw=0.8, label="paper: arrive 0.21 ms early")
+        ax.legend(fontsize=7)
+    ax2.set_xlabel("handover offset [ms] (arriving vane late > 0, timed at the filament)")
     fig.tight_layout()
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=110)
@@ -312,7 +348,7 @@ def run(args: argparse.Namespace) -> int:
     _write_text(out / "comparison.md", _markdown(table))
     print(_markdown(table[["quantity", "paper", "filwind"]]))
     if not args.no_sweep:
-        sweep_scene = args.sweep_scene or str(_SCENES / "paper_reversing_quick.toml")
+        sweep_scene = args.sweep_scene or main_scene
         df, ok_sweep = _sweep(sweep_scene, offsets, out / "sweep")
         ok &= ok_sweep
         write_table(df, out / "sweep", fmt="csv")
