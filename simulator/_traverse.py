@@ -35,7 +35,10 @@ path at the speed ``h omega / cos^2(angle)``, not constant: the classic
 rotary-traverse speed profile. ``handover_offset_s`` is the time by which the
 arriving vane reaches the stroke end *after* the departing vane releases the
 filament there (negative: it arrives early, the paper's recommendation is
-``-2.1e-4 s``); ``phase_error_rad`` adds a rotor B phase error.
+``-2.1e-4 s``), timed between the blade mid-lines at N or, with
+``contact_offset_m`` (as the scenes do), at the filament: from the moment A's
+round tip lets it go to the moment B's face reaches it. ``phase_error_rad``
+adds a rotor B phase error.
 
 Traverse path. For ``B <= 90 mm`` the vane-pushed path is the straight line
 ``y = y_path`` (the paper's Figure 8a); a guide slot along it (two edges
