@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Callable, Mapping, Sequence
+from typing import Callable, Mapping, NamedTuple, Sequence
 
 import numpy as np
 
@@ -149,9 +149,9 @@ class _Hits:
     param: np.ndarray        # body parameter at the nearest point (arc length along a polyline/arc)
 
 
-@dataclass(frozen=True)
-class _Contacts:
-    """The contact points of one body at one state (either evaluation path).
+class _Contacts(NamedTuple):
+    """The contact points of one body at one state (either evaluation path; a named tuple,
+    as it is made at every evaluation).
 
     ``rows`` (k, ``_contact_kernels.N_COLS``) as laid out by the ``COL_*``
     columns; ``labels[owners[p]]`` is the body name of point ``p``;

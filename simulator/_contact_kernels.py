@@ -20,7 +20,7 @@ index and the index of their shape.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numba as nb
 import numpy as np
@@ -60,9 +60,9 @@ LAW_HYSTERESIS, LAW_LINEAR = 0, 1
 MU_CONSTANT, MU_LINEAR = 0, 1
 
 
-@dataclass(frozen=True)
-class Frame:
-    """Geometry of one body at one instant, as flat arrays.
+class Frame(NamedTuple):
+    """Geometry of one body at one instant, as flat arrays (a named tuple: one is made per
+    instant).
 
     Attributes
     ----------
