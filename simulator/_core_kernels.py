@@ -22,6 +22,9 @@ half-bandwidth ``kd <= 11``):
   pivoting, the unblocked algorithm of LAPACK ``dgbtf2``) and solved by
   :func:`band_solve` (``dgbtrs``); tests hold both to scipy's LAPACK.
 
+The core keeps its work arrays (full state, element forces) inside :class:`Core`,
+so one model must not be evaluated from two threads at once (processes are fine).
+
 The NumPy twin of the fused force is the model's Python path
 (``FilamentModel._full_force`` + ``_reduced_force``), which the tests compare with.
 """
