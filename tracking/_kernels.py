@@ -106,6 +106,14 @@ def _basis(t, k, i, x, out, left, right):  # pragma: no cover - jitted
 
 
 @numba.njit(cache=True)
+def _basis_at(t, k, x, out, left, right):  # pragma: no cover - jitted
+    """Knot interval of `x` (returned) and the B-splines nonzero there (into `out`)."""
+    i = _span(t, k, x)
+    _basis(t, k, i, x, out, left, right)
+    return i
+
+
+@numba.njit(cache=True)
 def _bspline_lsq(t, x, v, coef):  # pragma: no cover - jitted
     """Least-squares cubic spline coefficients on the full knot vector `t`.
 
@@ -130,12 +138,9 @@ def _bspline_lsq(t, x, v, coef):  # pragma: no cover - jitted
     r = v.shape[1]
     band = np.zeros((nc, k + 1))  # band[j, d] = (B^T B)[j, j + d]
     rhs = np.zeros((nc, r))
-    b = np.empty(k + 1)
-    left = np.empty(k + 1)
-    right = np.empty(k + 1)
+    b, left, right = np.empty(k + 1), np.empty(k + 1), np.empty(k + 1)
     for p in range(x.shape[0]):
-        i = _span(t, k, x[p])
-        _basis(t, k, i, x[p], b, left, right)
+        i = _basis_at(t, k, x[p], b, left, right)
         for a in range(k + 1):
             ja = i - k + a
             for c in range(a, k + 1):
@@ -180,12 +185,9 @@ def _bspline_eval(t, k, coef, x, out):  # pragma: no cover - jitted
     reference in the tests). Shapes: `coef` (len(t) - k - 1, r), `x` (n,),
     `out` (n, r), output.
     """
-    b = np.empty(k + 1)
-    left = np.empty(k + 1)
-    right = np.empty(k + 1)
+    b, left, right = np.empty(k + 1), np.empty(k + 1), np.empty(k + 1)
     for p in range(x.shape[0]):
-        i = _span(t, k, x[p])
-        _basis(t, k, i, x[p], b, left, right)
+        i = _basis_at(t, k, x[p], b, left, right)
         for q in range(coef.shape[1]):
             s = 0.0
             for a in range(k + 1):
