@@ -40,8 +40,8 @@ from ._geometry import (ArcTarget, PointTarget, SegmentsTarget, boxes_overlap, c
 from ._system import ForceComponent
 from ._traverse import TraverseGeometry
 
-__all__ = ["Shape", "ContactBody", "Eyelet", "ContactRoller", "Traverse", "VanePoses", "WinderSummary",
-           "WindingPoint"]
+__all__ = ["Shape", "RigidMotion", "ContactBody", "Eyelet", "ContactRoller", "Traverse", "VanePoses",
+           "WinderSummary", "WindingPoint"]
 
 _MARGIN_M = 2e-3
 
@@ -68,13 +68,14 @@ class RigidMotion:
         """Velocities (k, 3) [m/s] at `points` (k, 3) [m]."""
         return self.u + np.cross(self.w[None], points - self.o)
 
+    @classmethod
+    def at_rest(cls) -> "RigidMotion":
+        """A fixed body (zero velocity everywhere)."""
+        return cls(_ZERO3, _ZERO3, _ZERO3)
+
 
 _ZERO3 = np.zeros(3)
 _EVERYWHERE = (np.full(3, -np.inf), np.full(3, np.inf))
-
-
-def _still() -> RigidMotion:
-    return RigidMotion(_ZERO3, _ZERO3, _ZERO3)
 
 
 @dataclass(frozen=True)
@@ -451,16 +452,18 @@ class ContactBody(ForceComponent):
 
     def record(self, t, q, v) -> list[dict]:
         c = self._evaluate(t, q, v, record=True)
-        point_labels = [c.labels[o] for o in c.owners]
+        normal: dict[str, float] = {}
+        friction: dict[str, float] = {}
+        ft = np.linalg.norm(c.rows[:, K.COL_FT:K.COL_FT + 3], axis=1)
+        for owner, f_n, f_t in zip(c.owners.tolist(), c.rows[:, K.COL_F].tolist(), ft.tolist()):
+            label = c.labels[owner]
+            normal[label] = normal.get(label, 0.0) + f_n
+            friction[label] = friction.get(label, 0.0) + f_t
         rows = []
         for label, gap, element, xi in c.nearest:
-            mine = np.array([lb == label for lb in point_labels], dtype=bool)
-            normal = float(np.sum(c.rows[mine, K.COL_F])) if mine.any() else 0.0
-            friction = float(np.sum(np.linalg.norm(c.rows[mine, K.COL_FT:K.COL_FT + 3], axis=1))) \
-                if mine.any() else 0.0
             found = element >= 0
-            rows.append({"t_s": float(t), "body": label, "normal_N": normal, "friction_N": friction,
-                         "gap_m": float(gap) if found else math.inf,
+            rows.append({"t_s": float(t), "body": label, "normal_N": normal.get(label, 0.0),
+                         "friction_N": friction.get(label, 0.0), "gap_m": float(gap) if found else math.inf,
                          "s_m": float((element + xi) * self.l) if found else math.nan})
         seen = {row["body"] for row in rows}
         for label in self.labels:
@@ -589,7 +592,7 @@ class Traverse(ContactBody):
             for sgn, label in ((1.0, "slot_1"), (-1.0, "slot_2")):
                 y = g.y_path_m + sgn * off
                 seg = SegmentsTarget([[-half, y, z] for z in zs], [[half, y, z] for z in zs])
-                self.slots.append(Shape(label, seg, self.slot_edge, _still()))
+                self.slots.append(Shape(label, seg, self.slot_edge, RigidMotion.at_rest()))
         self._slot_frame = frame_from_shapes(self.slots)
         self._template = self._frame_template()
 
