@@ -276,6 +276,11 @@ def _evaluate_frame(x, xd, n_e, l, r_f, speed, margin, seg, ranges, shapes, law,
     lo = np.empty((n_e, 3))
     hi = np.empty((n_e, 3))
     _element_boxes(x, n_e, l, lo, hi)
+    all_lo = np.empty(3)
+    all_hi = np.empty(3)
+    for c in range(3):
+        all_lo[c] = lo[:, c].min()
+        all_hi[c] = hi[:, c].max()
     res = np.empty(CP_SIZE)
     pos = np.empty(5)
     cp = np.empty(3)
@@ -295,6 +300,13 @@ def _evaluate_frame(x, xd, n_e, l, r_f, speed, margin, seg, ranges, shapes, law,
         best[g, 0] = np.inf
         best[g, 1] = -1.0
         best[g, 2] = 0.0
+        if not all_elements:      # a shape clear of the whole filament's box costs no element work
+            near = True
+            for c in range(3):
+                if not (all_lo[c] <= sh[SH_HI + c] + pad and all_hi[c] >= sh[SH_LO + c] - pad):
+                    near = False
+            if not near:
+                continue
         for e in range(n_e):
             if not all_elements:
                 hit = True
