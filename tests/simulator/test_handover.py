@@ -7,6 +7,7 @@ import pytest
 from scipy.optimize import brentq
 
 from filwind._schema import load_toml
+from simulator._scene import parse_scene, simulate_scene
 from simulator._traverse import (design_traverse, handover_time_scale_s, lay_lag_m, min_apex_height_m,
                                  returning_vane_force_N)
 
@@ -81,3 +82,34 @@ def test_face_timed_handover_b_touches_where_a_lets_go():
     assert x_b - x_r == pytest.approx(d / sin_b, rel=2e-3)
     # B's face-timed arrival is the reach time of B
     assert np.min(np.abs(g.reach_times(0.02, "B") - t_rel)) < 1e-12
+
+
+def _vane_contacts(raw):
+    """Contact samples (t, A in contact, B in contact) of a simulated scene."""
+    sr = simulate_scene(parse_scene(raw, file=SCENES[1]))
+    assert sr.result.status == "finished"
+    rows = [r for r in sr.recorder.tables["contacts"] if str(r["body"]).startswith("vane_")]
+    t = np.array(sorted({r["t_s"] for r in rows}))
+    on = {k: np.zeros(t.size, bool) for k in "AB"}
+    for r in rows:
+        if r["normal_N"] > 0:
+            on[r["body"][5]][np.searchsorted(t, r["t_s"])] = True
+    return t, on["A"], on["B"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("apex_z, carries", [(0.125, False), (0.245, True)])
+def test_returning_vane_carries_only_above_the_apex_criterion(apex_z, carries):
+    """The quick scene (criterion b > 0.124 m at its 10 mm stroke end) with the eyelet
+    0.08 m (0.65 x) and 0.20 m (1.6 x) above the traverse: below the criterion the
+    released filament runs ahead of vane B toward the centre and B never touches it;
+    above it B catches the filament and carries it over the last 0.5 ms."""
+    raw = load_toml(SCENES[1])
+    raw["eyelet"]["centre_m"] = [0.0, 0.0, apex_z]
+    t, a_on, b_on = _vane_contacts(raw)
+    release = t[a_on].max()
+    assert 2.2e-3 < release < 2.6e-3                     # A pushes to N either way
+    if carries:
+        assert b_on[t > 3.5e-3].mean() > 0.95
+    else:
+        assert not b_on[t > release].any()
