@@ -639,17 +639,18 @@ def _slide(blade: Blade, theta: float, bx: float, by: float, gap: float, gap_err
     return float(blade.tip_px - ax + gap * gain), float(err)
 
 
-def _vane_tables(poses: pd.DataFrame, centreline: pd.DataFrame, options: TrackOptions,
+def _vane_tables(poses: pd.DataFrame, stations: dict[str, np.ndarray], options: TrackOptions,
                  fps_hz: float, calibration) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """Fitted angles, gaps and contact events for every blade (rows: frames it is in view)."""
+    """Fitted angles, gaps and contact events for every blade (rows: frames it is in view).
+
+    `stations`: the centreline columns ``frame, s_px, x_px, y_px, residual_px``
+    as arrays sorted by frame, then point (:func:`_read_stations`).
+    """
     radius = 0.5 * options.filament_width_px
     # stations of every frame as slices of sorted arrays (no per-frame DataFrames)
-    cl = centreline  # chunks are gathered in order: sorted by frame, then point
-    if not cl["frame"].is_monotonic_increasing:
-        cl = cl.sort_values(["frame", "point"], kind="stable")
-    cl_frame = cl["frame"].to_numpy()
-    cl_s, cl_x, cl_y = (cl[c].to_numpy(float) for c in ("s_px", "x_px", "y_px"))
-    cl_res = cl["residual_px"].to_numpy(float)
+    cl_frame = stations["frame"]
+    cl_s, cl_x, cl_y = stations["s_px"], stations["x_px"], stations["y_px"]
+    cl_res = stations["residual_px"]
     rows, events, contact = [], [], []
     window = options.angle_window_frames / fps_hz
     # pass 1, per blade: its frames and the fitted angle in each
@@ -830,14 +831,14 @@ def track(footage: FrameSequence, *, options: TrackOptions = TrackOptions(),
         frames = pd.DataFrame(columns=["frame", "t_s", "status", "n_points", "reason"])
         poses = pd.DataFrame(columns=["frame", "t_s", "vane", "theta_rad", "theta_err_rad",
                                       "contrast", "status"])
-    cl_file, stations = _gather_centreline(out, done_chunks, footage.calibration)
+    cl_file, residual = _gather_centreline(out, done_chunks, footage.calibration)
     if blades:
-        vanes, events = _vane_tables(poses, stations, replace(options, blades=blades),
-                                     footage.fps_hz, footage.calibration)
+        vanes, events = _vane_tables(poses, _read_stations(cl_file, residual),
+                                     replace(options, blades=blades), footage.fps_hz,
+                                     footage.calibration)
     else:
         vanes = pd.DataFrame({c: pd.Series(dtype=float) for c in schema.VANES})
         events = pd.DataFrame({c: pd.Series(dtype=float) for c in schema.EVENTS})
-    del stations
     counts = frames["status"].value_counts().to_dict() if len(frames) else {}
     notes = []
     if options.blades and not vanes_on:
@@ -869,46 +870,64 @@ _CL_COLS = ("frame", "t_s", "point", "s_px", "x_px", "y_px", "width_px", "streng
 
 
 def _gather_centreline(out: Path, chunks: list[int], calibration
-                       ) -> tuple[Path, pd.DataFrame]:
+                       ) -> tuple[Path, dict[int, float]]:
     """Stream the chunks' centrelines into ``<out>/.track-chunks/centreline.parquet``.
 
     One chunk at a time (``pyarrow.parquet.ParquetWriter``, written under a
     temporary name and renamed when complete), in chunk order, so rows are
-    sorted by frame and point; metres are added per chunk. Memory: one
-    chunk, plus the stations the vane stage needs.
+    sorted by frame and point; metres are added per chunk. Memory: one chunk.
 
     Returns
     -------
     path : Path
-    stations : DataFrame
-        ``frame, s_px, x_px, y_px, residual_px`` of every row (for the gaps).
+    residual : dict
+        Frame -> robust sd of the point residuals across the curve, px (not
+        an output column; the gap error uses it).
     """
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    keep = ("frame", "s_px", "x_px", "y_px", "residual_px")
-    cols: dict[str, list] = {k: [] for k in keep}
     dest = out / CHUNK_DIR / "centreline.parquet"
     writer = None
+    residual: dict[int, float] = {}
     with atomic_path(dest) as tmp:
         for index in chunks:
             cl = read_table(_chunk_files(out, index)["centreline"])
+            first = cl.drop_duplicates("frame")
+            residual.update(zip(first["frame"].tolist(), first["residual_px"].tolist()))
             xm, ym = _to_metres(calibration, cl["x_px"].to_numpy(float), cl["y_px"].to_numpy(float))
             table = pa.Table.from_pandas(cl.assign(x_m=xm, y_m=ym)[list(schema.CENTRELINE)],
                                          preserve_index=False)
             if writer is None:
                 writer = pq.ParquetWriter(tmp, table.schema)
             writer.write_table(table)
-            for k in keep:
-                cols[k].append(cl[k].to_numpy())
         if writer is None:  # no chunk: an empty table of the schema
             empty = pd.DataFrame({c: np.empty(0) for c in schema.CENTRELINE}).astype(
                 {"frame": "int64", "point": "int64"})
             empty.to_parquet(tmp, index=False)
         else:
             writer.close()
-    stations = pd.DataFrame({k: np.concatenate(v) if v else np.empty(0) for k, v in cols.items()})
-    return dest, stations.astype({"frame": "int64"})
+    return dest, residual
+
+
+def _read_stations(path: Path, residual: dict[int, float]) -> dict[str, np.ndarray]:
+    """The stations of the gathered centreline for the gap stage, as arrays.
+
+    ``frame, s_px, x_px, y_px`` from `path` and ``residual_px`` per row from
+    `residual` (frame -> px).
+    """
+    import pyarrow.parquet as pq
+
+    cols = ("frame", "s_px", "x_px", "y_px")
+    table = pq.read_table(path, columns=list(cols))
+    out = {c: table.column(c).to_numpy() for c in cols}
+    del table
+    if out["frame"].size and np.any(np.diff(out["frame"]) < 0):  # gathered in chunk order
+        raise RuntimeError(f"{path}: centreline rows are not sorted by frame")
+    frames, first = np.unique(out["frame"], return_index=True)
+    sd = np.array([residual[f] for f in frames.tolist()])
+    out["residual_px"] = np.repeat(sd, np.diff(np.append(first, out["frame"].size)))
+    return out
 
 
 def _safe_chunk(spec: _ChunkSpec) -> dict:
