@@ -140,6 +140,7 @@ def paper_comparison(run_dir: str | Path) -> pd.DataFrame:
     ten = _nodal_tension(run_dir, node, summary)
     t_last = summary["t_last_s"] or 0.0
     ramp = sc["transport"]["ramp_s"]
+    nip = float(_nodal_tension(run_dir, 1, summary)["tension_N"].mean())
     early = ten[ten["t_s"] <= max(1e-3, 3 * ramp)]
     late = ten[ten["t_s"] >= min(2e-3, 0.5 * t_last)]
     rev = reversal_metrics(run_dir)
@@ -165,7 +166,8 @@ def paper_comparison(run_dir: str | Path) -> pd.DataFrame:
          else math.nan, start),
         ("plateau tension [N]", PAPER["plateau_N"], float(late["tension_N"].median()) if len(late) else math.nan,
          f"our Node {node} carries the {T} N applied at the supply end (uniform in the steady moving span; "
-         "friction at eyelet, vanes and slot adds about 0.02 N toward the package). The paper's 0.2 N is "
+         f"friction at eyelet, vanes and slot adds a little toward the package: {nip:.3g} N mean at Node 1). "
+         "The paper's 0.2 N is "
          f"near T - rhoA v^2 = {T - rho_a * v * v:.3g} N, the effective tension of the moving span, i.e. its "
          "'static equivalent' load is not the material tension"),
         ("no-contact time at reversing [s]", PAPER["gap_s"], rev["gap_s"],
