@@ -478,16 +478,18 @@ class FilamentModel:
         return self._solver.solve(np.concatenate([rhs, rhs_c]))[:self.n]
 
     def accelerations(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """``qdd``: compiled core and banded Cholesky solve when eliminated and component-free."""
-        if self._core is None or self._python_components:
-            if self._core is not None:
-                out = self.force(t, q, v)
-                cholesky_solve(self._core.data.chol, self._core.data.dinv, out)
-                return out
+        """``qdd``: the core's force and banded Cholesky solve (one numba call without
+        Python components); the KKT solve with ``"baumgarte"``."""
+        core = self._core
+        if core is None:
             x, xd = self.full_state(t, q, v)
             return self._solve(t, q, v, self._full_force(t, x, xd))
+        if self._python_components:
+            out = self.force(t, q, v)
+            cholesky_solve(core.data.chol, core.data.dinv, out)
+            return out
         out = np.empty(self.n)
-        accelerations(self._core.data, float(t), np.ascontiguousarray(q, dtype=float),
+        accelerations(core.data, float(t), np.ascontiguousarray(q, dtype=float),
                       np.ascontiguousarray(v, dtype=float), out)
         return out
 
