@@ -126,6 +126,11 @@ class GeneralizedAlpha(Integrator):
     first-order error that the controller absorbs (no variable-step
     correction of the alpha coefficients).
 
+    On a fully compiled system (``system.compiled_core()``, no kept
+    constraints, ``jacobian_reuse``) the Jacobian blocks go straight into band
+    storage, the band LU and the Newton loop are compiled
+    (:class:`_CompiledIteration`); same iteration, same counters.
+
     References
     ----------
     Chung J., Hulbert G. M. (1993), J. Appl. Mech. 60:371-375.

@@ -56,6 +56,11 @@ class GaussLegendre(Integrator):
 
     Assumptions: no kept algebraic constraints (``n_constraints == 0``; the
     fixed and prescribed coordinates of the model are eliminated exactly).
+
+    On a fully compiled system (``system.compiled_core()``, with
+    ``jacobian_reuse``) the Jacobian blocks, the banded stage matrix, its LU and
+    the whole Newton loop are compiled (:class:`_CompiledStages`); same
+    iteration, same counters.
     """
 
     name = "gauss-legendre"
@@ -137,7 +142,6 @@ class GaussLegendre(Integrator):
             return
         K, D = self.system.jacobians(self.t, self.q, self.v)
         self._jac = (sp.csc_matrix(K), sp.csc_matrix(D))
-        self._lu = None
 
     def _newton(self, h: float):
         """Stage accelerations ``K (n, 2)``: ``(converged, iterations, K)``."""
@@ -157,7 +161,8 @@ class GaussLegendre(Integrator):
                                              self._tol)
             self.n_rhs += 2 * its
             self.n_newton += its
-            return verdict == NewtonMonitor.CONVERGED, its, (K if verdict == 1 else None)
+            ok = verdict == NewtonMonitor.CONVERGED
+            return ok, its, (K if ok else None)
         base_q = self.q[:, None] + np.outer(h * self.v, _C)  # q + c_i h v
         ts = self.t + _C * h
         r = np.empty((n, 2))
