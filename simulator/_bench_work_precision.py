@@ -480,8 +480,9 @@ def run(args: argparse.Namespace) -> int:
 
 #: cases Exudyn runs, and how
 EXUDYN_CASES = ("moving-string-0.45", "moving-string-0.90", "taut-string", "catenary")
-#: Exudyn's own catenary reference: its GA at T/5120 (h/8 of the T/640 of the original sweep)
-EXUDYN_REFERENCE_DIVISIONS = 5120
+#: Exudyn's own catenary reference: its GA at h/8 of the finest step of the original sweeps
+#: (T/640 full, T/40 quick), kept when the sweep was extended to T/1280
+EXUDYN_REFERENCE_DIVISIONS = {False: 8 * 640, True: 8 * 40}
 
 
 def _exudyn_settings(exu, *, t_end: float, h: float, rho: float):
@@ -616,9 +617,10 @@ def exudyn_rows(name: str, *, quick: bool, repeats: int, log) -> list[dict]:
     for ne in (case.quick_meshes or case.meshes[:1]) if quick else case.meshes:
         ref = None
         if name == "catenary":
-            h_ref = case.period_s / EXUDYN_REFERENCE_DIVISIONS
+            h_ref = case.period_s / EXUDYN_REFERENCE_DIVISIONS[quick]
             ref = _exudyn_catenary(case, ne, h_ref)[1]
-            metric = "max midspan position error / sag vs Exudyn GA at T/5120"
+            metric = (f"max midspan position error / sag vs Exudyn GA at "
+                      f"T/{EXUDYN_REFERENCE_DIVISIONS[quick]}")
         else:
             metric = case.metric
         for div in divs:
