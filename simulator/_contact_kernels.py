@@ -182,6 +182,31 @@ def _element_boxes(x, n_e, l, lo, hi):  # pragma: no cover - jitted
 
 
 @nb.njit(cache=True)
+def _element(x, e, Ee):  # pragma: no cover - jitted
+    """Coordinates (4, 3) of element `e` from the full vector `x` into `Ee`."""
+    for a in range(4):
+        for c in range(3):
+            Ee[a, c] = x[6 * e + 3 * a + c]
+
+
+@nb.njit(cache=True)
+def _gap_bounds(lo, hi, sh, r_f, lower):  # pragma: no cover - jitted
+    """Lower bounds (n_e,) of the gap of each element to an outside shape, from the distance
+    between their boxes (the element lies in its box, the shape in its own); returns the
+    element with the smallest bound."""
+    first = 0
+    for e in range(lo.shape[0]):
+        d2 = 0.0
+        for c in range(3):
+            d = max(0.0, lo[e, c] - sh[SH_HI + c], sh[SH_LO + c] - hi[e, c])
+            d2 += d * d
+        lower[e] = np.sqrt(d2) - sh[SH_RADIUS] - r_f
+        if lower[e] < lower[first]:
+            first = e
+    return first
+
+
+@nb.njit(cache=True)
 def _point(x, xd, e, xi, l, speed, pos, cp, sh, law, fric, row):  # pragma: no cover - jitted
     """Fill the contact row of one penetrating nearest point (``_forces`` for one point).
 
@@ -285,6 +310,7 @@ def _evaluate_frame(x, xd, n_e, l, r_f, speed, margin, seg, ranges, shapes, law,
     pos = np.empty(5)
     cp = np.empty(3)
     Ee = np.empty((4, 3))
+    lower = np.empty(n_e)
     k = 0
     n_narrow = 0
     n_clamped = 0
@@ -307,6 +333,14 @@ def _evaluate_frame(x, xd, n_e, l, r_f, speed, margin, seg, ranges, shapes, law,
                     near = False
             if not near:
                 continue
+        prune = all_elements and not inside
+        bound = np.inf
+        if prune:                 # recording: the gap of the most promising element bounds the rest
+            e0 = _gap_bounds(lo, hi, sh, r_f, lower)
+            _element(x, e0, Ee)
+            _closest_element(Ee, l, A, B, 9, 8, res)
+            n_narrow += 1
+            bound = res[CP_DIST] - radius - r_f
         for e in range(n_e):
             if not all_elements:
                 hit = True
@@ -315,10 +349,10 @@ def _evaluate_frame(x, xd, n_e, l, r_f, speed, margin, seg, ranges, shapes, law,
                         hit = False
                 if not hit:
                     continue
+            elif prune and lower[e] > max(min(bound, best[g, 0]), 0.0) + 1e-12:
+                continue          # neither the nearest nor in contact: its gap exceeds the bound
             n_narrow += 1
-            for a in range(4):
-                for c in range(3):
-                    Ee[a, c] = x[6 * e + 3 * a + c]
+            _element(x, e, Ee)
             _closest_element(Ee, l, A, B, 9, 8, res)
             dist = max(res[CP_DIST], 1e-300)
             if inside:
