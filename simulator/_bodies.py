@@ -249,6 +249,8 @@ class ContactBody(ForceComponent):
         self._frame_val: K.Frame | None = None
         self._law_k = K.law_parameters(self.law)
         self._fric_k = K.friction_parameters(self.friction)
+        if self.compiled:
+            K.warm_up()         # at assembly, not in the first time step
         self._work: dict[bool, tuple] = {}      # kernel outputs per mode (forces / recording)
         self.peak_normal_N: dict[str, float] = {}
 

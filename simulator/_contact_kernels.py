@@ -520,6 +520,20 @@ def add_nodal_loads(Q, elements, rows):  # pragma: no cover - jitted
             Q[b + j] += rows[p, COL_NODAL + j]
 
 
+def warm_up() -> None:
+    """Compile (or load from numba's disk cache) every kernel here, with empty inputs of the
+    types the bodies pass, so that the first time step does not pay for it (once per process)."""
+    x = np.zeros(12)
+    frame = Frame(np.zeros((0, 6)), np.zeros((0, 2), np.int64), np.zeros((0, SH_SIZE)), ())
+    for record in (False, True):
+        evaluate_frame(frame, x, x, n_elements=1, length_m=1.0, radius_m=0.0, speed_m_s=0.0, margin_m=0.0,
+                       law=np.zeros(4), friction=np.zeros(7), all_elements=record)
+    rows = np.zeros((0, N_COLS))
+    add_nodal_loads(x, np.zeros(0, np.int64), rows)
+    jacobian_blocks(rows, 1.0, 0.0, True)
+    place_vanes(np.zeros(0), np.zeros((2, 2)), np.zeros(3), 0.0, np.zeros((0, 6)), np.zeros((0, SH_SIZE)), 0, 0)
+
+
 # --- Jacobian blocks -----------------------------------------------------------------------
 
 
