@@ -27,7 +27,7 @@ from scipy.integrate._ivp import dop853_coefficients as _dop
 
 from .._core_kernels import accelerations, band_matvec, band_solve, newton_verdict, reduced_force
 
-__all__ = ["all_finite", "hermite5", "dop853_eval", "galpha_newton", "gauss_newton", "rk4_step", "dop853_attempts", "dop853_dense",
+__all__ = ["all_finite", "weighted_rms", "hermite5", "dop853_eval", "galpha_newton", "gauss_newton", "rk4_step", "dop853_attempts", "dop853_dense",
            "DOP853_TABLES"]
 
 #: (A, B, C, E3, E5, D) of scipy's DOP853 (A and C extended by the 3 dense-output stages);
@@ -48,6 +48,23 @@ def all_finite(q, v):  # pragma: no cover - jitted
         if not math.isfinite(v[i]):
             return False
     return True
+
+
+@numba.njit(cache=True)
+def weighted_rms(c, x, y, q0, q1, atol, rtol):  # pragma: no cover - jitted
+    """``sqrt(mean((c (x - y) / (atol + rtol max(|q0|, |q1|)))^2))``; 0 for empty input.
+
+    The error norm of the adaptive implicit method (NumPy form in
+    :meth:`simulator.integrators.GeneralizedAlpha._norm`'s docstring).
+    """
+    n = x.size
+    if n == 0:
+        return 0.0
+    s = 0.0
+    for i in range(n):
+        e = c * (x[i] - y[i]) / (atol + rtol * max(abs(q0[i]), abs(q1[i])))
+        s += e * e
+    return math.sqrt(s / n)
 
 
 @numba.njit(cache=True)

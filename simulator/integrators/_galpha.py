@@ -12,7 +12,7 @@ from scipy.linalg.lapack import dgbtrs as _dgbtrs
 
 from .._core_kernels import assemble_iteration_band, band_lu, jacobian_blocks
 from ._base import FixedGrid, Integrator, NewtonMonitor, compiled_core_of
-from ._compiled import galpha_newton
+from ._compiled import galpha_newton, weighted_rms
 
 __all__ = ["GeneralizedAlpha", "galpha_coefficients"]
 
@@ -187,13 +187,13 @@ class GeneralizedAlpha(Integrator):
         the interval; the controller corrects it within a few steps.
         """
         span = self.t_bound - self.t
-        d = self._norm(self.a, self.q, self.q)
+        d = self._norm(1.0, self.a, np.zeros_like(self.a), self.q, self.q)
         h = 0.01 * span if d == 0.0 else min(0.01 * span, 0.1 * math.sqrt(2.0 / d))
         return float(min(max(h, self.options.min_step_s), self.options.max_step_s))
 
-    def _norm(self, x: np.ndarray, q0: np.ndarray, q1: np.ndarray) -> float:
-        scale = self.options.atol + self.options.rtol * np.maximum(np.abs(q0), np.abs(q1))
-        return float(np.sqrt(np.mean((x / scale) ** 2))) if x.size else 0.0
+    def _norm(self, c: float, x: np.ndarray, y: np.ndarray, q0: np.ndarray, q1: np.ndarray) -> float:
+        """``sqrt(mean((c (x - y) / (atol + rtol max(|q0|, |q1|)))^2))`` (compiled)."""
+        return float(weighted_rms(c, x, y, q0, q1, self.options.atol, self.options.rtol))
 
     # -- linear algebra ---------------------------------------------------------------
     def _evaluate_jacobians(self, t: float, q: np.ndarray, v: np.ndarray) -> None:
@@ -258,8 +258,7 @@ class GeneralizedAlpha(Integrator):
                 continue
             q1, v1, qdd1, abar1, lam1 = state
             if self.adaptive:
-                err = self._norm(h * h * abs(self.beta - 1.0 / 6.0) * (abar1 - self._abar),
-                                 self.q, q1)
+                err = self._norm(h * h * abs(self.beta - 1.0 / 6.0), abar1, self._abar, self.q, q1)
                 factor = 2.0 if err == 0.0 else min(2.0, max(0.2, 0.9 * err ** (-1.0 / 3.0)))
                 if err > 1.0:
                     self.n_rejected += 1

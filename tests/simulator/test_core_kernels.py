@@ -20,7 +20,7 @@ from simulator._loads import EndTension, Gravity, HarmonicMotion, Restraint, Tra
 from simulator._model import FilamentModel
 from simulator._system import ForceComponent
 from simulator.integrators._base import NewtonMonitor, hermite5_numpy
-from simulator.integrators._compiled import hermite5
+from simulator.integrators._compiled import hermite5, weighted_rms
 
 from _differences import force_differences
 
@@ -167,6 +167,16 @@ def test_compiled_hermite_dense_output_matches_the_numpy_twin():
         np.testing.assert_allclose(v, vr, rtol=1e-12, atol=1e-12)
     hermite5(*ends, 2e-3, 1.0, q, v)                # interpolates both ends
     np.testing.assert_allclose(q, ends[3], rtol=1e-13)
+
+
+def test_compiled_error_norm_matches_numpy():
+    rng = np.random.default_rng(10)
+    x, y, q0, q1 = (rng.normal(size=9) for _ in range(4))
+    scale = 1e-8 + 1e-5 * np.maximum(np.abs(q0), np.abs(q1))
+    ref = np.sqrt(np.mean((0.3 * (x - y) / scale) ** 2))
+    assert weighted_rms(0.3, x, y, q0, q1, 1e-8, 1e-5) == pytest.approx(ref, rel=1e-13)
+    empty = np.zeros(0)
+    assert weighted_rms(1.0, empty, empty, empty, empty, 1e-8, 1e-5) == 0.0
 
 
 def test_newton_verdict_follows_the_contraction_estimate():
