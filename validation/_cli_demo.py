@@ -1,9 +1,10 @@
 """``filwind demo --out DIR [--quick]``: the whole chain on the paper's reversing scene.
 
 1. **Simulate** the embedded reversing scene as the *model*
-   (``DIR/sim_model``): ``data_samples/scenes/paper_reversing_quick.toml``
-   (one reversal in 3.5 ms, about a minute on 2 cores); ``--full``: the
-   paper's own ``paper_reversing.toml`` (14.2 ms, several minutes per run).
+   (``DIR/sim_model``): the paper's ``data_samples/scenes/paper_reversing.toml``
+   (14.2 ms with one reversal near 10.5 ms, a few seconds on 2 cores);
+   ``--quick`` (the test size): ``paper_reversing_quick.toml`` (4 ms, one
+   reversal at 2.4 ms).
 2. **Simulate the experiment**: the same scene with a different vane handover
    (``handover_offset_s`` shifted by ``--handover-shift``), standing in for the
    real machine (``DIR/sim_experiment``). ``--quick`` (the test size) skips
@@ -125,11 +126,11 @@ class DemoResult:
         return self.success
 
 
-def scene_path(full: bool) -> Path:
+def scene_path(quick: bool) -> Path:
     """The embedded demo scene (repository ``data_samples/scenes``)."""
     import simulator
 
-    name = "paper_reversing.toml" if full else "paper_reversing_quick.toml"
+    name = "paper_reversing_quick.toml" if quick else "paper_reversing.toml"
     path = Path(simulator.__file__).resolve().parents[1] / "data_samples" / "scenes" / name
     if not path.exists():
         raise UserError("demo scene not found (the demo runs from a source checkout)", file=path)
@@ -185,7 +186,7 @@ def _synth_scene(sim_dir: Path, cal_file: Path, shape, *, n_frames: int, offset_
     }
 
 
-def run_demo(out_dir: str | Path, *, quick: bool = False, full: bool = False,
+def run_demo(out_dir: str | Path, *, quick: bool = False,
              offset_s: float = DEFAULT_OFFSET_S,
              handover_shift_s: float = DEFAULT_HANDOVER_SHIFT_S, seed: int = 1,
              scene: str | Path | None = None, t_end_s: float | None = None,
@@ -198,11 +199,9 @@ def run_demo(out_dir: str | Path, *, quick: bool = False, full: bool = False,
     ----------
     out_dir : path
     quick : bool
-        Test size: a coarser camera, fewer blur sub-samples, and the model
-        run filmed as the experiment (no second simulation; `handover_shift_s`
-        is ignored).
-    full : bool
-        The paper's full scene instead of the quick variant.
+        Test size: the quick scene, a coarser camera, fewer blur sub-samples,
+        and the model run filmed as the experiment (no second simulation;
+        `handover_shift_s` is ignored).
     offset_s : float
         Known clock offset of the footage [s] (t_sim = t_cam + offset).
     handover_shift_s : float
@@ -247,9 +246,7 @@ def run_demo(out_dir: str | Path, *, quick: bool = False, full: bool = False,
                         field="gap_clips", value=gap_clips)
     out.mkdir(parents=True, exist_ok=True)
     stages: dict[str, float] = {}
-    if quick and full:
-        raise UserError("give --quick or --full, not both", field="quick")
-    path = Path(scene) if scene is not None else scene_path(full)
+    path = Path(scene) if scene is not None else scene_path(quick)
     raw = load_toml(path)
     if t_end_s is not None:
         raw["scene"]["t_end_s"] = float(t_end_s)
@@ -412,6 +409,8 @@ N_CLIPS_QUICK = 16
 N_CLIPS = 40
 #: object-side pixel size of the traverse camera [m]
 TRAVERSE_PIXEL_M = 1.0e-4
+#: largest blade tip radius filmed at full size [px] (see :func:`_traverse_geometry`)
+TIP_RADIUS_MAX_PX = 250.0
 #: frames before the release and after the catch in each clip
 _PRE_FRAMES, _POST_FRAMES = 6, 7
 
@@ -444,6 +443,14 @@ def _traverse_geometry(summary: dict) -> dict:
     Pivot distance from the path ``d``, blade hub/tip radii, and the angular
     speed ``omega = v_t d / r_tip^2`` at which a straight blade's tip corner
     moves the rail point at the traverse speed ``v_t`` at the release.
+
+    A rotor whose tip radius exceeds :data:`TIP_RADIUS_MAX_PX` is filmed as
+    a geometrically similar smaller rotor (``rotor_scale`` < 1: same ``d/r``
+    ratios and traverse speed, proportionally faster ``omega``). The clips
+    test the timing chain, and at full size a 160 px clip shows too little
+    of a large rotor's blades for the tracker's pose fit, while the retiring
+    blade of a slow rotor stays in the catching filament's way in this
+    one-plane 2D model.
     """
     tr = summary.get("scene", {}).get("traverse", {}) or {}
     geo = summary.get("traverse", {}) or {}
@@ -458,8 +465,10 @@ def _traverse_geometry(summary: dict) -> dict:
                         "parametric vane model (needs hub < pivot distance < tip)",
                         field="traverse.hub_radius_m", value=(hub, d, tip))
     s = TRAVERSE_PIXEL_M
+    scale = min(1.0, TIP_RADIUS_MAX_PX * s / tip)
+    d, hub, tip = d * scale, hub * scale, tip * scale
     return {"speed_px_s": v_t / s, "speed_m_s": v_t, "d_px": d / s, "hub_px": hub / s,
-            "tip_px": tip / s, "omega_rad_s": v_t * d / tip ** 2}
+            "tip_px": tip / s, "omega_rad_s": v_t * d / tip ** 2, "rotor_scale": scale}
 
 
 def _clip_scene(gap_s: float, geo: dict, *, phase: float, seed: int, quick: bool) -> dict:
@@ -730,9 +739,8 @@ def _with_gap(v, gap: GapStage):
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, help="output folder")
     parser.add_argument("--quick", action="store_true",
-                        help="test size: coarse camera, one simulation (the model filmed)")
-    parser.add_argument("--full", action="store_true",
-                        help="the paper's full 14.2 ms scene (several minutes per simulation)")
+                        help="test size: the quick scene, coarse camera, one simulation "
+                             "(the model filmed)")
     parser.add_argument("--offset", type=float, default=DEFAULT_OFFSET_S, metavar="S",
                         help="known clock offset of the rendered footage [s]")
     parser.add_argument("--handover-shift", type=float, default=DEFAULT_HANDOVER_SHIFT_S,
@@ -751,7 +759,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    res = run_demo(args.out, quick=args.quick, full=args.full, offset_s=args.offset,
+    res = run_demo(args.out, quick=args.quick, offset_s=args.offset,
                    handover_shift_s=args.handover_shift, seed=args.seed, scene=args.scene,
                    t_end_s=args.t_end, work_precision=args.work_precision, refine=args.refine,
                    gap_clips=args.gap_clips)
