@@ -207,6 +207,20 @@ def _gap_bounds(lo, hi, sh, r_f, lower):  # pragma: no cover - jitted
 
 
 @nb.njit(cache=True)
+def _crosses_bore(lo, hi, centre, sh):  # pragma: no cover - jitted
+    """False if no point of the box ``[lo, hi]`` lies within the bore radius of the bore's
+    plane (so an element in the box is never the one passing through the bore)."""
+    a_lo = 0.0
+    a_hi = 0.0
+    for c in range(3):
+        u = (lo[c] - centre[c]) * sh[SH_AXIS + c]
+        v = (hi[c] - centre[c]) * sh[SH_AXIS + c]
+        a_lo += min(u, v)
+        a_hi += max(u, v)
+    return a_hi > -sh[SH_RADIUS] - 1e-12 and a_lo < sh[SH_RADIUS] + 1e-12
+
+
+@nb.njit(cache=True)
 def _point(x, xd, e, xi, l, speed, pos, cp, sh, law, fric, row):  # pragma: no cover - jitted
     """Fill the contact row of one penetrating nearest point (``_forces`` for one point).
 
@@ -307,6 +321,7 @@ def _evaluate_frame(x, xd, n_e, l, r_f, speed, margin, seg, ranges, shapes, law,
         all_lo[c] = lo[:, c].min()
         all_hi[c] = hi[:, c].max()
     res = np.empty(CP_SIZE)
+    res0 = np.empty(CP_SIZE)
     pos = np.empty(5)
     cp = np.empty(3)
     Ee = np.empty((4, 3))
@@ -335,12 +350,13 @@ def _evaluate_frame(x, xd, n_e, l, r_f, speed, margin, seg, ranges, shapes, law,
                 continue
         prune = all_elements and not inside
         bound = np.inf
+        e0 = -1
         if prune:                 # recording: the gap of the most promising element bounds the rest
             e0 = _gap_bounds(lo, hi, sh, r_f, lower)
             _element(x, e0, Ee)
-            _closest_element(Ee, l, A, B, 9, 8, res)
+            _closest_element(Ee, l, A, B, 9, 8, res0)
             n_narrow += 1
-            bound = res[CP_DIST] - radius - r_f
+            bound = res0[CP_DIST] - radius - r_f
         for e in range(n_e):
             if not all_elements:
                 hit = True
@@ -351,9 +367,14 @@ def _evaluate_frame(x, xd, n_e, l, r_f, speed, margin, seg, ranges, shapes, law,
                     continue
             elif prune and lower[e] > max(min(bound, best[g, 0]), 0.0) + 1e-12:
                 continue          # neither the nearest nor in contact: its gap exceeds the bound
-            n_narrow += 1
-            _element(x, e, Ee)
-            _closest_element(Ee, l, A, B, 9, 8, res)
+            elif inside and not _crosses_bore(lo[e], hi[e], seg[j0], sh):
+                continue          # its nearest point cannot lie in the bore's plane
+            if e == e0:
+                res[:] = res0
+            else:
+                n_narrow += 1
+                _element(x, e, Ee)
+                _closest_element(Ee, l, A, B, 9, 8, res)
             dist = max(res[CP_DIST], 1e-300)
             if inside:
                 along = 0.0
