@@ -918,10 +918,8 @@ def _read_stations(path: Path, residual: dict[int, float]) -> dict[str, np.ndarr
     """
     import pyarrow.parquet as pq
 
-    cols = ("frame", "s_px", "x_px", "y_px")
-    table = pq.read_table(path, columns=list(cols))
-    out = {c: table.column(c).to_numpy() for c in cols}
-    del table
+    pf = pq.ParquetFile(path)  # one column at a time: peak = the arrays + one column
+    out = {c: pf.read(columns=[c]).column(c).to_numpy() for c in ("frame", "s_px", "x_px", "y_px")}
     if out["frame"].size and np.any(np.diff(out["frame"]) < 0):  # gathered in chunk order
         raise RuntimeError(f"{path}: centreline rows are not sorted by frame")
     frames, first = np.unique(out["frame"], return_index=True)
