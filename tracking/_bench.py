@@ -329,20 +329,28 @@ def _throughput(tmp: Path, n_frames: int, workers: int) -> list[dict]:
                                min(n_frames, 2000)),
                               ("track, workers (first 2000 frames)", opts, min(n_frames, 2000))):
         sub = folder if n == n_frames else _subset(folder, tmp / f"sub_{len(rows)}", n)
-        load0 = os.getloadavg()[0]
+        load0, cpu0 = os.getloadavg()[0], _cpu_s()
         res = track(open_footage(sub), options=options, out_dir=tmp / f"track_{len(rows)}")
+        cpu = _cpu_s() - cpu0  # main + (finished) workers
         rows.append({"run": label, "frames": n, "workers": options.workers, "wall_s": res.wall_s,
                      "fps": n / res.wall_s, "decode_s": res.decode_s, "detect_s": res.detect_s,
                      "vanes_s": res.vanes_s,
                      "decode_ms_per_frame": 1e3 * res.decode_s / n,
                      "detect_ms_per_frame": 1e3 * res.detect_s / n,
                      "vanes_ms_per_frame": 1e3 * res.vanes_s / n,
+                     "cpu_ms_per_frame": 1e3 * cpu / n,
                      "load_1min_before": load0, "load_1min_after": os.getloadavg()[0],
                      "n_ok": res.n_ok, "status": res.status,
                      "peak_rss_main_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
                      "peak_rss_worker_mb":
                          resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024})
     return rows
+
+
+def _cpu_s() -> float:
+    """CPU time (user + system) of this process and its waited-for children, s."""
+    me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
 
 
 def _subset(folder: Path, dest: Path, n: int) -> Path:
