@@ -19,6 +19,7 @@ BENCHMARKS: Mapping[str, tuple[str, str]] = {
     "components": ("simulator._bench_components", "string-only step cost with and without contact code"),
     "paper": ("simulator._bench_paper", "paper scene: wall time and error against a refined run"),
     "model": ("simulator._bench_model", "filament model evaluation cost vs mesh; numba kernel vs NumPy twin"),
+    "contact": ("simulator._bench_contact", "contact cost per body and call on a winder scene"),
     "tracking": ("tracking._bench", "centreline and vane accuracy, robustness, throughput"),
     "synth": ("tracking._bench_synth", "synthetic footage rendering and writing speed per frame"),
     "scores": ("validation._bench", "ISO/TS 18571 speed and agreement against objective-rating-metrics"),
