@@ -50,7 +50,8 @@ import numpy as np
 from filwind._errors import UserError
 from filwind._schema import Field, nonnegative, one_of, parse_section, positive, vector
 
-from ._bodies import ContactBody, ContactRoller, Eyelet, Shape, Traverse, VanePoses, WinderSummary, WindingPoint
+from ._bodies import (ContactBody, ContactRoller, Eyelet, RigidMotion, Shape, Traverse, VanePoses,
+                      WinderSummary, WindingPoint)
 from ._contact import NORMAL_LAWS, ConstantMu, CoulombFriction, LinearMu, make_normal_law
 from ._geometry import SegmentsTarget
 from ._sections import Section, register_section
@@ -252,6 +253,8 @@ class GuideRail(ContactBody):
         Slot play across the path and rail edge half thickness [m].
     """
 
+    static = True   # fixed rails: geometry built once, compiled contact path
+
     def __init__(self, law, friction, geometry, *, clearance_m: float, edge_radius_m: float) -> None:
         super().__init__(law, friction)
         self.geometry = geometry
@@ -269,7 +272,7 @@ class GuideRail(ContactBody):
         # angles of the arc about its centre (the path at -sgn(R) e_y from the centre)
         a = np.linspace(-half, half, 65) - math.copysign(math.pi / 2, r)
         zs = sorted({g.z_plane_m} | {float(rot.pivot[2]) for rot in g.rotors})
-        still = lambda P: np.zeros((len(P), 3))
+        still = RigidMotion.at_rest()
         self.rails = []
         for sgn, label in ((1.0, "slot_1"), (-1.0, "slot_2")):
             rad = abs(r) - math.copysign(1.0, r) * sgn * off      # the +y side is nearer the centre for R > 0

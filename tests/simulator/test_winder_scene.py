@@ -180,3 +180,36 @@ def test_wide_package_with_a_curved_path_builds_rails_on_the_arc():
     raw["traverse"].update(path_radius_m=0.07)
     with pytest.raises(UserError, match=r"traverse\.path_radius_m"):
         parse_scene(raw, file=QUICK)
+
+
+def test_guide_rail_takes_the_compiled_contact_path_with_the_numpy_forces():
+    """The fixed rails are static with a RigidMotion at rest, so they evaluate through the
+    compiled kernel; on a state pressing one element 1 um into a rail its nodal forces
+    equal the NumPy reference path's to 1e-12 of their largest value."""
+    raw = _quick_raw()
+    raw["traverse"].update(stroke_m=0.15, path_radius_m=0.3)
+    sc = parse_scene(raw, file=QUICK)
+    model = build_model(sc)
+    rail = next(c for c in model.components if isinstance(c, GuideRail))
+    t = 2e-4
+    q0, v0 = model.initial_state()
+    x, _ = model.full_state(t, q0, v0)
+    x = x.copy()
+    rail.compiled = False
+    hits = [h for h in rail._detect(t, x, all_elements=True) if h.gap.size]
+    h = hits[0]
+    i = int(np.argmin(h.gap))
+    for node in (int(h.element[i]), int(h.element[i]) + 1):
+        x[6 * node:6 * node + 3] -= (h.gap[i] + 1e-6) * h.n[i]
+    xd = np.random.default_rng(5).normal(scale=0.5, size=x.size)
+    forces = {}
+    for compiled in (False, True):
+        rail.compiled = compiled
+        rail._cache_key = None
+        Q = np.zeros(model.n_full)
+        rail.add_force(t, x, xd, Q)
+        forces[compiled] = Q
+    assert rail._compiled_frame(t) is not None
+    scale = np.abs(forces[False]).max()
+    assert scale > 0
+    np.testing.assert_allclose(forces[True], forces[False], rtol=0, atol=1e-12 * scale)
