@@ -104,6 +104,14 @@ def simulate(system: MechanicalSystem, *, t_end_s: float, output_dt_s: float,
     output instants (missing keys count as 0). The wall time ``wall_s``
     covers the integrator construction and loop, including this bookkeeping,
     not the model assembly.
+
+    Compiled loop: with ``energy=False``, no `recorder`, no kept constraints
+    and an integrator whose ``can_advance()`` is True (``rk4`` and ``dop853``
+    on a system with a compiled core), the steps, finiteness checks and output
+    sampling run inside numba (:meth:`Integrator.advance`) in chunks of steps;
+    same steps, states and counters as the step-by-step loop, with the wall
+    limit and the progress bar checked between chunks (about every 20 ms).
+    Otherwise the loop runs step by step in Python.
     """
     _positive(t_end_s, "simulation.t_end_s")
     _positive(output_dt_s, "simulation.output_dt_s")
@@ -120,42 +128,95 @@ def simulate(system: MechanicalSystem, *, t_end_s: float, output_dt_s: float,
 
     start = time.perf_counter()
     solver = cls(system, 0.0, q0, v0, t_bound=float(t_end_s), options=opts)
-    status, message = "finished", f"reached t = {t_end_s:.6g} s"
+    run = _run_compiled if rec.compiled_loop_fits(solver) else _run_steps
     bar = _progress_bar(progress, float(t_end_s))
     try:
         rec.first(0.0, solver.q, solver.v)
-        k = 1
-        while solver.status == "running":
-            try:
-                ok, why = solver.step()
-                if not ok:
-                    status, message = "failed", f"{cls.name} stopped at t = {solver.t:.6g} s: {why}"
-                    break
-                if not all_finite(solver.q, solver.v):
-                    status, message = "failed", (
-                        f"diverged: non-finite state on the step from t = {solver.t_old:.6g} s "
-                        f"to {solver.t:.6g} s (h = {solver.t - solver.t_old:.3g} s); "
-                        f"{_hint(cls)}")
-                    break
-                k = rec.advance(solver, t_out, k)
-            except FloatingPointError as err:
-                status, message = "failed", (
-                    f"diverged: floating-point error ({err}) after t = {solver.t:.6g} s; "
-                    f"{_hint(cls)}")
-                break
-            if bar is not None:
-                bar.update(solver.t - bar.n)
-            if max_wall_s is not None and time.perf_counter() - start > max_wall_s:
-                if solver.status == "running":
-                    status, message = "failed", (
-                        f"wall-time limit of {max_wall_s:.3g} s reached at t = {solver.t:.6g} s")
-                break
+        status, message = run(solver, rec, t_out, bar=bar,
+                              deadline=None if max_wall_s is None else (start, max_wall_s))
     finally:
         if bar is not None:
             bar.close()
     wall = time.perf_counter() - start
     return rec.result(status=status, message=message, integrator=cls.name, solver=solver,
                       wall_s=wall)
+
+
+def _run_steps(solver: Integrator, rec: "_Recording", t_out: np.ndarray, *, bar,
+               deadline: tuple[float, float] | None) -> tuple[str, str]:
+    """The loop step by step (any integrator, energy bookkeeping, recorder)."""
+    k = 1
+    while solver.status == "running":
+        try:
+            ok, why = solver.step()
+            if not ok:
+                return "failed", _stopped(solver, why)
+            if not all_finite(solver.q, solver.v):
+                return "failed", _diverged(solver)
+            k = rec.advance(solver, t_out, k)
+        except FloatingPointError as err:
+            return "failed", (f"diverged: floating-point error ({err}) after "
+                              f"t = {solver.t:.6g} s; {_hint(type(solver))}")
+        if bar is not None:
+            bar.update(solver.t - bar.n)
+        if _past(deadline) and solver.status == "running":
+            return "failed", _wall_limit(solver, deadline)
+    return _finished(solver)
+
+
+#: wall time [s] a chunk of compiled steps should take (progress bar, wall-limit check)
+_CHUNK_S = 0.02
+
+
+def _run_compiled(solver: Integrator, rec: "_Recording", t_out: np.ndarray, *, bar,
+                  deadline: tuple[float, float] | None) -> tuple[str, str]:
+    """The loop in chunks of compiled steps (:meth:`Integrator.advance`).
+
+    The same steps and samples as :func:`_run_steps` (energy off, no recorder);
+    the chunk doubles from 16 steps while it takes less than ``_CHUNK_S``, so
+    the wall limit and the progress bar are checked every ~20 ms.
+    """
+    n = solver.q.size
+    q_out, v_out = np.empty((t_out.size, n)), np.empty((t_out.size, n))
+    k, chunk = 1, 16
+    while True:
+        t0 = time.perf_counter()
+        k_new, outcome, why = solver.advance(t_out, k, q_out, v_out, max_steps=chunk)
+        if time.perf_counter() - t0 < _CHUNK_S:
+            chunk *= 2
+        rec.extend(t_out[k:k_new], q_out[k:k_new], v_out[k:k_new])
+        k = k_new
+        if outcome == "failed":
+            return "failed", _stopped(solver, why)
+        if outcome == "diverged":
+            return "failed", _diverged(solver)
+        if bar is not None:
+            bar.update(solver.t - bar.n)
+        if outcome == "finished":
+            return _finished(solver)
+        if _past(deadline):
+            return "failed", _wall_limit(solver, deadline)
+
+
+def _past(deadline: tuple[float, float] | None) -> bool:
+    return deadline is not None and time.perf_counter() - deadline[0] > deadline[1]
+
+
+def _finished(solver: Integrator) -> tuple[str, str]:
+    return "finished", f"reached t = {solver.t_bound:.6g} s"
+
+
+def _stopped(solver: Integrator, why: str) -> str:
+    return f"{solver.name} stopped at t = {solver.t:.6g} s: {why}"
+
+
+def _diverged(solver: Integrator) -> str:
+    return (f"diverged: non-finite state on the step from t = {solver.t_old:.6g} s "
+            f"to {solver.t:.6g} s (h = {solver.t - solver.t_old:.3g} s); {_hint(type(solver))}")
+
+
+def _wall_limit(solver: Integrator, deadline: tuple[float, float]) -> str:
+    return f"wall-time limit of {deadline[1]:.3g} s reached at t = {solver.t:.6g} s"
 
 
 def _hint(cls: type[Integrator]) -> str:
@@ -206,6 +267,19 @@ class _Recording:
         if self.energy and not all(math.isfinite(x) for x in row[3:]):
             raise FloatingPointError(f"non-finite energy or constraint at t = {t:.6g} s")
         return row
+
+    def compiled_loop_fits(self, solver: Integrator) -> bool:
+        """True when the run may use :meth:`Integrator.advance`: a compiled loop, and
+        nothing per step or output instant that needs Python (energy, recorder,
+        kept constraints)."""
+        return (solver.can_advance() and not self.energy and self.recorder is None
+                and not self.system.n_constraints)
+
+    def extend(self, t: np.ndarray, q: np.ndarray, v: np.ndarray) -> None:
+        """Rows of the compiled loop: states at `t` (energy off, no constraints)."""
+        nan = math.nan
+        self.rows.extend((float(tk), qk, vk, nan, nan, nan, nan, nan, 0.0)
+                         for tk, qk, vk in zip(t, q, v))
 
     def first(self, t: float, q: np.ndarray, v: np.ndarray) -> None:
         self.p_old = self._power(t, q, v)

@@ -21,6 +21,10 @@ The contract follows :class:`scipy.integrate.OdeSolver`:
 5. Work counters: ``n_steps`` (accepted), ``n_rejected``, ``n_rhs`` (calls to
    ``system.force`` or ``system.accelerations``), ``n_newton`` (Newton
    iterations), ``n_jacobian`` (calls to ``system.jacobians``).
+6. Optional compiled loop: an integrator whose :meth:`Integrator.can_advance`
+   is True also offers :meth:`Integrator.advance`, many steps of the driver's
+   loop (step, finiteness check, dense output at the output instants) in one
+   call, with the same steps, states and counters as ``step`` + ``dense``.
 
 Integrators never raise for numerical trouble; they report it. The driver
 (:func:`simulator.simulate`) also checks every accepted state for finiteness.
@@ -38,7 +42,7 @@ from filwind import UserError
 
 from .._core_kernels import newton_verdict
 from .._system import MechanicalSystem
-from ._compiled import hermite5
+from ._compiled import ADVANCE_DIVERGED, ADVANCE_FINISHED, ADVANCE_RUNNING, hermite5
 
 __all__ = ["Integrator", "IntegratorOptions", "FixedGrid", "NewtonMonitor", "compiled_core_of",
            "hermite5_numpy"]
@@ -212,7 +216,48 @@ class Integrator:
             raise ValueError(f"t={t} outside the last step [{self.t_old}, {self.t}]")
         return self._dense_impl(t)
 
+    def can_advance(self) -> bool:
+        """True when :meth:`advance` is available (a compiled loop; False here)."""
+        return False
+
+    def advance(self, t_out: np.ndarray, k: int, q_out: np.ndarray, v_out: np.ndarray, *,
+                max_steps: int) -> tuple[int, str, str]:
+        """Up to `max_steps` accepted steps with the driver's checks and output sampling.
+
+        Each step is the one :meth:`step` would take; an accepted state that is
+        not finite ends the call (outcome ``"diverged"``, ``t_old``/``t`` that
+        step); otherwise the states at the output instants ``t_out[k] <= t``
+        (:meth:`dense`) go into rows ``k...`` of `q_out`, `v_out` (``(n_out,
+        n)``). Only where :meth:`can_advance` is True.
+
+        Returns
+        -------
+        k : int
+            The next output instant not yet written.
+        outcome : {"running", "finished", "diverged", "failed"}
+            ``"running"``: `max_steps` taken; ``"failed"``: as :meth:`step`
+            failing (``status`` becomes ``"failed"``).
+        why : str
+            The failure's message (empty otherwise).
+        """
+        raise NotImplementedError(f"{self.name} has no compiled loop")
+
     # -- for subclasses ----------------------------------------------------------------
+    def _advanced(self, code: int, t: float, t_old: float, steps: int) -> str:
+        """Counters, times and status after an ``*_advance`` kernel; the outcome."""
+        self.n_steps += steps
+        if steps:
+            self.t_old, self.t = t_old, t
+        if code == ADVANCE_FINISHED:
+            self.status = "finished"
+            return "finished"
+        if code == ADVANCE_RUNNING:
+            return "running"
+        if code == ADVANCE_DIVERGED:
+            return "diverged"
+        self.status = "failed"
+        return "failed"
+
     def _step_impl(self) -> tuple[bool, str]:
         raise NotImplementedError
 

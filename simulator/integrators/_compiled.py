@@ -10,6 +10,11 @@ the corresponding Python method, written without per-iteration allocation:
   of ``generalized-alpha`` and ``gauss-legendre`` (residual, banded
   back-substitution, the :func:`~simulator._core_kernels.newton_verdict` test);
 - :func:`rk4_step`: one classical RK4 step plus the end acceleration;
+- :func:`rk4_advance`, :func:`dop853_advance`: the driver's loop
+  (:func:`simulator.simulate`) for these two methods, many steps in one call:
+  the same steps as above, the finiteness check of every accepted state and
+  the dense output at the output instants inside each step, up to the end, a
+  failure or a chunk of steps (``ADVANCE_*`` codes);
 - :func:`dop853_attempts`, :func:`dop853_dense`: scipy's ``DOP853`` step
   (``RungeKutta._step_impl`` with ``rk_step`` and the 5th/3rd-order error
   norm) and its 7th-order continuous extension, with the same coefficients
@@ -27,8 +32,15 @@ from scipy.integrate._ivp import dop853_coefficients as _dop
 
 from .._core_kernels import accelerations, band_matvec, band_solve, newton_verdict, reduced_force
 
-__all__ = ["all_finite", "weighted_rms", "hermite5", "dop853_eval", "galpha_newton", "gauss_newton", "rk4_step", "dop853_attempts", "dop853_dense",
-           "DOP853_TABLES"]
+__all__ = ["all_finite", "weighted_rms", "hermite5", "dop853_eval", "galpha_newton",
+           "gauss_newton", "rk4_step", "rk4_advance", "dop853_attempts", "dop853_dense",
+           "dop853_advance", "DOP853_TABLES", "ADVANCE_RUNNING", "ADVANCE_FINISHED",
+           "ADVANCE_DIVERGED", "ADVANCE_TINY_STEP", "ADVANCE_COLLAPSE"]
+
+#: outcomes of the advance loops: chunk of steps done, ``t_bound`` reached, non-finite
+#: accepted state, step below scipy's ``10 ulp(t)``, step below ``min_step_s``
+ADVANCE_RUNNING, ADVANCE_FINISHED, ADVANCE_DIVERGED, ADVANCE_TINY_STEP, ADVANCE_COLLAPSE = \
+    0, 1, 2, 3, 4
 
 #: (A, B, C, E3, E5, D) of scipy's DOP853 (A and C extended by the 3 dense-output stages);
 #: compiled in as constants
@@ -317,3 +329,131 @@ def dop853_eval(F, y_old, x, out):  # pragma: no cover - jitted
             y += F[F.shape[0] - 1 - i, j]
             y *= x if i % 2 == 0 else 1.0 - x
         out[j] = y + y_old[j]
+
+
+@numba.njit(cache=True)
+def _hermite_outputs(s0, s1, t_old, t, t_out, k, q_out, v_out):  # pragma: no cover - jitted
+    """Rows ``k...`` of ``q_out, v_out`` at the instants ``t_out[k] <= t`` of a step from
+    ``s0 = (q, v, a)(t_old)`` to ``s1`` (:meth:`Integrator.dense`: the end states
+    themselves at the ends, else :func:`hermite5`); returns the next ``k``."""
+    while k < t_out.size and t_out[k] <= t:
+        tk = t_out[k]
+        if tk == t:
+            q_out[k], v_out[k] = s1[0], s1[1]
+        elif tk == t_old:
+            q_out[k], v_out[k] = s0[0], s0[1]
+        else:
+            hermite5(s0[0], s0[1], s0[2], s1[0], s1[1], s1[2], t - t_old,
+                     (tk - t_old) / (t - t_old), q_out[k], v_out[k])
+        k += 1
+    return k
+
+
+@numba.njit(cache=True)
+def rk4_advance(c, t0, h, n_steps, t_bound, t, st, t_out, k, q_out, v_out, max_steps,
+                work):  # pragma: no cover - jitted
+    """Up to `max_steps` steps of :meth:`simulator.integrators.RK4._step_impl` with the
+    driver's checks and output sampling.
+
+    ``st (2, 3, n)``: ``(q, v, a)`` at `t` and at the start of the last step (both
+    updated); `n_steps` steps were taken before (the grid is ``t0 + k h``). Writes
+    rows ``k...`` of ``q_out, v_out`` at the instants of `t_out` the steps pass.
+    Returns ``(code, t, t_old, k, steps, evals)`` with an ``ADVANCE_*`` code.
+    """
+    cur = 0
+    t_old = t
+    steps = 0
+    evals = 0
+    code = ADVANCE_RUNNING
+    while steps < max_steps:
+        t_next = t0 + (n_steps + steps + 1) * h
+        if t_next > t_bound - 1e-9 * h:
+            t_next = t_bound
+        s0, s1 = st[cur], st[1 - cur]
+        evals += rk4_step(c, t, t_next - t, s0[0], s0[1], s0[2], s1[0], s1[1], s1[2], work)
+        cur = 1 - cur
+        t_old, t = t, t_next
+        steps += 1
+        if not all_finite(s1[0], s1[1]):
+            code = ADVANCE_DIVERGED
+            break
+        k = _hermite_outputs(s0, s1, t_old, t, t_out, k, q_out, v_out)
+        if t >= t_bound:
+            code = ADVANCE_FINISHED
+            break
+    if cur == 1:
+        now = st[1].copy()
+        st[1] = st[0]
+        st[0] = now
+    return code, t, t_old, k, steps, evals
+
+
+@numba.njit(cache=True)
+def _dop853_outputs(c, t_old, h, t, ys, K, F, work, t_out, k, q_out,
+                    v_out):  # pragma: no cover - jitted
+    """Rows ``k...`` at the instants ``t_out[k] <= t`` of the last DOP853 step (the end
+    states at the ends, else the continuous extension, built once: 3 evaluations).
+    Returns ``(next k, evaluations)``."""
+    y, f, y_old, f_old = ys[0], ys[1], ys[2], ys[3]
+    n = y.size // 2
+    evals = 0
+    while k < t_out.size and t_out[k] <= t:
+        tk = t_out[k]
+        if tk == t:
+            src = y
+        elif tk == t_old:
+            src = y_old
+        else:
+            if evals == 0:
+                dop853_dense(c, t_old, h, y_old, y, f_old, f, K, F, work[1])
+                evals = 3
+            src = work[2]
+            dop853_eval(F, y_old, (tk - t_old) / h, src)
+        q_out[k], v_out[k] = src[:n], src[n:]
+        k += 1
+    return k, evals
+
+
+@numba.njit(cache=True)
+def dop853_advance(c, t, t_old, h_prev, h_abs, t_bound, max_step, rtol, atol, min_step, ys,
+                   K, F, work, t_out, k, q_out, v_out, max_steps):  # pragma: no cover - jitted
+    """Up to `max_steps` accepted steps of the compiled ``dop853`` path
+    (:func:`dop853_attempts`) with the driver's checks and output sampling.
+
+    ``ys (4, m)``: ``y, f`` at `t` and at the start of the last step ``t_old`` (of
+    length `h_prev`), updated; ``work (3, m)``. Writes rows ``k...`` of ``q_out,
+    v_out``. Returns ``(code, t, t_old, h_prev, h_abs, k, steps, evals, rejected,
+    info)``: an ``ADVANCE_*`` code, the state of the step controller, the counts,
+    and for a failure the step it concerns [s].
+    """
+    y, f, y_old, f_old = ys[0], ys[1], ys[2], ys[3]
+    y_new = work[0]
+    n = y.size // 2
+    steps, evals, rejected = 0, 0, 0
+    code, info = ADVANCE_RUNNING, 0.0
+    while steps < max_steps:
+        ok, t_new, h, h_next, attempts = dop853_attempts(c, t, y, f, h_abs, t_bound, max_step,
+                                                         rtol, atol, K, y_new, work[1])
+        evals += 12 * attempts
+        rejected += max(attempts - 1, 0)
+        if not ok:
+            code, info = ADVANCE_TINY_STEP, h_next
+            break
+        if abs(t_new - t) < min_step and t_new < t_bound:
+            code, info = ADVANCE_COLLAPSE, abs(t_new - t)
+            break
+        y_old[:] = y
+        f_old[:] = f
+        y[:] = y_new
+        f[:] = K[12]
+        t_old, t, h_prev, h_abs = t, t_new, h, h_next
+        steps += 1
+        if not all_finite(y[:n], y[n:]):
+            code = ADVANCE_DIVERGED
+            break
+        k, dense = _dop853_outputs(c, t_old, h_prev, t, ys, K, F, work, t_out, k, q_out, v_out)
+        evals += dense
+        if t >= t_bound:
+            code = ADVANCE_FINISHED
+            break
+    return code, t, t_old, h_prev, h_abs, k, steps, evals, rejected, info

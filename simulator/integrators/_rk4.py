@@ -7,7 +7,7 @@ import numpy as np
 from filwind import UserError
 
 from ._base import Integrator, compiled_core_of
-from ._compiled import rk4_step
+from ._compiled import rk4_advance, rk4_step
 
 __all__ = ["RK4"]
 
@@ -34,7 +34,8 @@ class RK4(Integrator):
 
     With a fully compiled system (``system.compiled_core()``) each step runs as
     one numba call (:func:`~simulator.integrators._compiled.rk4_step`): same
-    arithmetic, same evaluation count.
+    arithmetic, same evaluation count; :meth:`advance` runs many steps of the
+    driver's loop in one call.
     """
 
     name = "rk4"
@@ -77,6 +78,25 @@ class RK4(Integrator):
             return True, ""  # the driver reports the non-finite state with its time
         self.a = self._accelerations(self.t, self.q, self.v)
         return True, ""
+
+    def can_advance(self) -> bool:
+        """True on a fully compiled system (the loop is
+        :func:`~simulator.integrators._compiled.rk4_advance`)."""
+        return self._core is not None
+
+    def advance(self, t_out, k, q_out, v_out, *, max_steps):
+        """:meth:`Integrator.advance` by :func:`~simulator.integrators._compiled.rk4_advance`."""
+        st = np.empty((2, 3, self.system.n))
+        st[0] = self.q, self.v, self.a
+        if self.t_old is not None:
+            st[1] = self.q_old, self.v_old, self.a_old
+        code, t, t_old, k, steps, evals = rk4_advance(
+            self._core.data, self._t0, self.h, self.n_steps, self.t_bound, self.t, st, t_out,
+            k, q_out, v_out, max_steps, self._work)
+        self.n_rhs += evals
+        if steps:
+            (self.q, self.v, self.a), (self.q_old, self.v_old, self.a_old) = st
+        return k, self._advanced(code, t, t_old, steps), ""
 
     def _compiled_step(self, t_next: float) -> tuple[bool, str]:
         """The same step by :func:`~simulator.integrators._compiled.rk4_step` on the fused core."""

@@ -9,7 +9,8 @@ from scipy.integrate import DOP853 as _ScipyDOP853
 from scipy.integrate import RK45 as _ScipyRK45
 
 from ._base import Integrator, compiled_core_of
-from ._compiled import dop853_attempts, dop853_dense, dop853_eval
+from ._compiled import (ADVANCE_COLLAPSE, ADVANCE_TINY_STEP, dop853_advance, dop853_attempts,
+                        dop853_dense, dop853_eval)
 
 __all__ = ["RK45", "DOP853"]
 
@@ -78,6 +79,11 @@ class _ScipyRungeKutta(Integrator):
         return y[:n], y[n:]
 
 
+def _tiny_step(h_abs: float) -> str:
+    """scipy's message for a step below ``10 ulp(t)``."""
+    return f"Required step size is less than spacing between numbers. (step {h_abs:.3g} s)"
+
+
 class RK45(_ScipyRungeKutta):
     """Adaptive Dormand-Prince 5(4) (scipy ``RK45``), 6 evaluations per attempt."""
 
@@ -94,7 +100,9 @@ class DOP853(_ScipyRungeKutta):
     :func:`~simulator.integrators._compiled.dop853_dense`): scipy's algorithm
     with its coefficients, error norm, step controller and dense output, so the
     accepted steps and the states are scipy's up to round-off; scipy's solver
-    object is only used for the initial step selection.
+    object is only used for the initial step selection. :meth:`advance` runs
+    many steps of the driver's loop in one call
+    (:func:`~simulator.integrators._compiled.dop853_advance`).
     """
 
     name = "dop853"
@@ -111,7 +119,7 @@ class DOP853(_ScipyRungeKutta):
         solver = self._solver
         self._y, self._f, self._h_abs = solver.y.copy(), solver.f.copy(), float(solver.h_abs)
         self._K = np.zeros((16, m))
-        self._work = np.zeros((2, m))   # y_new, stage state
+        self._work = np.zeros((3, m))   # y_new, stage state, dense value
         self._F = np.zeros((7, m))
         self._y_old = None
         self._t_old = t0
@@ -128,10 +136,9 @@ class DOP853(_ScipyRungeKutta):
         self.n_rhs += 12 * attempts
         self.n_rejected += max(attempts - 1, 0)
         if not ok:
-            return False, f"Required step size is less than spacing between numbers. (step {h_abs:.3g} s)"
+            return False, _tiny_step(h_abs)
         if abs(t_new - self.t) < self._min_step and t_new < self.t_bound:
-            return False, (f"step-size collapse: h = {abs(t_new - self.t):.3g} s below "
-                           f"integrator.min_step_s = {self._min_step:.3g} s")
+            return False, self._collapse(abs(t_new - self.t))
         n = self.system.n
         self._y_old, self._t_old, self._h_prev = self._y, self.t, h
         self._f_old = self._f
@@ -141,6 +148,38 @@ class DOP853(_ScipyRungeKutta):
         self.h = h_abs
         self._dense = None
         return True, ""
+
+    def _collapse(self, h: float) -> str:
+        return (f"step-size collapse: h = {h:.3g} s below "
+                f"integrator.min_step_s = {self._min_step:.3g} s")
+
+    def can_advance(self) -> bool:
+        """True on a fully compiled system (the loop is
+        :func:`~simulator.integrators._compiled.dop853_advance`)."""
+        return self._core is not None
+
+    def advance(self, t_out, k, q_out, v_out, *, max_steps):
+        """:meth:`Integrator.advance` by :func:`~simulator.integrators._compiled.dop853_advance`."""
+        ys = np.empty((4, self._y.size))
+        ys[0], ys[1] = self._y, self._f
+        if self._y_old is not None:
+            ys[2], ys[3] = self._y_old, self._f_old
+        code, t, t_old, h_prev, h_abs, k, steps, evals, rejected, info = dop853_advance(
+            self._core.data, self.t, self._t_old, self._h_prev, self._h_abs, self.t_bound,
+            self.options.max_step_s, self._tols[0], self._tols[1], self._min_step, ys, self._K,
+            self._F, self._work, t_out, k, q_out, v_out, max_steps)
+        self.n_rhs += evals
+        self.n_rejected += rejected
+        if steps:
+            n = self.system.n
+            self._y, self._f, self._y_old, self._f_old = ys
+            self._t_old, self._h_prev, self._h_abs, self.h = t_old, h_prev, h_abs, h_abs
+            self.q, self.v = self._y[:n], self._y[n:]
+            self.q_old, self.v_old = self._y_old[:n], self._y_old[n:]
+            self._dense = None
+        outcome = self._advanced(code, t, t_old, steps)
+        why = {ADVANCE_TINY_STEP: _tiny_step(info), ADVANCE_COLLAPSE: self._collapse(info)}
+        return k, outcome, why.get(code, "")
 
     def _dense_impl(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         if self._core is None:
