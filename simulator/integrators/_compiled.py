@@ -222,12 +222,22 @@ def _ulp(t):  # pragma: no cover - jitted
 @numba.njit(cache=True)
 def _stage(c, t, h, y, A, C, K, s, dy):  # pragma: no cover - jitted
     """``K[s] = f(t + C[s] h, y + h sum_l A[s, l] K[l])`` (scipy's stage update)."""
+    _combine(A[s], K, s, dy)
     for j in range(y.size):
-        acc = 0.0
-        for l in range(s):
-            acc += K[l, j] * A[s, l]
-        dy[j] = y[j] + acc * h
+        dy[j] = y[j] + dy[j] * h
     _ydot(c, t + C[s] * h, dy, K[s])
+
+
+@numba.njit(cache=True)
+def _combine(w, K, s, out):  # pragma: no cover - jitted
+    """``out = sum_{l < s} w[l] K[l]``, summed in ``l`` order for every entry (rows of
+    `K` are contiguous: the inner loop runs along them)."""
+    out[:] = 0.0
+    for l in range(s):
+        wl = w[l]
+        row = K[l]
+        for j in range(out.size):
+            out[j] += row[j] * wl
 
 
 @numba.njit(cache=True)
@@ -239,11 +249,9 @@ def _rk_stages(c, t, y, f, h, A, B, C, K, y_new, dy):  # pragma: no cover - jitt
         K[0, j] = f[j]
     for s in range(1, ns):
         _stage(c, t, h, y, A, C, K, s, dy)
+    _combine(B, K, ns, y_new)
     for j in range(m):
-        acc = 0.0
-        for l in range(ns):
-            acc += K[l, j] * B[l]
-        y_new[j] = y[j] + h * acc
+        y_new[j] = y[j] + h * y_new[j]
     _ydot(c, t + h, y_new, K[ns])
 
 
@@ -267,6 +275,7 @@ def dop853_attempts(c, t, y, f, h_abs, t_bound, max_step, rtol, atol, K, y_new,
     rejected = False
     attempts = 0
     exponent = -1.0 / 8.0
+    err5, err3 = np.empty(m), np.empty(m)
     while True:
         if h_abs < min_step:
             return False, t, 0.0, h_abs, attempts
@@ -277,17 +286,14 @@ def dop853_attempts(c, t, y, f, h_abs, t_bound, max_step, rtol, atol, K, y_new,
         h_abs = abs(h)
         _rk_stages(c, t, y, f, h, A, B, C, K, y_new, dy)
         attempts += 1
+        _combine(E5, K, ns + 1, err5)
+        _combine(E3, K, ns + 1, err3)
         e5 = 0.0
         e3 = 0.0
         for j in range(m):
             sc = atol + max(abs(y[j]), abs(y_new[j])) * rtol
-            a5 = 0.0
-            a3 = 0.0
-            for l in range(ns + 1):
-                a5 += K[l, j] * E5[l]
-                a3 += K[l, j] * E3[l]
-            e5 += (a5 / sc) ** 2
-            e3 += (a3 / sc) ** 2
+            e5 += (err5[j] / sc) ** 2
+            e3 += (err3[j] / sc) ** 2
         if e5 == 0.0 and e3 == 0.0:
             err = 0.0
         else:
@@ -313,11 +319,10 @@ def dop853_dense(c, t_old, h, y_old, y, f_old, f, K, F, dy):  # pragma: no cover
         F[0, j] = delta
         F[1, j] = h * f_old[j] - delta
         F[2, j] = 2.0 * delta - h * (f[j] + f_old[j])
-        for r in range(D.shape[0]):
-            acc = 0.0
-            for l in range(16):
-                acc += D[r, l] * K[l, j]
-            F[3 + r, j] = h * acc
+    for r in range(D.shape[0]):
+        _combine(D[r], K, 16, F[3 + r])
+        for j in range(m):
+            F[3 + r, j] *= h
 
 
 @numba.njit(cache=True)
