@@ -232,7 +232,8 @@ def _stage(c, t, h, y, A, C, K, s, dy):  # pragma: no cover - jitted
 def _combine(w, K, s, out):  # pragma: no cover - jitted
     """``out = sum_{l < s} w[l] K[l]``, summed in ``l`` order for every entry (rows of
     `K` are contiguous: the inner loop runs along them)."""
-    out[:] = 0.0
+    for j in range(out.size):
+        out[j] = 0.0
     for l in range(s):
         wl = w[l]
         row = K[l]
@@ -337,6 +338,13 @@ def dop853_eval(F, y_old, x, out):  # pragma: no cover - jitted
 
 
 @numba.njit(cache=True)
+def _copy(src, dst):  # pragma: no cover - jitted
+    """``dst[:] = src`` for 1-D arrays (an explicit loop compiles faster than slice assignment)."""
+    for i in range(src.size):
+        dst[i] = src[i]
+
+
+@numba.njit(cache=True)
 def _hermite_outputs(s0, s1, t_old, t, t_out, k, q_out, v_out):  # pragma: no cover - jitted
     """Rows ``k...`` of ``q_out, v_out`` at the instants ``t_out[k] <= t`` of a step from
     ``s0 = (q, v, a)(t_old)`` to ``s1`` (:meth:`Integrator.dense`: the end states
@@ -344,9 +352,11 @@ def _hermite_outputs(s0, s1, t_old, t, t_out, k, q_out, v_out):  # pragma: no co
     while k < t_out.size and t_out[k] <= t:
         tk = t_out[k]
         if tk == t:
-            q_out[k], v_out[k] = s1[0], s1[1]
+            _copy(s1[0], q_out[k])
+            _copy(s1[1], v_out[k])
         elif tk == t_old:
-            q_out[k], v_out[k] = s0[0], s0[1]
+            _copy(s0[0], q_out[k])
+            _copy(s0[1], v_out[k])
         else:
             hermite5(s0[0], s0[1], s0[2], s1[0], s1[1], s1[2], t - t_old,
                      (tk - t_old) / (t - t_old), q_out[k], v_out[k])
@@ -386,10 +396,10 @@ def rk4_advance(c, t0, h, n_steps, t_bound, t, st, t_out, k, q_out, v_out, max_s
         if t >= t_bound:
             code = ADVANCE_FINISHED
             break
-    if cur == 1:
-        now = st[1].copy()
-        st[1] = st[0]
-        st[0] = now
+    if cur == 1:                # the current state back into st[0]
+        for r in range(3):
+            for i in range(st.shape[2]):
+                st[0, r, i], st[1, r, i] = st[1, r, i], st[0, r, i]
     return code, t, t_old, k, steps, evals
 
 
@@ -414,7 +424,9 @@ def _dop853_outputs(c, t_old, h, t, ys, K, F, work, t_out, k, q_out,
                 evals = 3
             src = work[2]
             dop853_eval(F, y_old, (tk - t_old) / h, src)
-        q_out[k], v_out[k] = src[:n], src[n:]
+        for i in range(n):
+            q_out[k, i] = src[i]
+            v_out[k, i] = src[n + i]
         k += 1
     return k, evals
 
@@ -447,10 +459,10 @@ def dop853_advance(c, t, t_old, h_prev, h_abs, t_bound, max_step, rtol, atol, mi
         if abs(t_new - t) < min_step and t_new < t_bound:
             code, info = ADVANCE_COLLAPSE, abs(t_new - t)
             break
-        y_old[:] = y
-        f_old[:] = f
-        y[:] = y_new
-        f[:] = K[12]
+        _copy(y, y_old)
+        _copy(f, f_old)
+        _copy(y_new, y)
+        _copy(K[12], f)
         t_old, t, h_prev, h_abs = t, t_new, h, h_next
         steps += 1
         if not all_finite(y[:n], y[n:]):
