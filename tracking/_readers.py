@@ -29,7 +29,8 @@ Reader contract (rules for a new reader, as in ``scipy.integrate.OdeSolver``)
 Formats and registry names
 --------------------------
 ``"folder"``
-    A folder of single-frame images: TIFF (8/16-bit, via tifffile), PNG
+    A folder of single-frame images: TIFF (8/16-bit; uncompressed grey strips
+    read directly by :mod:`tracking._rawtiff`, anything else via tifffile), PNG
     (8/16-bit), BMP and JPEG (via OpenCV, ``IMREAD_UNCHANGED``). Files are
     ordered by a numeric natural sort (``frame2`` before ``frame10``). When
     every name carries a frame number, gaps in the numbering are reported as
@@ -67,6 +68,8 @@ import numpy as np
 import tifffile
 
 from filwind import UserError
+
+from ._rawtiff import parse_strips, read_raw
 
 __all__ = [
     "FrameReader", "ImageFolderReader", "TiffStackReader", "VideoReader", "HxlinkReader",
@@ -211,6 +214,10 @@ def _probe_image(path: Path) -> tuple[tuple[int, int], np.dtype] | str:
     suffix = path.suffix.lower()
     try:
         if suffix in (".tif", ".tiff"):
+            with open(path, "rb") as f:
+                layout = parse_strips(f)
+            if layout is not None:  # uncompressed grey strips: no need for tifffile
+                return layout.shape, np.dtype(layout.dtype.newbyteorder("="))
             with _quiet_tifffile(), tifffile.TiffFile(path) as tif:
                 page = tif.pages[0]
                 shape, dtype = tuple(page.shape), np.dtype(page.dtype)
@@ -231,8 +238,10 @@ def _decode_image(path: Path) -> tuple[np.ndarray | None, str | None]:
     suffix = path.suffix.lower()
     try:
         if suffix in (".tif", ".tiff"):
-            with _quiet_tifffile():
-                image = tifffile.imread(path, key=0)
+            image = read_raw(path)  # None unless provably uncompressed grey strips
+            if image is None:
+                with _quiet_tifffile():
+                    image = tifffile.imread(path, key=0)
         else:
             data = np.fromfile(path, dtype=np.uint8)
             image = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
