@@ -639,6 +639,92 @@ def _slide(blade: Blade, theta: float, bx: float, by: float, gap: float, gap_err
     return float(blade.tip_px - ax + gap * gain), float(err)
 
 
+#: the inputs of the running :func:`_vane_tables`, read by its forked workers
+_GAP_JOB: dict = {}
+#: blade-frame rows from which the gap stage runs in ``workers`` processes
+_PARALLEL_GAP_ROWS = 4000
+
+
+def _run_forked(func: Callable, items, parallel: bool, workers: int) -> list:
+    """``[func(i) for i in items]``, in `workers` forked processes when `parallel`."""
+    if not parallel:
+        return [func(i) for i in items]
+    with mp.get_context("fork").Pool(workers) as pool:
+        return pool.map(func, items)
+
+
+def _fit_blade(k: int) -> tuple:
+    """Pass 1 of the gap stage for blade `k`: its frames, times and fitted angles.
+
+    Returns ``(blade, frames, t_s, fitted, gaps)``; ``fitted`` lists
+    ``(theta, dtheta/dt, theta_err)`` per frame, ``gaps`` is a NaN (n, 3)
+    array for pass 2.
+    """
+    job = _GAP_JOB
+    options = job["options"]
+    blade = options.blades[k]
+    p = job["poses"]
+    p = p[p["vane"] == blade.vane].sort_values("frame")
+    ok = (p["status"] == "ok").to_numpy()
+    fit = fit_angle(p["t_s"].to_numpy()[ok], p["theta_rad"].to_numpy()[ok],
+                    p["theta_err_rad"].to_numpy()[ok],
+                    window_s=options.angle_window_frames / job["fps_hz"])
+    frames_b, t_b = p["frame"].to_numpy(), p["t_s"].to_numpy()
+    fitted = [fit(t) if fit.t_s.size else (math.nan, math.nan, math.nan) for t in t_b]
+    return blade, frames_b, t_b, fitted, np.full((len(t_b), 3), np.nan)
+
+
+def _requests(per_blade: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Blade index, row and frame of every (blade, frame) gap request, sorted by frame."""
+    req_b = np.concatenate([np.full(len(pb[1]), k, dtype=np.int64) for k, pb in enumerate(per_blade)]
+                           or [np.zeros(0, np.int64)])
+    req_j = np.concatenate([np.arange(len(pb[1])) for pb in per_blade] or [np.zeros(0, np.int64)])
+    req_f = np.concatenate([pb[1] for pb in per_blade] or [np.zeros(0, np.int64)])
+    order = np.argsort(req_f, kind="stable")
+    return req_b[order], req_j[order], req_f[order]
+
+
+def _frame_ranges(per_blade: list, parts: int) -> list[tuple[int, int]]:
+    """About `parts` contiguous ranges of the sorted requests, split between frames."""
+    _, _, req_f = _requests(per_blade)
+    cuts = [0]
+    for i in range(1, max(parts, 1)):
+        c = max(i * req_f.size // parts, cuts[-1])
+        while 0 < c < req_f.size and req_f[c] == req_f[c - 1]:
+            c += 1
+        cuts.append(c)
+    cuts.append(req_f.size)
+    return [(a, b) for a, b in zip(cuts[:-1], cuts[1:]) if b > a]
+
+
+def _gap_rows(bounds: tuple[int, int]) -> list[tuple[int, int, tuple[float, float, float]]]:
+    """Pass 2 of the gap stage for the sorted requests ``bounds[0]:bounds[1]``.
+
+    Returns ``(blade index, row, (gap_px, x_px, y_px))`` for every request
+    with a fitted angle and at least 4 stations (the rest stay NaN).
+    """
+    job = _GAP_JOB
+    options, stations, per_blade = job["options"], job["stations"], job["per_blade"]
+    cl_frame = stations["frame"]
+    cl_s, cl_x, cl_y = stations["s_px"], stations["x_px"], stations["y_px"]
+    req_b, req_j, req_f = (v[bounds[0]:bounds[1]] for v in _requests(per_blade))
+    lo_all = np.searchsorted(cl_frame, req_f)
+    hi_all = np.searchsorted(cl_frame, req_f, "right")
+    cur_frame, splines, out = None, None, []
+    for k, j, f, a, b in zip(req_b.tolist(), req_j.tolist(), req_f.tolist(), lo_all, hi_all):
+        blade, fitted = per_blade[k][0], per_blade[k][3]
+        theta = fitted[j][0]
+        if a == b or not math.isfinite(theta) or b - a < 4:
+            continue  # gap NaN (blade_gap with fewer than 4 stations)
+        if f != cur_frame:
+            cur_frame = f
+            splines = _gap_splines(cl_s[a:b], cl_x[a:b], cl_y[a:b], options.rail_y_px)
+        out.append((k, j, _blade_gap_splines(blade, theta, cl_s[a:b], cl_x[a:b], cl_y[a:b],
+                                             splines, radius_px=0.5 * options.filament_width_px,
+                                             rail_y_px=options.rail_y_px)))
+    return out
+
+
 def _vane_tables(poses: pd.DataFrame, stations: dict[str, np.ndarray], options: TrackOptions,
                  fps_hz: float, calibration) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Fitted angles, gaps and contact events for every blade (rows: frames it is in view).
@@ -646,45 +732,24 @@ def _vane_tables(poses: pd.DataFrame, stations: dict[str, np.ndarray], options: 
     `stations`: the centreline columns ``frame, s_px, x_px, y_px, residual_px``
     as arrays sorted by frame, then point (:func:`_read_stations`).
     """
-    radius = 0.5 * options.filament_width_px
     # stations of every frame as slices of sorted arrays (no per-frame DataFrames)
-    cl_frame = stations["frame"]
-    cl_s, cl_x, cl_y = stations["s_px"], stations["x_px"], stations["y_px"]
-    cl_res = stations["residual_px"]
+    cl_frame, cl_res = stations["frame"], stations["residual_px"]
     rows, events, contact = [], [], []
-    window = options.angle_window_frames / fps_hz
-    # pass 1, per blade: its frames and the fitted angle in each
-    per_blade = []
-    for blade in options.blades:
-        p = poses[(poses["vane"] == blade.vane) & (poses["status"] != "not_visible")]
-        p = p.sort_values("frame")
-        ok = p["status"] == "ok"
-        fit = fit_angle(p["t_s"].to_numpy()[ok.to_numpy()], p["theta_rad"].to_numpy()[ok.to_numpy()],
-                        p["theta_err_rad"].to_numpy()[ok.to_numpy()], window_s=window)
-        frames_b, t_b = p["frame"].to_numpy(), p["t_s"].to_numpy()
-        fitted = [fit(t) if fit.t_s.size else (math.nan, math.nan, math.nan) for t in t_b]
-        per_blade.append((blade, frames_b, t_b, fitted, np.full((len(t_b), 3), np.nan)))
-    # pass 2, frame by frame: the gaps of all blades from one spline of the frame's stations
-    req_b = np.concatenate([np.full(len(pb[1]), k, dtype=np.int64) for k, pb in enumerate(per_blade)]
-                           or [np.zeros(0, np.int64)])
-    req_j = np.concatenate([np.arange(len(pb[1])) for pb in per_blade] or [np.zeros(0, np.int64)])
-    req_f = np.concatenate([pb[1] for pb in per_blade] or [np.zeros(0, np.int64)])
-    order = np.argsort(req_f, kind="stable")
-    lo_all = np.searchsorted(cl_frame, req_f)
-    hi_all = np.searchsorted(cl_frame, req_f, "right")
-    cur_frame, splines = None, None
-    for q in order:
-        blade, _, _, fitted, out = per_blade[req_b[q]]
-        j = req_j[q]
-        theta = fitted[j][0]
-        a, b = lo_all[q], hi_all[q]
-        if a == b or not math.isfinite(theta) or b - a < 4:
-            continue  # gap NaN (blade_gap with fewer than 4 stations)
-        if req_f[q] != cur_frame:
-            cur_frame = req_f[q]
-            splines = _gap_splines(cl_s[a:b], cl_x[a:b], cl_y[a:b], options.rail_y_px)
-        out[j] = _blade_gap_splines(blade, theta, cl_s[a:b], cl_x[a:b], cl_y[a:b], splines,
-                                    radius_px=radius, rail_y_px=options.rail_y_px)
+    poses = poses[poses["status"] != "not_visible"]
+    _GAP_JOB.update(poses=poses, stations=stations, options=options, fps_hz=fps_hz)
+    parallel = options.workers > 1 and len(poses) >= _PARALLEL_GAP_ROWS
+    try:
+        # pass 1, per blade: its frames and the fitted angle in each
+        per_blade = _run_forked(_fit_blade, range(len(options.blades)), parallel, options.workers)
+        _GAP_JOB["per_blade"] = per_blade  # before the workers of pass 2 fork
+        # pass 2, frame by frame: the gaps of all blades from one spline of the frame's
+        # stations, in contiguous frame ranges (one per worker)
+        for part in _run_forked(_gap_rows, _frame_ranges(per_blade, options.workers), parallel,
+                                options.workers):
+            for k, j, gap in part:
+                per_blade[k][4][j] = gap
+    finally:
+        _GAP_JOB.clear()
     # pass 3, per blade: errors, slide-off distances, contact state and events
     for blade, frames_b, t_b, fitted, out in per_blade:
         t_all, g_all, ge_all, sl_all, se_all = [], [], [], [], []
