@@ -35,9 +35,11 @@ started at the analytic harmonics; the fit resolves the frequency of a
 clean run to ~1e-10, so the error is the integrator's and the mesh's.
 
 Each integrator runs over a sweep (:data:`RK4_FRACTIONS` etc.): ``rk4`` at
-0.9, 0.45 and 0.225 of its stability limit ``2.8 / omega_max`` (``omega_max``
-from the model's Arnoldi estimate); ``rk45`` (rtol 1e-4 ... 1e-7) and
-``dop853`` (1e-5 ... 1e-8) over tolerances; ``generalized-alpha`` adaptive
+0.9 ... 0.15 of its stability limit ``2.8 / |lambda|_max`` (the model's Arnoldi
+estimate of the first-order system's spectral radius, Kelvin--Voigt damping
+included: on a damped span the viscous modes, not ``omega_max``, set the
+limit); ``rk45`` (rtol 1e-3 ... 1e-8) and ``dop853`` (1e-4 ... 1e-9) over
+tolerances, one per decade each; ``generalized-alpha`` adaptive
 over tolerances and with a fixed step of T/20 ... T/1280 of the case's period
 T (Exudyn the same steps); ``gauss-legendre`` at T/5 ... T/320. Time is
 the median over ``--repeats`` runs of ``simulate(..., energy=False)`` (a run
@@ -90,12 +92,12 @@ COLUMNS = ("case", "integrator", "setting", "n_elements", "error", "wall_s", "rh
            "status", "repeats", "error_metric")
 #: error levels at which integrators are compared
 LEVELS = (1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8)
-#: full sweeps: rk4 step as a fraction of its limit 2.8 / omega_max; tolerances of the
+#: full sweeps: rk4 step as a fraction of its limit 2.8 / |lambda|_max; tolerances of the
 #: explicit pairs; steps per period of the fixed-step implicit methods (Exudyn's GA gets
 #: the generalised-alpha divisions)
-RK4_FRACTIONS = (0.9, 0.45, 0.225)
-RK45_TOLERANCES = (1e-4, 1e-5, 1e-6, 1e-7)
-DOP853_TOLERANCES = (1e-5, 1e-6, 1e-7, 1e-8)
+RK4_FRACTIONS = (0.9, 0.6, 0.45, 0.3, 0.225, 0.15)
+RK45_TOLERANCES = (1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8)
+DOP853_TOLERANCES = (1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9)
 GA_DIVISIONS = (20, 40, 80, 160, 320, 640, 1280)
 GAUSS_DIVISIONS = (5, 10, 20, 40, 80, 160, 320)
 
@@ -322,7 +324,7 @@ def timed_simulate(model, raw: dict, integrator: str, options: IntegratorOptions
 def sweeps(case: Case, model, *, quick: bool) -> list[tuple[str, str, IntegratorOptions]]:
     """``(label, setting, options)`` for every run of `case` on `model` (a ``light`` case,
     whose evaluations are expensive, gets the quick sweep)."""
-    h_lim = 2.8 / model.max_frequency_estimate()
+    h_lim = 2.8 / model.spectral_radius_estimate()
     s = case.scale_m
     quick = quick or case.light
     out = []
