@@ -19,7 +19,8 @@ from ._gap import (DETECTIONS, GapEstimate, SimulatedGaps, camera_gaps, count_ga
                    handover_frames, pool_fitted, rayleigh_p, simulated_gaps)
 from ._validate import (Comparison, SimulationRecord, TrackRecord, Validation, read_simulation,
                         read_track, refinement_runs, station_positions, validate)
-from ._inputs import InputRun, input_runs, input_sensitivities
+from ._inputs import (InputRun, InputSamples, input_monte_carlo, input_runs, input_samples,
+                      input_sensitivities, input_study)
 from ._report import read_work_precision, write_report
 from ._cli_demo import DemoResult, run_demo
 
@@ -34,7 +35,8 @@ __all__: list[str] = [
     "Scores", "score", "INTERPOLATIONS", "UNIT_SUFFIXES",
     # GCI and V&V 20 (validation._uncertainty)
     "GridConvergence", "grid_convergence", "InputUncertainty", "input_uncertainty_from_sensitivities",
-    "InputRun", "input_runs", "input_sensitivities",
+    "InputRun", "input_runs", "input_sensitivities", "InputSamples", "input_samples",
+    "input_monte_carlo", "input_study",
     "input_uncertainty_from_samples", "experimental_uncertainty", "ValidationStatement",
     "validation_statement",
     # alignment, camera model, reversing gap, validate and report (part B)

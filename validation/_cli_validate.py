@@ -5,7 +5,10 @@ the camera to the simulation, scores every compared quantity, states V&V 20
 for the reversing gap, and writes ``report.html``, ``scores.json`` and CSV
 tables into ``--out``. ``--inputs --scene FILE`` adds u_input from runs at
 x +- u of every parameter the scene marks ``[uncertain]`` (2 runs per
-parameter into ``OUT/input_runs``, reused when finished). Exit codes: 0 validated; 1 the comparison could not be
+parameter into ``OUT/input_runs``, reused when finished);
+``--input-samples N --scene FILE`` from N Monte Carlo runs instead (into
+``OUT/input_samples``, reused when finished, ``--seed``). Exit codes: 0
+validated; 1 the comparison could not be
 made (e.g. the clocks cannot be aligned; the report says why); 2 bad input.
 
 The camera file is a fiducial file (``[fiducials]`` with ``world_m`` and
@@ -57,9 +60,15 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--inputs", action="store_true",
                         help="u_input from runs at x +- u of every parameter --scene marks "
                         "[uncertain] (2 runs per parameter, into OUT/input_runs; resumable)")
+    parser.add_argument("--input-samples", type=int, default=0, metavar="N",
+                        help="u_input by Monte Carlo instead: N runs with every [uncertain] "
+                        "parameter of --scene drawn from its normal distribution (into "
+                        "OUT/input_samples; resumable, extendable)")
+    parser.add_argument("--seed", type=int, default=0,
+                        help="random seed of --input-samples (default 0)")
     parser.add_argument("--scene", default=None,
                         help="scene TOML of --sim (for --refine, default its resolved summary; "
-                        "required with --inputs)")
+                        "required with --inputs and --input-samples)")
     parser.add_argument("--work-precision", default=None, metavar="CSV",
                         help="work-precision CSV to show what run time buys what accuracy")
 
@@ -76,12 +85,50 @@ def _footage_calibration(summary: Path):
     return CALIBRATIONS[cal["kind"]].from_dict(cal, file=summary)
 
 
+def _check_input_flags(args: argparse.Namespace) -> None:
+    """Refuse contradictory input-study options before anything runs."""
+    if not (args.inputs or args.input_samples):
+        return
+    if args.inputs and args.input_samples:
+        raise UserError("give either --inputs (central differences) or --input-samples "
+                        "(Monte Carlo), not both", field="--input-samples",
+                        value=args.input_samples)
+    if args.input_samples < 0 or args.input_samples == 1:
+        raise UserError("must be >= 2 runs", field="--input-samples", value=args.input_samples)
+    if not args.scene:
+        flag = "--inputs" if args.inputs else "--input-samples"
+        raise UserError(f"{flag} needs --scene (the scene file with [uncertain])",
+                        field="--scene")
+
+
+def _input_study(args: argparse.Namespace):
+    """The input-parameter runs that --inputs or --input-samples ask for (or none)."""
+    from ._inputs import input_runs, input_samples
+
+    if not (args.inputs or args.input_samples):
+        return []
+    if args.inputs:
+        inputs = input_runs(args.scene, args.out, progress=print)
+        failed = [f"input runs of {r.key} failed: {r.message}" for r in inputs
+                  if r.status != "finished"]
+    else:
+        inputs = input_samples(args.scene, args.out, n_samples=args.input_samples,
+                               seed=args.seed, progress=print)
+        failed = [f"input sample {j} failed: {m}" for j, (st, m) in
+                  enumerate(zip(inputs.status, inputs.messages)) if st != "finished"]
+    if not (inputs.keys if args.input_samples else inputs):
+        print(f"{args.scene} marks no [uncertain] parameters: u_input not evaluated")
+    for line in failed:
+        print(line)
+    return inputs
+
+
 def run(args: argparse.Namespace) -> int:
     from ._camera import load_camera
     from ._report import write_report
-    from ._inputs import input_runs
     from ._validate import refinement_runs, validate
 
+    _check_input_flags(args)
     if args.camera:
         if not Path(args.camera).exists():
             raise UserError("camera file not found", file=args.camera)
@@ -95,17 +142,7 @@ def run(args: argparse.Namespace) -> int:
         print(note)
         if len(runs) < 2:
             runs = []
-    inputs = []
-    if args.inputs:
-        if not args.scene:
-            raise UserError("--inputs needs --scene (the scene file with [uncertain])",
-                            field="--scene")
-        inputs = input_runs(args.scene, args.out, progress=print)
-        if not inputs:
-            print(f"{args.scene} marks no [uncertain] parameters: u_input not evaluated")
-        for r in inputs:
-            if r.status != "finished":
-                print(f"input runs of {r.key} failed: {r.message}")
+    inputs = _input_study(args)
     v = validate(args.sim, args.track, camera=camera, align=args.align, max_lag_s=args.max_lag,
                  threshold_px=args.threshold_px, detection=args.detection,
                  exposure_s=args.exposure, fps_hz=args.fps, refinement=runs,

@@ -12,10 +12,16 @@ and u_input with :func:`validation.input_uncertainty_from_sensitivities`
 (``u_input^2 = sum_i (dS/dx_i u_i)^2``).
 
 Assumptions: S is locally linear in each x_i over +-u_i (first-order
-propagation, GUM eq. 10; otherwise use Monte Carlo,
-:func:`validation.input_uncertainty_from_samples`); the inputs are
-uncorrelated; the numerical error of S is the same at x_i +- u_i (so it
-cancels in the difference).
+propagation, GUM eq. 10); the inputs are uncorrelated; the numerical error
+of S is the same at x_i +- u_i (so it cancels in the difference).
+
+When S is not linear over +-u (the reversing gap is not: a 25 % change of
+the modulus moves it by a factor 3), :func:`input_samples` and
+:func:`input_monte_carlo` propagate the distributions instead (JCGM 101):
+n runs with every marked parameter drawn at once from a normal
+distribution of mean x_i and standard deviation u_i (uncorrelated, seeded,
+so a study is reproducible and resumable), u_input = the sample standard
+deviation of S over the runs.
 """
 
 from __future__ import annotations
@@ -27,11 +33,15 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
+import numpy as np
+
 from filwind import UserError
+from filwind._io import read_json, write_json
 
-from ._uncertainty import input_uncertainty_from_sensitivities
+from ._uncertainty import input_uncertainty_from_samples, input_uncertainty_from_sensitivities
 
-__all__ = ["InputRun", "input_runs", "input_sensitivities"]
+__all__ = ["InputRun", "InputSamples", "input_runs", "input_samples", "input_sensitivities",
+           "input_monte_carlo", "input_study"]
 
 
 @dataclass(frozen=True)
@@ -60,6 +70,42 @@ class InputRun:
     plus_dir: Path
     status: str
     message: str
+
+
+@dataclass(frozen=True)
+class InputSamples:
+    """The Monte Carlo runs of a scene's marked parameters (:func:`input_samples`).
+
+    Attributes
+    ----------
+    keys : tuple of str
+        Dotted scene keys, in the scene's order.
+    x0, u : tuple of float
+        Nominal values and standard uncertainties (SI unit of each key).
+    seed : int
+        Seed of ``numpy.random.default_rng`` that drew the values.
+    values : ndarray, shape (n, p)
+        The drawn parameter values of the n runs.
+    dirs : tuple of Path
+        Output folder of each run.
+    status : tuple of str
+        ``"finished"`` or ``"failed"`` per run.
+    messages : tuple of str
+        Per run: reused, or why it failed (empty when it ran and finished).
+    """
+
+    keys: tuple[str, ...]
+    x0: tuple[float, ...]
+    u: tuple[float, ...]
+    seed: int
+    values: np.ndarray
+    dirs: tuple[Path, ...]
+    status: tuple[str, ...]
+    messages: tuple[str, ...]
+
+    @property
+    def n_samples(self) -> int:
+        return len(self.dirs)
 
 
 def _finished(folder: Path) -> bool:
@@ -99,7 +145,7 @@ def input_runs(scene: str | os.PathLike, out_dir: str | os.PathLike, *,
         The scene file is missing or invalid.
     """
     from filwind._schema import load_toml
-    from simulator import marked_parameters, parse_scene, perturb_scene, simulate_scene, write_outputs
+    from simulator import marked_parameters, perturb_scene
 
     path = Path(scene)
     raw = load_toml(path)
@@ -114,27 +160,190 @@ def input_runs(scene: str | os.PathLike, out_dir: str | os.PathLike, *,
         for steps, side in ((-1.0, "minus"), (1.0, "plus")):
             if status != "finished":
                 break
-            dest = dirs[side]
-            if _finished(dest):
-                notes.append(f"{side} reused")
-                continue
-            try:
-                sc = parse_scene(perturb_scene(raw, key, steps, file=path), file=path)
-                run = simulate_scene(sc)
-                write_outputs(dest, run.model, run.result, sc.resolved, recorder=run.recorder)
-            except UserError as exc:
-                status = "failed"
-                notes.append(f"{side} run at {x0 + steps * u:.6g}: {exc}")
-                break
-            if progress:
-                progress(f"input run {key} {side} ({x0 + steps * u:.6g}): {run.result.status}, "
-                         f"{run.result.wall_s:.2f} s")
-            if run.result.status != "finished":
-                status = "failed"
-                notes.append(f"{side} run at {x0 + steps * u:.6g} {run.result.status}: "
-                             f"{run.result.message}")
-        out.append(InputRun(key, x0, u, dirs["minus"], dirs["plus"], status, "; ".join(notes)))
+            status, note = _run_once(lambda: perturb_scene(raw, key, steps, file=path), path,
+                                     dirs[side], name=side, at=f"{x0 + steps * u:.6g}",
+                                     tag=f"{key} {side}", progress=progress)
+            notes.append(note)
+        out.append(InputRun(key, x0, u, dirs["minus"], dirs["plus"], status,
+                            "; ".join(n for n in notes if n)))
     return out
+
+
+def _run_once(make_raw: Callable[[], dict], path: Path, dest: Path, *, name: str, at: str,
+              tag: str, progress: Callable[[str], Any] | None) -> tuple[str, str]:
+    """Simulate the scene ``make_raw()`` into `dest` unless a finished run is there.
+
+    Returns ``(status, note)``: ``"finished"`` or ``"failed"`` and, named `name`
+    (the run's parameter value(s) `at`), what happened: reused, or why it failed
+    (invalid perturbed scene, divergence, ...). `tag` names the run in `progress`.
+    """
+    from simulator import parse_scene, simulate_scene, write_outputs
+
+    if _finished(dest):
+        return "finished", f"{name} reused"
+    try:
+        sc = parse_scene(make_raw(), file=path)
+        run = simulate_scene(sc)
+        write_outputs(dest, run.model, run.result, sc.resolved, recorder=run.recorder)
+    except UserError as exc:
+        return "failed", f"{name} run at {at}: {exc}"
+    if progress:
+        progress(f"input run {tag} ({at}): {run.result.status}, {run.result.wall_s:.2f} s")
+    if run.result.status != "finished":
+        return "failed", f"{name} run at {at} {run.result.status}: {run.result.message}"
+    return "finished", ""
+
+
+def input_samples(scene: str | os.PathLike, out_dir: str | os.PathLike, *, n_samples: int,
+                  seed: int = 0, progress: Callable[[str], Any] | None = None) -> InputSamples:
+    """Monte Carlo runs: every marked parameter drawn from ``N(x_i, u_i^2)`` in each run.
+
+    Parameters
+    ----------
+    scene : path
+        Scene TOML with an ``[uncertain]`` section.
+    out_dir : path
+        Run j goes to ``out_dir/input_samples/sample_<j>/``; the draw (keys,
+        nominal values, uncertainties, seed, values) to
+        ``out_dir/input_samples/samples.json``. Finished runs are reused, so
+        an interrupted study resumes, and a larger `n_samples` with the same
+        seed extends it (the first n rows of the draw do not depend on n).
+    n_samples : int
+        Number of runs, >= 2 (the standard error of u_input is about
+        u / sqrt(2 (n - 1)): n = 50 gives 10 %).
+    seed : int
+        Seed of ``numpy.random.default_rng``; z ~ N(0, 1) of shape (n, p),
+        values ``x0 + u z``.
+    progress : callable, optional
+        ``progress(text)``, one line per run.
+
+    Returns
+    -------
+    InputSamples
+        A run that fails (e.g. a draw that makes the scene invalid, such as a
+        negative stiffness, or a diverged run) has status ``"failed"`` with the
+        reason, never an exception. No keys and no runs when nothing is marked.
+
+    Raises
+    ------
+    UserError
+        The scene is missing or invalid, `n_samples` < 2, or ``samples.json``
+        in `out_dir` records another draw (other parameters, values or seed).
+    """
+    from filwind._schema import load_toml
+    from simulator import marked_parameters, perturb_scene
+
+    if not (isinstance(n_samples, (int, np.integer)) and n_samples >= 2):
+        raise UserError("must be an integer >= 2 (u_input is a sample standard deviation)",
+                        field="n_samples", value=n_samples)
+    path = Path(scene)
+    raw = load_toml(path)
+    params = marked_parameters(raw, file=path)
+    keys = tuple(params)
+    x0 = tuple(float(params[k][0]) for k in keys)
+    u = tuple(float(params[k][1]) for k in keys)
+    root = Path(out_dir) / "input_samples"
+    if not keys:
+        return InputSamples((), (), (), int(seed), np.empty((0, 0)), (), (), ())
+    values = np.asarray(x0) + np.asarray(u) * np.random.default_rng(seed).standard_normal(
+        (n_samples, len(keys)))
+    _check_manifest(root / "samples.json", keys, x0, u, int(seed))
+    write_json({"keys": keys, "x0": x0, "u": u, "seed": int(seed), "values": values},
+               root / "samples.json")
+    dirs, status, notes = [], [], []
+    for j, row in enumerate(values):
+        def make_raw(row=row) -> dict:
+            out = raw
+            for key, x, uk, xj in zip(keys, x0, u, row):
+                out = perturb_scene(out, key, (xj - x) / uk if uk else 0.0, file=path)
+            return out
+        dest = root / f"sample_{j:04d}"
+        at = ", ".join(f"{k} = {v:.6g}" for k, v in zip(keys, row))
+        st, note = _run_once(make_raw, path, dest, name=f"sample {j}", at=at, tag=f"sample {j}",
+                             progress=progress)
+        dirs.append(dest)
+        status.append(st)
+        notes.append(note)
+    return InputSamples(keys, x0, u, int(seed), values, tuple(dirs), tuple(status), tuple(notes))
+
+
+def _check_manifest(path: Path, keys, x0, u, seed: int) -> None:
+    """Refuse to mix runs of another draw into a study folder."""
+    if not path.exists():
+        return
+    old = read_json(path)
+    if (tuple(old.get("keys", ())), tuple(old.get("x0", ())), tuple(old.get("u", ())),
+            old.get("seed")) != (keys, x0, u, seed):
+        raise UserError("records another Monte Carlo draw (marked parameters, values or seed "
+                        "differ); use another output folder or remove it", file=path,
+                        field="seed", value=seed)
+
+
+def input_monte_carlo(samples: InputSamples, qois: Callable[[Any], Mapping[str, float]]
+                      ) -> dict[str, dict]:
+    """u_input of every scalar QoI as its standard deviation over the Monte Carlo runs.
+
+    Parameters
+    ----------
+    samples : InputSamples
+        From :func:`input_samples`.
+    qois : callable
+        ``qois(record) -> {name: value}`` for a :class:`validation.SimulationRecord`.
+
+    Returns
+    -------
+    dict
+        QoI name -> ``{"u_input", "standard_error", "mean", "n_samples",
+        "values", "source"}`` (the same contract as
+        :func:`input_sensitivities`): ``values`` the QoI per run,
+        ``standard_error`` u / sqrt(2 (n - 1)). A failed run, or a QoI
+        missing or non-finite in a run, gives ``u_input`` NaN with a
+        ``source`` starting with ``"not evaluated"``: dropping runs would bias
+        u_input towards the well-behaved part of the input space.
+    """
+    from ._validate import read_simulation
+
+    if not samples.keys:
+        return {}
+    failed = [f"sample {j} ({m})" for j, (s, m) in enumerate(zip(samples.status, samples.messages))
+              if s != "finished"]
+    per_run = []
+    if not failed:
+        for j, d in enumerate(samples.dirs):
+            try:
+                per_run.append(dict(qois(read_simulation(d))))
+            except UserError as exc:
+                failed.append(f"sample {j} (cannot read its run: {exc})")
+    if failed:
+        why = "not evaluated (Monte Carlo input runs failed: " + "; ".join(failed) + ")"
+        return {"_all": {"u_input": math.nan, "source": why}}
+    spec = ", ".join(f"{k} = {x:.6g} +- {uk:.3g}" for k, x, uk in
+                     zip(samples.keys, samples.x0, samples.u))
+    out: dict[str, dict] = {}
+    for name in sorted(set().union(*per_run)):
+        vals = [r.get(name, math.nan) for r in per_run]
+        if not all(math.isfinite(v) for v in vals):
+            out[name] = {"u_input": math.nan, "values": vals, "source": "not evaluated (not "
+                         "available or not finite in every Monte Carlo run)"}
+            continue
+        iu = input_uncertainty_from_samples(vals)
+        out[name] = {"u_input": iu.u, "standard_error": iu.standard_error, "mean": iu.mean,
+                     "n_samples": iu.n_samples, "values": vals,
+                     "source": (f"Monte Carlo over {iu.n_samples} runs (seed {samples.seed}), "
+                                f"uncorrelated normal inputs {spec}; standard error of u "
+                                f"{iu.standard_error:.2g}")}
+    return out
+
+
+def input_study(inputs: InputSamples | Sequence[InputRun], qois: Callable[[Any], Mapping[str, float]],
+                *, nominal: Callable[[], Mapping[str, float]]) -> dict[str, dict]:
+    """u_input of every QoI from either kind of study: Monte Carlo runs
+    (:func:`input_monte_carlo`) or the runs at x +- u (:func:`input_sensitivities`,
+    whose linearity check calls ``nominal()`` for the nominal run's QoIs)."""
+    if isinstance(inputs, InputSamples):
+        return input_monte_carlo(inputs, qois)
+    inputs = list(inputs)
+    return input_sensitivities(inputs, qois, nominal=nominal() if inputs else None)
 
 
 #: second-order / first-order term ratio above which a statement's source warns

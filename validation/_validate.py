@@ -44,7 +44,7 @@ from filwind._io import read_json, read_table
 
 from ._align import ALIGNERS, Alignment, AlignmentData
 from ._camera import exposed_signal, image_scale, project
-from ._inputs import input_entry, input_sensitivities
+from ._inputs import input_entry, input_study
 from ._gap import (DETECTIONS, GapEstimate, SimulatedGaps, camera_gaps, count_gap, fitted_gaps,
                    handover_frames, pool_fitted, simulated_gaps)
 from ._scores import Scores, score
@@ -310,8 +310,8 @@ class Validation:
     n_frames : int
     wall_s : float
     inputs : dict
-        Input-parameter study per quantity (:func:`validation.input_sensitivities`;
-        empty without input runs).
+        Input-parameter study per quantity (:func:`validation.input_sensitivities`
+        or :func:`validation.input_monte_carlo`; empty without input runs).
     """
 
     status: str
@@ -483,13 +483,15 @@ def validate(sim_dir: str | os.PathLike, track_dir: str | os.PathLike, *, camera
         Input-parameter standard uncertainty of the simulated gap [s], if
         known (from sensitivities or Monte Carlo); 0 takes it from `inputs`, or
         states "not evaluated" without them.
-    inputs : sequence of InputRun
+    inputs : sequence of InputRun, or InputSamples
         Runs of the same scene at x +- u of each parameter it marks
-        ``[uncertain]`` (:func:`validation.input_runs`); every scalar QoI is
+        ``[uncertain]`` (:func:`validation.input_runs`): every scalar QoI is
         processed as for `sim_dir` and its u_input is the central-difference
         propagation (local linearity, uncorrelated inputs;
-        :func:`validation.input_sensitivities`). A failed run makes u_input
-        "not evaluated" with the reason.
+        :func:`validation.input_sensitivities`); or Monte Carlo runs
+        (:func:`validation.input_samples`): u_input is the QoI's standard
+        deviation over them (:func:`validation.input_monte_carlo`). A failed
+        run makes u_input "not evaluated" with the reason.
     metrics : sequence of str, optional
         Metric names for :func:`validation.score` (default all).
 
@@ -648,8 +650,8 @@ def validate(sim_dir: str | os.PathLike, track_dir: str | os.PathLike, *, camera
                     valid=valid, scale=scale, exposure_s=exp, bodies=vane_bodies,
                     threshold_m=threshold_m, frame_period_s=T_f, window=(t0_sim, t1_sim))
     numerical = _refinement(refinement, lambda rec: _scalar_qois(rec, **qoi_args))
-    study = input_sensitivities(inputs, lambda rec: _scalar_qois(rec, **qoi_args),
-                                nominal=_scalar_qois(sim, **qoi_args) if inputs else None)
+    study = input_study(inputs, lambda rec: _scalar_qois(rec, **qoi_args),
+                        nominal=lambda: _scalar_qois(sim, **qoi_args))
 
     def u_in(name: str) -> tuple[float, str]:
         if u_input_s > 0:

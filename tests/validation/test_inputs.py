@@ -18,7 +18,8 @@ import pytest
 from filwind import UserError
 from filwind._schema import load_toml
 from simulator import marked_parameters, parse_scene, perturb_scene
-from validation import InputRun, input_runs, input_sensitivities, read_simulation
+from validation import (InputRun, input_monte_carlo, input_runs, input_samples, input_sensitivities,
+                        read_simulation)
 
 SCENES = Path(__file__).resolve().parents[2] / "data_samples" / "scenes"
 REL_U = 0.05  # 5 % standard uncertainty on EA
@@ -146,3 +147,49 @@ def test_marks_do_not_change_the_scene_and_perturb_moves_one_value():
     assert raw["filament"]["axial_stiffness_N"] == 1.0e5   # the input is not modified
     with pytest.raises(UserError, match="uncertain.filament.linear_density_kg_m"):
         perturb_scene(raw, "filament.linear_density_kg_m", 1.0)
+
+
+def test_monte_carlo_runs_use_the_drawn_values_and_resume(tmp_path):
+    """Two marked inputs, f1 ~ sqrt(EA / rhoA): every run's f1 is the closed form at its draw,
+    u_input is the sample standard deviation over the runs; the study resumes and extends."""
+    rel = {"u": REL_U, "relative": True}
+    path = _string_scene(tmp_path, {"filament.axial_stiffness_N": rel,
+                                    "filament.linear_density_kg_m": rel})
+    keys = ("filament.axial_stiffness_N", "filament.linear_density_kg_m")
+    first = input_samples(path, tmp_path / "out", n_samples=4, seed=3)
+    x0 = np.array(first.x0)
+    assert first.keys == keys and first.status == ("finished",) * 4
+    np.testing.assert_array_equal(first.values, x0 + np.array(first.u)
+                                  * np.random.default_rng(3).standard_normal((4, 2)))
+    study = input_monte_carlo(first, _f1)["f1_hz"]
+    ratio = first.values / x0
+    expected = 15.84 * np.sqrt(ratio[:, 0] / ratio[:, 1])      # c / 2L at each draw
+    # each run: the generalized-alpha period error (~5e-5) and the zero-crossing estimate
+    np.testing.assert_allclose(study["values"], expected, rtol=1e-2)
+    np.testing.assert_allclose(np.array(study["values"]) / expected,
+                               np.mean(np.array(study["values"]) / expected), rtol=1e-3)
+    assert study["u_input"] == pytest.approx(np.std(study["values"], ddof=1), rel=1e-12)
+    assert study["u_input"] == pytest.approx(np.std(expected, ddof=1), rel=2e-2)
+    assert study["n_samples"] == 4 and "Monte Carlo over 4 runs (seed 3)" in study["source"]
+
+    more = input_samples(path, tmp_path / "out", n_samples=5, seed=3)
+    assert more.messages[:4] == tuple(f"sample {j} reused" for j in range(4))
+    assert more.messages[4] == "" and more.status[4] == "finished"
+    np.testing.assert_array_equal(more.values[:4], first.values)
+    with pytest.raises(UserError) as err:
+        input_samples(path, tmp_path / "out", n_samples=4, seed=4)
+    assert err.value.field == "seed" and str(err.value.file).endswith("samples.json")
+
+
+def test_monte_carlo_failed_draw_and_bad_size(tmp_path):
+    # u twice the value: some draws need a negative stiffness -> failed runs, u_input not evaluated
+    path = _string_scene(tmp_path, {"filament.axial_stiffness_N": {"u": 2.0e5}})
+    samples = input_samples(path, tmp_path / "out", n_samples=6, seed=0)   # draw 4 is < 0
+    bad = [j for j, s in enumerate(samples.status) if s == "failed"]
+    assert bad == [j for j in range(6) if samples.values[j, 0] <= 0.0] and bad
+    assert all("must be positive" in samples.messages[j] for j in bad)
+    study = input_monte_carlo(samples, _f1)
+    assert math.isnan(study["_all"]["u_input"]) and study["_all"]["source"].startswith("not evaluated")
+    with pytest.raises(UserError) as err:
+        input_samples(path, tmp_path / "out2", n_samples=1)
+    assert err.value.field == "n_samples"

@@ -341,3 +341,29 @@ def test_measured_tension_is_compared_at_the_tensiometer_station(folders, tmp_pa
     assert np.sqrt(np.mean(c.error ** 2)) == pytest.approx(2e-3, rel=0.15)
     with pytest.raises(UserError, match="tension_station_m"):
         validate(sim, track, camera=CAMERA, max_lag_s=2.5e-3, tension_file=f)
+
+
+def test_monte_carlo_inputs_give_u_input_of_the_gap(folders, tmp_path):
+    """validate() with InputSamples: u_input of the contact-to-contact gap is the standard
+    deviation of that gap over the sample runs (here made with known gaps)."""
+    from validation import InputSamples
+
+    sim, track = folders
+    gaps = np.array([200e-6, 210e-6, 225e-6, 205e-6])
+    dirs = tuple(make_sim(tmp_path / f"s{j}", gap_s=g) for j, g in enumerate(gaps))
+    samples = InputSamples(("filament.axial_stiffness_N",), (44.0,), (4.4,), 0,
+                           np.array([[40.0], [44.0], [50.0], [42.0]]), dirs,
+                           ("finished",) * 4, ("",) * 4)
+    v = validate(sim, track, camera=CAMERA, max_lag_s=2.5e-3, inputs=samples)
+    st = next(s for s in v.statements if "contact to contact" in s.quantity)
+    assert st.u_input == pytest.approx(np.std(gaps, ddof=1), rel=0.02)
+    assert "Monte Carlo over 4 runs" in st.sources["u_input"]
+
+
+def test_cli_input_study_flags_are_checked_first(tmp_path):
+    base = ["validate", "--sim", str(tmp_path / "s"), "--track", str(tmp_path / "t"),
+            "--out", str(tmp_path / "o")]
+    assert main(base + ["--inputs", "--input-samples", "8", "--scene", "x.toml"]) == 2
+    assert main(base + ["--input-samples", "1", "--scene", "x.toml"]) == 2
+    assert main(base + ["--input-samples", "8"]) == 2          # no --scene
+    assert not (tmp_path / "o").exists()
