@@ -1,8 +1,9 @@
 """Compiled (numba) kernels of the tracking package.
 
-Private. Each kernel takes arrays only, writes into preallocated outputs and
-has a pure-NumPy twin that stays the reference (named in its docstring); the
-tests assert that the two agree. Kernels are compiled lazily on first call
+Private. Each kernel takes arrays only, writes into preallocated outputs (or,
+where the output length is only known inside, returns new arrays) and has a
+pure-NumPy twin that stays the reference (named in its docstring); the tests
+assert that the two agree. Kernels are compiled lazily on first call
 and cached on disk (``cache=True``); they are plain loops over float64
 arrays so that the one-off compilation in a fresh process stays short.
 """
@@ -139,8 +140,21 @@ def _bspline_lsq(t, x, v, coef):  # pragma: no cover - jitted
     band = np.zeros((nc, k + 1))  # band[j, d] = (B^T B)[j, j + d]
     rhs = np.zeros((nc, r))
     b, left, right = np.empty(k + 1), np.empty(k + 1), np.empty(k + 1)
+    i = k
     for p in range(x.shape[0]):
-        i = _basis_at(t, k, x[p], b, left, right)
+        xp = x[p]
+        if not (t[i] <= xp < t[i + 1]) or i >= nc:  # increasing x: walk, else search
+            i = _span(t, k, xp)
+        b[0] = 1.0  # Cox-de Boor (_basis), inline
+        for j in range(1, k + 1):
+            left[j] = xp - t[i + 1 - j]
+            right[j] = t[i + j] - xp
+            saved = 0.0
+            for e in range(j):
+                tmp = b[e] / (right[e + 1] + left[j - e])
+                b[e] = saved + right[e + 1] * tmp
+                saved = left[j - e] * tmp
+            b[j] = saved
         for a in range(k + 1):
             ja = i - k + a
             for c in range(a, k + 1):
@@ -362,3 +376,362 @@ def _project_on_polyline(px, py, arc, x, y, k, out):  # pragma: no cover - jitte
                 out[1, i] = (ex * (y[i] - py[j]) - ey * (x[i] - px[j])) / ln
                 out[2, i] = ex / ln
                 out[3, i] = ey / ln
+
+
+# -- smoothing spline of an ordered chain (twin: tracking._link._smooth_numpy) --------------
+
+@numba.njit(cache=True)
+def _interp(xq, xp, fp):  # pragma: no cover - jitted
+    """``numpy.interp(xq, xp, fp)`` for one abscissa (`xp` increasing, clamped ends)."""
+    n = xp.shape[0]
+    if xq <= xp[0]:
+        return fp[0]
+    if xq >= xp[n - 1]:
+        return fp[n - 1]
+    lo, hi = 0, n - 1
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if xp[mid] <= xq:
+            lo = mid
+        else:
+            hi = mid
+    return fp[lo] + (xq - xp[lo]) * ((fp[lo + 1] - fp[lo]) / (xp[lo + 1] - xp[lo]))
+
+
+@numba.njit(cache=True)
+def _searchsorted(a, v, right):  # pragma: no cover - jitted
+    """``numpy.searchsorted(a, v, "right" if right else "left")`` for one value."""
+    lo, hi = 0, a.shape[0]
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if a[mid] < v or (right and a[mid] == v):
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
+@numba.njit(cache=True)
+def _supported_knots(s, knots):  # pragma: no cover - jitted
+    """Compiled twin of ``tracking._link._supported``: knots with >= 2 points per interval."""
+    kept = np.empty(knots.shape[0], dtype=np.int64)
+    nk = 0
+    last = _searchsorted(s, s[0], True)
+    for k in range(knots.shape[0]):
+        if _searchsorted(s, knots[k], False) - last >= 2:
+            kept[nk] = k
+            nk += 1
+            last = _searchsorted(s, knots[k], True)
+    while nk > 0 and s.shape[0] - _searchsorted(s, knots[kept[nk - 1]], True) < 2:
+        nk -= 1
+    return knots[kept[:nk]]
+
+
+@numba.njit(cache=True)
+def _smoothed_angle(s, x, y, k):  # pragma: no cover - jitted
+    """Unwrapped direction of the chain, its gradient box-smoothed over ``2k + 1`` points.
+
+    The steps of ``tracking._link._knots``: ``numpy.gradient(x, s)`` (second
+    order inside, first order at the ends), ``numpy.convolve(.., box,
+    "same")`` and ``numpy.unwrap(numpy.arctan2(ty, tx))``.
+    """
+    n = s.shape[0]
+    gx, gy = np.empty(n), np.empty(n)
+    gx[0] = (x[1] - x[0]) / (s[1] - s[0])
+    gy[0] = (y[1] - y[0]) / (s[1] - s[0])
+    gx[n - 1] = (x[n - 1] - x[n - 2]) / (s[n - 1] - s[n - 2])
+    gy[n - 1] = (y[n - 1] - y[n - 2]) / (s[n - 1] - s[n - 2])
+    for i in range(1, n - 1):
+        dx1, dx2 = s[i] - s[i - 1], s[i + 1] - s[i]
+        a = -dx2 / (dx1 * (dx1 + dx2))
+        b = (dx2 - dx1) / (dx1 * dx2)
+        c = dx1 / (dx2 * (dx1 + dx2))
+        gx[i] = a * x[i - 1] + b * x[i] + c * x[i + 1]
+        gy[i] = a * y[i - 1] + b * y[i] + c * y[i + 1]
+    w = 1.0 / (2 * k + 1)
+    ang = np.empty(n)
+    for i in range(n):
+        tx, ty = 0.0, 0.0
+        for m in range(max(i - k, 0), min(i + k, n - 1) + 1):
+            tx += gx[m] * w
+            ty += gy[m] * w
+        ang[i] = math.atan2(ty, tx)
+    corr = 0.0
+    prev = ang[0]
+    for i in range(1, n):
+        dd = ang[i] - prev
+        prev = ang[i]
+        ddmod = (dd + math.pi) % (2.0 * math.pi) - math.pi
+        if ddmod == -math.pi and dd > 0:
+            ddmod = math.pi
+        if abs(dd) >= math.pi:
+            corr += ddmod - dd
+        ang[i] = ang[i] + corr
+    return ang
+
+
+@numba.njit(cache=True)
+def _chain_knots(s, x, y, knot_px):  # pragma: no cover - jitted
+    """Compiled twin of ``tracking._link._knots`` (same rules, same order of operations)."""
+    s0, s1 = s[0], s[s.shape[0] - 1]
+    n_int = max(int(math.floor((s1 - s0) / knot_px)) - 1, 0)
+    step = (s1 - s0) / (n_int + 1)
+    reg = np.empty(n_int)
+    for i in range(n_int):
+        reg[i] = (i + 1) * step + s0
+    regular = _supported_knots(s, reg)
+    if s1 - s0 < 24.0:
+        return regular
+    k = min(5, max(s.shape[0] // 10, 1))
+    ang = _smoothed_angle(s, x, y, k)
+    ng = max(int(math.ceil((s1 - 4.0 - (s0 + 4.0)) / 1.0)), 0)
+    bent = np.empty(ng)
+    nb = 0
+    for i in range(ng):
+        g = s0 + 4.0 + i * 1.0
+        if abs(_interp(g + 4.0, s, ang) - _interp(g - 4.0, s, ang)) > 0.32:
+            bent[nb] = g
+            nb += 1
+    if nb == 0:
+        return regular
+    cand = np.empty(5 * nb)
+    for i in range(nb):
+        for j in range(5):
+            cand[5 * i + j] = bent[i] - 8.0 + j * 4.0
+    cand = np.unique(cand)
+    inside = cand[(cand > s0 + 2.0) & (cand < s1 - 2.0)]
+    dense = np.empty(inside.shape[0])
+    nd = 0
+    for i in range(inside.shape[0]):  # a value closer than 3 px to its predecessor is dropped
+        if i == 0 or inside[i] - inside[i - 1] >= 3.0:
+            dense[nd] = inside[i]
+            nd += 1
+    dense = dense[:nd]
+    both = np.empty(regular.shape[0] + nd)
+    nf = 0
+    for i in range(regular.shape[0]):
+        near = np.inf
+        for j in range(nd):
+            near = min(near, abs(regular[i] - dense[j]))
+        if nd == 0 or near > 6.0:
+            both[nf] = regular[i]
+            nf += 1
+    both[nf:nf + nd] = dense
+    return _supported_knots(s, np.sort(both[:nf + nd]))
+
+
+@numba.njit(cache=True)
+def _curve_fit(s, px, py, knots):  # pragma: no cover - jitted
+    """Least-squares cubic ``x(s), y(s)`` on `knots` as piecewise cubics (:func:`_pp_eval`).
+
+    Returns ``bp`` (p + 1,) breakpoints (``s[0]``, the knots, ``s[-1]``) and
+    ``a`` (p, 4, 2): per interval the power coefficients in ``h = u - bp[i]``,
+    from the B-spline of :func:`_bspline_lsq` sampled at four points of the
+    interval (rounding ~1e-12 px against its de Boor evaluation).
+    """
+    n = s.shape[0]
+    nk = knots.shape[0]
+    t = np.empty(nk + 8)
+    t[:4] = s[0]
+    t[4:4 + nk] = knots
+    t[4 + nk:] = s[n - 1]
+    v = np.empty((n, 2))
+    v[:, 0] = px
+    v[:, 1] = py
+    c = np.empty((t.shape[0] - 4, 2))
+    _bspline_lsq(t, s, v, c)
+    bp = t[3:t.shape[0] - 3].copy()
+    a = np.empty((nk + 1, 4, 2))
+    b, left, right = np.empty(4), np.empty(4), np.empty(4)
+    val = np.empty((4, 2))
+    for q in range(nk + 1):
+        ln = bp[q + 1] - bp[q]
+        for j in range(4):
+            _basis(t, 3, q + 3, bp[q] + j * ln / 3.0, b, left, right)
+            for d in range(2):
+                acc = 0.0
+                for e in range(4):
+                    acc += b[e] * c[q + e, d]
+                val[j, d] = acc
+        g = 3.0 / ln
+        for d in range(2):
+            d1 = val[1, d] - val[0, d]
+            d2 = val[2, d] - 2.0 * val[1, d] + val[0, d]
+            d3 = val[3, d] - 3.0 * val[2, d] + 3.0 * val[1, d] - val[0, d]
+            a[q, 0, d] = val[0, d]
+            a[q, 1, d] = (d1 - 0.5 * d2 + d3 / 3.0) * g
+            a[q, 2, d] = (0.5 * d2 - 0.5 * d3) * g * g
+            a[q, 3, d] = d3 / 6.0 * g * g * g
+    return bp, a
+
+
+@numba.njit(cache=True)
+def _pp_eval(bp, a, u, nu):  # pragma: no cover - jitted
+    """Derivative `nu` (0, 1, 2) of the piecewise cubic ``(bp, a)`` at `u`, shape (len(u), 2).
+
+    Outside ``[bp[0], bp[-1]]`` the end pieces are extrapolated (as a
+    B-spline evaluation does). Fastest for increasing `u` (the interval is
+    walked, not searched).
+    """
+    nint = a.shape[0]
+    out = np.empty((u.shape[0], 2))
+    q = 0
+    for p in range(u.shape[0]):
+        x = u[p]
+        if not (bp[q] <= x < bp[q + 1]):
+            if q + 2 <= nint and bp[q + 1] <= x < bp[q + 2]:
+                q += 1
+            elif x < bp[1]:
+                q = 0
+            elif x >= bp[nint - 1]:
+                q = nint - 1
+            else:
+                q = _searchsorted(bp, x, True) - 1
+        h = x - bp[q]
+        for d in range(2):
+            if nu == 0:
+                out[p, d] = a[q, 0, d] + h * (a[q, 1, d] + h * (a[q, 2, d] + h * a[q, 3, d]))
+            elif nu == 1:
+                out[p, d] = a[q, 1, d] + h * (2.0 * a[q, 2, d] + h * 3.0 * a[q, 3, d])
+            else:
+                out[p, d] = 2.0 * a[q, 2, d] + h * 6.0 * a[q, 3, d]
+    return out
+
+
+@numba.njit(cache=True)
+def _chord_length(x, y):  # pragma: no cover - jitted
+    """Chord length along the points, nudged by ``1e-6 i`` (twin: ``tracking._link._chord``)."""
+    n = x.shape[0]
+    s = np.empty(n)
+    acc = 0.0
+    s[0] = 0.0
+    for i in range(1, n):
+        acc += math.hypot(x[i] - x[i - 1], y[i] - y[i - 1])
+        s[i] = acc
+    for i in range(n):
+        s[i] += i * 1e-6
+    return s
+
+
+@numba.njit(cache=True)
+def _across(rx, ry, tan):  # pragma: no cover - jitted
+    """Residual components across the tangents (twin: ``tracking._link._perp``)."""
+    out = np.empty(rx.shape[0])
+    for i in range(rx.shape[0]):
+        tn = math.hypot(tan[i, 0], tan[i, 1])
+        out[i] = (rx[i] * tan[i, 1] - ry[i] * tan[i, 0]) / (tn if tn > 0 else 1.0)
+    return out
+
+
+@numba.njit(cache=True)
+def _smooth_chain(x, y, width, strength, idx, min_points, outlier_sd, knot_px, station_px,
+                  curv_c):  # pragma: no cover - jitted
+    """Spline, outliers, curvature correction and stations of an ordered chain.
+
+    Compiled twin of ``tracking._link._smooth_numpy`` (the reference; the
+    same steps and decisions, see its docstring and ``tracking._link``).
+
+    Parameters
+    ----------
+    x, y, width, strength : float64 arrays of shape (n,)
+        Ridge points (px, px, px, counts).
+    idx : int64 array of shape (m,)
+        The chain: point indices in order along the curve.
+    min_points : int
+    outlier_sd, knot_px, station_px : float
+    curv_c : float
+        Curvature-bias coefficient ``(sigma^2 + psf^2) / 2``, px^2; < 0: no
+        correction.
+
+    Returns
+    -------
+    sel : int64 array (k,)
+        Kept point indices, in order.
+    kx, ky : float64 arrays (k,)
+        Kept points after the curvature correction, px.
+    fx, fy : float64 arrays (k,)
+        The spline at the kept points, px.
+    st, sx, sy, sw, ss : float64 arrays (p,)
+        Stations: arc length, x, y (px), mean width (px) and strength.
+    residual_sd : float
+        Robust sd of the final residuals across the curve, px.
+    """
+    m = idx.shape[0]
+    lo0, hi0, lo1, hi1 = np.inf, -np.inf, np.inf, -np.inf
+    for i in range(m):
+        lo0, hi0 = min(lo0, x[idx[i]]), max(hi0, x[idx[i]])
+        lo1, hi1 = min(lo1, y[idx[i]]), max(hi1, y[idx[i]])
+    along = x if hi0 - lo0 >= hi1 - lo1 else y
+    if along[idx[m - 1]] < along[idx[0]]:
+        idx = idx[::-1].copy()
+    keep = np.ones(m, dtype=np.bool_)
+    ix, iy = x[idx], y[idx]
+    for attempt in range(3):
+        pos = np.flatnonzero(keep)
+        sel = idx[pos]
+        px, py = x[sel], y[sel]
+        s = _chord_length(px, py)
+        knots = _chain_knots(s, px, py, knot_px)
+        bp, a = _curve_fit(s, px, py, knots)
+        if attempt == 2:
+            break
+        s_all = np.empty(m)
+        posf = pos.astype(np.float64)
+        for i in range(m):
+            s_all[i] = _interp(float(i), posf, s)
+        f = _pp_eval(bp, a, s_all, 0)
+        res = _across(ix - f[:, 0], iy - f[:, 1], _pp_eval(bp, a, s_all, 1))
+        sd = 1.4826 * np.median(np.abs(res[keep]))
+        lim = max(outlier_sd * sd, 0.5)
+        new_keep = np.abs(res) <= lim
+        if np.array_equal(new_keep, keep) or new_keep.sum() < min_points:
+            break
+        keep = new_keep
+    kx, ky = px.copy(), py.copy()
+    if curv_c >= 0:
+        d1 = _pp_eval(bp, a, s, 1)
+        d2 = _pp_eval(bp, a, s, 2)
+        for i in range(s.shape[0]):
+            t2n = max(d1[i, 0] * d1[i, 0] + d1[i, 1] * d1[i, 1], 1e-12)
+            proj = (d2[i, 0] * d1[i, 0] + d2[i, 1] * d1[i, 1]) / t2n
+            kx[i] -= curv_c * ((d2[i, 0] - proj * d1[i, 0]) / t2n)
+            ky[i] -= curv_c * ((d2[i, 1] - proj * d1[i, 1]) / t2n)
+        bp, a = _curve_fit(s, kx, ky, knots)
+    n_s = s.shape[0]
+    nf = max(int((s[n_s - 1] - s[0]) * 4), 2)
+    fine = np.empty(nf)
+    step = (s[n_s - 1] - s[0]) / (nf - 1)
+    for i in range(nf):
+        fine[i] = i * step + s[0]
+    fine[nf - 1] = s[n_s - 1]
+    f = _pp_eval(bp, a, fine, 0)
+    arc = np.empty(nf)
+    arc[0] = 0.0
+    acc = 0.0
+    for i in range(1, nf):
+        acc += math.hypot(f[i, 0] - f[i - 1, 0], f[i, 1] - f[i - 1, 1])
+        arc[i] = acc
+    n_st = int(math.ceil((arc[nf - 1] + 1e-9) / station_px))
+    st = np.empty(n_st)
+    u = np.empty(n_st)
+    for i in range(n_st):
+        st[i] = i * station_px
+        u[i] = _interp(st[i], arc, fine)
+    stn = _pp_eval(bp, a, u, 0)
+    cnt, sw, ss = np.zeros(n_st), np.zeros(n_st), np.zeros(n_st)
+    for i in range(n_s):
+        b = int(np.rint(_interp(s[i], fine, arc) / station_px))
+        b = min(max(b, 0), n_st - 1)
+        cnt[b] += 1.0
+        sw[b] += width[sel[i]]
+        ss[b] += strength[sel[i]]
+    filled = np.flatnonzero(cnt)
+    fb = filled.astype(np.float64)
+    mw, ms = sw[filled] / cnt[filled], ss[filled] / cnt[filled]
+    for i in range(n_st):
+        sw[i] = _interp(float(i), fb, mw)
+        ss[i] = _interp(float(i), fb, ms)
+    fit = _pp_eval(bp, a, s, 0)
+    res = _across(kx - fit[:, 0], ky - fit[:, 1], _pp_eval(bp, a, s, 1))
+    return (sel, kx, ky, fit[:, 0].copy(), fit[:, 1].copy(), st, stn[:, 0].copy(),
+            stn[:, 1].copy(), sw, ss, 1.4826 * np.median(np.abs(res)))

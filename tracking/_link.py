@@ -43,7 +43,7 @@ from scipy.spatial import cKDTree
 
 from filwind import UserError
 
-from ._kernels import _bspline_eval, _bspline_lsq, _project_on_polyline
+from ._kernels import _bspline_eval, _bspline_lsq, _project_on_polyline, _smooth_chain
 from ._ridge import RidgePoints
 
 __all__ = ["LinkOptions", "Centreline", "link_centreline", "link_along", "order_chains"]
@@ -498,7 +498,27 @@ def _project_numpy(x: np.ndarray, y: np.ndarray, px: np.ndarray, py: np.ndarray
 
 def _smooth(points: RidgePoints, idx: np.ndarray, *, options: LinkOptions, psf_px: float
             ) -> Centreline:
-    """Spline, outliers, curvature correction and stations of the ordered points `idx`."""
+    """Spline, outliers, curvature correction and stations of the ordered points `idx`.
+
+    One compiled call (:func:`tracking._kernels._smooth_chain`); its NumPy
+    twin :func:`_smooth_numpy` is the tested reference.
+    """
+    c = 0.5 * (points.sigma ** 2 + psf_px ** 2) if options.curvature_correction else -1.0
+    f = lambda v: np.ascontiguousarray(v, dtype=float)  # noqa: E731
+    sel, kx, ky, fx, fy, st, sx, sy, sw, ss, sd = _smooth_chain(
+        f(points.x), f(points.y), f(points.width), f(points.strength),
+        np.ascontiguousarray(idx, dtype=np.int64), options.min_points, float(options.outlier_sd),
+        float(options.knot_px), float(options.station_px), float(c))
+    kept = points.subset(sel)
+    kept = RidgePoints(kx, ky, kept.nx, kept.ny, kept.width, kept.strength, kept.response,
+                       kept.polarity, kept.sigma, kept.threshold)
+    return Centreline(points=kept, fit_x=fx, fit_y=fy, s=st, x=sx, y=sy, width=sw, strength=ss,
+                      residual_sd=float(sd), n_rejected=len(points) - sel.size)
+
+
+def _smooth_numpy(points: RidgePoints, idx: np.ndarray, *, options: LinkOptions, psf_px: float
+                  ) -> Centreline:
+    """NumPy twin of :func:`tracking._kernels._smooth_chain` (the reference of :func:`_smooth`)."""
     xy = np.column_stack([points.x, points.y])
     span = np.ptp(xy[idx], axis=0)
     axis = 0 if span[0] >= span[1] else 1

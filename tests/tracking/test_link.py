@@ -145,3 +145,46 @@ def test_linking_along_a_prior_defers_to_the_full_linker_when_the_prediction_fai
     twin = RidgePoints.concatenate([pts, pts.shifted(0.0, 4.0)], polarity="bright",
                                    sigma=SIGMA, threshold=0.0)
     assert link_along(twin, full.x, full.y + 2.0, band_px=10.0) is None  # two parallel lines
+
+
+def _apex_points(seed):
+    """Points of a filament pushed into a sharp apex (radius ~12 px, as by a vane edge)."""
+    u = np.linspace(-140, 140, 1400)
+    poly = np.column_stack([128 + u * 0.9, 80 + 20 * np.exp(-0.5 * (u / 17.0) ** 2)])
+    return _points(seed, poly=poly)
+
+
+def test_compiled_smoothing_matches_its_numpy_twin():
+    """`_smooth` (one compiled call) against `_smooth_numpy` on chains that exercise every branch.
+
+    A sine at SNR 10 and noise-free, a sharp apex (dense knots), a chain with
+    points moved 1.5 px off the curve (the outlier passes), with and without
+    the curvature correction: the same stations, kept points and residual to
+    1e-9 px.
+    """
+    from tracking._link import _bridge, _chord, _knots, _smooth, _smooth_numpy, order_chains
+
+    pts = _points(11)[0]
+    bad = np.random.default_rng(14).choice(len(pts), 12, replace=False)
+    moved = RidgePoints(pts.x, pts.y + np.isin(np.arange(len(pts)), bad) * 1.5, pts.nx, pts.ny,
+                        pts.width, pts.strength, pts.response, "bright", SIGMA, 0.0)
+    cases = [(pts, LinkOptions()), (_points(12, snr=0.0)[0], LinkOptions(curvature_correction=False)),
+             (_apex_points(13)[0], LinkOptions()), (moved, LinkOptions(knot_px=15.0))]
+    for k, (p, opts) in enumerate(cases):
+        q = pts if p is moved else p  # the moved points keep the order of the true ones
+        chain = _bridge(np.column_stack([q.x, q.y]), order_chains(q, link_px=1.9, max_turn_deg=30),
+                        max_gap_px=24.0, max_turn_deg=30.0)[0]
+        a = _smooth(p, chain, options=opts, psf_px=0.7)
+        b = _smooth_numpy(p, chain, options=opts, psf_px=0.7)
+        assert a.s.size == b.s.size > 40 and a.n_rejected == b.n_rejected
+        np.testing.assert_array_equal(a.s, b.s)
+        for name in ("x", "y", "fit_x", "fit_y", "width", "strength"):
+            np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=0, atol=1e-9)
+        np.testing.assert_allclose(a.points.x, b.points.x, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(a.points.y, b.points.y, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(a.residual_sd, b.residual_sd, rtol=0, atol=1e-9)
+        if k == 2:  # the apex: knots closer than knot_px
+            s = _chord(a.points.x, a.points.y)
+            assert np.diff(_knots(s, a.points.x, a.points.y, opts.knot_px)).min() < 10.0
+        if k == 3:  # the moved points are outliers
+            assert a.n_rejected - (len(p) - chain.size) >= 6
