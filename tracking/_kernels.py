@@ -735,3 +735,168 @@ def _smooth_chain(x, y, width, strength, idx, min_points, outlier_sd, knot_px, s
     res = _across(kx - fit[:, 0], ky - fit[:, 1], _pp_eval(bp, a, s, 1))
     return (sel, kx, ky, fit[:, 0].copy(), fit[:, 1].copy(), st, stn[:, 0].copy(),
             stn[:, 1].copy(), sw, ss, 1.4826 * np.median(np.abs(res)))
+
+
+# -- ordering along a predicted curve (twin: tracking._link._order_along_numpy) -------------
+
+@numba.njit(cache=True)
+def _nearest_vertices(px, py, x, y):  # pragma: no cover - jitted
+    """Index of the nearest polyline vertex of every point (ties: the lower index).
+
+    Branch and bound along the polyline's wider axis: vertices sorted by that
+    coordinate are scanned outwards from the point's position and a side
+    stops once the coordinate difference alone exceeds the best distance
+    (exact; ``scipy.spatial.cKDTree.query`` is the reference).
+    """
+    m = px.shape[0]
+    wide_x = px.max() - px.min() >= py.max() - py.min()
+    key = px if wide_x else py
+    order = np.argsort(key, kind="mergesort")
+    ks = key[order]
+    out = np.empty(x.shape[0], dtype=np.int64)
+    for i in range(x.shape[0]):
+        q = x[i] if wide_x else y[i]
+        start = _searchsorted(ks, q, False)
+        best, bi = np.inf, -1
+        for direction in (-1, 1):
+            j = start - 1 if direction < 0 else start
+            while 0 <= j < m:
+                gap = abs(ks[j] - q)
+                if gap * gap > best:
+                    break
+                v = order[j]
+                d2 = (px[v] - x[i]) ** 2 + (py[v] - y[i]) ** 2
+                if d2 < best or (d2 == best and v < bi):
+                    best, bi = d2, v
+                j += direction
+        out[i] = bi
+    return out
+
+
+@numba.njit(cache=True)
+def _median9(v, i, n):  # pragma: no cover - jitted
+    """Median of ``v[clip(i - 4 .. i + 4, 0, n - 1)]`` (edge-padded window of 9)."""
+    w = np.empty(9)
+    for o in range(9):
+        w[o] = v[min(max(i - 4 + o, 0), n - 1)]
+    for a in range(1, 9):  # insertion sort
+        t = w[a]
+        b = a - 1
+        while b >= 0 and w[b] > t:
+            w[b + 1] = w[b]
+            b -= 1
+        w[b + 1] = t
+    return w[4]
+
+
+@numba.njit(cache=True)
+def _end_tangent(x, y, lo, hi, at_end):  # pragma: no cover - jitted
+    """End point and outward unit tangent of the run ``lo..hi-1`` (twin: ``_link._end_state``)."""
+    k = min(hi - lo, 6)
+    if at_end:
+        a, b = hi - k, hi - 1
+    else:
+        a, b = lo + k - 1, lo
+    dx, dy = x[b] - x[a], y[b] - y[a]
+    nrm = math.hypot(dx, dy)
+    if nrm > 0:
+        dx, dy = dx / nrm, dy / nrm
+    return x[b], y[b], dx, dy
+
+
+@numba.njit(cache=True)
+def _order_along(x, y, nx, ny, px, py, band_px, sin_max, link_px, cos_max, min_points
+                 ):  # pragma: no cover - jitted
+    """Points near a predicted curve, ordered along it and cut into runs.
+
+    Compiled twin of ``tracking._link._order_along_numpy`` (the reference;
+    see it and :func:`tracking._link.link_along` for the rules).
+
+    Parameters
+    ----------
+    x, y, nx, ny : float64 arrays of shape (n,)
+        Ridge points and unit normals, px.
+    px, py : float64 arrays of shape (m,)
+        The predicted curve (ordered vertices), px, m >= 2.
+    band_px, sin_max, link_px, cos_max : float
+        Largest offset from the curve, px; bound on ``|normal . tangent|``;
+        largest step inside a run, px; cosine of the largest turn of a join.
+    min_points : int
+
+    Returns
+    -------
+    status : int
+        0 ordered; 1 fewer than `min_points` points; 2 more than 1.6 points
+        per pixel of arc (two lines); 3 no run of 3 points.
+    idx : int64 array (k,)
+        Point indices, ordered, the runs of >= 3 points concatenated.
+    joins : float64 array (r - 1, 6)
+        Per join of consecutive runs: gap length (px), 1.0 if it turns by
+        at most the largest turn from both end tangents (else 0.0), and the
+        two end points (x, y of the earlier run's end, of the later run's start).
+    """
+    n = x.shape[0]
+    m = px.shape[0]
+    empty_i, empty_j = np.empty(0, dtype=np.int64), np.empty((0, 6))
+    arc = np.empty(m)
+    arc[0] = 0.0
+    acc = 0.0
+    for j in range(1, m):
+        acc += math.hypot(px[j] - px[j - 1], py[j] - py[j - 1])
+        arc[j] = acc
+    proj = np.empty((4, n))
+    _project_on_polyline(px, py, arc, x, y, _nearest_vertices(px, py, x, y), proj)
+    cand = np.empty(n, dtype=np.int64)
+    nc = 0
+    for i in range(n):
+        if abs(proj[1, i]) <= band_px and abs(nx[i] * proj[2, i] + ny[i] * proj[3, i]) <= sin_max:
+            cand[nc] = i
+            nc += 1
+    cand = cand[:nc]
+    cand = cand[np.argsort(proj[0, cand], kind="mergesort")]
+    if nc >= 9:
+        d = proj[1, cand]
+        keep = np.empty(nc, dtype=np.bool_)
+        for i in range(nc):
+            keep[i] = abs(d[i] - _median9(d, i, nc)) <= 1.5
+        cand = cand[keep]
+        nc = cand.shape[0]
+    if nc < min_points:
+        return 1, empty_i, empty_j
+    if nc > 1.6 * (proj[0, cand[nc - 1]] - proj[0, cand[0]]) + 4:
+        return 2, empty_i, empty_j
+    cx, cy = x[cand], y[cand]
+    starts = np.empty(nc + 1, dtype=np.int64)
+    nr = 0
+    lo = 0
+    for i in range(1, nc + 1):
+        if i == nc or math.hypot(cx[i] - cx[i - 1], cy[i] - cy[i - 1]) > link_px:
+            if i - lo >= 3:
+                starts[nr] = lo
+                starts[nr + 1] = i  # run nr is lo..i-1; kept as (start, stop) pairs
+                nr += 2
+            lo = i
+    if nr == 0:
+        return 3, empty_i, empty_j
+    runs = starts[:nr].reshape((nr // 2, 2))
+    total = 0
+    for r in range(runs.shape[0]):
+        total += runs[r, 1] - runs[r, 0]
+    idx = np.empty(total, dtype=np.int64)
+    joins = np.empty((runs.shape[0] - 1, 6))
+    k = 0
+    for r in range(runs.shape[0]):
+        for i in range(runs[r, 0], runs[r, 1]):
+            idx[k] = cand[i]
+            k += 1
+        if r > 0:
+            ax, ay, tax, tay = _end_tangent(cx, cy, runs[r - 1, 0], runs[r - 1, 1], True)
+            bx, by, tbx, tby = _end_tangent(cx, cy, runs[r, 0], runs[r, 1], False)
+            vx, vy = bx - ax, by - ay
+            gap = math.hypot(vx, vy)
+            turn_ok = not (gap > 0 and (vx * tax + vy * tay < cos_max * gap
+                                        or -(vx * tbx + vy * tby) < cos_max * gap))
+            joins[r - 1, 0] = gap
+            joins[r - 1, 1] = 1.0 if turn_ok else 0.0
+            joins[r - 1, 2], joins[r - 1, 3], joins[r - 1, 4], joins[r - 1, 5] = ax, ay, bx, by
+    return 0, idx, joins

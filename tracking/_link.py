@@ -43,7 +43,8 @@ from scipy.spatial import cKDTree
 
 from filwind import UserError
 
-from ._kernels import _bspline_eval, _bspline_lsq, _project_on_polyline, _smooth_chain
+from ._kernels import (_bspline_eval, _bspline_lsq, _order_along, _project_on_polyline,
+                       _smooth_chain)
 from ._ridge import RidgePoints
 
 __all__ = ["LinkOptions", "Centreline", "link_centreline", "link_along", "order_chains"]
@@ -371,7 +372,8 @@ def link_centreline(points: RidgePoints, *, options: LinkOptions = LinkOptions()
 
 
 def link_along(points: RidgePoints, prior_x: np.ndarray, prior_y: np.ndarray, *,
-               band_px: float, options: LinkOptions = LinkOptions(), psf_px: float = 0.0
+               band_px: float, options: LinkOptions = LinkOptions(), psf_px: float = 0.0,
+               hidden: Callable[[np.ndarray, np.ndarray], bool] | None = None
                ) -> Centreline | None:
     """Order the points by the predicted curve and smooth them (linear time).
 
@@ -383,6 +385,11 @@ def link_along(points: RidgePoints, prior_x: np.ndarray, prior_y: np.ndarray, *,
     farther than `band_px` from the prior, or when their offset from it
     differs by more than 1.5 px from the running median of the offsets of
     their 9 neighbours in order (noise points, a blade edge's response).
+    The ordered points are cut into runs where neighbours are more than
+    ``options.link_px`` apart (runs of fewer than 3 points are dropped) and
+    every join of runs must pass the full linker's bridge rules. Ordering
+    and runs are one compiled call (:func:`tracking._kernels._order_along`,
+    twin :func:`_order_along_numpy`).
 
     Parameters
     ----------
@@ -395,21 +402,60 @@ def link_along(points: RidgePoints, prior_x: np.ndarray, prior_y: np.ndarray, *,
     options : LinkOptions
     psf_px : float
         Optical blur sigma, px, if known (curvature bias).
+    hidden : callable ``(p, q) -> bool``, optional
+        As in :func:`link_centreline`: a join longer than
+        ``options.max_gap_px`` is admissible, up to
+        ``options.max_hidden_gap_px``, when it runs through masked pixels.
 
     Returns
     -------
     Centreline or None
         None when the prediction fails a check -- fewer than
-        ``options.min_points`` points, a gap longer than
-        ``options.max_gap_px`` along the curve, or more than 1.6 points per
-        pixel of arc (two parallel lines) -- and the caller should link the
-        frame with :func:`link_centreline`.
+        ``options.min_points`` points, a join that is too long or turns too
+        much, or more than 1.6 points per pixel of arc (two parallel lines)
+        -- and the caller should link the frame with :func:`link_centreline`.
     """
     if len(points) < options.min_points or prior_x.size < 2:
         return None
-    u, d, tx, ty = _project(points.x, points.y, prior_x, prior_y)
-    cos_min = math.sin(math.radians(options.max_turn_deg))  # |normal . tangent| bound
-    ok = (np.abs(d) <= band_px) & (np.abs(points.nx * tx + points.ny * ty) <= cos_min)
+    f = lambda v: np.ascontiguousarray(v, dtype=float)  # noqa: E731
+    status, idx, joins = _order_along(
+        f(points.x), f(points.y), f(points.nx), f(points.ny), f(prior_x), f(prior_y),
+        float(band_px), math.sin(math.radians(options.max_turn_deg)), float(options.link_px),
+        math.cos(math.radians(options.max_turn_deg)), options.min_points)
+    if status or idx.size < options.min_points or not _joins_pass(joins, options, hidden):
+        return None
+    return _smooth(points, idx, options=options, psf_px=psf_px)
+
+
+def _joins_pass(joins: np.ndarray, options: LinkOptions,
+                hidden: Callable[[np.ndarray, np.ndarray], bool] | None) -> bool:
+    """Whether every join of runs passes :func:`_bridge`'s rules.
+
+    `joins`: rows ``gap_px, turn_ok, ax, ay, bx, by`` (:func:`_order_along_numpy`).
+    """
+    for gap, turn_ok, ax, ay, bx, by in joins.tolist():
+        if not turn_ok:
+            return False
+        if gap > options.max_gap_px and not (
+                hidden is not None and gap <= options.max_hidden_gap_px
+                and hidden(np.array([ax, ay]), np.array([bx, by]))):
+            return False
+    return True
+
+
+def _order_along_numpy(points: RidgePoints, prior_x: np.ndarray, prior_y: np.ndarray, *,
+                       band_px: float, options: LinkOptions
+                       ) -> tuple[int, np.ndarray, np.ndarray]:
+    """NumPy twin of :func:`tracking._kernels._order_along` (the reference).
+
+    Returns ``status`` (0 ordered, 1 too few points, 2 two lines, 3 no run),
+    the ordered indices of the runs of >= 3 points, and one row ``gap_px,
+    turn_ok, ax, ay, bx, by`` per join of consecutive runs.
+    """
+    none = (np.empty(0, dtype=np.int64), np.empty((0, 6)))
+    u, d, tx, ty = _project_numpy(points.x, points.y, prior_x, prior_y)
+    ok = ((np.abs(d) <= band_px)
+          & (np.abs(points.nx * tx + points.ny * ty) <= math.sin(math.radians(options.max_turn_deg))))
     idx = np.flatnonzero(ok)
     idx = idx[np.argsort(u[idx], kind="stable")]
     if idx.size >= 9:
@@ -417,60 +463,27 @@ def link_along(points: RidgePoints, prior_x: np.ndarray, prior_y: np.ndarray, *,
             np.pad(d[idx], 4, mode="edge"), 9), axis=1)
         idx = idx[np.abs(d[idx] - run) <= 1.5]
     if idx.size < options.min_points:
-        return None
+        return 1, *none
     uu = u[idx]
     if idx.size > 1.6 * (uu[-1] - uu[0]) + 4:
-        return None
-    idx = _joined_runs(np.column_stack([points.x[idx], points.y[idx]]), idx, options)
-    if idx is None or idx.size < options.min_points:
-        return None
-    return _smooth(points, idx, options=options, psf_px=psf_px)
-
-
-def _joined_runs(xy: np.ndarray, idx: np.ndarray, options: LinkOptions) -> np.ndarray | None:
-    """The ordered points `idx` (positions `xy`, (n, 2)) as runs joined like :func:`_bridge`.
-
-    Consecutive points farther apart than ``link_px`` start a new run; runs
-    of fewer than 3 points are dropped (as the full linker drops such
-    components); every join must be at most ``max_gap_px`` long and turn by
-    at most ``max_turn_deg`` from the tangents of the runs it joins, else
-    None (the caller links the frame with the full linker).
-    """
+        return 2, *none
+    xy = np.column_stack([points.x[idx], points.y[idx]])
     step = np.hypot(*np.diff(xy, axis=0).T)
     cuts = np.flatnonzero(step > options.link_px) + 1
     bounds = np.concatenate([[0], cuts, [idx.size]])
     runs = [np.arange(a, b) for a, b in zip(bounds[:-1], bounds[1:]) if b - a >= 3]
     if not runs:
-        return None
+        return 3, *none
     cos_max = math.cos(math.radians(options.max_turn_deg))
+    joins = []
     for ra, rb in zip(runs[:-1], runs[1:]):
         pa, ta = _end_state(xy, ra, True)
         pb, tb = _end_state(xy, rb, False)
         v = pb - pa
         gap = float(np.hypot(*v))
-        if gap > options.max_gap_px:
-            return None
-        if gap > 0 and (np.dot(v, ta) < cos_max * gap or np.dot(v, -tb) < cos_max * gap):
-            return None
-    return idx[np.concatenate(runs)]
-
-
-def _project(x: np.ndarray, y: np.ndarray, px: np.ndarray, py: np.ndarray
-             ) -> tuple[np.ndarray, ...]:
-    """Projection of points on a polyline: arc parameter, signed offset, unit tangent.
-
-    The segment used is the nearer of the two next to the nearest vertex
-    (exact for a polyline whose vertex spacing is small against its radius
-    of curvature). Shapes: points (n,), polyline (m,), m >= 2; results (n,).
-    Compiled (:func:`tracking._kernels._project_on_polyline`).
-    """
-    arc, k = _nearest_vertex(x, y, px, py)
-    out = np.empty((4, x.size))
-    _project_on_polyline(np.ascontiguousarray(px, dtype=float),
-                         np.ascontiguousarray(py, dtype=float), arc,
-                         np.ascontiguousarray(x, dtype=float),
-                         np.ascontiguousarray(y, dtype=float), k, out)
-    return out[0], out[1], out[2], out[3]
+        turn_ok = not (gap > 0 and (np.dot(v, ta) < cos_max * gap or np.dot(v, -tb) < cos_max * gap))
+        joins.append([gap, float(turn_ok), *pa, *pb])
+    return 0, idx[np.concatenate(runs)], np.array(joins).reshape(-1, 6)
 
 
 def _nearest_vertex(x, y, px, py) -> tuple[np.ndarray, np.ndarray]:

@@ -355,13 +355,13 @@ class _FrameTracker:
         if active and self.o.edge_correction and len(pts):
             pts = self._correct(pts, active)
         line = None
+        hidden = self._hidden(active) if active else None
         if not self.searched_full:  # followed in a band: order the points by the previous curve
             line = link_along(pts, self.prev.x, self.prev.y, band_px=self.o.roi_margin_px,
-                              options=self.o.link, psf_px=self.o.psf_px)
+                              options=self.o.link, psf_px=self.o.psf_px, hidden=hidden)
             self.n_fast += line is not None
         if line is None:
-            line = link_centreline(pts, options=self.o.link, psf_px=self.o.psf_px,
-                                   hidden=self._hidden(active) if active else None)
+            line = link_centreline(pts, options=self.o.link, psf_px=self.o.psf_px, hidden=hidden)
         self.prev = line
         if line is not None and self.searched_full:
             self.full_len = float(line.s[-1])

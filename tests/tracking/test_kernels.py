@@ -137,18 +137,36 @@ def test_steger_candidates_match_numpy_twin():
                 np.testing.assert_allclose(out[k, :n], ref[k], rtol=1e-5, atol=1e-6)
 
 
+def _project(x, y, px, py):
+    """The compiled projection: nearest vertices by branch and bound, then the segments."""
+    from tracking._kernels import _nearest_vertices, _project_on_polyline
+
+    arc = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(px), np.diff(py)))])
+    out = np.empty((4, x.size))
+    _project_on_polyline(px, py, arc, x, y, _nearest_vertices(px, py, x, y), out)
+    return out
+
+
 def test_projection_on_a_polyline_matches_numpy_twin():
-    from tracking._link import _project, _project_numpy
+    from scipy.spatial import cKDTree
+
+    from tracking._kernels import _nearest_vertices
+    from tracking._link import _project_numpy
 
     rng = np.random.default_rng(46)
     s = np.arange(0.0, 400.0, 4.0)
-    px, py = 30 + s, 200 + 60 * np.sin(s / 60)  # stations 4 px apart along arc
-    x = rng.uniform(20, 440, 2000)
-    y = np.interp(x, px, py) + rng.uniform(-12, 12, x.size)
-    got, ref = _project(x, y, px, py), _project_numpy(x, y, px, py)
-    for a, b in zip(got, ref):
-        np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
+    for px, py in ((30 + s, 200 + 60 * np.sin(s / 60)),  # stations 4 px apart along arc
+                   (200 + 60 * np.sin(s / 60), 30 + s),  # the taller way round
+                   (200 + 150 * np.cos(s / 64), 200 + 150 * np.sin(s / 64))):  # a closed loop
+        x = rng.uniform(px.min() - 12, px.max() + 12, 2000)
+        y = rng.uniform(py.min() - 12, py.max() + 12, 2000)
+        _, k_ref = cKDTree(np.column_stack([px, py])).query(np.column_stack([x, y]))
+        np.testing.assert_array_equal(_nearest_vertices(px, py, x, y), k_ref)
+        got, ref = _project(x, y, px, py), _project_numpy(x, y, px, py)
+        for a, b in zip(got, ref):
+            np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
     # a point on the curve projects onto itself: offset 0, arc parameter along it
+    px, py = 30 + s, 200 + 60 * np.sin(s / 60)
     u, d, tx, ty = _project(px[10:12] * 0.5 + px[11:13] * 0.5, py[10:12] * 0.5 + py[11:13] * 0.5,
                             px, py)
     np.testing.assert_allclose(d, 0.0, atol=1e-12)

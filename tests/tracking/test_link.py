@@ -188,3 +188,36 @@ def test_compiled_smoothing_matches_its_numpy_twin():
             assert np.diff(_knots(s, a.points.x, a.points.y, opts.knot_px)).min() < 10.0
         if k == 3:  # the moved points are outliers
             assert a.n_rejected - (len(p) - chain.size) >= 6
+
+
+def test_compiled_ordering_along_a_prior_matches_its_numpy_twin():
+    """`_order_along` against `_order_along_numpy`: same status, order, runs and joins."""
+    from tracking._kernels import _order_along
+    from tracking._link import _order_along_numpy
+
+    pts, _ = _points(15)
+    full = link_centreline(pts)
+    rng = np.random.default_rng(15)
+    n = 25
+    sx = rng.uniform(20, 235, n)
+    sy = np.interp(sx, full.x, full.y) + rng.choice([-1, 1], n) * rng.uniform(2, 9, n)
+    noise = RidgePoints(sx, sy, np.zeros(n), np.ones(n), np.full(n, 3.0), np.full(n, 500.0),
+                        np.full(n, 100.0), "bright", SIGMA, 0.0)
+    cat = lambda *p: RidgePoints.concatenate(list(p), polarity="bright", sigma=SIGMA,  # noqa: E731
+                                             threshold=0.0)
+    cases = [(cat(pts, noise), 2.0, 0), (pts.subset((pts.x < 90) | (pts.x > 130)), 0.0, 0),
+             (pts.subset((pts.x < 100) | (pts.x > 103)), 1.0, 0),
+             (cat(pts, pts.shifted(0.0, 4.0)), 2.0, 2), (pts, 15.0, 1)]
+    o = LinkOptions()
+    cos_max, sin_max = np.cos(np.radians(o.max_turn_deg)), np.sin(np.radians(o.max_turn_deg))
+    for p, dy, status in cases:
+        px, py = full.x + 1.0, full.y + dy
+        got = _order_along(p.x, p.y, p.nx, p.ny, px, py, 10.0, sin_max, o.link_px, cos_max,
+                           o.min_points)
+        ref = _order_along_numpy(p, px, py, band_px=10.0, options=o)
+        assert got[0] == ref[0] == status
+        np.testing.assert_array_equal(got[1], ref[1])
+        np.testing.assert_allclose(got[2], ref[2], rtol=0, atol=1e-12)
+    assert ref[1].size == 0 and got[2].shape == (0, 6)
+    gap = _order_along_numpy(cases[1][0], full.x + 1.0, full.y, band_px=10.0, options=o)[2]
+    assert gap.shape == (1, 6) and 40 < gap[0, 0] < 50 and gap[0, 1] == 1.0  # one long join
