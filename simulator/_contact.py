@@ -299,10 +299,14 @@ class LinearMu(MuLaw):
         self.n_extrapolated += n_out
         if not self._warned:
             self._warned = True
+            below = first_speed < self.v_min_m_s
+            end = self.v_min_m_s if below else self.v_max_m_s
+            # 6 digits: a speed just off the range end must not print as the end itself
             warnings.warn(
-                f"sliding speed {first_speed:.4g} m/s is outside the measured "
-                f"friction range [{self.v_min_m_s:.4g}, {self.v_max_m_s:.4g}] m/s"
-                f"{' of ' + self.source if self.source else ''}; mu is clamped at the range end",
+                f"sliding speed {first_speed:.6g} m/s is {'below' if below else 'above'} the "
+                f"measured friction range [{self.v_min_m_s:.6g}, {self.v_max_m_s:.6g}] m/s"
+                f"{' of ' + self.source if self.source else ''}; mu is clamped at "
+                f"{end:.6g} m/s",
                 FrictionExtrapolationWarning, stacklevel=4)
 
     def describe(self) -> dict:
