@@ -45,9 +45,15 @@ prescribed coordinates; ``"baumgarte"``: DAE with Baumgarte stabilisation),
 ``"filament.youngs_modulus_Pa" = { u = 0.25, relative = true }`` or
 ``"traverse.handover_offset_s" = { u = 2.0e-5 }``: ``u`` the standard
 uncertainty (absolute, in the SI unit of the key, or a fraction of the
-value with ``relative = true``). The key must name a number the scene file
-sets. The section does not change the simulation; it tells the validation
-which input-parameter runs to make (:func:`perturb_scene`).
+value with ``relative = true``) and ``distribution`` the shape the Monte
+Carlo study draws from, each with mean x and standard deviation u:
+``"normal"`` (default), ``"uniform"`` (a rectangular range x +- u sqrt(3),
+for a value known only to lie in a range) or ``"lognormal"`` (positive
+values only: for a positive parameter with a large relative u, such as a
+contact stiffness known to a factor). The
+key must name a number the scene file sets. The section does not change the
+simulation; it tells the validation which input-parameter runs to make
+(:func:`perturb_scene`).
 
 Any other top-level table must be a section registered in
 :data:`simulator._sections.SECTIONS` (modules register theirs when
@@ -243,7 +249,10 @@ def _finite_nonnegative(x: Any) -> str | None:
 
 _UNCERTAIN = (Field("u", float, check=_finite_nonnegative,
                     doc="standard uncertainty (key's SI unit, or a fraction with relative)"),
-              Field("relative", bool, default=False))
+              Field("relative", bool, default=False),
+              Field("distribution", str, default="normal",
+                    check=one_of("normal", "uniform", "lognormal"),
+                    doc="Monte Carlo draw of mean x and sd u: normal, uniform or lognormal (> 0)"))
 
 
 def _scene_value(raw: Mapping[str, Any], key: str, file: Any) -> float:
@@ -268,11 +277,14 @@ def _parse_uncertain(raw: Mapping[str, Any], file: Any) -> dict[str, dict]:
                         field="uncertain", value=table)
     out = {}
     for key, spec in table.items():
-        _scene_value(raw, key, file)
+        x0 = _scene_value(raw, key, file)
         if not isinstance(spec, Mapping):
             raise UserError("must be a table { u = ..., relative = ... }", file=file,
                             field=f"uncertain.{key}", value=spec)
         out[key] = parse_section(spec, _UNCERTAIN, where=f"uncertain.{key}", file=file)
+        if out[key]["distribution"] == "lognormal" and not x0 > 0.0:
+            raise UserError(f"lognormal needs a positive value (the scene sets {x0:g})",
+                            file=file, field=f"uncertain.{key}.distribution", value="lognormal")
     return out
 
 

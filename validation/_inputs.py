@@ -18,10 +18,11 @@ of S is the same at x_i +- u_i (so it cancels in the difference).
 When S is not linear over +-u (the reversing gap is not: a 25 % change of
 the modulus moves it by a factor 3), :func:`input_samples` and
 :func:`input_monte_carlo` propagate the distributions instead (JCGM 101):
-n runs with every marked parameter drawn at once from a normal
-distribution of mean x_i and standard deviation u_i (uncorrelated, seeded,
-so a study is reproducible and resumable), u_input = the sample standard
-deviation of S over the runs.
+n runs with every marked parameter drawn at once from its distribution
+of mean x_i and standard deviation u_i (normal, uniform or lognormal as
+the scene marks it; uncorrelated; seeded, so a study is reproducible and
+resumable), u_input = the sample standard deviation of S
+over the runs.
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
+from scipy.special import ndtr
 
 from filwind import UserError
 from filwind._io import read_json, write_json
@@ -82,6 +84,9 @@ class InputSamples:
         Dotted scene keys, in the scene's order.
     x0, u : tuple of float
         Nominal values and standard uncertainties (SI unit of each key).
+    distributions : tuple of str
+        ``"normal"``, ``"uniform"`` or ``"lognormal"`` per key (the scene's
+        ``[uncertain]``).
     seed : int
         Seed of ``numpy.random.default_rng`` that drew the values.
     values : ndarray, shape (n, p)
@@ -97,6 +102,7 @@ class InputSamples:
     keys: tuple[str, ...]
     x0: tuple[float, ...]
     u: tuple[float, ...]
+    distributions: tuple[str, ...]
     seed: int
     values: np.ndarray
     dirs: tuple[Path, ...]
@@ -196,7 +202,13 @@ def _run_once(make_raw: Callable[[], dict], path: Path, dest: Path, *, name: str
 
 def input_samples(scene: str | os.PathLike, out_dir: str | os.PathLike, *, n_samples: int,
                   seed: int = 0, progress: Callable[[str], Any] | None = None) -> InputSamples:
-    """Monte Carlo runs: every marked parameter drawn from ``N(x_i, u_i^2)`` in each run.
+    """Monte Carlo runs: every marked parameter drawn from its distribution in each run.
+
+    From z ~ N(0, 1): a ``normal`` parameter is ``x0 + u z``; a ``uniform`` one
+    ``x0 + u sqrt(3) (2 Phi(z) - 1)`` (Phi the normal CDF: uniform on
+    ``x0 +- u sqrt(3)``); a ``lognormal`` one ``x0 exp(s z - s^2 / 2)`` with
+    ``s^2 = ln(1 + (u / x0)^2)``, positive. Each has mean x0 and standard
+    deviation u.
 
     Parameters
     ----------
@@ -212,8 +224,7 @@ def input_samples(scene: str | os.PathLike, out_dir: str | os.PathLike, *, n_sam
         Number of runs, >= 2 (the standard error of u_input is about
         u / sqrt(2 (n - 1)): n = 50 gives 10 %).
     seed : int
-        Seed of ``numpy.random.default_rng``; z ~ N(0, 1) of shape (n, p),
-        values ``x0 + u z``.
+        Seed of ``numpy.random.default_rng``; z ~ N(0, 1) of shape (n, p).
     progress : callable, optional
         ``progress(text)``, one line per run.
 
@@ -231,7 +242,7 @@ def input_samples(scene: str | os.PathLike, out_dir: str | os.PathLike, *, n_sam
         in `out_dir` records another draw (other parameters, values or seed).
     """
     from filwind._schema import load_toml
-    from simulator import marked_parameters, perturb_scene
+    from simulator import marked_parameters, parse_scene, perturb_scene
 
     if not (isinstance(n_samples, (int, np.integer)) and n_samples >= 2):
         raise UserError("must be an integer >= 2 (u_input is a sample standard deviation)",
@@ -242,14 +253,16 @@ def input_samples(scene: str | os.PathLike, out_dir: str | os.PathLike, *, n_sam
     keys = tuple(params)
     x0 = tuple(float(params[k][0]) for k in keys)
     u = tuple(float(params[k][1]) for k in keys)
+    spec = parse_scene(raw, file=path).resolved.get("uncertain") or {}
+    dist = tuple(spec[k]["distribution"] for k in keys)
     root = Path(out_dir) / "input_samples"
     if not keys:
-        return InputSamples((), (), (), int(seed), np.empty((0, 0)), (), (), ())
-    values = np.asarray(x0) + np.asarray(u) * np.random.default_rng(seed).standard_normal(
-        (n_samples, len(keys)))
-    _check_manifest(root / "samples.json", keys, x0, u, int(seed))
-    write_json({"keys": keys, "x0": x0, "u": u, "seed": int(seed), "values": values},
-               root / "samples.json")
+        return InputSamples((), (), (), (), int(seed), np.empty((0, 0)), (), (), ())
+    z = np.random.default_rng(seed).standard_normal((n_samples, len(keys)))
+    values = _draw(np.asarray(x0), np.asarray(u), dist, z)
+    manifest = {"keys": keys, "x0": x0, "u": u, "distributions": dist, "seed": int(seed)}
+    _check_manifest(root / "samples.json", manifest)
+    write_json({**manifest, "values": values}, root / "samples.json")
     dirs, status, notes = [], [], []
     for j, row in enumerate(values):
         def make_raw(row=row) -> dict:
@@ -264,19 +277,30 @@ def input_samples(scene: str | os.PathLike, out_dir: str | os.PathLike, *, n_sam
         dirs.append(dest)
         status.append(st)
         notes.append(note)
-    return InputSamples(keys, x0, u, int(seed), values, tuple(dirs), tuple(status), tuple(notes))
+    return InputSamples(keys, x0, u, dist, int(seed), values, tuple(dirs), tuple(status),
+                        tuple(notes))
 
 
-def _check_manifest(path: Path, keys, x0, u, seed: int) -> None:
+def _draw(x0: np.ndarray, u: np.ndarray, dist: Sequence[str], z: np.ndarray) -> np.ndarray:
+    """Values ``(n, p)`` of mean x0 and standard deviation u from standard normal `z`
+    (see :func:`input_samples` for the three shapes)."""
+    dist = np.asarray(dist)
+    logn = dist == "lognormal"
+    s2 = np.log1p((u / np.where(logn, x0, 1.0)) ** 2)
+    out = np.where(logn, x0 * np.exp(np.sqrt(s2) * z - s2 / 2), x0 + u * z)
+    return np.where(dist == "uniform", x0 + u * math.sqrt(3.0) * (2.0 * ndtr(z) - 1.0), out)
+
+
+def _check_manifest(path: Path, manifest: dict) -> None:
     """Refuse to mix runs of another draw into a study folder."""
     if not path.exists():
         return
     old = read_json(path)
-    if (tuple(old.get("keys", ())), tuple(old.get("x0", ())), tuple(old.get("u", ())),
-            old.get("seed")) != (keys, x0, u, seed):
-        raise UserError("records another Monte Carlo draw (marked parameters, values or seed "
-                        "differ); use another output folder or remove it", file=path,
-                        field="seed", value=seed)
+    if any(tuple(old.get(k, ())) != tuple(v) for k, v in manifest.items() if k != "seed") \
+            or old.get("seed") != manifest["seed"]:
+        raise UserError("records another Monte Carlo draw (marked parameters, values, "
+                        "distributions or seed differ); use another output folder or remove it",
+                        file=path, field="seed", value=manifest["seed"])
 
 
 def input_monte_carlo(samples: InputSamples, qois: Callable[[Any], Mapping[str, float]]
@@ -317,8 +341,9 @@ def input_monte_carlo(samples: InputSamples, qois: Callable[[Any], Mapping[str, 
     if failed:
         why = "not evaluated (Monte Carlo input runs failed: " + "; ".join(failed) + ")"
         return {"_all": {"u_input": math.nan, "source": why}}
-    spec = ", ".join(f"{k} = {x:.6g} +- {uk:.3g}" for k, x, uk in
-                     zip(samples.keys, samples.x0, samples.u))
+    spec = ", ".join(f"{k} = {x:.6g} +- {uk:.3g} ({d})"
+                     for k, x, uk, d in zip(samples.keys, samples.x0, samples.u,
+                                            samples.distributions))
     out: dict[str, dict] = {}
     for name in sorted(set().union(*per_run)):
         vals = [r.get(name, math.nan) for r in per_run]
@@ -330,7 +355,7 @@ def input_monte_carlo(samples: InputSamples, qois: Callable[[Any], Mapping[str, 
         out[name] = {"u_input": iu.u, "standard_error": iu.standard_error, "mean": iu.mean,
                      "n_samples": iu.n_samples, "values": vals,
                      "source": (f"Monte Carlo over {iu.n_samples} runs (seed {samples.seed}), "
-                                f"uncorrelated normal inputs {spec}; standard error of u "
+                                f"uncorrelated inputs {spec}; standard error of u "
                                 f"{iu.standard_error:.2g}")}
     return out
 

@@ -124,6 +124,8 @@ def test_invalid_perturbation_is_a_failed_run_not_a_crash(tmp_path):
     ({"filament.axial_stiffness_N": {"u": -1.0}}, "uncertain.filament.axial_stiffness_N.u"),
     ({"filament.axial_stiffness_N": {"u": 1.0, "sigma": 2.0}}, "uncertain.filament.axial_stiffness_N.sigma"),
     ({"filament.axial_stiffness_N": {"u": math.nan}}, "uncertain.filament.axial_stiffness_N.u"),
+    ({"filament.axial_stiffness_N": {"u": 1.0, "distribution": "triangular"}},
+     "uncertain.filament.axial_stiffness_N.distribution"),
     ({"filament.start_m": {"u": 1.0}}, "uncertain.filament.start_m"),
 ])
 def test_parser_rejects_bad_marks(spec, field):
@@ -140,7 +142,8 @@ def test_marks_do_not_change_the_scene_and_perturb_moves_one_value():
     raw["uncertain"] = {"filament.axial_stiffness_N": {"u": 0.1, "relative": True}}
     marked = parse_scene(raw).resolved
     assert {k: v for k, v in marked.items() if k != "uncertain"} == plain
-    assert marked["uncertain"] == {"filament.axial_stiffness_N": {"u": 0.1, "relative": True}}
+    assert marked["uncertain"] == {"filament.axial_stiffness_N": {"u": 0.1, "relative": True,
+                                                              "distribution": "normal"}}
     assert marked_parameters(raw) == {"filament.axial_stiffness_N": (1.0e5, 1.0e4)}
     up = perturb_scene(raw, "filament.axial_stiffness_N", 1.0)
     assert up["filament"]["axial_stiffness_N"] == pytest.approx(1.1e5)
@@ -193,3 +196,32 @@ def test_monte_carlo_failed_draw_and_bad_size(tmp_path):
     with pytest.raises(UserError) as err:
         input_samples(path, tmp_path / "out2", n_samples=1)
     assert err.value.field == "n_samples"
+
+
+def test_lognormal_needs_a_positive_value():
+    raw = load_toml(SCENES / "taut_string.toml")
+    raw["integrator"]["spectral_radius"] = 0.0
+    raw["uncertain"] = {"integrator.spectral_radius": {"u": 0.1, "distribution": "lognormal"}}
+    with pytest.raises(UserError) as err:
+        parse_scene(raw, file="s.toml")
+    assert err.value.field == "uncertain.integrator.spectral_radius.distribution"
+
+
+def test_draws_keep_mean_and_sd_in_their_shapes():
+    """Lognormal x0 exp(s z - s^2/2), s^2 = ln(1 + (u/x0)^2), and uniform on x0 +- u sqrt(3):
+    mean x0 and sd u (their moments); 200,000 draws: standard errors ~0.2 % (mean), ~1 % (sd
+    at u/x0 = 0.5); the normal one is x0 + u z exactly."""
+    from validation._inputs import _draw
+
+    z = np.random.default_rng(1).standard_normal((200_000, 3))
+    x0, u = np.array([7.8e11, 0.5, 0.29]), np.array([3.9e11, 0.1, 0.035])
+    v = _draw(x0, u, ("lognormal", "normal", "uniform"), z)
+    assert v[:, 0].min() > 0.0
+    np.testing.assert_allclose(v.mean(axis=0), x0, rtol=5e-3)
+    np.testing.assert_allclose(v.std(axis=0, ddof=1), u, rtol=3e-2)
+    np.testing.assert_array_equal(v[:, 1], 0.5 + 0.1 * z[:, 1])
+    half = 0.035 * math.sqrt(3.0)
+    assert 0.29 - half <= v[:, 2].min() < 0.29 - 0.999 * half < 0.29 + 0.999 * half < v[:, 2].max() <= 0.29 + half
+    # flat: each tenth of the range holds a tenth of the draws (binomial sd ~0.07 %)
+    counts = np.histogram(v[:, 2], bins=10, range=(0.29 - half, 0.29 + half))[0]
+    np.testing.assert_allclose(counts / z.shape[0], 0.1, atol=4e-3)

@@ -351,7 +351,7 @@ def test_monte_carlo_inputs_give_u_input_of_the_gap(folders, tmp_path):
     sim, track = folders
     gaps = np.array([200e-6, 210e-6, 225e-6, 205e-6])
     dirs = tuple(make_sim(tmp_path / f"s{j}", gap_s=g) for j, g in enumerate(gaps))
-    samples = InputSamples(("filament.axial_stiffness_N",), (44.0,), (4.4,), 0,
+    samples = InputSamples(("filament.axial_stiffness_N",), (44.0,), (4.4,), ("normal",), 0,
                            np.array([[40.0], [44.0], [50.0], [42.0]]), dirs,
                            ("finished",) * 4, ("",) * 4)
     v = validate(sim, track, camera=CAMERA, max_lag_s=2.5e-3, inputs=samples)
