@@ -37,8 +37,10 @@ from zero).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import NamedTuple
 
 import cv2
 import numpy as np
@@ -46,7 +48,9 @@ from scipy.interpolate import CubicSpline
 
 from filwind import UserError
 
-from ._kernels import _arc_edge_centroids, _polygon_signed_distance
+from ._kernels import _polygon_signed_distance
+from ._vane_kernels import (PASS_FLAT, PASS_LOST, PASS_NOT_VISIBLE, PASS_OK, _arc_maps,
+                            _axis_in_view, _edge_scan, _pool_edges)
 
 __all__ = ["Blade", "BladePose", "measure_blade", "fit_angle", "AngleFit", "blade_gap",
            "contact_events", "contact_state", "ContactEvent", "EVENT_KINDS"]
@@ -116,9 +120,10 @@ class Blade:
         Order: hub-leading, tip-leading, tip-trailing, hub-trailing.
         """
         c, s = math.cos(theta), math.sin(theta)
-        local = _local_outline(self, float(grow_px))  # the outline at theta = 0, pivot at 0
-        return np.column_stack([self.pivot_x_px + c * local[:, 0] - s * local[:, 1],
-                                self.pivot_y_px + s * local[:, 0] + c * local[:, 1]])
+        px, py = self.pivot_x_px, self.pivot_y_px
+        # the outline at theta = 0, pivot at 0, rotated (four points: Python floats are quickest)
+        return np.array([(px + c * x - s * y, py + s * x + c * y)
+                         for x, y in _local_outline(self, float(grow_px))])
 
     def signed_distance(self, theta: float, x: np.ndarray, y: np.ndarray
                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -152,20 +157,25 @@ class Blade:
         return m.view(bool)
 
     def visible(self, theta: float, shape: tuple[int, int], *, min_fraction: float = 0.3) -> bool:
-        """Whether at least `min_fraction` of the blade axis lies in the image."""
+        """Whether at least `min_fraction` of the blade axis lies in the image.
+
+        The axis is sampled at 32 radii from hub to tip; ``min_fraction <=
+        0`` holds for any angle (NaN included).
+        """
+        if min_fraction <= 0:
+            return True
         r = _axis_samples(self.hub_px, self.tip_px)
-        x = self.pivot_x_px + r * math.cos(theta)
-        y = self.pivot_y_px + r * math.sin(theta)
-        inside = (x >= 0) & (x <= shape[1] - 1) & (y >= 0) & (y <= shape[0] - 1)
-        return bool(inside.mean() >= min_fraction)
+        n = _axis_in_view(self.pivot_x_px, self.pivot_y_px, math.cos(theta), math.sin(theta), r,
+                          shape[1], shape[0])
+        return n / r.size >= min_fraction
 
 
 @lru_cache(maxsize=256)
-def _local_outline(blade: Blade, grow_px: float) -> np.ndarray:
+def _local_outline(blade: Blade, grow_px: float) -> tuple[tuple[float, float], ...]:
     """The outline of `blade` at angle 0 about a pivot at the origin, grown by `grow_px`.
 
-    Shape (4, 2), px; the order of :meth:`Blade.corners`, which rotates it
-    (read-only, cached per blade and growth).
+    Four ``(x, y)`` corners, px, in the order of :meth:`Blade.corners`,
+    which rotates them (cached per blade and growth).
     """
     n = 1.0 if blade.omega_rad_s >= 0 else -1.0  # unit normal (0, n) of the axis (1, 0)
     h = blade.half_width_px
@@ -173,8 +183,7 @@ def _local_outline(blade: Blade, grow_px: float) -> np.ndarray:
                      [blade.tip_px - blade.tip_bevel_px, -n * h], [blade.hub_px, -n * h]])
     if grow_px:
         poly = _offset_convex(poly, grow_px)
-    poly.flags.writeable = False
-    return poly
+    return tuple((float(x), float(y)) for x, y in poly)
 
 
 @lru_cache(maxsize=64)
@@ -183,6 +192,17 @@ def _axis_samples(hub_px: float, tip_px: float) -> np.ndarray:
     r = np.linspace(hub_px, tip_px, 32)
     r.flags.writeable = False
     return r
+
+
+def _axis_in_view_numpy(px: float, py: float, c: float, s: float, r: np.ndarray, w: int,
+                        h: int) -> int:
+    """How many points ``(px + r c, py + r s)`` (`r` (n,), px) lie in ``[0, w-1] x [0, h-1]``.
+
+    NumPy twin of :func:`tracking._vane_kernels._axis_in_view`.
+    """
+    x = px + r * c
+    y = py + r * s
+    return int(np.count_nonzero((x >= 0) & (x <= w - 1) & (y >= 0) & (y <= h - 1)))
 
 
 def _signed_distance_numpy(poly: np.ndarray, x: np.ndarray, y: np.ndarray
@@ -329,76 +349,263 @@ def measure_blade(image: np.ndarray, blade: Blade, theta_guess: float, *,
     -------
     BladePose
     """
-    shape = image.shape
-    if not blade.visible(theta_guess, shape):
+    return _measure_blade(_COMPILED, image, blade, theta_guess, search_px=search_px,
+                          arc_step_px=arc_step_px, avoid=avoid, avoid_px=avoid_px, refine=refine)
+
+
+class _PassSteps(NamedTuple):
+    """The steps of one measurement pass: compiled (:data:`_COMPILED`) or NumPy (:data:`_NUMPY`).
+
+    ``samples(image, px, py, theta, radii, rc, rs) -> (prof, r) | None``:
+    bilinear samples (float32 (k, m)) of the arcs wholly inside the frame
+    and their radii (k,), None for fewer than 8 such arcs;
+    ``scan(...) -> (contrast, hh)`` as :func:`_edge_scan_numpy`;
+    ``pool(...) -> status`` as :func:`_pool_edges_numpy`.
+    """
+
+    samples: Callable
+    scan: Callable
+    pool: Callable
+
+
+def _measure_blade(steps: _PassSteps, image: np.ndarray, blade: Blade, theta_guess: float, *,
+                   search_px: float, arc_step_px: float,
+                   avoid: tuple[np.ndarray, np.ndarray] | None, avoid_px: float,
+                   refine: bool) -> BladePose:
+    """:func:`measure_blade` with its passes computed by `steps` (the tests compare both sets)."""
+    if not blade.visible(theta_guess, image.shape):
         return BladePose(math.nan, math.nan, math.nan, 0, "not_visible")
-    img = np.ascontiguousarray(image, dtype=np.float32)
     h = blade.half_width_px
     reach = h + search_px + 4.0
-    radii, u, rc, rs = _arc_grid(blade.hub_px, blade.tip_px - blade.tip_bevel_px, h, reach,
-                                 arc_step_px)
+    grid = _arc_grid(blade.hub_px, blade.tip_px - blade.tip_bevel_px, h, reach, arc_step_px)
+    # the avoid points about the pivot: radius and polar angle
+    ar, aphi = _NO_POINTS, _NO_POINTS
+    if avoid is not None and len(avoid[0]):
+        dx = np.asarray(avoid[0], dtype=float) - blade.pivot_x_px
+        dy = np.asarray(avoid[1], dtype=float) - blade.pivot_y_px
+        ar, aphi = np.hypot(dx, dy), np.arctan2(dy, dx)
     theta = theta_guess
     pose = BladePose(math.nan, math.nan, math.nan, 0, "lost")
+    out = np.empty(4)
     for _ in range(2 if refine else 1):
-        # r cos(theta + u / r) and r sin(theta + u / r) by the angle-sum rule
-        ct, st = math.cos(theta), math.sin(theta)
-        mx = (blade.pivot_x_px + (ct * rc - st * rs)).astype(np.float32)
-        my = (blade.pivot_y_px + (st * rc + ct * rs)).astype(np.float32)
-        inside = ((mx >= 1) & (mx <= shape[1] - 2) & (my >= 1) & (my <= shape[0] - 2)).all(axis=1)
-        if inside.sum() < 8:
+        code = _blade_pass(steps, image, blade, theta, grid, ar, aphi, search_px=search_px,
+                           reach=reach, avoid_px=avoid_px, arc_step_px=arc_step_px, out=out)
+        if code == PASS_NOT_VISIBLE:
             return BladePose(math.nan, math.nan, math.nan, 0, "not_visible")
-        r = radii[inside]
-        # which edge windows (u > 0, u < 0) pass near an `avoid` point (the filament)
-        clean_pos = np.ones(r.size, dtype=bool)
-        clean_neg = np.ones(r.size, dtype=bool)
-        if avoid is not None and len(avoid[0]):
-            ax, ay = np.asarray(avoid[0], float), np.asarray(avoid[1], float)
-            ar = np.hypot(ax - blade.pivot_x_px, ay - blade.pivot_y_px)
-            aphi = np.arctan2(ay - blade.pivot_y_px, ax - blade.pivot_x_px)
-            wrapped = np.angle(np.exp(1j * (aphi - theta)))  # per point; times r: arc length
-            # points that cannot be near any arc window (float products and
-            # differences are monotonic, so the tests below would all fail)
-            r_lo, r_hi = float(r.min()), float(r.max())
-            may = ((np.abs(wrapped) * r_lo <= reach + avoid_px) & (ar - r_hi <= avoid_px)
-                   & (r_lo - ar <= avoid_px))
-            ar, wrapped = ar[may], wrapped[may]
-            au = wrapped[None, :] * r[:, None]  # arc length
-            near_r = np.abs(ar[None, :] - r[:, None]) <= avoid_px
-            clean_pos = ~(near_r & (au >= -avoid_px) & (au <= reach + avoid_px)).any(axis=1)
-            clean_neg = ~(near_r & (au <= avoid_px) & (au >= -reach - avoid_px)).any(axis=1)
-        prof = cv2.remap(img, mx[inside], my[inside], cv2.INTER_LINEAR)
-        centre = np.abs(u) <= 0.5 * h
-        outer = np.abs(u) >= h + 0.5 * search_px + 2.0
-        contrast = float(np.median(prof[:, centre]) - np.median(prof[:, outer]))
-        if contrast == 0:
+        if code == PASS_FLAT:  # no contrast: the previous pass stands
             return pose
-        # edge on the u > 0 side: intensity falls outward for a bright blade
-        up, un = np.empty(r.size), np.empty(r.size)
-        _arc_edge_centroids(prof, u, -math.copysign(1.0, contrast), 2.0, up, un)
-        both = np.isfinite(up) & np.isfinite(un) & (up - un > h) & clean_pos & clean_neg
-        if both.sum() >= 8:
-            # the half width from arcs with both edges clean: the single-edge
-            # estimates below then need no nominal geometry
-            hh = float(np.median(r[both] * np.sin(0.5 * (up[both] - un[both]) / r[both])))
-        else:
-            hh = h
-        off = np.arcsin(np.clip(hh / r, -1.0, 1.0))
-        est_pos = theta + up / r - off  # the u > 0 edge lies at theta + asin(h / r)
-        est_neg = theta + un / r + off
-        ok_pos = np.isfinite(est_pos) & clean_pos
-        ok_neg = np.isfinite(est_neg) & clean_neg
-        e = np.concatenate([est_pos[ok_pos], est_neg[ok_neg]])
-        if e.size < 8:
-            return BladePose(math.nan, math.nan, contrast, int(e.size), "lost")
-        med = float(np.median(e))
-        mad = 1.4826 * float(np.median(np.abs(e - med)))
-        e = e[np.abs(e - med) <= max(4.0 * mad, 1e-9)]
-        theta = float(np.mean(e))
-        # neighbouring arcs share pixels: count independent edges at one per ~2 px
-        n_eff = max(e.size * min(arc_step_px / 2.0, 1.0), 1.0)
-        err = float(np.std(e, ddof=1) / math.sqrt(n_eff)) if e.size > 1 else math.nan
-        pose = BladePose(theta, err, contrast, int(e.size), "ok")
+        if code == PASS_LOST:
+            return BladePose(math.nan, math.nan, float(out[2]), int(out[3]), "lost")
+        theta = float(out[0])
+        pose = BladePose(theta, float(out[1]), float(out[2]), int(out[3]), "ok")
     return pose
+
+
+_NO_POINTS = np.zeros(0)
+_NO_POINTS.flags.writeable = False
+
+
+def _blade_pass(steps: _PassSteps, image: np.ndarray, blade: Blade, theta: float,
+                grid: tuple[np.ndarray, ...], ar: np.ndarray, aphi: np.ndarray, *,
+                search_px: float, reach: float, avoid_px: float, arc_step_px: float,
+                out: np.ndarray) -> int:
+    """One pass of :func:`measure_blade` about `theta`.
+
+    Parameters
+    ----------
+    steps : _PassSteps
+    image : ndarray, shape (h, w)
+        Frame, counts.
+    blade : Blade
+    theta : float
+        Axis angle about which the arcs are laid, rad.
+    grid : tuple of ndarray
+        ``radii, u, rc, rs`` of :func:`_arc_grid`.
+    ar, aphi : ndarray, shape (p,)
+        Radius (px) and polar angle (rad) about the pivot of the points whose
+        neighbourhood spoils an edge window (may be empty).
+    search_px, reach, avoid_px, arc_step_px : float
+        Search range beyond the outline, arc half length, avoid radius, arc
+        spacing, px.
+    out : ndarray, shape (4,), output
+        ``theta, theta_err`` (rad), ``contrast`` (counts), ``n`` (estimates
+        used): all four with ``PASS_OK``; ``contrast`` with ``PASS_FLAT`` and
+        ``PASS_LOST``, and ``n`` (estimates found) with ``PASS_LOST``.
+
+    Returns
+    -------
+    int
+        ``PASS_OK``; ``PASS_NOT_VISIBLE`` (fewer than 8 arcs wholly inside
+        ``[1, w - 2] x [1, h - 2]``); ``PASS_FLAT`` (zero contrast);
+        ``PASS_LOST`` (fewer than 8 edge estimates).
+    """
+    radii, u, rc, rs = grid
+    got = steps.samples(image, blade.pivot_x_px, blade.pivot_y_px, theta, radii, rc, rs)
+    if got is None:
+        return PASS_NOT_VISIBLE
+    prof, r = got
+    z = np.exp(1j * (aphi - theta))
+    wrapped = np.arctan2(z.imag, z.real)  # numpy.angle; times r: arc length from the axis
+    up, un = np.empty(r.size), np.empty(r.size)
+    clean_pos, clean_neg = np.empty(r.size, dtype=bool), np.empty(r.size, dtype=bool)
+    contrast, hh = steps.scan(prof, u, r, ar, wrapped, blade.half_width_px, search_px, reach,
+                              avoid_px, up, un, clean_pos, clean_neg)
+    out[2] = contrast
+    if contrast == 0:
+        return PASS_FLAT
+    # the u > 0 edge lies at theta + asin(h / r) (numpy.clip's values, quicker)
+    off = np.arcsin(np.maximum(np.minimum(hh / r, 1.0), -1.0))
+    return steps.pool(theta, r, up, un, off, clean_pos, clean_neg, arc_step_px, out)
+
+
+def _arc_samples(image: np.ndarray, px: float, py: float, theta: float, radii: np.ndarray,
+                 rc: np.ndarray, rs: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """Compiled ``samples`` step: twin of :func:`_arc_samples_numpy`.
+
+    The positions from :func:`tracking._vane_kernels._arc_maps`; the same
+    ``cv2.remap`` samples, read from the pixels the arcs cover only
+    (converted to float32; the integer shift of the positions is exact).
+    """
+    n, m = rc.shape
+    mx, my = np.empty((n, m), dtype=np.float32), np.empty((n, m), dtype=np.float32)
+    rows, box = np.empty(n, dtype=np.int64), np.empty(4, dtype=np.int64)
+    k = _arc_maps(px, py, theta, rc, rs, image.shape[1], image.shape[0], mx, my, rows, box)
+    if k < 8:
+        return None
+    x0, y0, x1, y1 = box
+    sub = np.ascontiguousarray(image[y0:y1 + 1, x0:x1 + 1], dtype=np.float32)
+    return cv2.remap(sub, mx[:k], my[:k], cv2.INTER_LINEAR), radii[rows[:k]]
+
+
+def _arc_samples_numpy(image: np.ndarray, px: float, py: float, theta: float, radii: np.ndarray,
+                       rc: np.ndarray, rs: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """NumPy ``samples`` step (see :class:`_PassSteps`): ``cv2.remap`` of the float32 frame."""
+    img = np.ascontiguousarray(image, dtype=np.float32)
+    mx, my, inside = _arc_maps_numpy(px, py, theta, rc, rs, img.shape[1], img.shape[0])
+    if inside.sum() < 8:
+        return None
+    return cv2.remap(img, mx[inside], my[inside], cv2.INTER_LINEAR), radii[inside]
+
+
+def _arc_maps_numpy(px: float, py: float, theta: float, rc: np.ndarray, rs: np.ndarray, w: int,
+                    h: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Sample positions (float32 (n, m), px) of the arcs at `theta` and which arcs lie inside.
+
+    NumPy twin of :func:`tracking._vane_kernels._arc_maps`: an arc is
+    inside (bool (n,)) when all its samples lie in ``[1, w - 2] x [1, h - 2]``.
+    """
+    # r cos(theta + u / r) and r sin(theta + u / r) by the angle-sum rule
+    ct, st = math.cos(theta), math.sin(theta)
+    mx = (px + (ct * rc - st * rs)).astype(np.float32)
+    my = (py + (st * rc + ct * rs)).astype(np.float32)
+    inside = ((mx >= 1) & (mx <= w - 2) & (my >= 1) & (my <= h - 2)).all(axis=1)
+    return mx, my, inside
+
+
+def _edge_scan_numpy(prof: np.ndarray, u: np.ndarray, r: np.ndarray, ar: np.ndarray,
+                     wrapped: np.ndarray, half_width: float, search_px: float, reach: float,
+                     avoid_px: float, up: np.ndarray, un: np.ndarray, clean_pos: np.ndarray,
+                     clean_neg: np.ndarray) -> tuple[float, float]:
+    """Contrast, clean edge windows, edge crossings and half width of one pass.
+
+    NumPy twin of :func:`tracking._vane_kernels._edge_scan`.
+
+    Parameters
+    ----------
+    prof : float32 ndarray, shape (k, m)
+        Samples of k arcs of radii `r` (k,, increasing) at arc positions `u` (m,), counts, px.
+    ar, wrapped : ndarray, shape (p,)
+        Avoid points: radius about the pivot (px) and angle from the axis
+        wrapped to ``(-pi, pi]`` (rad).
+    half_width, search_px, reach, avoid_px : float
+        Blade half width, search range, arc half length, avoid radius, px.
+    up, un : ndarray, shape (k,), output
+        Edge crossings on the ``u > 0`` and ``u < 0`` sides, px (NaN: none);
+        written unless the contrast is 0.
+    clean_pos, clean_neg : bool ndarray, shape (k,), output
+        Whether the ``u > 0`` (``u < 0``) edge window of an arc stays
+        `avoid_px` clear of every avoid point.
+
+    Returns
+    -------
+    contrast : float
+        Median of the centre columns minus median of the outer ones (their
+        float32 difference), counts.
+    hh : float
+        Half width (px) from the arcs with both edges clean (median of
+        ``r sin((up - un) / 2r)``, at least 8 arcs), else `half_width`.
+    """
+    clean_pos[:], clean_neg[:] = _avoid_numpy(r, ar, wrapped, reach, avoid_px)
+    centre = np.abs(u) <= 0.5 * half_width
+    outer = np.abs(u) >= half_width + 0.5 * search_px + 2.0
+    contrast = float(np.median(prof[:, centre]) - np.median(prof[:, outer]))
+    if contrast == 0:
+        return contrast, half_width
+    # edge on the u > 0 side: intensity falls outward for a bright blade
+    up[:], un[:] = _edge_centroids_numpy(prof, u, -math.copysign(1.0, contrast), 2.0)
+    both = np.isfinite(up) & np.isfinite(un) & (up - un > half_width) & clean_pos & clean_neg
+    if both.sum() < 8:
+        return contrast, half_width
+    # the single-edge estimates then need no nominal geometry
+    return contrast, float(np.median(r[both] * np.sin(0.5 * (up[both] - un[both]) / r[both])))
+
+
+def _avoid_numpy(r: np.ndarray, ar: np.ndarray, wrapped: np.ndarray, reach: float,
+                 avoid_px: float) -> tuple[np.ndarray, np.ndarray]:
+    """Which edge windows (u > 0, u < 0) of the arcs of radii `r` (increasing) pass near a point.
+
+    NumPy twin of :func:`tracking._vane_kernels._avoid_test`; two bool (k,)
+    arrays, False where a point (radius `ar`, angle `wrapped` from the axis)
+    lies within `avoid_px` radially of the arc and its arc length is within
+    `avoid_px` of the window ``[0, reach]`` (``[-reach, 0]``).
+    """
+    if not ar.size:
+        return np.ones(r.size, dtype=bool), np.ones(r.size, dtype=bool)
+    # points that cannot be near any arc window (float products and
+    # differences are monotonic, so the tests below would all fail)
+    r_lo, r_hi = float(r[0]), float(r[-1])
+    may = ((np.abs(wrapped) * r_lo <= reach + avoid_px) & (ar - r_hi <= avoid_px)
+           & (r_lo - ar <= avoid_px))
+    ar, wrapped = ar[may], wrapped[may]
+    au = wrapped[None, :] * r[:, None]  # arc length
+    near_r = np.abs(ar[None, :] - r[:, None]) <= avoid_px
+    clean_pos = ~(near_r & (au >= -avoid_px) & (au <= reach + avoid_px)).any(axis=1)
+    clean_neg = ~(near_r & (au <= avoid_px) & (au >= -reach - avoid_px)).any(axis=1)
+    return clean_pos, clean_neg
+
+
+def _pool_edges_numpy(theta: float, r: np.ndarray, up: np.ndarray, un: np.ndarray,
+                      off: np.ndarray, clean_pos: np.ndarray, clean_neg: np.ndarray,
+                      arc_step_px: float, out: np.ndarray) -> int:
+    """Angle from the clean edge crossings, pooled with a 4-MAD rejection.
+
+    NumPy twin of :func:`tracking._vane_kernels._pool_edges`: one estimate
+    ``theta + up / r - off`` (``theta + un / r + off``) per finite clean edge
+    (``off = asin(h / r)``, (k,)), the median and MAD, the mean of those
+    within ``max(4 MAD, 1e-9)`` of the median and its standard error (one
+    independent edge per ~2 px). Writes `out` as :func:`_blade_pass` and
+    returns ``PASS_OK`` or ``PASS_LOST``.
+    """
+    est_pos = theta + up / r - off
+    est_neg = theta + un / r + off
+    e = np.concatenate([est_pos[np.isfinite(est_pos) & clean_pos],
+                        est_neg[np.isfinite(est_neg) & clean_neg]])
+    out[3] = e.size
+    if e.size < 8:
+        return PASS_LOST
+    med = float(np.median(e))
+    mad = 1.4826 * float(np.median(np.abs(e - med)))
+    e = e[np.abs(e - med) <= max(4.0 * mad, 1e-9)]
+    # neighbouring arcs share pixels: count independent edges at one per ~2 px
+    n_eff = max(e.size * min(arc_step_px / 2.0, 1.0), 1.0)
+    out[0] = float(np.mean(e))
+    out[1] = float(np.std(e, ddof=1) / math.sqrt(n_eff)) if e.size > 1 else math.nan
+    out[3] = e.size
+    return PASS_OK
+
+
+_COMPILED = _PassSteps(_arc_samples, _edge_scan, _pool_edges)
+_NUMPY = _PassSteps(_arc_samples_numpy, _edge_scan_numpy, _pool_edges_numpy)
 
 
 @dataclass(frozen=True)

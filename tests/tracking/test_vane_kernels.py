@@ -1,0 +1,198 @@
+"""Compiled blade-measurement kernels (tracking._vane_kernels) against their NumPy twins."""
+
+import math
+
+import numpy as np
+import pytest
+
+from _track_scenes import render, renderer, straight_line
+from tracking._vane_kernels import (PASS_LOST, PASS_OK, _arc_maps, _axis_in_view, _edge_scan,
+                                    _median32, _pairwise_sum, _pool_edges)
+from tracking._vanes import (_COMPILED, _NUMPY, Blade, _arc_grid, _arc_maps_numpy, _arc_samples,
+                             _arc_samples_numpy, _avoid_numpy, _axis_in_view_numpy,
+                             _edge_scan_numpy, _measure_blade, _pool_edges_numpy, measure_blade)
+
+BLADE = Blade(vane=1, pivot_x_px=20.0, pivot_y_px=240.0, hub_px=40.0, tip_px=230.0,
+              half_width_px=6.0, tip_bevel_px=12.0, omega_rad_s=30.0)
+REACH = BLADE.half_width_px + 6.0 + 4.0  # measure_blade's arc half length at search_px = 6
+
+
+def _grid(step=2.0):
+    return _arc_grid(BLADE.hub_px, BLADE.tip_px - BLADE.tip_bevel_px, BLADE.half_width_px, REACH,
+                     step)
+
+
+def _frame(rng, theta, *, bit_depth=12, line_y=120.0):
+    """A 256 x 256 frame at SNR 10: the blade at `theta`, a filament across it and its points."""
+    line = straight_line(y0=line_y, slope=0.04)
+    levels = (dict(background=40.0, contrast=120.0, vane_contrast=60.0) if bit_depth == 8
+              else {})  # 8 bits: the throughput bench's levels
+    img = render(renderer(snr=10, bit_depth=bit_depth, **levels), line, rng=rng,
+                 vanes=[BLADE.corners(theta)])
+    x = np.linspace(0.0, 255.0, 300)
+    return img, (x, line_y + 0.04 * (x - 128.0))
+
+
+def _polar(avoid, theta):
+    """The avoid points about the pivot as measure_blade passes them: radius, wrapped angle."""
+    dx, dy = avoid[0] - BLADE.pivot_x_px, avoid[1] - BLADE.pivot_y_px
+    z = np.exp(1j * (np.arctan2(dy, dx) - theta))
+    return np.hypot(dx, dy), np.arctan2(z.imag, z.real)
+
+
+def test_arc_maps_match_numpy_twin():
+    rng = np.random.default_rng(61)
+    radii, u, rc, rs = _grid()
+    n, m = rc.shape
+    for theta in np.concatenate([rng.uniform(-1.6, 0.2, 12), [-3.0, 1.5]]):  # some arcs outside
+        mx0, my0, inside = _arc_maps_numpy(BLADE.pivot_x_px, BLADE.pivot_y_px, theta, rc, rs,
+                                           256, 256)
+        mx, my = np.empty((n, m), np.float32), np.empty((n, m), np.float32)
+        rows, box = np.empty(n, np.int64), np.empty(4, np.int64)
+        k = _arc_maps(BLADE.pivot_x_px, BLADE.pivot_y_px, theta, rc, rs, 256, 256, mx, my, rows,
+                      box)
+        assert k == inside.sum()
+        np.testing.assert_array_equal(rows[:k], np.flatnonzero(inside))
+        if not k:
+            continue
+        x0, y0, x1, y1 = box
+        # positions relative to the box corner, exactly (integer shifts in float32)
+        np.testing.assert_array_equal(mx[:k] + np.float32(x0), mx0[inside])
+        np.testing.assert_array_equal(my[:k] + np.float32(y0), my0[inside])
+        # the box is the bilinear neighbourhood of the samples, inside the frame
+        assert x0 == int(mx0[inside].min()) and x1 == int(mx0[inside].max()) + 1 <= 255
+        assert y0 == int(my0[inside].min()) and y1 == int(my0[inside].max()) + 1 <= 255
+
+
+@pytest.mark.parametrize("dtype", [np.uint8, np.uint16, np.float32, np.float64])
+def test_arc_samples_equal_cv2_remap_of_the_whole_frame(dtype):
+    rng = np.random.default_rng(62)
+    radii, u, rc, rs = _grid()
+    top = 255 if dtype == np.uint8 else 4095
+    img = rng.integers(0, top + 1, (256, 256)).astype(dtype)
+    for theta in rng.uniform(-1.6, 0.2, 6):
+        got = _arc_samples(img, BLADE.pivot_x_px, BLADE.pivot_y_px, theta, radii, rc, rs)
+        ref = _arc_samples_numpy(img, BLADE.pivot_x_px, BLADE.pivot_y_px, theta, radii, rc, rs)
+        assert (got is None) == (ref is None)
+        if ref is not None:
+            np.testing.assert_array_equal(got[0], ref[0])
+            np.testing.assert_array_equal(got[1], ref[1])
+
+
+def test_edge_scan_and_pooling_match_numpy_twins():
+    """Avoid flags and contrast equal; edges to the centroid kernel's 1e-5 px; pooling bit-equal."""
+    rng = np.random.default_rng(63)
+    radii, u, rc, rs = _grid()
+    for _ in range(4):
+        theta = -math.radians(rng.uniform(45, 65))
+        img, avoid = _frame(rng, theta)
+        prof, r = _arc_samples(img, BLADE.pivot_x_px, BLADE.pivot_y_px, theta, radii, rc, rs)
+        ar, wr = _polar(avoid, theta)
+        k = r.size
+        res = []
+        for scan in (_edge_scan, _edge_scan_numpy):
+            up, un = np.empty(k), np.empty(k)
+            cp, cn = np.empty(k, bool), np.empty(k, bool)
+            contrast, hh = scan(prof, u, r, ar, wr, BLADE.half_width_px, 6.0, REACH, 7.0, up, un,
+                                cp, cn)
+            res.append((contrast, hh, up, un, cp, cn))
+        (c1, h1, up1, un1, cp1, cn1), (c0, h0, up0, un0, cp0, cn0) = res
+        assert c1 == c0 and c0 > 0  # bright blade
+        np.testing.assert_array_equal(cp1, cp0)
+        np.testing.assert_array_equal(cn1, cn0)
+        assert not cp0.all() and cp0.any()  # the filament spoils some windows, not all
+        np.testing.assert_allclose(up1, up0, rtol=0, atol=1e-5, equal_nan=True)
+        np.testing.assert_allclose(un1, un0, rtol=0, atol=1e-5, equal_nan=True)
+        assert h1 == pytest.approx(h0, abs=1e-5) and h0 == pytest.approx(6.0, abs=0.3)
+        # pooling the same crossings (some made unusable) gives the same bits
+        up1[::17] = np.nan
+        cn1[::5] = False
+        off = np.arcsin(np.minimum(h1 / r, 1.0))
+        outs = [np.full(4, -1.0), np.full(4, -1.0)]
+        codes = [pool(theta, r, up1, un1, off, cp1, cn1, 2.0, o)
+                 for pool, o in zip((_pool_edges, _pool_edges_numpy), outs)]
+        assert codes == [PASS_OK, PASS_OK]
+        np.testing.assert_array_equal(outs[0], outs[1])
+        assert outs[0][0] == pytest.approx(theta, abs=math.radians(0.05))
+
+
+def test_pooling_too_few_edges_is_lost_in_both():
+    r = np.linspace(50.0, 60.0, 6)
+    off = np.arcsin(6.0 / r)
+    up, un = r * off, -r * off  # edges of a 12 px wide blade at angle 0.3 (arc length from it)
+    clean = np.ones(6, bool)
+    for pool in (_pool_edges, _pool_edges_numpy):
+        out = np.zeros(4)
+        clean_neg = clean.copy()
+        clean_neg[2:] = False  # 6 + 2 = 8 estimates: ok; one fewer: lost
+        assert pool(0.3, r, up, un, off, clean, clean_neg, 2.0, out) == PASS_OK
+        assert out[0] == pytest.approx(0.3, abs=1e-12) and out[3] == 8
+        clean_neg[1] = False
+        assert pool(0.3, r, up, un, off, clean, clean_neg, 2.0, out) == PASS_LOST
+        assert out[3] == 7
+
+
+def test_avoid_flags_match_numpy_twin_on_random_points():
+    rng = np.random.default_rng(64)
+    r = np.arange(50.0, 200.0, 2.0)
+    for _ in range(20):
+        ar = rng.uniform(30, 220, 200)
+        wr = rng.uniform(-0.3, 0.3, 200)
+        ar[:5] = r[rng.integers(0, r.size, 5)] + 7.0  # exactly at the radial limit
+        wr[5:10] = (REACH + 7.0) / r[rng.integers(0, r.size, 5)]
+        cp, cn = np.empty(r.size, bool), np.empty(r.size, bool)
+        from tracking._vane_kernels import _avoid_test
+        _avoid_test(r, ar, wr, REACH, 7.0, cp, cn)
+        cp0, cn0 = _avoid_numpy(r, ar, wr, REACH, 7.0)
+        np.testing.assert_array_equal(cp, cp0)
+        np.testing.assert_array_equal(cn, cn0)
+
+
+@pytest.mark.parametrize("refine", [True, False])
+def test_measure_blade_matches_the_numpy_passes(refine):
+    rng = np.random.default_rng(65)
+    for bit_depth in (8, 12):
+        for _ in range(3):
+            theta = -math.radians(rng.uniform(40, 70))
+            img, avoid = _frame(rng, theta, bit_depth=bit_depth, line_y=rng.uniform(90, 150))
+            guess = theta + math.radians(rng.uniform(-1.0, 1.0))
+            opts = dict(search_px=6.0, arc_step_px=2.0, avoid=avoid, avoid_px=7.0, refine=refine)
+            got = measure_blade(img, BLADE, guess, **opts)
+            ref = _measure_blade(_NUMPY, img, BLADE, guess, **opts)
+            assert got.status == ref.status == "ok" and got.n_arcs == ref.n_arcs > 100
+            assert got.contrast == ref.contrast
+            # the edge centroids differ by float32 vs float64 sums (<= 1e-5 px at r >= 50 px)
+            assert got.theta_rad == pytest.approx(ref.theta_rad, abs=1e-7)
+            assert got.theta_err_rad == pytest.approx(ref.theta_err_rad, rel=1e-3)
+            assert got.theta_rad == pytest.approx(theta, abs=math.radians(0.1))
+    assert _measure_blade(_COMPILED, img, BLADE, math.radians(90), **opts).status == "not_visible"
+
+
+def test_median32_is_numpys_median():
+    rng = np.random.default_rng(66)
+    for n in [1, 2, 3, 7, 8, 129, 1000, 4200, 7057]:
+        for a in (rng.normal(40.0, 3.0, n), rng.integers(0, 4, n).astype(float),  # many ties
+                  np.concatenate([rng.normal(40, 1, n - n // 3), rng.normal(1e4, 1, n // 3)]),
+                  np.full(n, 7.25)):
+            a = a.astype(np.float32)
+            assert _median32(a) == np.median(a)
+    assert math.isnan(_median32(np.array([1.0, np.nan, 3.0], np.float32)))
+
+
+def test_pairwise_sum_is_numpys_sum():
+    rng = np.random.default_rng(67)
+    for n in list(range(0, 300, 7)) + [1000, 1031, 4096]:
+        a = rng.normal(-2.1, 1e-3, n + 3) * rng.uniform(0.5, 2.0)
+        assert _pairwise_sum(a, 3, n) == np.add.reduce(a[3:])
+
+
+def test_axis_in_view_matches_numpy_twin():
+    rng = np.random.default_rng(68)
+    r = np.linspace(BLADE.hub_px, BLADE.tip_px, 32)
+    for theta in rng.uniform(-math.pi, math.pi, 50):
+        c, s = math.cos(theta), math.sin(theta)
+        args = (BLADE.pivot_x_px, BLADE.pivot_y_px, c, s, r, 256, 256)
+        assert _axis_in_view(*args) == _axis_in_view_numpy(*args)
+    # an axis ending exactly on the last column counts that sample
+    args = (0.0, 10.0, 1.0, 0.0, np.array([100.0, 255.0, 255.5]), 256, 256)
+    assert _axis_in_view(*args) == _axis_in_view_numpy(*args) == 2

@@ -1,0 +1,332 @@
+"""Compiled (numba) kernels of the blade measurement (:mod:`tracking._vanes`).
+
+Private. As in :mod:`tracking._kernels`: each kernel takes arrays and
+scalars, writes into preallocated outputs, is compiled lazily and cached on
+disk, and has a NumPy twin in :mod:`tracking._vanes` that stays the
+reference (named in its docstring); the tests assert that the two agree.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from ._kernels import _arc_edge_centroids
+
+__all__: list[str] = []
+
+#: status codes of a measurement pass (see :func:`tracking._vanes._blade_pass_numpy`)
+PASS_OK, PASS_NOT_VISIBLE, PASS_FLAT, PASS_LOST = 0, 1, 2, 3
+
+
+@numba.njit(cache=True)
+def _arc_maps(px, py, theta, rc, rs, w, h, mx, my, rows, box):  # pragma: no cover - jitted
+    """Sample positions of the arcs at angle `theta`, for the arcs wholly inside the frame.
+
+    Compiled twin of :func:`tracking._vanes._arc_maps_numpy` (the
+    reference): ``x = float32(px + (cos theta rc - sin theta rs))``, ``y =
+    float32(py + (sin theta rc + cos theta rs))`` in the twin's order; an arc
+    is kept when all its samples lie in ``[1, w - 2] x [1, h - 2]``.
+
+    Parameters
+    ----------
+    px, py, theta : float
+        Pivot (px) and axis angle (rad).
+    rc, rs : float64 arrays of shape (n, m)
+        ``r cos(u / r)`` and ``r sin(u / r)`` of the arcs, px.
+    w, h : int
+        Frame width and height, px.
+    mx, my : float32 arrays of shape (n, m), output
+        Rows ``0..k-1``: the kept arcs' samples, relative to the corner
+        ``(x0, y0)`` of `box` (integer shifts, exact in float32).
+    rows : int64 array of shape (n,), output
+        ``rows[:k]``: indices of the kept arcs.
+    box : int64 array of shape (4,), output
+        ``x0, y0, x1, y1``: the frame pixels ``[x0, x1] x [y0, y1]`` hold
+        every sample's 2 x 2 bilinear neighbourhood (written when k > 0).
+
+    Returns
+    -------
+    int
+        k, the number of kept arcs.
+    """
+    ct, st = math.cos(theta), math.sin(theta)
+    n, m = rc.shape
+    one, w2, h2 = np.float32(1.0), np.float32(w - 2), np.float32(h - 2)
+    k = 0
+    x0, y0, x1, y1 = w, h, 0, 0
+    for i in range(n):
+        good = 0  # (counts rather than early exits: the loops vectorise)
+        for j in range(m):
+            x = np.float32(px + (ct * rc[i, j] - st * rs[i, j]))
+            y = np.float32(py + (st * rc[i, j] + ct * rs[i, j]))
+            mx[k, j] = x
+            my[k, j] = y
+            good += (x >= one) & (x <= w2) & (y >= one) & (y <= h2)
+        if good < m:
+            continue
+        rows[k] = i
+        for j in range(m):  # >= 1: truncation is the floor
+            ix, iy = np.int32(mx[k, j]), np.int32(my[k, j])
+            x0, x1 = min(x0, ix), max(x1, ix)
+            y0, y1 = min(y0, iy), max(y1, iy)
+        k += 1
+    if k == 0:
+        return 0
+    box[0], box[1], box[2], box[3] = x0, y0, x1 + 1, y1 + 1
+    fx0, fy0 = np.float32(x0), np.float32(y0)
+    for q in range(k):
+        for j in range(m):
+            mx[q, j] -= fx0
+            my[q, j] -= fy0
+    return k
+
+
+@numba.njit(cache=True)
+def _avoid_test(r, ar, wr, reach, avoid_px, clean_pos, clean_neg):  # pragma: no cover - jitted
+    """Which edge windows (``u > 0``, ``u < 0``) of the arcs of radii `r` pass near a point.
+
+    Compiled twin of :func:`tracking._vanes._avoid_numpy` (the reference):
+    a point at radius ``ar`` and angle ``wr`` from the axis spoils the arc
+    of radius ``r`` when ``|ar - r| <= avoid_px`` and its arc length ``wr
+    r`` lies in ``[-avoid_px, reach + avoid_px]`` (``u > 0`` window) or
+    ``[-reach - avoid_px, avoid_px]``. `r` (k,) increasing, `ar`, `wr` (p,);
+    `clean_pos`, `clean_neg` (k,) bool, output.
+    """
+    k = r.shape[0]
+    clean_pos[:] = True
+    clean_neg[:] = True
+    r_lo, r_hi = r[0], r[k - 1]
+    for p in range(ar.shape[0]):
+        if not (abs(wr[p]) * r_lo <= reach + avoid_px and ar[p] - r_hi <= avoid_px
+                and r_lo - ar[p] <= avoid_px):
+            continue  # near no window (the twin's prefilter)
+        for q in range(k):
+            if abs(ar[p] - r[q]) <= avoid_px:
+                au = wr[p] * r[q]
+                if au >= -avoid_px and au <= reach + avoid_px:
+                    clean_pos[q] = False
+                if au <= avoid_px and au >= -reach - avoid_px:
+                    clean_neg[q] = False
+
+
+@numba.njit(cache=True)
+def _column_median(prof, cols):  # pragma: no cover - jitted
+    """Median of ``prof[:, cols]`` (float32 (k, m), `cols` bool (m,)), float32, as NumPy's."""
+    k, m = prof.shape
+    nc = 0
+    for j in range(m):
+        nc += cols[j]
+    buf = np.empty(k * nc, dtype=np.float32)
+    p = 0
+    for i in range(k):
+        for j in range(m):
+            if cols[j]:
+                buf[p] = prof[i, j]
+                p += 1
+    return _median32(buf)
+
+
+@numba.njit(cache=True)
+def _median32(a):  # pragma: no cover - jitted
+    """``numpy.median`` of a float32 array (n >= 1), as float32, by a bucket pre-selection.
+
+    The values are spread over 1024 buckets by a monotone map of their
+    value, so the middle ranks lie in known buckets; only those buckets'
+    values are sorted. The same order statistics as a sort, hence NumPy's
+    result; without the data-dependent branches of a quickselect (which
+    mispredict on every new frame). NaN gives NaN; an infinite range falls
+    back to numba's ``numpy.median``.
+    """
+    n = a.shape[0]
+    lo, hi = np.float64(a[0]), np.float64(a[0])
+    bad = False
+    for i in range(n):
+        v = np.float64(a[i])
+        lo, hi = min(lo, v), max(hi, v)
+        bad |= v != v
+    if bad:
+        return np.float32(np.nan)
+    if lo == hi:
+        return np.float32(lo)
+    if not math.isfinite(hi - lo):
+        return np.float32(np.median(a))
+    nb = 1024
+    scale = (nb - 1) / (hi - lo)
+    counts = np.zeros((4, nb), dtype=np.int64)  # four interleaved histograms: fewer store stalls
+    for i in range(n):
+        counts[i & 3, int((np.float64(a[i]) - lo) * scale)] += 1
+    k1, k2 = (n - 1) // 2, n // 2  # the middle ranks (equal for odd n)
+    below, b1, b2, base = 0, -1, -1, 0
+    for b in range(nb):
+        c = counts[0, b] + counts[1, b] + counts[2, b] + counts[3, b]
+        if b1 < 0 and below + c > k1:
+            b1, base = b, below
+        if below + c > k2:
+            b2 = b
+            break
+        below += c
+    cand = np.empty(n, dtype=np.float32)
+    m = 0
+    for i in range(n):
+        b = int((np.float64(a[i]) - lo) * scale)
+        if b >= b1 and b <= b2:
+            cand[m] = a[i]
+            m += 1
+    srt = np.sort(cand[:m])
+    x1, x2 = srt[k1 - base], srt[k2 - base]
+    if k1 == k2:
+        return x1
+    return np.float32(x1 + x2) / np.float32(2.0)
+
+
+@numba.njit(cache=True)
+def _edge_scan(prof, u, r, ar, wr, half_width, search_px, reach, avoid_px, up, un, clean_pos,
+               clean_neg):  # pragma: no cover - jitted
+    """Contrast, clean edge windows, edge crossings and half width of one pass.
+
+    Compiled twin of :func:`tracking._vanes._edge_scan_numpy` (the
+    reference; parameters and returns there): :func:`_avoid_test`, the two
+    medians (selections of the same values, their float32 difference), the
+    edge centroids by :func:`tracking._kernels._arc_edge_centroids` (its twin
+    is the reference's) and the median half width.
+    """
+    _avoid_test(r, ar, wr, reach, avoid_px, clean_pos, clean_neg)
+    contrast = np.float64(_column_median(prof, np.abs(u) <= 0.5 * half_width)
+                          - _column_median(prof, np.abs(u) >= half_width + 0.5 * search_px + 2.0))
+    if contrast == 0:
+        return contrast, half_width
+    _arc_edge_centroids(prof, u, -math.copysign(1.0, contrast), 2.0, up, un)
+    k = r.shape[0]
+    both = np.empty(k)
+    nb = 0
+    for q in range(k):
+        if (math.isfinite(up[q]) and math.isfinite(un[q]) and up[q] - un[q] > half_width
+                and clean_pos[q] and clean_neg[q]):
+            both[nb] = r[q] * math.sin(0.5 * (up[q] - un[q]) / r[q])
+            nb += 1
+    if nb < 8:
+        return contrast, half_width
+    return contrast, np.median(both[:nb])
+
+
+@numba.njit(cache=True)
+def _pool_edges(theta, r, up, un, off, clean_pos, clean_neg, arc_step_px,
+                out):  # pragma: no cover - jitted
+    """Angle from the clean edge crossings, pooled with a 4-MAD rejection.
+
+    Compiled twin of :func:`tracking._vanes._pool_edges_numpy` (the
+    reference; parameters and status there), equal to it bit for bit: the
+    same estimates in the same order, medians by selection, and the mean
+    and standard deviation summed in NumPy's pairwise order
+    (:func:`_pairwise_sum`).
+    """
+    k = r.shape[0]
+    e = np.empty(2 * k)
+    ne = 0
+    for q in range(k):
+        est = theta + up[q] / r[q] - off[q]
+        if math.isfinite(est) and clean_pos[q]:
+            e[ne] = est
+            ne += 1
+    for q in range(k):
+        est = theta + un[q] / r[q] + off[q]
+        if math.isfinite(est) and clean_neg[q]:
+            e[ne] = est
+            ne += 1
+    out[3] = ne
+    if ne < 8:
+        return PASS_LOST
+    e = e[:ne]
+    med = np.median(e)
+    mad = 1.4826 * np.median(np.abs(e - med))
+    lim = max(4.0 * mad, 1e-9)
+    kept = np.empty(ne)
+    nk = 0
+    for q in range(ne):
+        if abs(e[q] - med) <= lim:
+            kept[nk] = e[q]
+            nk += 1
+    mean = _pairwise_sum(kept, 0, nk) / nk
+    for q in range(nk):
+        d = kept[q] - mean
+        kept[q] = d * d
+    ss = _pairwise_sum(kept, 0, nk)
+    n_eff = max(nk * min(arc_step_px / 2.0, 1.0), 1.0)
+    out[0] = mean
+    out[1] = math.sqrt(ss / (nk - 1)) / math.sqrt(n_eff) if nk > 1 else np.nan
+    out[3] = nk
+    return PASS_OK
+
+
+@numba.njit(cache=True)
+def _pairwise_sum(a, lo, n):  # pragma: no cover - jitted
+    """Sum of ``a[lo:lo + n]`` (float64) in NumPy's order (``numpy.add.reduce``, pairwise).
+
+    NumPy halves a range longer than 128 at a multiple of eight and sums the
+    halves' sums; a block of up to 128 values is :func:`_pairwise_block`. The
+    same tree, walked with an explicit stack (numba's on-disk cache does not
+    hold recursive functions), so the mean and the standard deviation equal
+    NumPy's bit for bit.
+    """
+    start = np.empty(64, dtype=np.int64)  # depth <= log2(n)
+    length = np.empty(64, dtype=np.int64)
+    left = np.empty(64)
+    stage = np.empty(64, dtype=np.int64)  # 0: left half pending, 1: right half pending
+    top = 0
+    start[0], length[0], stage[0] = lo, n, 0
+    while True:
+        if length[top] > 128:  # descend into the left half
+            half = length[top] // 2
+            half -= half % 8
+            start[top + 1], length[top + 1], stage[top + 1] = start[top], half, 0
+            top += 1
+            continue
+        v = _pairwise_block(a, start[top], length[top])
+        top -= 1
+        while top >= 0 and stage[top] == 1:  # both halves known: combine, go up
+            v = left[top] + v
+            top -= 1
+        if top < 0:
+            return v
+        half = length[top] // 2
+        half -= half % 8
+        left[top], stage[top] = v, 1
+        start[top + 1], length[top + 1], stage[top + 1] = start[top] + half, length[top] - half, 0
+        top += 1
+
+
+@numba.njit(cache=True)
+def _pairwise_block(a, lo, n):  # pragma: no cover - jitted
+    """NumPy's sum of ``a[lo:lo + n]``, ``n <= 128``: in order below 8, else 8 interleaved sums."""
+    if n < 8:
+        res = 0.0
+        for i in range(lo, lo + n):
+            res += a[i]
+        return res
+    r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
+    r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
+    for i in range(lo + 8, lo + n - n % 8, 8):
+        r0, r1, r2, r3 = r0 + a[i], r1 + a[i + 1], r2 + a[i + 2], r3 + a[i + 3]
+        r4, r5, r6, r7 = r4 + a[i + 4], r5 + a[i + 5], r6 + a[i + 6], r7 + a[i + 7]
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    for i in range(lo + n - n % 8, lo + n):
+        res += a[i]
+    return res
+
+
+@numba.njit(cache=True)
+def _axis_in_view(px, py, c, s, r, w, h):  # pragma: no cover - jitted
+    """How many of the axis samples ``(px + r c, py + r s)`` lie in ``[0, w-1] x [0, h-1]``.
+
+    Compiled twin of the count in :func:`tracking._vanes._axis_in_view_numpy`.
+    """
+    k = 0
+    for i in range(r.shape[0]):
+        x = px + r[i] * c
+        y = py + r[i] * s
+        if x >= 0 and x <= w - 1 and y >= 0 and y <= h - 1:
+            k += 1
+    return k
