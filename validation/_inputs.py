@@ -317,10 +317,12 @@ def input_monte_carlo(samples: InputSamples, qois: Callable[[Any], Mapping[str, 
     Returns
     -------
     dict
-        QoI name -> ``{"u_input", "standard_error", "mean", "n_samples",
-        "values", "source"}`` (the same contract as
+        QoI name -> ``{"u_input", "standard_error", "mean", "percentiles",
+        "n_samples", "values", "source"}`` (the same contract as
         :func:`input_sensitivities`): ``values`` the QoI per run,
-        ``standard_error`` u / sqrt(2 (n - 1)). A failed run, or a QoI
+        ``standard_error`` u / sqrt(2 (n - 1)), ``percentiles`` the 2.5, 16,
+        50, 84 and 97.5 % points of the runs (a skewed or two-regime QoI is
+        not described by u alone). A failed run, or a QoI
         missing or non-finite in a run, gives ``u_input`` NaN with a
         ``source`` starting with ``"not evaluated"``: dropping runs would bias
         u_input towards the well-behaved part of the input space.
@@ -352,11 +354,13 @@ def input_monte_carlo(samples: InputSamples, qois: Callable[[Any], Mapping[str, 
                          "available or not finite in every Monte Carlo run)"}
             continue
         iu = input_uncertainty_from_samples(vals)
+        q = dict(zip(_PERCENTILES, np.percentile(vals, _PERCENTILES).tolist()))
         out[name] = {"u_input": iu.u, "standard_error": iu.standard_error, "mean": iu.mean,
-                     "n_samples": iu.n_samples, "values": vals,
+                     "percentiles": q, "n_samples": iu.n_samples, "values": vals,
                      "source": (f"Monte Carlo over {iu.n_samples} runs (seed {samples.seed}), "
                                 f"uncorrelated inputs {spec}; standard error of u "
-                                f"{iu.standard_error:.2g}")}
+                                f"{iu.standard_error:.2g}; median {q[50.0]:.4g}, 95 % of the "
+                                f"runs in [{q[2.5]:.4g}, {q[97.5]:.4g}]")}
     return out
 
 
@@ -370,6 +374,9 @@ def input_study(inputs: InputSamples | Sequence[InputRun], qois: Callable[[Any],
     inputs = list(inputs)
     return input_sensitivities(inputs, qois, nominal=nominal() if inputs else None)
 
+
+#: percentiles of a Monte Carlo QoI that the study reports (median, ~1 sigma, 95 %)
+_PERCENTILES = (2.5, 16.0, 50.0, 84.0, 97.5)
 
 #: second-order / first-order term ratio above which a statement's source warns
 NONLINEAR_RATIO = 0.1

@@ -174,6 +174,9 @@ def test_monte_carlo_runs_use_the_drawn_values_and_resume(tmp_path):
     assert study["u_input"] == pytest.approx(np.std(study["values"], ddof=1), rel=1e-12)
     assert study["u_input"] == pytest.approx(np.std(expected, ddof=1), rel=2e-2)
     assert study["n_samples"] == 4 and "Monte Carlo over 4 runs (seed 3)" in study["source"]
+    assert study["percentiles"][50.0] == pytest.approx(np.median(study["values"]), rel=1e-12)
+    assert min(study["values"]) <= study["percentiles"][2.5] <= study["percentiles"][97.5] \
+        <= max(study["values"])
 
     more = input_samples(path, tmp_path / "out", n_samples=5, seed=3)
     assert more.messages[:4] == tuple(f"sample {j} reused" for j in range(4))
