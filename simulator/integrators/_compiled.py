@@ -231,11 +231,14 @@ def _stage(c, t, h, y, A, C, K, s, dy):  # pragma: no cover - jitted
 @numba.njit(cache=True)
 def _combine(w, K, s, out):  # pragma: no cover - jitted
     """``out = sum_{l < s} w[l] K[l]``, summed in ``l`` order for every entry (rows of
-    `K` are contiguous: the inner loop runs along them)."""
+    `K` are contiguous: the inner loop runs along them); zero weights are skipped
+    (a quarter of DOP853's stage and a third of its solution and error weights)."""
     for j in range(out.size):
         out[j] = 0.0
     for l in range(s):
         wl = w[l]
+        if wl == 0.0:
+            continue
         row = K[l]
         for j in range(out.size):
             out[j] += row[j] * wl
