@@ -2,7 +2,8 @@
 reduced force, the accelerations or the banded iteration matrix.
 
 What the core fuses (everything a string-only scene has): the element elastic and
-Kelvin--Voigt forces (:func:`simulator._element._kernel`), the ALE convective and
+Kelvin--Voigt forces (:func:`simulator._element._force_kernel`; the tangents of
+:func:`simulator._element._kernel` for the Jacobian blocks), the ALE convective and
 gyroscopic terms, the assembly, gravity and dead end loads (one constant vector),
 follower end tensions, and the exact elimination of fixed and prescribed
 coordinates (``M_ff qdd = Q_f - M_fp xdd_p(t)``). Python
@@ -14,16 +15,34 @@ no :class:`CompiledCore` to the integrators, which then use their Python paths.
 Linear algebra, all in band storage (reduced coordinates in node order have
 half-bandwidth ``kd <= 11``):
 
-- mass solve: banded Cholesky factor of ``M_ff``, factorised once (scipy's
-  ``cholesky_banded``, lower form), solved by :func:`cholesky_solve`;
+- mass solve (:func:`mass_solve`): the consistent mass is ``M1 (x) I3``, ``M1`` the
+  scalar matrix of the ``2 n_nodes`` position/slope "dofs" (half-bandwidth 3). When
+  the free set is *Kronecker-compatible* (each node's position triple and slope
+  triple free as a whole or not at all; every sample scene and benchmark case),
+  ``M_ff = M1_ff (x) I3`` and the solve is three solves with the small scalar band
+  factor of ``M1_ff`` (:func:`kronecker_solve`, about 4x fewer flops). Otherwise the
+  banded Cholesky factor of ``M_ff`` itself (:func:`cholesky_solve`). Both are
+  factorised once (scipy's ``cholesky_banded``, lower form);
 - iteration matrices: assembled from the element blocks straight into LAPACK's
   general band layout ``ab[kl + ku + i - j, j] = A[i, j]`` (2 kl + ku + 1 rows)
   by :func:`assemble_iteration_band`, factorised by :func:`band_lu` (partial
   pivoting, the unblocked algorithm of LAPACK ``dgbtf2``) and solved by
   :func:`band_solve` (``dgbtrs``); tests hold both to scipy's LAPACK.
 
+Kinematic coordinates of zero amplitude (restraints) are constant: their full
+state is written once, when the core is built, and only the moving ones
+(``Core.mov``) are evaluated per call and enter ``M_fp xdd_p``.
+
 The core keeps its work arrays (full state, element forces) inside :class:`Core`,
 so one model must not be evaluated from two threads at once (processes are fine).
+
+The functions that take the :class:`Core` tuple, and the force kernel they call,
+are compiled without numba's reference counting (its underscored option
+``_nrt=False``; they allocate nothing). With it, every call level took and
+released a reference to each of the 20-odd arrays of the tuple with atomic
+instructions: about 1 us of the 3 us of an 8-element evaluation. The exception is
+:func:`jacobian_blocks`, whose tangent kernel allocates its scratch arrays. Should a
+numba release drop the option, removing it changes nothing but the speed.
 
 The NumPy twin of the fused force is the model's Python path
 (``FilamentModel._full_force`` + ``_reduced_force``), which the tests compare with.
@@ -37,12 +56,13 @@ from typing import NamedTuple
 import numba
 import numpy as np
 import scipy.linalg as sla
+import scipy.sparse as sp
 
-from ._element import _kernel
+from ._element import _force_kernel, _kernel
 
 __all__ = ["Core", "CompiledCore", "build_core", "reduced_force", "accelerations",
            "full_force", "jacobian_blocks", "assemble_iteration_band", "band_lu", "band_solve",
-           "cholesky_solve", "band_matvec", "newton_verdict"]
+           "cholesky_solve", "kronecker_solve", "mass_solve", "band_matvec", "newton_verdict"]
 
 
 class Core(NamedTuple):
@@ -53,9 +73,14 @@ class Core(NamedTuple):
     qc : ``(n_full,)`` constant load (gravity + dead end loads) [N];
     fol_idx, fol_f : follower tensions (index of the node's first slope coordinate,
     signed force [N]); free, kin, red : index maps (``red[j]`` reduced index of full
-    coordinate ``j`` or -1); kinp : ``(5, m)`` prescribed ``base, amp, omega, phase,
-    sin(phase)``; mfk : ``(n, m)`` ``M_fp``; chol : ``(kd+1, n)`` lower Cholesky band of
-    ``M_ff`` and dinv ``(n,)`` the inverse of its diagonal; mband : ``(2 kd + 1, n)`` general band of ``M_ff``; the rest is work space.
+    coordinate ``j`` or -1); mov : positions in ``kin`` of the coordinates of nonzero
+    amplitude; kinp : ``(5, m)`` prescribed ``base, amp, omega, phase, sin(phase)``;
+    mfk : ``(n, m)`` ``M_fp``; chol : ``(kd+1, n)`` lower Cholesky band of ``M_ff`` and
+    dinv ``(n,)`` the inverse of its diagonal; kchol, kdinv : the same for the scalar
+    ``M1_ff`` (``(4, n / 3)``, ``(n / 3,)``) when ``M_ff = M1_ff (x) I3``, else
+    ``(1, 0)``, ``(0,)``; mband : ``(2 kd + 1, n)`` general band of ``M_ff``; x, xd, pre :
+    full state and prescribed ``(value, rate, acceleration)`` (constant entries set
+    at build); the rest is work space.
     """
 
     fp: np.ndarray
@@ -67,11 +92,14 @@ class Core(NamedTuple):
     fol_f: np.ndarray
     free: np.ndarray
     kin: np.ndarray
+    mov: np.ndarray
     red: np.ndarray
     kinp: np.ndarray
     mfk: np.ndarray
     chol: np.ndarray
     dinv: np.ndarray
+    kchol: np.ndarray
+    kdinv: np.ndarray
     mband: np.ndarray
     x: np.ndarray
     xd: np.ndarray
@@ -117,23 +145,59 @@ def build_core(*, fp, basis, mats, qc, fol_idx, fol_f, free, kinematic, kinp, ma
     n_full = qc.size
     free = np.asarray(free, np.int64)
     kinematic = np.asarray(kinematic, np.int64)
+    kinp = np.asarray(kinp, float).reshape(5, kinematic.size)
     red = -np.ones(n_full, np.int64)
     red[free] = np.arange(free.size)
-    mff = mass_full[free][:, free].tocoo()
-    kd = int(np.max(np.abs(mff.row - mff.col), initial=0))
-    n = free.size
-    mband = np.zeros((2 * kd + 1, n))
-    np.add.at(mband, (kd + mff.row - mff.col, mff.col), mff.data)
-    lower = mband[kd:].copy()                       # lower[i - j, j] = M[i, j], i >= j
-    chol = np.asfortranarray(sla.cholesky_banded(lower, lower=True))   # columns contiguous
+    mff = mass_full[free][:, free]
+    mband, kd = _band(mff)
+    chol, dinv = _cholesky(mband, kd)
+    kchol, kdinv = _kronecker_factor(mass_full, free, mff)
     ne = n_full // 6 - 1
     data = Core(np.asarray(fp, float), basis.n, basis.weights, np.asarray(mats, float),
                 np.asarray(qc, float), np.asarray(fol_idx, np.int64), np.asarray(fol_f, float),
-                free, kinematic, red, np.asarray(kinp, float).reshape(5, kinematic.size),
-                mass_full[free][:, kinematic].toarray(), chol, 1.0 / chol[0], mband,
+                free, kinematic, np.flatnonzero(kinp[1] != 0.0).astype(np.int64), red, kinp,
+                mass_full[free][:, kinematic].toarray(), chol, dinv, kchol, kdinv, mband,
                 np.zeros(n_full), np.zeros(n_full), np.zeros(n_full), np.zeros((3, kinematic.size)),
                 np.zeros((ne, 4, 3)), np.zeros((ne, 4, 3)), np.zeros((ne, 12)), np.zeros((0, 12, 12)))
+    _set_kinematic(data, 0.0, np.arange(kinematic.size))   # the constant ones, once
     return CompiledCore(data, kd)
+
+
+def _band(mat) -> tuple[np.ndarray, int]:
+    """General band ``(2 kd + 1, n)`` of a sparse symmetric matrix and its half-bandwidth."""
+    coo = mat.tocoo()
+    kd = int(np.max(np.abs(coo.row - coo.col), initial=0))
+    band = np.zeros((2 * kd + 1, mat.shape[0]))
+    np.add.at(band, (kd + coo.row - coo.col, coo.col), coo.data)
+    return band, kd
+
+
+def _cholesky(band: np.ndarray, kd: int) -> tuple[np.ndarray, np.ndarray]:
+    """Lower banded Cholesky factor (columns contiguous) and its inverse diagonal."""
+    chol = np.asfortranarray(sla.cholesky_banded(band[kd:].copy(), lower=True))
+    return chol, 1.0 / chol[0]
+
+
+def _kronecker_factor(mass_full, free: np.ndarray, mff) -> tuple[np.ndarray, np.ndarray]:
+    """Factor of the scalar ``M1_ff`` if ``M_ff = M1_ff (x) I3``, else empty arrays.
+
+    Full coordinate ``j`` is component ``j % 3`` of scalar dof ``j // 3`` (node
+    ``j // 6``, position or slope); the free set is compatible when it is a union of
+    whole triples ``(3 d, 3 d + 1, 3 d + 2)``, and then the reduced coordinates are
+    dof-major, component-minor.
+    """
+    mask = np.zeros(mass_full.shape[0], bool)
+    mask[free] = True
+    triples = mask.reshape(-1, 3)
+    empty = (np.zeros((1, 0), order="F"), np.zeros(0))
+    if free.size == 0 or not np.all(triples.all(axis=1) | ~triples.any(axis=1)):
+        return empty
+    dofs = 3 * np.flatnonzero(triples[:, 0])
+    m1 = mass_full[dofs][:, dofs]
+    if abs(sp.kron(m1, sp.eye(3)) - mff).max() != 0.0:   # a mass that is not M1 (x) I3
+        return empty
+    band, kd = _band(m1)
+    return _cholesky(band, kd)
 
 
 # ------------------------------------------------------------------ model evaluation
@@ -148,11 +212,13 @@ def _transport(vmax, ramp, t):  # pragma: no cover - jitted
     return 0.5 * vmax * (1.0 - math.cos(w * t)), 0.5 * vmax * w * math.sin(w * t)
 
 
-@numba.njit(cache=True)
-def _set_state(c, t, q, v):  # pragma: no cover - jitted
-    """Full ``x, xd`` (and prescribed value, rate, acceleration in ``c.pre``) from ``q, v``."""
+@numba.njit(cache=True, _nrt=False)
+def _set_kinematic(c, t, which):  # pragma: no cover - jitted
+    """Prescribed value, rate, acceleration (``c.pre``) and full state of the
+    kinematic coordinates ``c.kin[which]`` at `t`."""
     kp, pre = c.kinp, c.pre
-    for j in range(c.kin.size):
+    for jj in range(which.size):
+        j = which[jj]
         arg = kp[2, j] * t + kp[3, j]
         s = math.sin(arg)
         pre[0, j] = kp[0, j] + kp[1, j] * (s - kp[4, j])
@@ -160,33 +226,36 @@ def _set_state(c, t, q, v):  # pragma: no cover - jitted
         pre[2, j] = -kp[1, j] * kp[2, j] * kp[2, j] * s
         c.x[c.kin[j]] = pre[0, j]
         c.xd[c.kin[j]] = pre[1, j]
+
+
+@numba.njit(cache=True, _nrt=False)
+def _set_state(c, t, q, v):  # pragma: no cover - jitted
+    """Full ``x, xd`` (and the prescribed value, rate, acceleration in ``c.pre``) from
+    ``q, v``; the constant kinematic coordinates are already in place."""
+    _set_kinematic(c, t, c.mov)
     for i in range(c.free.size):
         c.x[c.free[i]] = q[i]
         c.xd[c.free[i]] = v[i]
 
 
-@numba.njit(cache=True)
-def _element_forces(c, t, jac, stiff, damp):  # pragma: no cover - jitted
-    """Element forces ``c.ef`` (and, with `jac`, the blocks) from ``c.x, c.xd``.
-
-    Internal + ALE inertia + follower tensions (added to the element that owns the
-    node). Returns ``(strain energy, dissipation)``.
-    """
-    ne = c.ef.shape[0]
+@numba.njit(cache=True, _nrt=False)
+def _gather(c):  # pragma: no cover - jitted
+    """Element coordinates ``c.e, c.ed`` from ``c.x, c.xd``; ``c.ef`` zeroed."""
     x, xd, e, ed, ef = c.x, c.xd, c.e, c.ed, c.ef
-    for el in range(ne):
+    for el in range(ef.shape[0]):
         for k in range(4):
             for i in range(3):
                 e[el, k, i] = x[6 * el + 3 * k + i]
                 ed[el, k, i] = xd[6 * el + 3 * k + i]
                 ef[el, 3 * k + i] = 0.0
-    if jac:
-        stiff[:] = 0.0
-        damp[:] = 0.0
-    fp = c.fp
-    speed, accel = _transport(fp[4], fp[5], t)
-    strain, diss = _kernel(e, ed, c.bn, c.bw, fp[0], fp[1], fp[2], fp[3], speed, jac, ef,
-                           stiff, damp)
+
+
+@numba.njit(cache=True, _nrt=False)
+def _inertia_and_followers(c, speed, accel, jac, stiff, damp):  # pragma: no cover - jitted
+    """Add the ALE inertia and the follower tensions (to the element that owns the
+    node) to ``c.ef`` and, with `jac`, to the blocks."""
+    ne = c.ef.shape[0]
+    x, e, ed, ef = c.x, c.e, c.ed, c.ef
     if speed != 0.0 or accel != 0.0:
         # G1, G2 are (4 x 4) scalar matrices times I3 (element_matrices): use the scalars
         g1, g2 = c.mats[1], c.mats[2]
@@ -217,10 +286,9 @@ def _element_forces(c, t, jac, stiff, damp):  # pragma: no cover - jitted
                 for m in range(3):
                     tt = x[j + i] * x[j + m] / (ns * ns)
                     stiff[el, off + i, off + 3 + m] += f * ((1.0 if i == m else 0.0) - tt) / ns
-    return strain, diss
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)
 def _assemble(c):  # pragma: no cover - jitted
     qf, ef = c.qf, c.ef
     for i in range(qf.size):
@@ -230,32 +298,38 @@ def _assemble(c):  # pragma: no cover - jitted
             qf[6 * el + r] += ef[el, r]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)
 def full_force(c, t, q, v):  # pragma: no cover - jitted
     """Full force ``c.qf`` at the state (``c.x``, ``c.xd`` hold the full state after)."""
     _set_state(c, t, q, v)
-    _element_forces(c, t, False, c.none, c.none)
+    _gather(c)
+    fp = c.fp
+    speed, accel = _transport(fp[4], fp[5], t)
+    _force_kernel(c.e, c.ed, c.bn, c.bw, fp[0], fp[1], fp[2], fp[3], speed, c.ef)
+    _inertia_and_followers(c, speed, accel, False, c.none, c.none)
     _assemble(c)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)
 def reduce_full(c, full, out):  # pragma: no cover - jitted
-    """``out = full[free] - M_fp xdd_p`` (the prescribed accelerations are in ``c.pre``)."""
+    """``out = full[free] - M_fp xdd_p`` (the prescribed accelerations are in ``c.pre``;
+    only the moving coordinates, the others have none)."""
+    mov, mfk, pre = c.mov, c.mfk, c.pre
     for i in range(c.free.size):
         s = full[c.free[i]]
-        for j in range(c.kin.size):
-            s -= c.mfk[i, j] * c.pre[2, j]
+        for jj in range(mov.size):
+            s -= mfk[i, mov[jj]] * pre[2, mov[jj]]
         out[i] = s
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)
 def reduced_force(c, t, q, v, out):  # pragma: no cover - jitted
     """Reduced generalised force ``Q_f - M_fp xdd_p(t)``, shape ``(n,)`` [N, N m]."""
     full_force(c, t, q, v)
     reduce_full(c, c.qf, out)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)
 def cholesky_solve(cb, dinv, b):  # pragma: no cover - jitted
     """Solve ``L L^T x = b`` in place; ``cb[i - j, j] = L[i, j]`` (scipy lower band form),
     ``dinv = 1 / cb[0]``."""
@@ -280,11 +354,50 @@ def cholesky_solve(cb, dinv, b):  # pragma: no cover - jitted
         b[i] = (s0 + s1) * dinv[i]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)
+def kronecker_solve(cb, dinv, b):  # pragma: no cover - jitted
+    """Solve ``(L L^T (x) I3) x = b`` in place: the three components of each scalar dof
+    (``b[3 d : 3 d + 3]``) share the scalar factor ``cb[i - j, j] = L[i, j]``,
+    ``dinv = 1 / cb[0]``."""
+    kd = cb.shape[0] - 1
+    n = dinv.size
+    for j in range(n):              # L y = b
+        d = dinv[j]
+        y0, y1, y2 = b[3 * j] * d, b[3 * j + 1] * d, b[3 * j + 2] * d
+        b[3 * j], b[3 * j + 1], b[3 * j + 2] = y0, y1, y2
+        for i in range(1, min(kd, n - 1 - j) + 1):
+            lij = cb[i, j]
+            r = 3 * (j + i)
+            b[r] -= lij * y0
+            b[r + 1] -= lij * y1
+            b[r + 2] -= lij * y2
+    for i in range(n - 1, -1, -1):  # L^T x = y
+        s0, s1, s2 = b[3 * i], b[3 * i + 1], b[3 * i + 2]
+        for k in range(1, min(kd, n - 1 - i) + 1):
+            lki = cb[k, i]
+            r = 3 * (i + k)
+            s0 -= lki * b[r]
+            s1 -= lki * b[r + 1]
+            s2 -= lki * b[r + 2]
+        d = dinv[i]
+        b[3 * i], b[3 * i + 1], b[3 * i + 2] = s0 * d, s1 * d, s2 * d
+
+
+@numba.njit(cache=True, _nrt=False)
+def mass_solve(c, b):  # pragma: no cover - jitted
+    """``b <- M_ff^-1 b`` in place: :func:`kronecker_solve` when the free set allows,
+    else :func:`cholesky_solve`."""
+    if c.kdinv.size:
+        kronecker_solve(c.kchol, c.kdinv, b)
+    else:
+        cholesky_solve(c.chol, c.dinv, b)
+
+
+@numba.njit(cache=True, _nrt=False)
 def accelerations(c, t, q, v, out):  # pragma: no cover - jitted
     """``qdd = M_ff^-1 (Q_f - M_fp xdd_p)`` into `out`."""
     reduced_force(c, t, q, v, out)
-    cholesky_solve(c.chol, c.dinv, out)
+    mass_solve(c, out)
 
 
 @numba.njit(cache=True)
@@ -303,10 +416,16 @@ def band_matvec(mb, x, out):  # pragma: no cover - jitted
 def jacobian_blocks(c, t, q, v, stiff, damp):  # pragma: no cover - jitted
     """Element blocks ``dQ/dx``, ``dQ/dxd`` ``(n_e, 12, 12)`` (internal, ALE, follower)."""
     _set_state(c, t, q, v)
-    _element_forces(c, t, True, stiff, damp)
+    _gather(c)
+    stiff[:] = 0.0
+    damp[:] = 0.0
+    fp = c.fp
+    speed, accel = _transport(fp[4], fp[5], t)
+    _kernel(c.e, c.ed, c.bn, c.bw, fp[0], fp[1], fp[2], fp[3], speed, True, c.ef, stiff, damp)
+    _inertia_and_followers(c, speed, accel, True, stiff, damp)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)
 def assemble_iteration_band(c, stiff, damp, cm, ck, cd, ab, kl, ku):  # pragma: no cover - jitted
     """``ab <- sum_e  cm (x) M_e - ck (x) K_e - cd (x) D_e`` on the reduced coordinates.
 

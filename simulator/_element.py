@@ -326,7 +326,7 @@ def internal_forces_numpy(e: np.ndarray, ed: np.ndarray, basis: Basis, *, ea: fl
     return InternalForces(force, stiff.reshape(ne, 12, 12), damp.reshape(ne, 12, 12), strain, diss)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)   # allocates nothing: no reference counting (_core_kernels)
 def _force_kernel(e, ed, n, w, ea, ei, da, db, speed, force):  # pragma: no cover - jitted
     """Forces only (no tangents), in scalar registers: the hot path of every integrator.
 
@@ -336,50 +336,69 @@ def _force_kernel(e, ed, n, w, ea, ei, da, db, speed, force):  # pragma: no cove
 
         kappadot = f (u1 x b + a x u2) + c (f_a . u1) + a (kappa . u1) / |a|^2
         F_a = -(f b x M + f_a (c . M) + kappa (a . M) / |a|^2) - N a,   F_b = -f M x a
+
+    The rates only enter through the Kelvin--Voigt terms: without damping
+    (``da = db = 0``) ``u1, u2`` are not formed at all, and without bending damping
+    (``db = 0``) neither ``u2`` nor ``kappadot`` (exactly the terms that would be
+    multiplied by zero; the transport speed then has no effect here either).
     """
     ne = e.shape[0]
     ng = w.shape[0]
     p = _P
+    rates = da != 0.0 or db != 0.0
+    bending = db != 0.0
     strain = 0.0
     diss = 0.0
     for el in range(ne):
         for g in range(ng):
             a0 = a1 = a2 = b0 = b1 = b2 = 0.0
-            u0 = u1 = u2 = s0 = s1 = s2 = 0.0
             for k in range(4):
-                n1, n2, n3 = n[1, g, k], n[2, g, k], n[3, g, k]
+                n1, n2 = n[1, g, k], n[2, g, k]
                 x0, x1, x2 = e[el, k, 0], e[el, k, 1], e[el, k, 2]
-                d0, d1, d2 = ed[el, k, 0], ed[el, k, 1], ed[el, k, 2]
                 a0 += n1 * x0
                 a1 += n1 * x1
                 a2 += n1 * x2
                 b0 += n2 * x0
                 b1 += n2 * x1
                 b2 += n2 * x2
-                u0 += n1 * d0
-                u1 += n1 * d1
-                u2 += n1 * d2
-                s0 += n2 * d0 + speed * n3 * x0
-                s1 += n2 * d1 + speed * n3 * x1
-                s2 += n2 * d2 + speed * n3 * x2
-            u0 += speed * b0
-            u1 += speed * b1
-            u2 += speed * b2
             aa = a0 * a0 + a1 * a1 + a2 * a2
             eps = 0.5 * (aa - 1.0)
-            epsd = a0 * u0 + a1 * u1 + a2 * u2
-            nax = ea * eps + da * epsd
+            nax = ea * eps
             c0, c1, c2 = a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
             inv = 1.0 / aa
             f = inv if p == -1.0 else aa ** p            # _P = -1: no pow call
             fs = 2.0 * p * f * inv                       # f_a = fs a
             k0, k1, k2 = c0 * f, c1 * f, c2 * f
-            fu = fs * (a0 * u0 + a1 * u1 + a2 * u2)      # f_a . u1
-            ku = (k0 * u0 + k1 * u1 + k2 * u2) * inv     # kappa . u1 / |a|^2
-            kd0 = f * (u1 * b2 - u2 * b1 + a1 * s2 - a2 * s1) + c0 * fu + a0 * ku
-            kd1 = f * (u2 * b0 - u0 * b2 + a2 * s0 - a0 * s2) + c1 * fu + a1 * ku
-            kd2 = f * (u0 * b1 - u1 * b0 + a0 * s1 - a1 * s0) + c2 * fu + a2 * ku
-            m0, m1, m2 = ei * k0 + db * kd0, ei * k1 + db * kd1, ei * k2 + db * kd2
+            m0, m1, m2 = ei * k0, ei * k1, ei * k2
+            if rates:
+                u0 = u1 = u2 = 0.0
+                for k in range(4):
+                    n1 = n[1, g, k]
+                    u0 += n1 * ed[el, k, 0]
+                    u1 += n1 * ed[el, k, 1]
+                    u2 += n1 * ed[el, k, 2]
+                u0 += speed * b0
+                u1 += speed * b1
+                u2 += speed * b2
+                epsd = a0 * u0 + a1 * u1 + a2 * u2
+                nax += da * epsd
+                diss += w[g] * da * epsd * epsd
+                if bending:
+                    s0 = s1 = s2 = 0.0
+                    for k in range(4):
+                        n2, n3 = n[2, g, k], speed * n[3, g, k]
+                        s0 += n2 * ed[el, k, 0] + n3 * e[el, k, 0]
+                        s1 += n2 * ed[el, k, 1] + n3 * e[el, k, 1]
+                        s2 += n2 * ed[el, k, 2] + n3 * e[el, k, 2]
+                    fu = fs * epsd                               # f_a . u1
+                    ku = (k0 * u0 + k1 * u1 + k2 * u2) * inv     # kappa . u1 / |a|^2
+                    kd0 = f * (u1 * b2 - u2 * b1 + a1 * s2 - a2 * s1) + c0 * fu + a0 * ku
+                    kd1 = f * (u2 * b0 - u0 * b2 + a2 * s0 - a0 * s2) + c1 * fu + a1 * ku
+                    kd2 = f * (u0 * b1 - u1 * b0 + a0 * s1 - a1 * s0) + c2 * fu + a2 * ku
+                    m0 += db * kd0
+                    m1 += db * kd1
+                    m2 += db * kd2
+                    diss += w[g] * db * (kd0 * kd0 + kd1 * kd1 + kd2 * kd2)
             cm = fs * (c0 * m0 + c1 * m1 + c2 * m2)
             am = (a0 * m0 + a1 * m1 + a2 * m2) * inv
             fa0 = -(f * (b1 * m2 - b2 * m1) + a0 * cm + k0 * am) - nax * a0
@@ -395,7 +414,6 @@ def _force_kernel(e, ed, n, w, ea, ei, da, db, speed, force):  # pragma: no cove
                 force[el, 3 * k + 1] += w1 * fa1 + w2 * fb1
                 force[el, 3 * k + 2] += w1 * fa2 + w2 * fb2
             strain += wg * 0.5 * (ea * eps * eps + ei * (k0 * k0 + k1 * k1 + k2 * k2))
-            diss += wg * (da * epsd * epsd + db * (kd0 * kd0 + kd1 * kd1 + kd2 * kd2))
     return strain, diss
 
 

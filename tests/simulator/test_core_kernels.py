@@ -2,6 +2,10 @@
 
 Tolerances: the compiled force and accelerations sum the same terms in another
 order, so they agree with the Python path to ~1e-14 relative (asserted 1e-12);
+the mass solves (Kronecker and general banded Cholesky) against a dense LU solve
+of ``M_ff`` to 1e-12 of the largest entry (``M_ff`` is well conditioned here,
+~1e3); the constant-restraint fast path against the general per-call path of the
+same core exactly (adding zero prescribed accelerations changes no bit);
 Jacobians against central differences (h = 1e-7) to 2e-6 of the largest entry
 (the differencing error); band LU and solves against LAPACK to 1e-12; whole
 compiled runs against the Python path of the same integrator to 1e-9 relative
@@ -14,8 +18,9 @@ import scipy.linalg as sla
 from scipy.linalg.lapack import dgbtrf, dgbtrs
 
 from simulator import IntegratorOptions, simulate
-from simulator._core_kernels import (assemble_iteration_band, band_lu, band_matvec, band_solve,
-                                     cholesky_solve, jacobian_blocks, newton_verdict)
+from simulator._core_kernels import (accelerations, assemble_iteration_band, band_lu, band_matvec,
+                                     band_solve, cholesky_solve, jacobian_blocks, mass_solve,
+                                     newton_verdict, reduced_force)
 from simulator._loads import EndTension, Gravity, HarmonicMotion, Restraint, TransportSpeed
 from simulator._model import FilamentModel
 from simulator._system import ForceComponent
@@ -83,6 +88,46 @@ def test_python_components_still_add_through_the_contract():
     np.testing.assert_allclose(m.force(0.01, q, v), ref, rtol=0, atol=1e-12 * abs(ref).max())
     np.testing.assert_allclose(m.accelerations(0.01, q, v), m._solver.solve(ref), rtol=1e-12,
                                atol=1e-12)
+
+
+@pytest.mark.parametrize("restraints, kronecker", [
+    ([Restraint(0, (0, 1, 2)), Restraint(5, (3, 4, 5))], True),   # whole triples only
+    ([Restraint(0, (1,))], False),                                 # only node 1's y: general
+])
+def test_mass_solve_matches_a_dense_solve_of_the_free_mass(restraints, kronecker):
+    rng = np.random.default_rng(11)
+    ref_model = _model(rng)
+    m = FilamentModel(ref_model.positions(ref_model.x0), ref_model.slopes(ref_model.x0),
+                      element_length_m=0.2, rho_a_kg_m=0.05, ea_N=200.0, ei_N_m2=1e-3,
+                      gravity=Gravity((0.0, 0.0, -9.81)), restraints=restraints)
+    core = m.compiled_core()
+    assert (core.data.kdinv.size > 0) == kronecker
+    dense = m.mass.toarray()
+    b = rng.normal(size=m.n)
+    ref = np.linalg.solve(dense, b)
+    x = b.copy()
+    mass_solve(core.data, x)
+    np.testing.assert_allclose(x, ref, rtol=0, atol=1e-12 * abs(ref).max())
+    q, v = _state(m, rng)
+    acc = np.linalg.solve(dense, _python_force(m, 0.0, q, v))
+    np.testing.assert_allclose(m.accelerations(0.0, q, v), acc, rtol=0, atol=1e-12 * abs(acc).max())
+
+
+def test_constant_restraints_set_once_give_the_numbers_of_the_general_path():
+    rng = np.random.default_rng(12)
+    m = _model(rng)              # node 5 restrained (kin 0..2), node 0 moving in x, z (kin 3, 4)
+    fast = m.compiled_core().data
+    np.testing.assert_array_equal(fast.mov, [3, 4])
+    general = fast._replace(mov=np.arange(fast.kin.size))   # every kinematic coordinate per call
+    q, v = _state(m, rng)
+    for t in (0.0, 0.013):
+        got = [np.empty(m.n) for _ in range(4)]
+        reduced_force(fast, t, q, v, got[0])
+        accelerations(fast, t, q, v, got[1])
+        reduced_force(general, t, q, v, got[2])
+        accelerations(general, t, q, v, got[3])
+        np.testing.assert_array_equal(got[0], got[2])
+        np.testing.assert_array_equal(got[1], got[3])
 
 
 def _band_to_dense(ab, kl, ku, n):

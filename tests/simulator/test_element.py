@@ -155,3 +155,23 @@ def test_compiled_kernel_matches_numpy_twin(speed, jac):
         np.testing.assert_allclose(got.damping, ref.damping, rtol=0, atol=1e-13 * abs(ref.damping).max())
     else:
         assert got.stiffness is None and got.damping is None
+
+
+@pytest.mark.parametrize("d_axial, d_bending, speed", [
+    (0.0, 0.0, 0.0), (0.0, 0.0, 2.3), (0.3, 0.0, 0.0), (0.3, 0.0, 2.3), (0.0, 0.2, 2.3)])
+def test_force_kernel_without_damping_terms_matches_the_general_kernel(d_axial, d_bending, speed):
+    """The force-only kernel skips the rates the damping does not use; the tangent
+    kernel (which always forms them) and the NumPy twin give the same forces."""
+    from simulator._element import internal_forces as compiled
+    rng = np.random.default_rng(10)
+    e, ed = _random_elements(rng, ne=5)
+    b = make_basis(L_EL)
+    kw = dict(KW, d_axial=d_axial, d_bending=d_bending, speed=speed)
+    branch = compiled(e, ed, b, **kw)
+    general = compiled(e, ed, b, jacobians=True, **kw)
+    twin = internal_forces(e, ed, b, **kw)
+    for ref in (general, twin):
+        np.testing.assert_allclose(branch.force, ref.force, rtol=0, atol=1e-12 * abs(ref.force).max())
+        assert branch.strain_energy == pytest.approx(ref.strain_energy, rel=1e-12)
+        assert branch.dissipation == pytest.approx(ref.dissipation, rel=1e-12, abs=0.0)
+    assert (branch.dissipation == 0.0) == (d_axial == d_bending == 0.0)
