@@ -900,3 +900,319 @@ def _order_along(x, y, nx, ny, px, py, band_px, sin_max, link_px, cos_max, min_p
             joins[r - 1, 1] = 1.0 if turn_ok else 0.0
             joins[r - 1, 2], joins[r - 1, 3], joins[r - 1, 4], joins[r - 1, 5] = ax, ay, bx, by
     return 0, idx, joins
+
+
+# -- ridge points in the band around a predicted curve (twin: whole-frame _ridge._points) ---
+
+@numba.njit(cache=True, inline="always")
+def _reflect(i, n):  # pragma: no cover - jitted
+    """Index `i` reflected into ``0..n-1`` as OpenCV's ``BORDER_REFLECT`` (``cba|abc``)."""
+    while i < 0 or i >= n:
+        i = -i - 1 if i < 0 else 2 * n - i - 1
+    return i
+
+
+@numba.njit(cache=True)
+def _band_spans(vx, vy, radii, h, w):  # pragma: no cover - jitted
+    """Per band and image row, the column interval of the pixels within ``radii[q]`` of a vertex.
+
+    Band ``q`` is the union of the discs about the vertices, taken row by
+    row from its first to its last column (where a row crosses the curve
+    twice, the columns between are included: a superset). A pixel of band
+    ``q`` has all pixels up to ``radii[p] - radii[q]`` away in band ``p``.
+    Rows beyond the image are folded back in (``BORDER_REFLECT``), so that
+    a vertical filter pass over a band reads only rows of the wider band.
+
+    Returns
+    -------
+    lo, hi : int64 arrays (len(radii), h)
+        First and last column (inclusive); ``lo > hi`` for an empty row.
+    """
+    nb = radii.shape[0]
+    lo = np.full((nb, h), w, dtype=np.int64)
+    hi = np.full((nb, h), -1, dtype=np.int64)
+    big = radii.max()
+    for k in range(vx.shape[0]):
+        cx, cy = vx[k], vy[k]
+        for y in range(int(math.ceil(cy - big)), int(math.floor(cy + big)) + 1):
+            if y < -h or y >= 2 * h:
+                continue
+            yy = y if 0 <= y < h else (-y - 1 if y < 0 else 2 * h - y - 1)
+            dy2 = (y - cy) * (y - cy)
+            for q in range(nb):
+                rq2 = radii[q] * radii[q]
+                if dy2 <= rq2:
+                    half = math.sqrt(rq2 - dy2)
+                    lo[q, yy] = min(lo[q, yy], max(int(math.ceil(cx - half)), 0))
+                    hi[q, yy] = max(hi[q, yy], min(int(math.floor(cx + half)), w - 1))
+    return lo, hi
+
+
+@numba.njit(cache=True)
+def _copy_spans(img, lo, hi, rad, out):  # pragma: no cover - jitted
+    """``out = float32(img)`` on the rows' intervals grown by `rad` columns (inside the image)."""
+    w = img.shape[1]
+    for y in range(img.shape[0]):
+        for x in range(max(lo[y] - rad, 0), min(hi[y] + rad, w - 1) + 1):
+            out[y, x] = img[y, x]
+
+
+@numba.njit(cache=True)
+def _row_pass(src, lo, hi, k, out, buf):  # pragma: no cover - jitted
+    """Horizontal correlation of the rows' intervals with kernel `k` (reflected at the border).
+
+    `src` (h, w) float32, valid on the intervals grown by R columns; `lo, hi`
+    (h,) inclusive columns per row; `k` (2R+1,) float32; `out` (h, w)
+    float32, written on the intervals only; `buf` float32 scratch of at
+    least ``w + 2R``.
+    """
+    h, w = src.shape
+    rad = k.shape[0] // 2
+    for y in range(h):
+        a, b = lo[y], hi[y]
+        if a > b:
+            continue
+        n = b - a + 1
+        if a >= rad and b + rad < w:
+            row = src[y, a - rad:b + rad + 1]
+        else:
+            for i in range(n + 2 * rad):
+                buf[i] = src[y, _reflect(a - rad + i, w)]
+            row = buf[:n + 2 * rad]
+        o = out[y, a:b + 1]
+        o[:] = 0.0
+        for t in range(2 * rad + 1):
+            kt = k[t]
+            for x in range(n):
+                o[x] += kt * row[x + t]
+
+
+@numba.njit(cache=True)
+def _col_row(hq, k, y, a, b, out):  # pragma: no cover - jitted
+    """Vertical correlation of the row-filtered `hq` with `k` at row `y`, columns ``a..b``, into `out`."""
+    h = hq.shape[0]
+    rad = k.shape[0] // 2
+    n = b - a + 1
+    o = out[:n]
+    o[:] = 0.0
+    for t in range(2 * rad + 1):
+        kt = k[t]
+        src = hq[_reflect(y - rad + t, h), a:b + 1]
+        for x in range(n):
+            o[x] += kt * src[x]
+
+
+@numba.njit(cache=True, inline="always")
+def _col_at(hq, k, y, x):  # pragma: no cover - jitted
+    """Vertical correlation of the row-filtered `hq` with kernel `k` at pixel (y, x)."""
+    h = hq.shape[0]
+    rad = k.shape[0] // 2
+    s = np.float32(0.0)
+    if rad <= y < h - rad:
+        for t in range(2 * rad + 1):
+            s += k[t] * hq[y - rad + t, x]
+    else:
+        for t in range(2 * rad + 1):
+            s += k[t] * hq[_reflect(y - rad + t, h), x]
+    return s
+
+
+@numba.njit(cache=True, inline="always")
+def _bilinear_at(r, x, y):  # pragma: no cover - jitted
+    """Bilinear sample of `r` at a float position (clamped), as ``tracking._ridge._bilinear``."""
+    h, w = r.shape
+    x = min(max(x, 0.0), w - 1.000001)
+    y = min(max(y, 0.0), h - 1.000001)
+    x0, y0 = int(x), int(y)
+    fx, fy = x - x0, y - y0
+    return ((r[y0, x0] * (1 - fx) + r[y0, x0 + 1] * fx) * (1 - fy)
+            + (r[y0 + 1, x0] * (1 - fx) + r[y0 + 1, x0 + 1] * fx) * fy)
+
+
+@numba.njit(cache=True)
+def _band_ridges(img, vx, vy, band_px, reach, k0, k1, k2, sign, thr_noise, thr_floor, mask, mx0,
+                 my0, edge, s2, ftab, ztab, scratch, owner):  # pragma: no cover - jitted
+    """Steger line points of the pixels within `band_px` of a polyline, in one pass.
+
+    Compiled twin of the whole-image detector ``tracking._ridge._points``
+    restricted to those pixels (the reference in the tests): the same
+    pixel-integrated kernels (row pass, then column pass, reflected at the
+    image border, float32) evaluated only on per-row intervals around the
+    polyline, the same eigenvalue test, Steger step, contrast and width from
+    the smoothed image ``r`` (bilinear, sampled at ``+-reach`` along the
+    normal), Taylor-residual correction, inside test and removal of
+    duplicates on pixel-boundary ties. Pixels farther than `band_px` (plus
+    rounding of the intervals) are not examined; points are in row-major
+    pixel order as in the reference.
+
+    Parameters
+    ----------
+    img : 2-D array (h, w), any real dtype
+        The image, counts.
+    vx, vy : float64 arrays of shape (m,)
+        Polyline vertices, px; every pixel within `band_px` of the polyline
+        must lie within `band_px` of a vertex.
+    band_px : float
+        Half width of the band of examined pixels, px.
+    reach : float
+        Background sampling distance along the normal, px.
+    k0, k1, k2 : float32 arrays (2R+1,)
+        The kernels of ``tracking._ridge.integrated_kernels``.
+    sign : float
+        +1 bright, -1 dark line.
+    thr_noise, thr_floor : float
+        Threshold on ``-lambda``: ``max(thr_noise, thr_floor * max|img|)``
+        with the maximum over the row-filtered pixels.
+    mask : bool array (mh, mw), or (0, 0)
+        Rejected pixels of the region with its pixel (0, 0) at image pixel
+        ``(mx0, my0)``; pixels outside it are not masked.
+    edge : int
+        No points within `edge` px of the image border.
+    s2 : float
+        ``sigma^2 + psf^2 + 1/6``, px^2.
+    ftab, ztab : float64 arrays
+        Width table ``f(z)`` (increasing) and ``z``.
+    scratch : float32 array (5, h, w)
+        The image as float32, its row passes with ``k0, k1, k2`` and ``r``
+        (written on the band's intervals only).
+    owner : int64 array (h, w)
+        Scratch, all -1 on entry and on return.
+
+    Returns
+    -------
+    pts : float64 array (7, n)
+        Rows ``x, y, nx, ny, width, strength, response``.
+    thr : float
+        The threshold used.
+    """
+    h, w = img.shape
+    imf, h0, h1, h2, r = scratch[0], scratch[1], scratch[2], scratch[3], scratch[4]
+    rad = k0.shape[0] // 2
+    grow = int(math.ceil(reach + 2.5))  # background samples and their bilinear corners
+    # bands: examined pixels; row passes of k1, k2 (their column reach); r (the
+    # background samples and their bilinear corners); the row pass of k0 (r's reach)
+    lo, hi = _band_spans(vx, vy, np.array([band_px, band_px + rad, band_px + grow,
+                                           band_px + grow + rad]), h, w)
+    buf = np.empty(w + 2 * rad + 2, dtype=np.float32)
+    _copy_spans(img, lo[3], hi[3], rad, imf)
+    _row_pass(imf, lo[3], hi[3], k0, h0, buf)
+    _row_pass(imf, lo[1], hi[1], k1, h1, buf)
+    _row_pass(imf, lo[1], hi[1], k2, h2, buf)
+    for y in range(h):
+        if lo[2, y] <= hi[2, y]:
+            _col_row(h0, k0, y, lo[2, y], hi[2, y], buf)
+            r[y, lo[2, y]:hi[2, y] + 1] = buf[:hi[2, y] - lo[2, y] + 1]
+    big = 0.0
+    for y in range(h):
+        for x in range(lo[1, y], hi[1, y] + 1):
+            big = max(big, abs(imf[y, x]))
+    thr = max(thr_noise, thr_floor * big)
+    sg = np.float32(sign)
+    half = np.float32(0.5)
+    neg_thr = np.float32(-thr)
+    use_mask = mask.shape[0] > 0
+    ra, rb, rcc = np.empty(w, np.float32), np.empty(w, np.float32), np.empty(w, np.float32)
+    cap = 1024
+    raw = np.empty((9, cap))  # iy, ix, nx, ny, lam, z, contrast, px, py
+    n = 0
+    for i in range(edge, h - edge):
+        xa, xb = max(lo[0, i], edge), min(hi[0, i], w - 1 - edge)
+        if xa > xb:
+            continue
+        _col_row(h2, k0, i, xa, xb, ra)  # rxx
+        _col_row(h1, k1, i, xa, xb, rb)  # rxy
+        _col_row(h0, k2, i, xa, xb, rcc)  # ryy
+        for x in range(xa, xb + 1):
+            a, b, c = sg * ra[x - xa], sg * rb[x - xa], sg * rcc[x - xa]
+            hd = half * (a - c)
+            lam = half * (a + c) - np.float32(math.sqrt(hd * hd + b * b))
+            if not lam < neg_thr:
+                continue
+            if use_mask and 0 <= i - my0 < mask.shape[0] and 0 <= x - mx0 < mask.shape[1] \
+                    and mask[i - my0, x - mx0]:
+                continue
+            phi = half * np.float32(math.atan2(np.float32(2.0) * b, a - c))
+            nx = -np.float32(math.sin(phi))
+            ny = np.float32(math.cos(phi))
+            rx = sg * _col_at(h1, k0, i, x)
+            ry = sg * _col_at(h0, k1, i, x)
+            t = -(rx * nx + ry * ny) / lam
+            if not abs(t) <= 1.0:
+                continue
+            # contrast of the bar above the background, from r (negated for a dark line)
+            x0, y0 = x + float(t * nx), i + float(t * ny)  # float32 products, as the twin
+            fnx, fny = float(nx), float(ny)
+            centre = sign * _bilinear_at(r, x0, y0)
+            bg = 0.5 * (sign * _bilinear_at(r, x0 + reach * fnx, y0 + reach * fny)
+                        + sign * _bilinear_at(r, x0 - reach * fnx, y0 - reach * fny))
+            contrast = centre - bg
+            ratio = float(lam * np.float32(s2)) / contrast if contrast > 0 else -1.0
+            z = _interp(min(max(ratio, ftab[0]), ftab[ftab.shape[0] - 1]), ftab, ztab)
+            tc = float(t) - (3.0 - z * z) / (3.0 * s2) * float(t * t * t)
+            px, py = tc * fnx, tc * fny
+            if not (abs(px) <= 0.55 and abs(py) <= 0.55):
+                continue
+            if n == cap:
+                cap *= 2
+                grown = np.empty((9, cap))
+                grown[:, :n] = raw[:, :n]
+                raw = grown
+            raw[0, n], raw[1, n], raw[2, n], raw[3, n] = i, x, fnx, fny
+            raw[4, n], raw[5, n], raw[6, n], raw[7, n], raw[8, n] = lam, z, contrast, px, py
+            n += 1
+    keep = _tie_duplicates(raw, n, owner)
+    s = math.sqrt(s2)
+    m = 0
+    for k in range(n):
+        m += keep[k]
+    pts = np.empty((7, m))
+    m = 0
+    for k in range(n):
+        if keep[k]:
+            z = raw[5, k]
+            pts[0, m] = raw[1, k] + raw[7, k]
+            pts[1, m] = raw[0, k] + raw[8, k]
+            pts[2, m], pts[3, m] = raw[2, k], raw[3, k]
+            pts[4, m] = 2.0 * z * s
+            pts[5, m] = max(raw[6, k], 0.0) / math.erf(z / math.sqrt(2.0))
+            pts[6, m] = -raw[4, k]
+            m += 1
+    return pts, thr
+
+
+@numba.njit(cache=True)
+def _tie_duplicates(raw, n, owner):  # pragma: no cover - jitted
+    """Which points to keep: of two within 0.2 px, the one farther outside its pixel goes.
+
+    As the reference (pairs within 0.2 px, the point with the larger offset
+    ``max(|px|, |py|)`` of each pair -- the later one on a tie -- is dropped
+    when it lies more than 0.5 px from its pixel centre); such pairs are in
+    neighbouring pixels, found through `owner` (pixel -> point, reset to -1).
+    """
+    keep = np.ones(n, dtype=np.bool_)
+    for k in range(n):
+        owner[int(raw[0, k]), int(raw[1, k])] = k
+    hh, ww = owner.shape
+    for k in range(n):
+        off_k = max(abs(raw[7, k]), abs(raw[8, k]))
+        if off_k <= 0.5:
+            continue
+        iy, ix = int(raw[0, k]), int(raw[1, k])
+        xk, yk = ix + raw[7, k], iy + raw[8, k]
+        for dy in range(-1, 2):
+            for dx in range(-1, 2):
+                yy, xx = iy + dy, ix + dx
+                if (dy == 0 and dx == 0) or not (0 <= yy < hh and 0 <= xx < ww):
+                    continue
+                j = owner[yy, xx]
+                if j < 0:
+                    continue
+                if math.hypot(xx + raw[7, j] - xk, yy + raw[8, j] - yk) > 0.2:
+                    continue
+                off_j = max(abs(raw[7, j]), abs(raw[8, j]))
+                # the pair (min, max): its dropped member is the larger offset, else the later
+                if off_k > off_j or (off_k == off_j and k > j):
+                    keep[k] = False
+    for k in range(n):
+        owner[int(raw[0, k]), int(raw[1, k])] = -1
+    return keep

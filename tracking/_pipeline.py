@@ -368,39 +368,18 @@ class _FrameTracker:
         return poses, line
 
     # filament ------------------------------------------------------------------------
-    def _boxes(self) -> list[tuple[int, int, int, int]]:
-        """Regions to search: bands around the previous centreline, else the ROI."""
-        x0, y0, w, h = self.roi
-        full = [(x0, y0, x0 + w, y0 + h)]
+    def _search_whole(self) -> bool:
+        """Whether to search the whole ROI (else the band around the previous centreline)."""
         self.since_full += 1
         # search everything when there is nothing to follow, when the filament
         # followed has lost a piece (a tenth of its length, or an end inside
         # the view), and every REFRESH_FRAMES frames
-        if (not self.o.predict or self.prev is None or self.prev.s[-1] < 0.9 * self.full_len
-                or self.since_full >= REFRESH_FRAMES or not self._ends_at_border()):
+        self.searched_full = (not self.o.predict or self.prev is None
+                              or self.prev.s[-1] < 0.9 * self.full_len
+                              or self.since_full >= REFRESH_FRAMES or not self._ends_at_border())
+        if self.searched_full:
             self.since_full = 0
-            self.searched_full = True
-            return full
-        self.searched_full = False
-        m = self.o.roi_margin_px + self.pad
-        xs, ys = self.prev.x, self.prev.y
-        step = max(int(48 // self.o.link.station_px), 2)
-        boxes = []
-        for k in range(0, xs.size - 1, step):
-            sx, sy = xs[k:k + step + 1], ys[k:k + step + 1]
-            bx0 = max(int(math.floor(sx.min() - m)), x0)
-            by0 = max(int(math.floor(sy.min() - m)), y0)
-            bx1 = min(int(math.ceil(sx.max() + m)) + 1, x0 + w)
-            by1 = min(int(math.ceil(sy.max() + m)) + 1, y0 + h)
-            if bx1 - bx0 > 2 * self.pad and by1 - by0 > 2 * self.pad:
-                boxes.append((bx0, by0, bx1, by1))
-        # one box when it costs little more than the pieces (fewer filter calls)
-        if boxes:
-            ux0, uy0 = min(b[0] for b in boxes), min(b[1] for b in boxes)
-            ux1, uy1 = max(b[2] for b in boxes), max(b[3] for b in boxes)
-            if (ux1 - ux0) * (uy1 - uy0) <= 1.5 * sum((b[2] - b[0]) * (b[3] - b[1]) for b in boxes):
-                return [(ux0, uy0, ux1, uy1)]
-        return boxes or full
+        return self.searched_full
 
     def _ends_at_border(self) -> bool:
         """Whether both ends of the followed filament lie near the ROI border.
@@ -417,20 +396,27 @@ class _FrameTracker:
         return True
 
     def _points(self, image: np.ndarray, mask: Callable) -> RidgePoints:
-        parts = []
+        """Line points of the ROI, or of the band of ``roi_margin_px`` around the previous curve.
+
+        The band's pixels (and the duplicates' partners next to them, 2.5 px
+        more) are searched by :meth:`tracking._ridge.RidgeDetector.band`:
+        the whole-ROI detector's points there.
+        """
         if not self.noise_sigma:  # once per chunk, from its first frame that has noise
             self.noise_sigma = noise_sigma(image) or None
-        for bx0, by0, bx1, by1 in self._boxes():
-            sub = image[by0:by1, bx0:bx1]
-            pts = self.detector(sub, mask=mask((bx0, by0, bx1, by1)), noise_sigma=self.noise_sigma)
-            parts.append(pts.shifted(bx0, by0))
-        pts = RidgePoints.concatenate(parts, polarity=self.detector.polarity, sigma=self.sigma,
-                                      threshold=parts[0].threshold if parts else 0.0)
-        if len(parts) > 1 and len(pts):  # overlapping boxes: one point per pixel
-            key = np.rint(pts.x).astype(np.int64) * 1_000_003 + np.rint(pts.y).astype(np.int64)
-            _, first = np.unique(key, return_index=True)
-            pts = pts.subset(np.sort(first))
-        return pts
+        x0, y0, w, h = self.roi
+        sub = image[y0:y0 + h, x0:x0 + w]
+
+        def region(box: tuple[int, int, int, int]) -> np.ndarray | None:
+            return mask((box[0] + x0, box[1] + y0, box[2] + x0, box[3] + y0))
+
+        if self._search_whole():
+            pts = self.detector(sub, mask=region((0, 0, w, h)), noise_sigma=self.noise_sigma)
+        else:
+            pts = self.detector.band(sub, self.prev.x - x0, self.prev.y - y0,
+                                     band_px=self.o.roi_margin_px + 2.5, mask_of=region,
+                                     noise_sigma=self.noise_sigma)
+        return pts.shifted(x0, y0) if x0 or y0 else pts
 
     def _hidden(self, active: list) -> Callable[[np.ndarray, np.ndarray], bool]:
         """Whether a straight join runs (80 % of it) within the masked band of a blade edge."""

@@ -33,7 +33,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import ClassVar, Mapping
+from typing import Callable, ClassVar, Mapping
 
 import cv2
 import numpy as np
@@ -42,7 +42,7 @@ from scipy.special import ndtr
 
 from filwind import UserError
 
-from ._kernels import _steger_candidates
+from ._kernels import _band_ridges, _steger_candidates
 
 __all__ = [
     "RidgePoints", "RidgeDetector", "StegerDetector", "DETECTORS",
@@ -539,6 +539,46 @@ class RidgeDetector:
                  noise_sigma: float | None = None) -> RidgePoints:
         raise NotImplementedError
 
+    def band(self, image: np.ndarray, prior_x: np.ndarray, prior_y: np.ndarray, *,
+             band_px: float, mask_of: Callable[[tuple[int, int, int, int]], np.ndarray | None],
+             noise_sigma: float | None = None) -> RidgePoints:
+        """Line points near a predicted curve: at least those of the pixels within `band_px` of it.
+
+        This default searches the curve's bounding box grown by `band_px`
+        and the kernel reach (a detector may examine fewer pixels).
+
+        Parameters
+        ----------
+        image : ndarray, shape (h, w)
+            Grey values, counts.
+        prior_x, prior_y : ndarray, shape (m,)
+            The predicted curve (ordered vertices), image px.
+        band_px : float
+            Half width of the band, px.
+        mask_of : callable ``(x0, y0, x1, y1) -> ndarray of bool or None``
+            The rejected pixels of an image region (shape ``(y1 - y0, x1 - x0)``).
+        noise_sigma : float, optional
+            As for :meth:`__call__`.
+
+        Returns
+        -------
+        RidgePoints
+            Image coordinates.
+        """
+        box = _band_box(prior_x, prior_y, band_px + math.ceil(4.0 * self.sigma) + 2, image.shape)
+        x0, y0, x1, y1 = box
+        pts = self(image[y0:y1, x0:x1], mask=mask_of(box), noise_sigma=noise_sigma)
+        return pts.shifted(x0, y0)
+
+
+def _band_box(x: np.ndarray, y: np.ndarray, margin_px: float, shape: tuple[int, int]
+             ) -> tuple[int, int, int, int]:
+    """Pixel box ``(x0, y0, x1, y1)`` (end exclusive) of points grown by `margin_px`, in `shape`."""
+    return (max(int(math.floor(float(x.min()) - margin_px)), 0),
+            max(int(math.floor(float(y.min()) - margin_px)), 0),
+            min(int(math.ceil(float(x.max()) + margin_px)) + 1, shape[1]),
+            min(int(math.ceil(float(y.max()) + margin_px)) + 1, shape[0]))
+
 
 class StegerDetector(RidgeDetector):
     """Steger's detector with pixel-integrated kernels (:func:`detect_ridges`)."""
@@ -550,6 +590,66 @@ class StegerDetector(RidgeDetector):
         return detect_ridges(image, sigma=self.sigma, polarity=self.polarity,
                              threshold=self.threshold, noise_sigma=noise_sigma,
                              psf_px=self.psf_px, width_px=self.width_px, mask=mask)
+
+    def band(self, image: np.ndarray, prior_x: np.ndarray, prior_y: np.ndarray, *,
+             band_px: float, mask_of: Callable[[tuple[int, int, int, int]], np.ndarray | None],
+             noise_sigma: float | None = None) -> RidgePoints:
+        """The points of :meth:`__call__` on the whole image, at the pixels near the curve.
+
+        One compiled call (:func:`tracking._kernels._band_ridges`): the
+        filters run on per-row column intervals covering the pixels within
+        `band_px` of the curve (and the rows and columns their kernels and
+        background samples reach), not on a box; a pixel's responses are
+        those of the whole image, so the points are the whole-image
+        detector's (tested). With a threshold estimated from the image
+        itself (no `noise_sigma`) the bounding box is searched instead
+        (:meth:`RidgeDetector.band`).
+        """
+        if self.threshold is None and not noise_sigma:
+            return super().band(image, prior_x, prior_y, band_px=band_px, mask_of=mask_of,
+                                noise_sigma=noise_sigma)
+        vx, vy, spacing = _densified(np.asarray(prior_x, float), np.asarray(prior_y, float), 4.5)
+        radius = math.hypot(band_px, 0.5 * spacing)  # discs around the vertices cover the band
+        box = _band_box(vx, vy, radius + 1.0, image.shape)
+        mask = mask_of(box)
+        sigma = self.sigma
+        s2 = sigma * sigma + self.psf_px * self.psf_px + 1.0 / 6.0
+        if self.threshold is None:
+            thr, floor = _noise_threshold(noise_sigma, sigma), 1e-4 / sigma**2
+        else:
+            thr, floor = float(self.threshold), 0.0
+        ftab, ztab = _width_table()
+        scratch, owner = self._scratch(image.shape)
+        out, thr = _band_ridges(
+            image, vx, vy, radius, 0.5 * self.width_px + 2.5 * math.sqrt(s2),
+            *integrated_kernels(float(sigma)), -1.0 if self.polarity == "dark" else 1.0, thr,
+            floor, _NO_MASK if mask is None else np.ascontiguousarray(mask, dtype=bool), box[0],
+            box[1], max(int(math.ceil(3.0 * sigma)), 1), s2, ftab, ztab, scratch, owner)
+        return RidgePoints(out[0], out[1], out[2], out[3], out[4], out[5], out[6],
+                           self.polarity, float(sigma), float(thr))
+
+    def _scratch(self, shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+        """Filter buffers (5, h, w) float32 and the pixel -> point map (h, w), kept per shape."""
+        if getattr(self, "_buffers", (None,))[0] != shape:
+            self._buffers = (shape, np.empty((5, *shape), np.float32), np.full(shape, -1, np.int64))
+        return self._buffers[1], self._buffers[2]
+
+
+def _densified(x: np.ndarray, y: np.ndarray, step_px: float
+               ) -> tuple[np.ndarray, np.ndarray, float]:
+    """The polyline with vertices added where they are more than `step_px` apart.
+
+    Returns the vertices and the largest spacing left, px.
+    """
+    seg = np.hypot(np.diff(x), np.diff(y))
+    if seg.size == 0 or seg.max() <= step_px:
+        return np.ascontiguousarray(x), np.ascontiguousarray(y), float(seg.max(initial=0.0))
+    parts = np.ceil(seg / step_px).astype(int)
+    first = np.repeat(np.arange(seg.size), parts)
+    u = np.append(first + (np.arange(first.size) - np.repeat(np.cumsum(parts) - parts, parts))
+                  / np.repeat(parts, parts), x.size - 1)
+    k = np.arange(x.size)
+    return np.interp(u, k, x), np.interp(u, k, y), float((seg / parts).max())
 
 
 #: name -> detector class

@@ -188,3 +188,54 @@ def test_registry_builds_steger():
                               width_px=3.0)
     img = render(renderer(snr=10), sine_curve(), rng=np.random.default_rng(11))
     assert len(det(img)) == len(detect_ridges(img, sigma=SIGMA, polarity="bright"))
+
+
+def test_band_search_finds_the_whole_image_points_near_the_prior():
+    """`StegerDetector.band` (one compiled pass over the band) against `detect_ridges` on the whole image.
+
+    The points within the band of a prior 1.5 px off the true curve are the
+    same, in the same order, to float32 filter rounding (positions 1e-4 px), for a
+    bright and a dark line, with a masked region, and for a line 6 px from
+    the top border (rows folded back by the reflected border).
+    """
+    from tracking._link import _project_numpy
+    from tracking._ridge import StegerDetector
+
+    mask = np.zeros(SHAPE, dtype=bool)
+    mask[100:160, 40:90] = True
+    cases = [("bright", sine_curve(), None), ("dark", sine_curve(), mask),
+             ("bright", straight_line(y0=6.3, slope=0.02), None)]
+    for k, (polarity, poly, m) in enumerate(cases):
+        eight = dict(bit_depth=8, background=40.0, contrast=120.0) if k == 2 else {}
+        img = render(renderer(snr=10, polarity=polarity, **eight), poly,
+                     rng=np.random.default_rng(50 + k))
+        noise = 120.0 if k < 2 else 12.0  # contrast / SNR
+        full = detect_ridges(img, sigma=SIGMA, polarity=polarity, noise_sigma=noise, mask=m)
+        det = StegerDetector(sigma=SIGMA, polarity=polarity, threshold=None, psf_px=0.0,
+                             width_px=3.0)
+        s = np.arange(0.0, 1.0, 1 / 80)
+        px = np.interp(s, np.linspace(0, 1, len(poly)), poly[:, 0])
+        py = np.interp(s, np.linspace(0, 1, len(poly)), poly[:, 1]) + 1.5
+        keep = (px > -3) & (px < SHAPE[1] + 3)
+        px, py = px[keep], py[keep]
+        mask_of = lambda box: None if m is None else m[box[1]:box[3], box[0]:box[2]]  # noqa: E731
+        band = det.band(img, px, py, band_px=12.5, mask_of=mask_of, noise_sigma=noise)
+
+        def near(p):
+            return np.abs(_project_numpy(p.x, p.y, px, py)[1]) <= 10.0
+
+        a, b = full.subset(near(full)), band.subset(near(band))
+        assert len(a) == len(b) > 150
+        for name in ("x", "y", "nx", "ny"):
+            np.testing.assert_allclose(getattr(b, name), getattr(a, name), rtol=0, atol=1e-4)
+        # width and strength where they are well conditioned (next to the border the
+        # background samples are clamped, the bar's contrast is ~0 and so is its width)
+        ok = a.width > 1.0
+        assert ok.mean() > 0.9
+        np.testing.assert_allclose(b.width[ok], a.width[ok], rtol=0, atol=1e-3)
+        np.testing.assert_allclose(b.strength[ok], a.strength[ok], rtol=1e-3)
+        assert band.threshold == pytest.approx(full.threshold)
+        if m is not None:
+            assert not np.any(m[np.rint(band.y).astype(int), np.rint(band.x).astype(int)] &
+                              (np.abs(band.x - np.rint(band.x)) < 0.45)
+                              & (np.abs(band.y - np.rint(band.y)) < 0.45))
