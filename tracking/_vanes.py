@@ -44,7 +44,8 @@ from typing import NamedTuple
 
 import cv2
 import numpy as np
-from scipy.interpolate import CubicSpline
+from scipy.interpolate import CubicSpline, PPoly
+from scipy.linalg.lapack import dgtsv
 
 from filwind import UserError
 
@@ -718,18 +719,58 @@ def blade_gap(blade: Blade, theta: float, s: np.ndarray, x: np.ndarray, y: np.nd
 
 
 def _gap_splines(s: np.ndarray, x: np.ndarray, y: np.ndarray, rail_y_px: float | None
-                 ) -> tuple[CubicSpline, np.ndarray | None]:
+                 ) -> tuple[PPoly, np.ndarray | None]:
     """The filament spline of :func:`blade_gap` and its rail crossings (shared by all blades)."""
-    cs = CubicSpline(s, np.column_stack([x, y]))
+    cs = _cubic_spline(s, np.column_stack([x, y]))
     roots = None
     if rail_y_px is not None:
-        roots = CubicSpline(s, y - rail_y_px).solve(0.0, extrapolate=False)
+        roots = _cubic_spline(s, y - rail_y_px).solve(0.0, extrapolate=False)
         roots = roots[np.isfinite(roots)]
     return cs, roots
 
 
+def _cubic_spline(x: np.ndarray, y: np.ndarray) -> PPoly:
+    """``scipy.interpolate.CubicSpline(x, y)`` (not-a-knot), equal to it bit for bit.
+
+    For float64 `x` (n,) strictly increasing, ``n >= 4``, and finite float64
+    `y` (n,) or (n, k): SciPy's arithmetic in SciPy's order (its tridiagonal
+    system for the slopes, solved by the same LAPACK ``dgtsv``, then its
+    Hermite coefficients) without its input handling, which costs ~0.1 ms
+    per call here; any other input goes to ``CubicSpline`` itself (its
+    special cases and errors).
+    """
+    dx = np.diff(x)
+    if not (x.size >= 4 and x.dtype == y.dtype == np.float64 and np.all(dx > 0)
+            and np.isfinite(x).all() and np.isfinite(y).all()):
+        return CubicSpline(x, y)
+    n = x.size
+    dxr = dx.reshape([dx.shape[0]] + [1] * (y.ndim - 1))
+    slope = np.diff(y, axis=0) / dxr
+    A = np.zeros((3, n))  # banded: upper, main and lower diagonals
+    b = np.empty((n,) + y.shape[1:], dtype=y.dtype)
+    A[1, 1:-1] = 2 * (dx[:-1] + dx[1:])
+    A[0, 2:] = dx[:-1]
+    A[-1, :-2] = dx[1:]
+    b[1:-1] = 3 * (dxr[1:] * slope[:-1] + dxr[:-1] * slope[1:])
+    A[1, 0] = dx[1]  # not-a-knot at both ends
+    A[0, 1] = x[2] - x[0]
+    d = x[2] - x[0]
+    b[0] = ((dxr[0] + 2*d) * dxr[1] * slope[0] + dxr[0]**2 * slope[1]) / d
+    A[1, -1] = dx[-2]
+    A[-1, -2] = x[-1] - x[-3]
+    d = x[-1] - x[-3]
+    b[-1] = ((dxr[-1]**2*slope[-2] + (2*d + dxr[-1])*dxr[-2]*slope[-1]) / d)
+    *_, m, info = dgtsv(A[2, :-1], A[1, :], A[0, 1:], b.reshape(n, -1), True, True, True, True)
+    if info:
+        return CubicSpline(x, y)
+    m = m.reshape(b.shape)  # the slopes at the knots
+    t = (m[:-1] + m[1:] - 2 * slope) / dxr
+    return PPoly.construct_fast(np.stack((t / dxr, (slope - m[:-1]) / dxr - t, m[:-1], y[:-1])),
+                                x, extrapolate=True)
+
+
 def _blade_gap_splines(blade: Blade, theta: float, s: np.ndarray, x: np.ndarray, y: np.ndarray,
-                       splines: tuple[CubicSpline, np.ndarray | None], *, radius_px: float,
+                       splines: tuple[PPoly, np.ndarray | None], *, radius_px: float,
                        rail_y_px: float | None, rail_extrapolate_px: float = 6.0
                        ) -> tuple[float, float, float]:
     """:func:`blade_gap` from the frame's precomputed :func:`_gap_splines` (``len(x) >= 4``)."""

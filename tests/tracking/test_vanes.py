@@ -132,3 +132,24 @@ def test_gap_of_a_filament_curve_is_refined_between_stations():
     k = int(np.argmin(corner[:, 1]))
     assert (bx, by) == pytest.approx(tuple(corner[k]), abs=1e-9)
     assert gap == pytest.approx(corner[k, 1] - 100.0 - 1.5, abs=1e-3)
+
+
+def test_gap_spline_is_scipys_cubic_spline_bit_for_bit():
+    from scipy.interpolate import CubicSpline
+
+    from tracking._vanes import _cubic_spline
+
+    rng = np.random.default_rng(6)
+    for n in (3, 4, 5, 17, 126):
+        s = np.cumsum(rng.uniform(0.5, 5.0, n))
+        for v in (rng.normal(0, 50, n), rng.normal(0, 50, (n, 2))):
+            ref, got = CubicSpline(s, v), _cubic_spline(s, v)
+            t = np.linspace(s[0] - 3.0, s[-1] + 3.0, 500)
+            np.testing.assert_array_equal(got.c, ref.c)
+            np.testing.assert_array_equal(got(t), ref(t))
+            np.testing.assert_array_equal(got(t, 1), ref(t, 1))
+            if v.ndim == 1:
+                np.testing.assert_array_equal(got.solve(0.0, extrapolate=False),
+                                              ref.solve(0.0, extrapolate=False))
+    with pytest.raises(ValueError, match="increasing"):
+        _cubic_spline(np.array([0.0, 1.0, 1.0, 2.0]), np.zeros(4))
