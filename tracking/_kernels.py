@@ -1002,6 +1002,29 @@ def _col_row(hq, k, y, a, b, out):  # pragma: no cover - jitted
             o[x] += kt * src[x]
 
 
+@numba.njit(cache=True)
+def _hessian_row(h0, h1, h2, k0, k1, k2, y, a, b, rxx, rxy, ryy):  # pragma: no cover - jitted
+    """``rxx, rxy, ryy`` of row `y`, columns ``a..b``: the column passes of ``h2, h1, h0``.
+
+    With ``k0, k1, k2`` respectively (:func:`_col_row`, the three in one sweep).
+    """
+    h = h0.shape[0]
+    rad = k0.shape[0] // 2
+    n = b - a + 1
+    oa, ob, oc = rxx[:n], rxy[:n], ryy[:n]
+    oa[:] = 0.0
+    ob[:] = 0.0
+    oc[:] = 0.0
+    for t in range(2 * rad + 1):
+        row = _reflect(y - rad + t, h)
+        sa, sb, sc = h2[row, a:b + 1], h1[row, a:b + 1], h0[row, a:b + 1]
+        ka, kb, kc = k0[t], k1[t], k2[t]
+        for x in range(n):
+            oa[x] += ka * sa[x]
+            ob[x] += kb * sb[x]
+            oc[x] += kc * sc[x]
+
+
 @numba.njit(cache=True, inline="always")
 def _col_at(hq, k, y, x):  # pragma: no cover - jitted
     """Vertical correlation of the row-filtered `hq` with kernel `k` at pixel (y, x)."""
@@ -1119,9 +1142,7 @@ def _band_ridges(img, vx, vy, band_px, reach, k0, k1, k2, sign, thr_noise, thr_f
         xa, xb = max(lo[0, i], edge), min(hi[0, i], w - 1 - edge)
         if xa > xb:
             continue
-        _col_row(h2, k0, i, xa, xb, ra)  # rxx
-        _col_row(h1, k1, i, xa, xb, rb)  # rxy
-        _col_row(h0, k2, i, xa, xb, rcc)  # ryy
+        _hessian_row(h0, h1, h2, k0, k1, k2, i, xa, xb, ra, rb, rcc)
         for x in range(xa, xb + 1):
             a, b, c = sg * ra[x - xa], sg * rb[x - xa], sg * rcc[x - xa]
             hd = half * (a - c)
