@@ -14,15 +14,21 @@ Each figure is the median over ``--repeats`` blocks of ``--calls`` calls,
 the blocks of the variants interleaved so slow drifts of a shared machine
 hit all alike.
 
+Then the compiled core as the compiled integrators call it, from a numba loop
+(no Python call in the figure): ``accelerations``, ``reduced_force`` and the mass
+solve (``mass_solve`` after copying the right-hand side back in) per call, on the
+span at each mesh and on the work-precision cases of ``--core-cases`` with
+``--core-elements`` elements (the pendulum and the damped catenary of issue #2).
+
 Then the whole 14.2 ms of the span with 40 elements (``--run-elements``) is
 simulated once with adaptive generalised-alpha at rtol 1e-5 (atol 1e-8) and
 once at rtol 1e-3 (atol 1e-6), and compared with a fixed-step 0.625 us
 reference run (max node distance at t_end).
 
 Output: ``DIR/model.csv`` (one row per mesh and quantity: median and min
-microseconds per call), ``DIR/runs.csv`` and ``DIR/model_summary.json``
-(medians, NumPy / numba ratios as the median of per-block ratios of
-adjacent blocks, runs).
+microseconds per call), ``DIR/core.csv`` (one row per case, mesh and core
+call), ``DIR/runs.csv`` and ``DIR/model_summary.json`` (medians, NumPy / numba
+ratios as the median of per-block ratios of adjacent blocks, core figures, runs).
 """
 
 from __future__ import annotations
@@ -32,10 +38,13 @@ import statistics
 import time
 from pathlib import Path
 
+import numba
 import numpy as np
 import pandas as pd
 
 from filwind._io import write_json, write_table
+
+from ._core_kernels import accelerations, mass_solve, reduced_force
 
 __all__ = ["configure", "run", "span_model"]
 
@@ -66,6 +75,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--repeats", type=int, default=7, help="timed blocks per figure")
     parser.add_argument("--calls", type=int, default=50, help="calls per block")
     parser.add_argument("--run-elements", type=int, default=40, help="mesh of the 14.2 ms runs (0: skip)")
+    parser.add_argument("--core-cases", nargs="*", default=["pendulum", "catenary"],
+                        help="work-precision cases whose compiled core is timed from numba")
+    parser.add_argument("--core-elements", type=int, default=8, help="mesh of --core-cases")
 
 
 def _block(fn, calls: int) -> float:
@@ -117,6 +129,8 @@ def run(args: argparse.Namespace) -> int:
     df = pd.DataFrame(rows)
     out = Path(args.out)
     write_table(df, out / "model", fmt="csv")
+    core = pd.DataFrame(_core_rows(args))
+    write_table(core, out / "core", fmt="csv")
     summary = {}
     for ne, grp in df.groupby("n_elements"):
         med = {f"{r.quantity}/{r.implementation}": r.median_us for r in grp.itertuples()}
@@ -126,13 +140,72 @@ def run(args: argparse.Namespace) -> int:
     runs = _runs(args.run_elements) if args.run_elements else []
     if runs:
         write_table(pd.DataFrame(runs), out / "runs", fmt="csv")
-    write_json({"median_us_per_call": summary, "repeats": args.repeats, "calls": args.calls,
-                "runs": runs}, out / "model_summary.json")
+    write_json({"median_us_per_call": summary, "core_us_per_call": core.to_dict("records"),
+                "repeats": args.repeats, "calls": args.calls, "runs": runs}, out / "model_summary.json")
     print(df.pivot_table(index="n_elements", columns=["quantity", "implementation"], values="median_us")
           .round(1).to_string())
+    print(core.pivot_table(index=["case", "n_elements"], columns="quantity", values="median_us")
+          .round(3).to_string())
     for r in runs:
         print(r)
     return 0
+
+
+@numba.njit(cache=True)
+def _core_loop(c, q, v, rhs, out, which, calls):  # pragma: no cover - jitted
+    """`calls` core calls: 0 ``accelerations``, 1 ``reduced_force``, 2 mass solve of `rhs`.
+
+    ``q[0]`` and ``rhs[0]`` move by +-1e-13 per call (back after an even count), so no
+    call repeats the last one and the compiler cannot hoist it out of the loop.
+    """
+    d = 1e-13
+    for _ in range(calls):
+        q[0] += d
+        rhs[0] += d
+        d = -d
+        if which == 0:
+            accelerations(c, 1e-3, q, v, out)
+        elif which == 1:
+            reduced_force(c, 1e-3, q, v, out)
+        else:
+            out[:] = rhs
+            mass_solve(c, out)
+
+
+def _core_models(args: argparse.Namespace) -> list[tuple[str, int, object]]:
+    from ._bench_work_precision import CASES
+    from ._scene import build_model, parse_scene
+
+    models = [("span", ne, span_model(ne)) for ne in args.elements]
+    return models + [(name, args.core_elements, build_model(parse_scene(CASES[name].raw(args.core_elements))))
+                     for name in args.core_cases]
+
+
+def _core_rows(args: argparse.Namespace) -> list[dict]:
+    """Median/min us per core call from a numba loop (blocks of 100 x ``--calls``)."""
+    rows = []
+    calls = 100 * args.calls
+    for case, ne, model in _core_models(args):
+        c = model.compiled_core().data
+        rng = np.random.default_rng(ne)
+        q0, v0 = model.initial_state()
+        q = q0 + 1e-4 * rng.standard_normal(q0.shape)
+        v = 1e-2 * rng.standard_normal(v0.shape)
+        rhs, out = model.force(1e-3, q, v), np.empty(model.n)
+        names = ("accelerations", "reduced_force", "mass_solve")
+        times = {name: [] for name in names}
+        for which in range(3):
+            _core_loop(c, q, v, rhs, out, which, 10)     # compile / warm up
+        for _ in range(args.repeats):
+            for which, name in enumerate(names):
+                start = time.perf_counter()
+                _core_loop(c, q, v, rhs, out, which, calls)
+                times[name].append((time.perf_counter() - start) / calls * 1e6)
+        for name, ts in times.items():
+            rows.append({"case": case, "n_elements": ne, "n_coordinates": model.n,
+                         "kronecker_mass": bool(c.kdinv.size), "quantity": name,
+                         "median_us": statistics.median(ts), "min_us": min(ts)})
+    return rows
 
 
 def _runs(n_elements: int) -> list[dict]:

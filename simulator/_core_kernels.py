@@ -18,7 +18,8 @@ half-bandwidth ``kd <= 11``):
 - mass solve (:func:`mass_solve`): the consistent mass is ``M1 (x) I3``, ``M1`` the
   scalar matrix of the ``2 n_nodes`` position/slope "dofs" (half-bandwidth 3). When
   the free set is *Kronecker-compatible* (each node's position triple and slope
-  triple free as a whole or not at all; every sample scene and benchmark case),
+  triple free as a whole or not at all; every sample scene and work-precision case
+  but the paper's reversing scenes, which hold single coordinates of two nodes),
   ``M_ff = M1_ff (x) I3`` and the solve is three solves with the small scalar band
   factor of ``M1_ff`` (:func:`kronecker_solve`, about 4x fewer flops). Otherwise the
   banded Cholesky factor of ``M_ff`` itself (:func:`cholesky_solve`). Both are
