@@ -20,6 +20,14 @@ the corresponding Python method, written without per-iteration allocation:
   norm) and its 7th-order continuous extension, with the same coefficients
   (``scipy.integrate._ivp.dop853_coefficients``), safety factor 0.9, factor
   limits 0.2..10 and minimum step ``10 ulp(t)``.
+
+Like the core functions they call, the kernels are compiled without numba's
+reference counting (``_nrt=False``, see :mod:`simulator._core_kernels`): they
+allocate nothing (DOP853's error vectors use the rows of the stage array that
+the dense output fills later), and every call level would otherwise take and
+release a reference to each array of the core tuple — about 1.2 us of the
+3 us per evaluation of a compiled DOP853 step on 8 elements, 0.2-0.4 us
+without.
 """
 
 from __future__ import annotations
@@ -50,7 +58,7 @@ _TA, _TB, _TC, _TE3, _TE5, _TD = DOP853_TABLES
 _DOP_STAGES = _dop.N_STAGES
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)
 def all_finite(q, v):  # pragma: no cover - jitted
     """True when every entry of `q` and `v` is finite (``np.isfinite(...).all()`` of both)."""
     for i in range(q.size):
@@ -62,7 +70,7 @@ def all_finite(q, v):  # pragma: no cover - jitted
     return True
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)
 def weighted_rms(c, x, y, q0, q1, atol, rtol):  # pragma: no cover - jitted
     """``sqrt(mean((c (x - y) / (atol + rtol max(|q0|, |q1|)))^2))``; 0 for empty input.
 
@@ -79,7 +87,7 @@ def weighted_rms(c, x, y, q0, q1, atol, rtol):  # pragma: no cover - jitted
     return math.sqrt(s / n)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)
 def hermite5(q0, v0, a0, q1, v1, a1, h, s, q, v):  # pragma: no cover - jitted
     """Quintic Hermite ``q`` and its derivative ``v`` at fraction `s` of a step `h` [s]
     through ``(q, v, a)`` at both ends (NumPy twin:
@@ -99,7 +107,7 @@ def hermite5(q0, v0, a0, q1, v1, a1, h, s, q, v):  # pragma: no cover - jitted
         v[i] = d0 * q0[i] + d1 * v0[i] + d2 * a0[i] + d3 * q1[i] + d4 * v1[i] + d5 * a1[i]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)
 def galpha_newton(c, t1, q1, v1, x, w, bp, gp, lu, kl, ku, piv, mon, tol, max_iter, reuse,
                   r, mx):  # pragma: no cover - jitted
     """Iterate ``M x - Q(t1, q1, v1) = 0`` for the acceleration ``x`` (updates q1, v1, x).
@@ -129,7 +137,7 @@ def galpha_newton(c, t1, q1, v1, x, w, bp, gp, lu, kl, ku, piv, mon, tol, max_it
     return 0, max_iter
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)
 def gauss_newton(c, t, h, q, v, K, w, a2, ac, cc, lu, kl, ku, piv, mon, tol, max_iter, reuse,
                  qs, vs, fs, ks, mk, rhs):  # pragma: no cover - jitted
     """Stage accelerations ``K (n, 2)`` of two-stage Gauss--Legendre (updated in place).
@@ -166,7 +174,7 @@ def gauss_newton(c, t, h, q, v, K, w, a2, ac, cc, lu, kl, ku, piv, mon, tol, max
     return 0, max_iter
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)
 def rk4_step(c, t, h, q, v, a, q1, v1, a1, work):  # pragma: no cover - jitted
     """One classical RK4 step from ``(q, v)`` with ``a = qdd(t)``; returns evaluations.
 
@@ -201,7 +209,7 @@ def rk4_step(c, t, h, q, v, a, q1, v1, a1, work):  # pragma: no cover - jitted
     return 4
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)
 def _ydot(c, t, y, out):  # pragma: no cover - jitted
     """``y' = (v, qdd(t, q, v))`` for ``y = (q, v)``."""
     n = y.size // 2
@@ -210,7 +218,7 @@ def _ydot(c, t, y, out):  # pragma: no cover - jitted
     accelerations(c, t, y[:n], y[n:], out[n:])
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)
 def _ulp(t):  # pragma: no cover - jitted
     """``nextafter(t, +inf) - t`` for ``t >= 0``."""
     if t == 0.0:
@@ -219,7 +227,7 @@ def _ulp(t):  # pragma: no cover - jitted
     return math.ldexp(1.0, e - 53)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)
 def _stage(c, t, h, y, A, C, K, s, dy):  # pragma: no cover - jitted
     """``K[s] = f(t + C[s] h, y + h sum_l A[s, l] K[l])`` (scipy's stage update)."""
     _combine(A[s], K, s, dy)
@@ -228,7 +236,7 @@ def _stage(c, t, h, y, A, C, K, s, dy):  # pragma: no cover - jitted
     _ydot(c, t + C[s] * h, dy, K[s])
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)
 def _combine(w, K, s, out):  # pragma: no cover - jitted
     """``out = sum_{l < s} w[l] K[l]``, summed in ``l`` order for every entry (rows of
     `K` are contiguous: the inner loop runs along them); zero weights are skipped
@@ -244,7 +252,7 @@ def _combine(w, K, s, out):  # pragma: no cover - jitted
             out[j] += row[j] * wl
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)
 def _rk_stages(c, t, y, f, h, A, B, C, K, y_new, dy):  # pragma: no cover - jitted
     """scipy's ``rk_step`` for the first 12 stages; ``K[12] = f(t + h, y_new)``."""
     ns = B.size
@@ -259,7 +267,7 @@ def _rk_stages(c, t, y, f, h, A, B, C, K, y_new, dy):  # pragma: no cover - jitt
     _ydot(c, t + h, y_new, K[ns])
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)
 def dop853_attempts(c, t, y, f, h_abs, t_bound, max_step, rtol, atol, K, y_new,
                     dy):  # pragma: no cover - jitted
     """One accepted DOP853 step as scipy takes it (rejected attempts inside).
@@ -279,7 +287,7 @@ def dop853_attempts(c, t, y, f, h_abs, t_bound, max_step, rtol, atol, K, y_new,
     rejected = False
     attempts = 0
     exponent = -1.0 / 8.0
-    err5, err3 = np.empty(m), np.empty(m)
+    err5, err3 = K[13], K[14]       # scratch: the dense-output stages are computed later
     while True:
         if h_abs < min_step:
             return False, t, 0.0, h_abs, attempts
@@ -311,7 +319,7 @@ def dop853_attempts(c, t, y, f, h_abs, t_bound, max_step, rtol, atol, K, y_new,
         rejected = True
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)
 def dop853_dense(c, t_old, h, y_old, y, f_old, f, K, F, dy):  # pragma: no cover - jitted
     """scipy's ``DOP853._dense_output_impl``: 3 extra stages into ``K[13:16]``, then ``F (7, m)``."""
     A, C, D = _TA, _TC, _TD
@@ -329,7 +337,7 @@ def dop853_dense(c, t_old, h, y_old, y, f_old, f, K, F, dy):  # pragma: no cover
             F[3 + r, j] *= h
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)
 def dop853_eval(F, y_old, x, out):  # pragma: no cover - jitted
     """scipy's ``Dop853DenseOutput`` at the step fraction `x`: Horner in ``x`` and ``1 - x``."""
     for j in range(out.size):
@@ -340,14 +348,14 @@ def dop853_eval(F, y_old, x, out):  # pragma: no cover - jitted
         out[j] = y + y_old[j]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)
 def _copy(src, dst):  # pragma: no cover - jitted
     """``dst[:] = src`` for 1-D arrays (an explicit loop compiles faster than slice assignment)."""
     for i in range(src.size):
         dst[i] = src[i]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)
 def _hermite_outputs(s0, s1, t_old, t, t_out, k, q_out, v_out):  # pragma: no cover - jitted
     """Rows ``k...`` of ``q_out, v_out`` at the instants ``t_out[k] <= t`` of a step from
     ``s0 = (q, v, a)(t_old)`` to ``s1`` (:meth:`Integrator.dense`: the end states
@@ -367,7 +375,7 @@ def _hermite_outputs(s0, s1, t_old, t, t_out, k, q_out, v_out):  # pragma: no co
     return k
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)
 def rk4_advance(c, t0, h, n_steps, t_bound, t, st, t_out, k, q_out, v_out, max_steps,
                 work):  # pragma: no cover - jitted
     """Up to `max_steps` steps of :meth:`simulator.integrators.RK4._step_impl` with the
@@ -406,7 +414,7 @@ def rk4_advance(c, t0, h, n_steps, t_bound, t, st, t_out, k, q_out, v_out, max_s
     return code, t, t_old, k, steps, evals
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)
 def _dop853_outputs(c, t_old, h, t, ys, K, F, work, t_out, k, q_out,
                     v_out):  # pragma: no cover - jitted
     """Rows ``k...`` at the instants ``t_out[k] <= t`` of the last DOP853 step (the end
@@ -434,7 +442,7 @@ def _dop853_outputs(c, t_old, h, t, ys, K, F, work, t_out, k, q_out,
     return k, evals
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)
 def dop853_advance(c, t, t_old, h_prev, h_abs, t_bound, max_step, rtol, atol, min_step, ys,
                    K, F, work, t_out, k, q_out, v_out, max_steps):  # pragma: no cover - jitted
     """Up to `max_steps` accepted steps of the compiled ``dop853`` path
