@@ -126,21 +126,22 @@ def _column_median(prof, cols):  # pragma: no cover - jitted
             if cols[j]:
                 buf[p] = prof[i, j]
                 p += 1
-    return _median32(buf)
+    return np.float32(_median(buf))
 
 
 @numba.njit(cache=True)
-def _median32(a):  # pragma: no cover - jitted
-    """``numpy.median`` of a float32 array (n >= 1), as float32, by a bucket pre-selection.
+def _median(a):  # pragma: no cover - jitted
+    """``numpy.median`` of a 1-d float array (n >= 1), as float64.
 
-    The values are spread over 1024 buckets by a monotone map of their
-    value, so the middle ranks lie in known buckets; only those buckets'
-    values are sorted. The same order statistics as a sort, hence NumPy's
-    result; without the data-dependent branches of a quickselect (which
-    mispredict on every new frame). NaN gives NaN; an infinite range falls
-    back to numba's ``numpy.median``.
+    The middle order statistics, and for even n the mean of the middle pair
+    in the array's dtype, as NumPy computes it. A long array is spread over
+    1024 buckets by a monotone map of its values first, so that only the
+    middle ranks' bucket is searched (without the data-dependent branches of
+    a quickselect over all of it, which mispredict on every new frame). NaN
+    gives NaN.
     """
     n = a.shape[0]
+    k1, k2 = (n - 1) // 2, n // 2  # the middle ranks (equal for odd n)
     lo, hi = np.float64(a[0]), np.float64(a[0])
     bad = False
     for i in range(n):
@@ -148,38 +149,72 @@ def _median32(a):  # pragma: no cover - jitted
         lo, hi = min(lo, v), max(hi, v)
         bad |= v != v
     if bad:
-        return np.float32(np.nan)
-    if lo == hi:
-        return np.float32(lo)
-    if not math.isfinite(hi - lo):
-        return np.float32(np.median(a))
-    nb = 1024
-    scale = (nb - 1) / (hi - lo)
-    counts = np.zeros((4, nb), dtype=np.int64)  # four interleaved histograms: fewer store stalls
-    for i in range(n):
-        counts[i & 3, int((np.float64(a[i]) - lo) * scale)] += 1
-    k1, k2 = (n - 1) // 2, n // 2  # the middle ranks (equal for odd n)
-    below, b1, b2, base = 0, -1, -1, 0
-    for b in range(nb):
-        c = counts[0, b] + counts[1, b] + counts[2, b] + counts[3, b]
-        if b1 < 0 and below + c > k1:
-            b1, base = b, below
-        if below + c > k2:
-            b2 = b
-            break
-        below += c
-    cand = np.empty(n, dtype=np.float32)
-    m = 0
-    for i in range(n):
-        b = int((np.float64(a[i]) - lo) * scale)
-        if b >= b1 and b <= b2:
-            cand[m] = a[i]
-            m += 1
-    srt = np.sort(cand[:m])
-    x1, x2 = srt[k1 - base], srt[k2 - base]
+        return np.nan
+    if n <= 64 or not math.isfinite(hi - lo) or lo == hi:
+        x1, x2 = _middle_pair(a.copy(), k1, k2)
+    else:
+        nb = 1024
+        scale = (nb - 1) / (hi - lo)
+        counts = np.zeros((4, nb), dtype=np.int64)  # four interleaved histograms: fewer stalls
+        for i in range(n):
+            counts[i & 3, int((np.float64(a[i]) - lo) * scale)] += 1
+        below, b1, b2, base = 0, -1, -1, 0
+        for b in range(nb):
+            c = counts[0, b] + counts[1, b] + counts[2, b] + counts[3, b]
+            if b1 < 0 and below + c > k1:
+                b1, base = b, below
+            if below + c > k2:
+                b2 = b
+                break
+            below += c
+        cand = np.empty_like(a)
+        m = 0
+        for i in range(n):
+            b = int((np.float64(a[i]) - lo) * scale)
+            if b >= b1 and b <= b2:
+                cand[m] = a[i]
+                m += 1
+        x1, x2 = _middle_pair(cand[:m], k1 - base, k2 - base)
     if k1 == k2:
-        return x1
-    return np.float32(x1 + x2) / np.float32(2.0)
+        return np.float64(x1)
+    return np.float64(x1 + x2) / 2.0  # the sum in the array's dtype, halved exactly
+
+
+@numba.njit(cache=True)
+def _middle_pair(w, k1, k2):  # pragma: no cover - jitted
+    """The `k1`-th and `k2`-th smallest values of `w` (``k2`` is ``k1`` or ``k1 + 1``).
+
+    Hoare's selection in place (median-of-three pivots); afterwards every
+    value right of ``k1`` is at least ``w[k1]``, so the next rank is their
+    minimum.
+    """
+    lo, hi = 0, w.shape[0] - 1
+    while hi > lo:
+        x, y, z = w[lo], w[(lo + hi) // 2], w[hi]
+        pivot = max(min(x, y), min(max(x, y), z))
+        i, j = lo, hi
+        while i <= j:
+            while w[i] < pivot:
+                i += 1
+            while w[j] > pivot:
+                j -= 1
+            if i <= j:
+                w[i], w[j] = w[j], w[i]
+                i += 1
+                j -= 1
+        if k1 <= j:
+            hi = j
+        elif k1 >= i:
+            lo = i
+        else:
+            break
+    x1 = w[k1]
+    if k2 == k1:
+        return x1, x1
+    x2 = w[k2]
+    for i in range(k2, w.shape[0]):
+        x2 = min(x2, w[i])
+    return x1, x2
 
 
 @numba.njit(cache=True)
@@ -209,7 +244,7 @@ def _edge_scan(prof, u, r, ar, wr, half_width, search_px, reach, avoid_px, up, u
             nb += 1
     if nb < 8:
         return contrast, half_width
-    return contrast, np.median(both[:nb])
+    return contrast, _median(both[:nb])
 
 
 @numba.njit(cache=True)
@@ -219,7 +254,7 @@ def _pool_edges(theta, r, up, un, off, clean_pos, clean_neg, arc_step_px,
 
     Compiled twin of :func:`tracking._vanes._pool_edges_numpy` (the
     reference; parameters and status there), equal to it bit for bit: the
-    same estimates in the same order, medians by selection, and the mean
+    same estimates in the same order, medians by selection (:func:`_median`), and the mean
     and standard deviation summed in NumPy's pairwise order
     (:func:`_pairwise_sum`).
     """
@@ -240,8 +275,8 @@ def _pool_edges(theta, r, up, un, off, clean_pos, clean_neg, arc_step_px,
     if ne < 8:
         return PASS_LOST
     e = e[:ne]
-    med = np.median(e)
-    mad = 1.4826 * np.median(np.abs(e - med))
+    med = _median(e)
+    mad = 1.4826 * _median(np.abs(e - med))
     lim = max(4.0 * mad, 1e-9)
     kept = np.empty(ne)
     nk = 0

@@ -7,7 +7,7 @@ import pytest
 
 from _track_scenes import render, renderer, straight_line
 from tracking._vane_kernels import (PASS_LOST, PASS_OK, _arc_maps, _axis_in_view, _edge_scan,
-                                    _median32, _pairwise_sum, _pool_edges)
+                                    _median, _pairwise_sum, _pool_edges)
 from tracking._vanes import (_COMPILED, _NUMPY, Blade, _arc_grid, _arc_maps_numpy, _arc_samples,
                              _arc_samples_numpy, _avoid_numpy, _axis_in_view_numpy,
                              _edge_scan_numpy, _measure_blade, _pool_edges_numpy, measure_blade)
@@ -168,15 +168,16 @@ def test_measure_blade_matches_the_numpy_passes(refine):
     assert _measure_blade(_COMPILED, img, BLADE, math.radians(90), **opts).status == "not_visible"
 
 
-def test_median32_is_numpys_median():
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_median_is_numpys_median(dtype):
     rng = np.random.default_rng(66)
-    for n in [1, 2, 3, 7, 8, 129, 1000, 4200, 7057]:
+    for n in [1, 2, 3, 7, 8, 64, 65, 129, 1000, 4200, 7057]:
         for a in (rng.normal(40.0, 3.0, n), rng.integers(0, 4, n).astype(float),  # many ties
                   np.concatenate([rng.normal(40, 1, n - n // 3), rng.normal(1e4, 1, n // 3)]),
-                  np.full(n, 7.25)):
-            a = a.astype(np.float32)
-            assert _median32(a) == np.median(a)
-    assert math.isnan(_median32(np.array([1.0, np.nan, 3.0], np.float32)))
+                  np.full(n, 7.25), np.where(rng.uniform(size=n) < 0.1, np.inf, rng.normal(size=n))):
+            a = a.astype(dtype)
+            assert _median(a) == np.median(a)
+    assert math.isnan(_median(np.array([1.0, np.nan, 3.0], dtype)))
 
 
 def test_pairwise_sum_is_numpys_sum():
