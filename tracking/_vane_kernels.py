@@ -17,7 +17,7 @@ from ._kernels import _arc_edge_centroids
 
 __all__: list[str] = []
 
-#: status codes of a measurement pass (see :func:`tracking._vanes._blade_pass_numpy`)
+#: status codes of a measurement pass (see :func:`tracking._vanes._blade_pass`)
 PASS_OK, PASS_NOT_VISIBLE, PASS_FLAT, PASS_LOST = 0, 1, 2, 3
 
 
@@ -98,6 +98,8 @@ def _avoid_test(r, ar, wr, reach, avoid_px, clean_pos, clean_neg):  # pragma: no
     k = r.shape[0]
     clean_pos[:] = True
     clean_neg[:] = True
+    if k == 0:
+        return
     r_lo, r_hi = r[0], r[k - 1]
     for p in range(ar.shape[0]):
         if not (abs(wr[p]) * r_lo <= reach + avoid_px and ar[p] - r_hi <= avoid_px
@@ -254,8 +256,8 @@ def _pool_edges(theta, r, up, un, off, clean_pos, clean_neg, arc_step_px,
 
     Compiled twin of :func:`tracking._vanes._pool_edges_numpy` (the
     reference; parameters and status there), equal to it bit for bit: the
-    same estimates in the same order, medians by selection (:func:`_median`), and the mean
-    and standard deviation summed in NumPy's pairwise order
+    same estimates in the same order, medians by selection (:func:`_median`),
+    the mean and the standard deviation summed in NumPy's pairwise order
     (:func:`_pairwise_sum`).
     """
     k = r.shape[0]

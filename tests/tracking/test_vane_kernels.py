@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from _track_scenes import render, renderer, straight_line
-from tracking._vane_kernels import (PASS_LOST, PASS_OK, _arc_maps, _axis_in_view, _edge_scan,
-                                    _median, _pairwise_sum, _pool_edges)
+from tracking._vane_kernels import (PASS_LOST, PASS_OK, _arc_maps, _avoid_test, _axis_in_view,
+                                    _edge_scan, _median, _pairwise_sum, _pool_edges)
 from tracking._vanes import (_COMPILED, _NUMPY, Blade, _arc_grid, _arc_maps_numpy, _arc_samples,
                              _arc_samples_numpy, _avoid_numpy, _axis_in_view_numpy,
                              _edge_scan_numpy, _measure_blade, _pool_edges_numpy, measure_blade)
@@ -141,7 +141,6 @@ def test_avoid_flags_match_numpy_twin_on_random_points():
         ar[:5] = r[rng.integers(0, r.size, 5)] + 7.0  # exactly at the radial limit
         wr[5:10] = (REACH + 7.0) / r[rng.integers(0, r.size, 5)]
         cp, cn = np.empty(r.size, bool), np.empty(r.size, bool)
-        from tracking._vane_kernels import _avoid_test
         _avoid_test(r, ar, wr, REACH, 7.0, cp, cn)
         cp0, cn0 = _avoid_numpy(r, ar, wr, REACH, 7.0)
         np.testing.assert_array_equal(cp, cp0)
@@ -174,7 +173,8 @@ def test_median_is_numpys_median(dtype):
     for n in [1, 2, 3, 7, 8, 64, 65, 129, 1000, 4200, 7057]:
         for a in (rng.normal(40.0, 3.0, n), rng.integers(0, 4, n).astype(float),  # many ties
                   np.concatenate([rng.normal(40, 1, n - n // 3), rng.normal(1e4, 1, n // 3)]),
-                  np.full(n, 7.25), np.where(rng.uniform(size=n) < 0.1, np.inf, rng.normal(size=n))):
+                  np.full(n, 7.25),
+                  np.where(rng.uniform(size=n) < 0.1, np.inf, rng.normal(size=n))):
             a = a.astype(dtype)
             assert _median(a) == np.median(a)
     assert math.isnan(_median(np.array([1.0, np.nan, 3.0], dtype)))
