@@ -413,7 +413,7 @@ def band_matvec(mb, x, out):  # pragma: no cover - jitted
         out[i] = s
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=True)   # explicit: the tangent kernel allocates, whoever calls
 def jacobian_blocks(c, t, q, v, stiff, damp):  # pragma: no cover - jitted
     """Element blocks ``dQ/dx``, ``dQ/dxd`` ``(n_e, 12, 12)`` (internal, ALE, follower)."""
     _set_state(c, t, q, v)
