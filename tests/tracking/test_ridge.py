@@ -239,3 +239,35 @@ def test_band_search_finds_the_whole_image_points_near_the_prior():
             assert not np.any(m[np.rint(band.y).astype(int), np.rint(band.x).astype(int)] &
                               (np.abs(band.x - np.rint(band.x)) < 0.45)
                               & (np.abs(band.y - np.rint(band.y)) < 0.45))
+
+
+def test_band_search_without_a_noise_level_searches_the_bounding_box():
+    """No noise level given (threshold from the image): the band's bounding box is searched.
+
+    On a noise-free frame the points within the band are the whole-image
+    detector's (the line's responses are far above either estimated
+    threshold), and the mask is asked for that box.
+    """
+    from tracking._link import _project_numpy
+    from tracking._ridge import StegerDetector
+
+    poly = sine_curve()
+    img = render(renderer(snr=0.0), poly, rng=np.random.default_rng(55))
+    det = StegerDetector(sigma=SIGMA, polarity="bright", threshold=None, psf_px=0.0, width_px=3.0)
+    px, py = poly[::20, 0], poly[::20, 1] - 1.0
+    keep = (px > -3) & (px < SHAPE[1] + 3)
+    px, py = px[keep], py[keep]
+    boxes = []
+    band = det.band(img, px, py, band_px=12.5, mask_of=lambda box: boxes.append(box),
+                    noise_sigma=None)
+    full = detect_ridges(img, sigma=SIGMA, polarity="bright")
+    x0, y0, x1, y1 = boxes[0]
+    assert len(boxes) == 1 and x0 == 0 and x1 == SHAPE[1] and y0 > 40 and y1 < SHAPE[0] - 40
+
+    def near(p):
+        return p.subset(np.abs(_project_numpy(p.x, p.y, px, py)[1]) <= 10.0)
+
+    a, b = near(full), near(band)
+    assert len(a) == len(b) > 200
+    np.testing.assert_allclose(b.x, a.x, rtol=0, atol=1e-4)
+    np.testing.assert_allclose(b.y, a.y, rtol=0, atol=1e-4)
