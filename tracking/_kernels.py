@@ -989,7 +989,10 @@ def _row_pass(src, lo, hi, k, out, buf):  # pragma: no cover - jitted
 
 @numba.njit(cache=True)
 def _col_row(hq, k, y, a, b, out):  # pragma: no cover - jitted
-    """Vertical correlation of the row-filtered `hq` with `k` at row `y`, columns ``a..b``, into `out`."""
+    """Vertical correlation of the row-filtered `hq` with `k` at row `y`, columns ``a..b``.
+
+    Written into ``out[:b - a + 1]``.
+    """
     h = hq.shape[0]
     rad = k.shape[0] // 2
     n = b - a + 1

@@ -43,8 +43,7 @@ from scipy.spatial import cKDTree
 
 from filwind import UserError
 
-from ._kernels import (_bspline_eval, _bspline_lsq, _order_along, _project_on_polyline,
-                       _smooth_chain)
+from ._kernels import _bspline_eval, _bspline_lsq, _order_along, _smooth_chain
 from ._ridge import RidgePoints
 
 __all__ = ["LinkOptions", "Centreline", "link_centreline", "link_along", "order_chains"]
@@ -454,8 +453,8 @@ def _order_along_numpy(points: RidgePoints, prior_x: np.ndarray, prior_y: np.nda
     """
     none = (np.empty(0, dtype=np.int64), np.empty((0, 6)))
     u, d, tx, ty = _project_numpy(points.x, points.y, prior_x, prior_y)
-    ok = ((np.abs(d) <= band_px)
-          & (np.abs(points.nx * tx + points.ny * ty) <= math.sin(math.radians(options.max_turn_deg))))
+    sin_max = math.sin(math.radians(options.max_turn_deg))  # |normal . tangent| bound
+    ok = (np.abs(d) <= band_px) & (np.abs(points.nx * tx + points.ny * ty) <= sin_max)
     idx = np.flatnonzero(ok)
     idx = idx[np.argsort(u[idx], kind="stable")]
     if idx.size >= 9:
@@ -481,7 +480,8 @@ def _order_along_numpy(points: RidgePoints, prior_x: np.ndarray, prior_y: np.nda
         pb, tb = _end_state(xy, rb, False)
         v = pb - pa
         gap = float(np.hypot(*v))
-        turn_ok = not (gap > 0 and (np.dot(v, ta) < cos_max * gap or np.dot(v, -tb) < cos_max * gap))
+        turn_ok = not (gap > 0 and (np.dot(v, ta) < cos_max * gap
+                                    or np.dot(v, -tb) < cos_max * gap))
         joins.append([gap, float(turn_ok), *pa, *pb])
     return 0, idx[np.concatenate(runs)], np.array(joins).reshape(-1, 6)
 
