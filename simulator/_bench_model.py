@@ -15,8 +15,9 @@ the blocks of the variants interleaved so slow drifts of a shared machine
 hit all alike.
 
 Then the compiled core as the compiled integrators call it, from a numba loop
-(no Python call in the figure): ``accelerations``, ``reduced_force`` and the mass
-solve (``mass_solve`` after copying the right-hand side back in) per call, on the
+(no Python call in the figure; one loop per call): ``accelerations``,
+``reduced_force`` and the mass solve (``mass_solve`` after copying the
+right-hand side back in) per call, on the
 span at each mesh and on the work-precision cases of ``--core-cases`` with
 ``--core-elements`` elements (the pendulum and the damped catenary of issue #2).
 
@@ -151,25 +152,33 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-@numba.njit(cache=True)
-def _core_loop(c, q, v, rhs, out, which, calls):  # pragma: no cover - jitted
-    """`calls` core calls: 0 ``accelerations``, 1 ``reduced_force``, 2 mass solve of `rhs`.
+@numba.njit(cache=True, _nrt=False)   # as the core: no reference counting of its arrays
+def _solve_copy(c, t, rhs, v, out):  # pragma: no cover - jitted
+    """``out = M_ff^-1 rhs`` (a mass solve with the signature of the other core calls)."""
+    for i in range(rhs.size):
+        out[i] = rhs[i]
+    mass_solve(c, out)
 
-    ``q[0]`` and ``rhs[0]`` move by +-1e-13 per call (back after an even count), so no
-    call repeats the last one and the compiler cannot hoist it out of the loop.
+
+def _core_loop(call):
+    """A numba loop of `calls` calls ``call(c, 1e-3, q, v, out)``, one loop per function
+    (one loop for several would be compiled into one body, slower than any caller's).
+
+    ``q[0]`` moves by +-1e-13 per call (back after an even count), so no call
+    repeats the last one and the compiler cannot hoist it out of the loop.
     """
-    d = 1e-13
-    for _ in range(calls):
-        q[0] += d
-        rhs[0] += d
-        d = -d
-        if which == 0:
-            accelerations(c, 1e-3, q, v, out)
-        elif which == 1:
-            reduced_force(c, 1e-3, q, v, out)
-        else:
-            out[:] = rhs
-            mass_solve(c, out)
+    @numba.njit
+    def loop(c, q, v, out, calls):  # pragma: no cover - jitted
+        d = 1e-13
+        for _ in range(calls):
+            q[0] += d
+            d = -d
+            call(c, 1e-3, q, v, out)
+    return loop
+
+
+_CORE_CALLS = {"accelerations": accelerations, "reduced_force": reduced_force,
+               "mass_solve": _solve_copy}
 
 
 def _core_models(args: argparse.Namespace) -> list[tuple[str, int, object]]:
@@ -185,21 +194,23 @@ def _core_rows(args: argparse.Namespace) -> list[dict]:
     """Median/min us per core call from a numba loop (blocks of 100 x ``--calls``)."""
     rows = []
     calls = 100 * args.calls
+    loops = {name: _core_loop(call) for name, call in _CORE_CALLS.items()}
     for case, ne, model in _core_models(args):
         c = model.compiled_core().data
         rng = np.random.default_rng(ne)
         q0, v0 = model.initial_state()
         q = q0 + 1e-4 * rng.standard_normal(q0.shape)
         v = 1e-2 * rng.standard_normal(v0.shape)
-        rhs, out = model.force(1e-3, q, v), np.empty(model.n)
-        names = ("accelerations", "reduced_force", "mass_solve")
-        times = {name: [] for name in names}
-        for which in range(3):
-            _core_loop(c, q, v, rhs, out, which, 10)     # compile / warm up
+        out = np.empty(model.n)
+        states = {name: q for name in loops}
+        states["mass_solve"] = model.force(1e-3, q, v)   # the right-hand side
+        times = {name: [] for name in loops}
+        for name, loop in loops.items():
+            loop(c, states[name], v, out, 10)             # compile / warm up
         for _ in range(args.repeats):
-            for which, name in enumerate(names):
+            for name, loop in loops.items():
                 start = time.perf_counter()
-                _core_loop(c, q, v, rhs, out, which, calls)
+                loop(c, states[name], v, out, calls)
                 times[name].append((time.perf_counter() - start) / calls * 1e6)
         for name, ts in times.items():
             rows.append({"case": case, "n_elements": ne, "n_coordinates": model.n,
