@@ -65,8 +65,8 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from ._core_kernels import (CompiledCore, accelerations, build_core, cholesky_solve, full_force,
-                            jacobian_blocks, reduce_full, reduced_force)
+from ._core_kernels import (CompiledCore, accelerations, build_core, full_force, jacobian_blocks,
+                            mass_solve, reduce_full, reduced_force)
 from ._element import (axial_force_at, element_matrices, internal_forces, make_basis,
                        shape_functions)
 from ._loads import EndTension, Gravity, HarmonicMotion, Restraint, TransportSpeed
@@ -478,15 +478,15 @@ class FilamentModel:
         return self._solver.solve(np.concatenate([rhs, rhs_c]))[:self.n]
 
     def accelerations(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """``qdd``: the core's force and banded Cholesky solve (one numba call without
-        Python components); the KKT solve with ``"baumgarte"``."""
+        """``qdd``: the core's force and mass solve (one numba call without Python
+        components); the KKT solve with ``"baumgarte"``."""
         core = self._core
         if core is None:
             x, xd = self.full_state(t, q, v)
             return self._solve(t, q, v, self._full_force(t, x, xd))
         if self._python_components:
             out = self.force(t, q, v)
-            cholesky_solve(core.data.chol, core.data.dinv, out)
+            mass_solve(core.data, out)
             return out
         out = np.empty(self.n)
         accelerations(core.data, float(t), np.ascontiguousarray(q, dtype=float),
