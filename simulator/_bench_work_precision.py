@@ -38,7 +38,8 @@ Each integrator runs over a sweep (:data:`RK4_FRACTIONS` etc.): ``rk4`` at
 0.9 ... 0.15 of its stability limit ``2.8 / |lambda|_max`` (the model's Arnoldi
 estimate of the first-order system's spectral radius, Kelvin--Voigt damping
 included: on a damped span the viscous modes, not ``omega_max``, set the
-limit); ``rk45`` (rtol 1e-3 ... 1e-8) and ``dop853`` (1e-4 ... 1e-9) over
+limit) and, where that differs, of ``2.8 / omega_max`` (:func:`_rk4_limits`);
+``rk45`` (rtol 1e-3 ... 1e-8) and ``dop853`` (1e-4 ... 1e-9) over
 tolerances, one per decade each; ``generalized-alpha`` adaptive
 over tolerances and with a fixed step of T/20 ... T/1280 of the case's period
 T (Exudyn the same steps); ``gauss-legendre`` at T/5 ... T/320. Time is
@@ -92,7 +93,7 @@ COLUMNS = ("case", "integrator", "setting", "n_elements", "error", "wall_s", "rh
            "status", "repeats", "error_metric")
 #: error levels at which integrators are compared
 LEVELS = (1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8)
-#: full sweeps: rk4 step as a fraction of its limit 2.8 / |lambda|_max; tolerances of the
+#: full sweeps: rk4 step as a fraction of its limit(s) (_rk4_limits); tolerances of the
 #: explicit pairs; steps per period of the fixed-step implicit methods (Exudyn's GA gets
 #: the generalised-alpha divisions)
 RK4_FRACTIONS = (0.9, 0.6, 0.45, 0.3, 0.225, 0.15)
@@ -321,15 +322,26 @@ def timed_simulate(model, raw: dict, integrator: str, options: IntegratorOptions
     return res, statistics.median(walls), len(walls)
 
 
+def _rk4_limits(model) -> list[float]:
+    """RK4 step limits [s] to sweep: ``2.8 / |lambda|_max`` (damping included) and, when it
+    differs by more than 10 %, also ``2.8 / omega_max`` (undamped). The damped estimate is the
+    safe one on a damped span (the catenary's viscous modes), but it can be far below the
+    step a run actually tolerates when it comes from contact damping at the initial state
+    (the reversing scene: 5e-10 s against 4e-7 s)."""
+    damped = 2.8 / model.spectral_radius_estimate()
+    undamped = 2.8 / model.max_frequency_estimate()
+    return [damped] if abs(undamped - damped) <= 0.1 * damped else [damped, undamped]
+
+
 def sweeps(case: Case, model, *, quick: bool) -> list[tuple[str, str, IntegratorOptions]]:
     """``(label, setting, options)`` for every run of `case` on `model` (a ``light`` case,
     whose evaluations are expensive, gets the quick sweep)."""
-    h_lim = 2.8 / model.spectral_radius_estimate()
     s = case.scale_m
     quick = quick or case.light
     out = []
-    for f in ((0.9,) if quick else RK4_FRACTIONS):
-        out.append(("rk4", f"h={f * h_lim:.3g}", IntegratorOptions(step_s=f * h_lim)))
+    for h_lim in _rk4_limits(model):
+        for f in ((0.9,) if quick else RK4_FRACTIONS):
+            out.append(("rk4", f"h={f * h_lim:.3g}", IntegratorOptions(step_s=f * h_lim)))
     for name, tols in (("rk45", (1e-4,) if quick else RK45_TOLERANCES),
                        ("dop853", (1e-6,) if quick else DOP853_TOLERANCES)):
         for tol in tols:
