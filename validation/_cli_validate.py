@@ -62,7 +62,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         "[uncertain] (2 runs per parameter, into OUT/input_runs; resumable)")
     parser.add_argument("--input-samples", type=int, default=0, metavar="N",
                         help="u_input by Monte Carlo instead: N runs with every [uncertain] "
-                        "parameter of --scene drawn from its normal distribution (into "
+                        "parameter of --scene drawn from its distribution (normal, uniform or "
+                        "lognormal, [uncertain] ... distribution; into "
                         "OUT/input_samples; resumable, extendable)")
     parser.add_argument("--seed", type=int, default=0,
                         help="random seed of --input-samples (default 0)")
