@@ -145,16 +145,7 @@ def _bspline_lsq(t, x, v, coef):  # pragma: no cover - jitted
         xp = x[p]
         if not (t[i] <= xp < t[i + 1]) or i >= nc:  # increasing x: walk, else search
             i = _span(t, k, xp)
-        b[0] = 1.0  # Cox-de Boor (_basis), inline
-        for j in range(1, k + 1):
-            left[j] = xp - t[i + 1 - j]
-            right[j] = t[i + j] - xp
-            saved = 0.0
-            for e in range(j):
-                tmp = b[e] / (right[e + 1] + left[j - e])
-                b[e] = saved + right[e + 1] * tmp
-                saved = left[j - e] * tmp
-            b[j] = saved
+        _basis(t, k, i, xp, b, left, right)
         for a in range(k + 1):
             ja = i - k + a
             for c in range(a, k + 1):
