@@ -23,6 +23,20 @@ def _spline_error(line, truth):
     return truth.signed(line.fit_x[sel], line.fit_y[sel])
 
 
+def _spurious(sx: np.ndarray, sy: np.ndarray) -> RidgePoints:
+    """Bright ridge points at `sx, sy` with a plain normal, width 3 px and full strength."""
+    n = sx.size
+    return RidgePoints(sx, sy, np.zeros(n), np.ones(n), np.full(n, 3.0), np.full(n, 500.0),
+                       np.full(n, 100.0), "bright", SIGMA, 0.0)
+
+
+def _off_curve_points(rng, curve, n: int, offset_px: tuple[float, float]) -> RidgePoints:
+    """`n` isolated noise points `offset_px` (lo, hi) above or below `curve`, x in 20..235."""
+    sx = rng.uniform(20, 235, n)
+    return _spurious(sx, np.interp(sx, curve.x, curve.y)
+                     + rng.choice([-1, 1], n) * rng.uniform(*offset_px, n))
+
+
 def test_spline_halves_the_point_error_at_snr10():
     """Issue target <= 0.03 px after the spline (512^2 bench); 256^2 here: <= 0.035 px."""
     raw, fit = [], []
@@ -72,12 +86,10 @@ def test_gaps_are_bridged_and_far_points_rejected():
     # 30 spurious points: a short parallel streak 6 px away and isolated noise points
     sx = np.r_[np.arange(30.0, 40.0), rng.uniform(0, 255, 20)]
     sy = np.r_[np.interp(np.arange(30.0, 40.0), kept.x, kept.y) + 6.0, rng.uniform(0, 255, 20)]
-    n = sx.size
-    extra = RidgePoints(sx, sy, np.zeros(n), np.ones(n), np.full(n, 3.0), np.full(n, 500.0),
-                        np.full(n, 100.0), "bright", SIGMA, 0.0)
+    extra = _spurious(sx, sy)
     both = RidgePoints.concatenate([kept, extra], polarity="bright", sigma=SIGMA, threshold=0.0)
     line = link_centreline(both)
-    assert line.n_rejected >= n - 2  # spurious points are not in the filament
+    assert line.n_rejected >= sx.size - 2  # spurious points are not in the filament
     assert np.abs(truth.signed(line.points.x, line.points.y)).max() <= 0.5
     inside = (line.x > 100) & (line.x < 115)
     assert inside.sum() >= 3  # the stations run through the gap
@@ -123,15 +135,10 @@ def test_linking_along_a_prior_equals_the_full_linker():
     np.testing.assert_allclose(fast.x, full.x, atol=1e-9)
     np.testing.assert_allclose(fast.y, full.y, atol=1e-9)
     # noise points off the curve are rejected by the running median of the offsets
-    rng = np.random.default_rng(8)
-    n = 15
-    sx = rng.uniform(20, 235, n)
-    sy = np.interp(sx, full.x, full.y) + rng.choice([-1, 1], n) * rng.uniform(3, 8, n)
-    extra = RidgePoints(sx, sy, np.zeros(n), np.ones(n), np.full(n, 3.0), np.full(n, 500.0),
-                        np.full(n, 100.0), "bright", SIGMA, 0.0)
+    extra = _off_curve_points(np.random.default_rng(8), full, 15, (3, 8))
     both = RidgePoints.concatenate([pts, extra], polarity="bright", sigma=SIGMA, threshold=0.0)
     noisy = link_along(both, prior_x, prior_y, band_px=10.0)
-    assert noisy.n_rejected >= n
+    assert noisy.n_rejected >= extra.x.size
     assert np.abs(truth.signed(noisy.points.x, noisy.points.y)).max() <= 0.5
 
 
@@ -197,12 +204,7 @@ def test_compiled_ordering_along_a_prior_matches_its_numpy_twin():
 
     pts, _ = _points(15)
     full = link_centreline(pts)
-    rng = np.random.default_rng(15)
-    n = 25
-    sx = rng.uniform(20, 235, n)
-    sy = np.interp(sx, full.x, full.y) + rng.choice([-1, 1], n) * rng.uniform(2, 9, n)
-    noise = RidgePoints(sx, sy, np.zeros(n), np.ones(n), np.full(n, 3.0), np.full(n, 500.0),
-                        np.full(n, 100.0), "bright", SIGMA, 0.0)
+    noise = _off_curve_points(np.random.default_rng(15), full, 25, (2, 9))
     cat = lambda *p: RidgePoints.concatenate(list(p), polarity="bright", sigma=SIGMA,  # noqa: E731
                                              threshold=0.0)
     cases = [(cat(pts, noise), 2.0, 0), (pts.subset((pts.x < 90) | (pts.x > 130)), 0.0, 0),
