@@ -84,7 +84,7 @@ from ._sections import SECTIONS
 from . import _winder_sections  # noqa: F401  (registers the winder body sections)
 
 __all__ = ["Scene", "SceneRun", "load_scene", "parse_scene", "build_model", "simulate_scene",
-           "CORE_SECTIONS", "marked_parameters", "perturb_scene"]
+           "CORE_SECTIONS", "marked_parameters", "perturb_scene", "set_marked"]
 
 
 def _int_positive(x: Any) -> str | None:
@@ -339,21 +339,57 @@ def perturb_scene(raw: Mapping[str, Any], key: str, steps: float, *, file: Any =
         perturbed value is not a valid scene, e.g. a negative stiffness).
     """
     params = marked_parameters(raw, file=file)
-    if key not in params:
-        raise UserError(f"is not marked in [uncertain] (marked: {sorted(params)})", file=file,
-                        field=f"uncertain.{key}", value=key)
-    x0, u = params[key]
+    x0, u = params.get(key, (math.nan, math.nan))
+    value = x0 + float(steps) * u
+    return _with_values(raw, {key: value}, params, file,
+                        f"perturbed by {steps:+g} u to {value:.6g}")
+
+
+def set_marked(raw: Mapping[str, Any], values: Mapping[str, float], *, file: Any = None) -> dict:
+    """The raw scene with several marked parameters set at once (a Monte Carlo draw).
+
+    Parameters
+    ----------
+    raw : mapping
+        Scene as parsed from TOML, with every key of `values` in ``[uncertain]``.
+    values : mapping
+        Dotted key -> value (SI unit of the key).
+    file : path, optional
+        For messages.
+
+    Returns
+    -------
+    dict
+        A deep copy of `raw` with the values replaced, validated once through
+        :func:`parse_scene` (UserError naming ``uncertain`` and the values when
+        they make the scene invalid).
+    """
+    params = marked_parameters(raw, file=file)
+    return _with_values(raw, values, params, file,
+                        "set to " + ", ".join(f"{k} = {v:.6g}" for k, v in values.items()))
+
+
+def _with_values(raw: Mapping[str, Any], values: Mapping[str, float],
+                 params: Mapping[str, tuple[float, float]], file: Any, how: str) -> dict:
+    """Deep copy of `raw` with marked `values` set, validated; `how` says what was done."""
+    for key in values:
+        if key not in params:
+            raise UserError(f"is not marked in [uncertain] (marked: {sorted(params)})",
+                            file=file, field=f"uncertain.{key}", value=key)
     out = copy.deepcopy(dict(raw))
-    node = out
-    parts = key.split(".")
-    for part in parts[:-1]:
-        node = node[part]
-    node[parts[-1]] = x0 + float(steps) * u
+    for key, value in values.items():
+        node = out
+        parts = key.split(".")
+        for part in parts[:-1]:
+            node = node[part]
+        node[parts[-1]] = float(value)
     try:
         parse_scene(out, file=file)
     except UserError as exc:
-        raise UserError(f"perturbed by {steps:+g} u to {x0 + steps * u:.6g} gives an invalid "
-                        f"scene ({exc.field}: {exc.reason})", file=file, field=f"uncertain.{key}", value=x0) from exc
+        one = next(iter(values)) if len(values) == 1 else None
+        raise UserError(f"{how} gives an invalid scene ({exc.field}: {exc.reason})", file=file,
+                        field=f"uncertain.{one}" if one else "uncertain",
+                        value=params[one][0] if one else dict(values)) from exc
     return out
 
 

@@ -38,12 +38,15 @@ import numpy as np
 from scipy.special import ndtr
 
 from filwind import UserError
-from filwind._io import read_json, write_json
+from filwind._io import read_json, to_jsonable, write_json
 
 from ._uncertainty import input_uncertainty_from_samples, input_uncertainty_from_sensitivities
 
 __all__ = ["InputRun", "InputSamples", "input_runs", "input_samples", "input_sensitivities",
            "input_monte_carlo", "input_study"]
+
+#: percentiles of a Monte Carlo QoI that the study reports (median, ~1 sigma, 95 %)
+_PERCENTILES = (2.5, 16.0, 50.0, 84.0, 97.5)
 
 
 @dataclass(frozen=True)
@@ -242,7 +245,7 @@ def input_samples(scene: str | os.PathLike, out_dir: str | os.PathLike, *, n_sam
         in `out_dir` records another draw (other parameters, values or seed).
     """
     from filwind._schema import load_toml
-    from simulator import marked_parameters, parse_scene, perturb_scene
+    from simulator import marked_parameters, parse_scene, set_marked
 
     if not (isinstance(n_samples, (int, np.integer)) and n_samples >= 2):
         raise UserError("must be an integer >= 2 (u_input is a sample standard deviation)",
@@ -265,15 +268,11 @@ def input_samples(scene: str | os.PathLike, out_dir: str | os.PathLike, *, n_sam
     write_json({**manifest, "values": values}, root / "samples.json")
     dirs, status, notes = [], [], []
     for j, row in enumerate(values):
-        def make_raw(row=row) -> dict:
-            out = raw
-            for key, x, uk, xj in zip(keys, x0, u, row):
-                out = perturb_scene(out, key, (xj - x) / uk if uk else 0.0, file=path)
-            return out
+        draw = dict(zip(keys, row.tolist()))
         dest = root / f"sample_{j:04d}"
-        at = ", ".join(f"{k} = {v:.6g}" for k, v in zip(keys, row))
-        st, note = _run_once(make_raw, path, dest, name=f"sample {j}", at=at, tag=f"sample {j}",
-                             progress=progress)
+        at = ", ".join(f"{k} = {v:.6g}" for k, v in draw.items())
+        st, note = _run_once(lambda: set_marked(raw, draw, file=path), path, dest,
+                             name=f"sample {j}", at=at, tag=f"sample {j}", progress=progress)
         dirs.append(dest)
         status.append(st)
         notes.append(note)
@@ -296,8 +295,8 @@ def _check_manifest(path: Path, manifest: dict) -> None:
     if not path.exists():
         return
     old = read_json(path)
-    if any(tuple(old.get(k, ())) != tuple(v) for k, v in manifest.items() if k != "seed") \
-            or old.get("seed") != manifest["seed"]:
+    new = json.loads(json.dumps(to_jsonable(manifest)))    # as it reads back from the file
+    if {k: old.get(k) for k in new} != new:
         raise UserError("records another Monte Carlo draw (marked parameters, values, "
                         "distributions or seed differ); use another output folder or remove it",
                         file=path, field="seed", value=manifest["seed"])
@@ -373,10 +372,6 @@ def input_study(inputs: InputSamples | Sequence[InputRun], qois: Callable[[Any],
         return input_monte_carlo(inputs, qois)
     inputs = list(inputs)
     return input_sensitivities(inputs, qois, nominal=nominal() if inputs else None)
-
-
-#: percentiles of a Monte Carlo QoI that the study reports (median, ~1 sigma, 95 %)
-_PERCENTILES = (2.5, 16.0, 50.0, 84.0, 97.5)
 
 #: second-order / first-order term ratio above which a statement's source warns
 NONLINEAR_RATIO = 0.1

@@ -17,7 +17,7 @@ import pytest
 
 from filwind import UserError
 from filwind._schema import load_toml
-from simulator import marked_parameters, parse_scene, perturb_scene
+from simulator import marked_parameters, parse_scene, perturb_scene, set_marked
 from validation import (InputRun, input_monte_carlo, input_runs, input_samples, input_sensitivities,
                         read_simulation)
 
@@ -150,6 +150,12 @@ def test_marks_do_not_change_the_scene_and_perturb_moves_one_value():
     assert raw["filament"]["axial_stiffness_N"] == 1.0e5   # the input is not modified
     with pytest.raises(UserError, match="uncertain.filament.linear_density_kg_m"):
         perturb_scene(raw, "filament.linear_density_kg_m", 1.0)
+    raw["uncertain"]["filament.linear_density_kg_m"] = {"u": 0.01}
+    both = set_marked(raw, {"filament.axial_stiffness_N": 2.0e5, "filament.linear_density_kg_m": 0.2})
+    assert (both["filament"]["axial_stiffness_N"], both["filament"]["linear_density_kg_m"]) == (2.0e5, 0.2)
+    with pytest.raises(UserError) as err:     # one invalid value of a draw: the whole draw named
+        set_marked(raw, {"filament.axial_stiffness_N": -1.0, "filament.linear_density_kg_m": 0.2})
+    assert err.value.field == "uncertain" and "must be positive" in str(err.value)
 
 
 def test_monte_carlo_runs_use_the_drawn_values_and_resume(tmp_path):
