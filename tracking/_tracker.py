@@ -1,0 +1,264 @@
+"""Frame-to-frame state of one chunk: blade guesses and poses, then the centreline.
+
+:class:`_FrameTracker` carries the previous centreline and blade angles from
+frame to frame: the band searched for line points follows the previous
+curve, the blade angle is extrapolated from the last two measurements, and
+the whole region is searched when there is nothing to follow (see
+:mod:`tracking._pipeline`).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from typing import TYPE_CHECKING
+
+import cv2
+import numpy as np
+
+from ._link import Centreline, link_along, link_centreline
+from ._ridge import DETECTORS, RidgePoints, correct_edge_bias, noise_sigma
+from ._vanes import Blade, measure_blade
+
+if TYPE_CHECKING:
+    from ._pipeline import TrackOptions
+
+#: frames between whole-ROI searches while the filament is followed in a band
+REFRESH_FRAMES = 200
+
+
+class _FrameTracker:
+    """State carried from frame to frame inside one chunk."""
+
+    def __init__(self, options: TrackOptions, *, polarity: str, shape: tuple[int, int],
+                 roi: tuple[int, int, int, int] | None, blades: tuple[Blade, ...]) -> None:
+        self.o = options
+        self.sigma = options.sigma
+        self.detector = DETECTORS[options.detector](
+            sigma=self.sigma, polarity=polarity, threshold=options.threshold,
+            psf_px=options.psf_px, width_px=options.filament_width_px)
+        self.shape = shape
+        self.roi = roi or (0, 0, shape[1], shape[0])
+        self.blades = blades
+        self.prev: Centreline | None = None
+        self.prev_theta: dict[int, list[tuple[float, float]]] = {b.vane: [] for b in blades}
+        self.pad = int(math.ceil(4.0 * self.sigma)) + 2
+        self.vane_s = 0.0  # time spent on blade guesses and measurements
+        self.noise_sigma: float | None = None
+        self.full_len = 0.0  # filament length found by the last whole-ROI search
+        self.since_full = 0
+        self.searched_full = True
+        self.n_fast = 0  # frames linked along the previous curve
+
+    # vanes ---------------------------------------------------------------------------
+    def _guess(self, image: np.ndarray, blade: Blade, t: float) -> tuple[float, float]:
+        """Predicted angle and contrast: extrapolated from the last two frames, else searched."""
+        hist = self.prev_theta[blade.vane]
+        if len(hist) >= 2:
+            (t1, a1, _), (t2, a2, c2) = hist[-2], hist[-1]
+            return a2 + (a2 - a1) / (t2 - t1) * (t - t2), c2
+        if hist:
+            return hist[-1][1] + blade.omega_rad_s * (t - hist[-1][0]), hist[-1][2]
+        kin = blade.predict(t)
+        if not blade.visible(kin, self.shape):  # out of view: no search
+            return kin, math.nan
+        return _coarse_angle(image, blade, kin, math.radians(self.o.vane_search_deg)), math.nan
+
+    def _mask(self, angles: list[tuple[Blade, float, float]]
+              ) -> Callable[[tuple[int, int, int, int]], np.ndarray | None]:
+        """For a region ``(x0, y0, x1, y1)``: pixels whose line points are blade edges.
+
+        A step edge gives a ridge response on its side that is brighter in
+        the detected polarity, within about ``sigma + 1`` px of the edge. The
+        mask is the band from ``0.5`` px on the other side to ``sigma + 1.5``
+        px on that side of every blade edge; the blade interior stays
+        searchable, because a filament that overlaps a blade in the image
+        (light adds) is still a line there. Of unknown contrast (first
+        frame of a chunk), both sides get ``sigma + 1.5`` px.
+        """
+        sign = 1.0 if self.detector.polarity == "bright" else -1.0
+        wide = self.sigma + 1.5
+        parts = []
+        for blade, theta, contrast in angles:
+            if not math.isfinite(theta) or not blade.visible(theta, self.shape, min_fraction=0.0):
+                continue
+            if not math.isfinite(contrast):
+                g_out, g_in = wide, wide
+            elif sign * contrast > 0:  # brighter blade: responses inside its edges
+                g_out, g_in = 0.5, wide
+            else:
+                g_out, g_in = wide, 0.5
+            outline = blade.corners(theta, grow_px=g_out)
+            parts.append((blade, theta, g_out, g_in, outline.min(axis=0), outline.max(axis=0)))
+
+        def region(box: tuple[int, int, int, int]) -> np.ndarray | None:
+            x0, y0, x1, y1 = box
+            mask = None
+            for blade, theta, g_out, g_in, lo, hi in parts:
+                if hi[0] < x0 or lo[0] > x1 or hi[1] < y0 or lo[1] > y1:
+                    continue
+                shape = (y1 - y0, x1 - x0)
+                m = blade.mask(theta, shape, grow_px=g_out, origin=(x0, y0))
+                if g_in < blade.half_width_px - 0.5:
+                    m &= ~blade.mask(theta, shape, grow_px=-g_in, origin=(x0, y0))
+                mask = m if mask is None else mask | m
+            return mask
+
+        return region
+
+    def step(self, image: np.ndarray, t: float) -> tuple[list, Centreline | None]:
+        """Blade poses and filament centreline of one frame."""
+        tic = time.perf_counter()
+        guesses = [(b, *self._guess(image, b, t)) for b in self.blades]
+        self.vane_s += time.perf_counter() - tic
+        pts = self._points(image, self._mask(guesses))
+        tic = time.perf_counter()
+        poses = []
+        for blade, theta_g, _ in guesses:
+            pose = measure_blade(image, blade, theta_g, avoid=(pts.x[::3], pts.y[::3]),
+                                 avoid_px=0.5 * self.o.filament_width_px + 3.0 * self.sigma,
+                                 arc_step_px=self.o.arc_step_px,
+                                 refine=len(self.prev_theta[blade.vane]) < 2)
+            hist = self.prev_theta[blade.vane]
+            if pose.status == "ok":
+                hist.append((t, pose.theta_rad, pose.contrast))
+                del hist[:-2]
+            else:
+                hist.clear()
+            poses.append((blade, pose))
+        self.vane_s += time.perf_counter() - tic
+        active = [(b, p) for b, p in poses if p.status == "ok"]
+        moved = any(abs(p.theta_rad - g[1]) * b.tip_px > 0.5 or not math.isfinite(g[2])
+                    for (b, p), g in zip(poses, guesses) if p.status == "ok")
+        if moved:  # the mask was drawn at a poor guess: detect again at the measured pose
+            pts = self._points(image, self._mask([(b, p.theta_rad, p.contrast) for b, p in active]))
+        if active and self.o.edge_correction and len(pts):
+            pts = self._correct(pts, active)
+        line = None
+        hidden = self._hidden(active) if active else None
+        if not self.searched_full:  # followed in a band: order the points by the previous curve
+            line = link_along(pts, self.prev.x, self.prev.y, band_px=self.o.roi_margin_px,
+                              options=self.o.link, psf_px=self.o.psf_px, hidden=hidden)
+            self.n_fast += line is not None
+        if line is None:
+            line = link_centreline(pts, options=self.o.link, psf_px=self.o.psf_px, hidden=hidden)
+        self.prev = line
+        if line is not None and self.searched_full:
+            self.full_len = float(line.s[-1])
+        return poses, line
+
+    # filament ------------------------------------------------------------------------
+    def _search_whole(self) -> bool:
+        """Whether to search the whole ROI (else the band around the previous centreline)."""
+        self.since_full += 1
+        # search everything when there is nothing to follow, when the filament
+        # followed has lost a piece (a tenth of its length, or an end inside
+        # the view), and every REFRESH_FRAMES frames
+        self.searched_full = (not self.o.predict or self.prev is None
+                              or self.prev.s[-1] < 0.9 * self.full_len
+                              or self.since_full >= REFRESH_FRAMES or not self._ends_at_border())
+        if self.searched_full:
+            self.since_full = 0
+        return self.searched_full
+
+    def _ends_at_border(self) -> bool:
+        """Whether both ends of the followed filament lie near the ROI border.
+
+        A filament crosses the field of view; an end well inside it means a
+        piece was lost (masked next to a blade, or not linked) and must be
+        searched for again.
+        """
+        x0, y0, w, h = self.roi
+        reach = self.o.roi_margin_px + self.pad
+        for x, y in ((self.prev.x[0], self.prev.y[0]), (self.prev.x[-1], self.prev.y[-1])):
+            if min(x - x0, x0 + w - 1 - x, y - y0, y0 + h - 1 - y) > reach:
+                return False
+        return True
+
+    def _points(self, image: np.ndarray, mask: Callable) -> RidgePoints:
+        """Line points of the ROI, or of the band of ``roi_margin_px`` around the previous curve.
+
+        The band's pixels (and the duplicates' partners next to them, 2.5 px
+        more) are searched by :meth:`tracking._ridge.RidgeDetector.band`:
+        the whole-ROI detector's points there.
+        """
+        if not self.noise_sigma:  # once per chunk, from its first frame that has noise
+            self.noise_sigma = noise_sigma(image) or None
+        x0, y0, w, h = self.roi
+        sub = image[y0:y0 + h, x0:x0 + w]
+
+        def region(box: tuple[int, int, int, int]) -> np.ndarray | None:
+            return mask((box[0] + x0, box[1] + y0, box[2] + x0, box[3] + y0))
+
+        if self._search_whole():
+            pts = self.detector(sub, mask=region((0, 0, w, h)), noise_sigma=self.noise_sigma)
+        else:
+            pts = self.detector.band(sub, self.prev.x - x0, self.prev.y - y0,
+                                     band_px=self.o.roi_margin_px + 2.5, mask_of=region,
+                                     noise_sigma=self.noise_sigma)
+        return pts.shifted(x0, y0) if x0 or y0 else pts
+
+    def _hidden(self, active: list) -> Callable[[np.ndarray, np.ndarray], bool]:
+        """Whether a straight join runs (80 % of it) within the masked band of a blade edge."""
+        band = self.sigma + 2.0
+
+        def hidden(p: np.ndarray, q: np.ndarray) -> bool:
+            u = np.linspace(0.0, 1.0, 21)[1:-1, None]
+            xy = p + u * (q - p)
+            near = np.zeros(len(xy), dtype=bool)
+            for blade, pose in active:
+                d, _, _ = blade.signed_distance(pose.theta_rad, xy[:, 0], xy[:, 1])
+                near |= np.abs(d) <= band
+            return bool(near.mean() >= 0.8)
+
+        return hidden
+
+    def _correct(self, pts: RidgePoints, active: list) -> RidgePoints:
+        reach = 0.5 * self.o.filament_width_px + 3.0 * self.sigma + 2.0
+        best_d = np.full(len(pts), np.inf)
+        ex, ey, ratio = np.zeros(len(pts)), np.zeros(len(pts)), np.zeros(len(pts))
+        line_c = float(np.median(pts.strength)) if len(pts) else 1.0
+        sign = 1.0 if pts.polarity == "bright" else -1.0
+        for blade, pose in active:
+            d, bx, by = blade.signed_distance(pose.theta_rad, pts.x, pts.y)
+            dist = np.abs(d)
+            near = (dist > 0) & (dist < reach) & (dist < best_d)
+            if not near.any():
+                continue
+            best_d[near] = dist[near]
+            ex[near] = (bx[near] - pts.x[near]) / dist[near]
+            ey[near] = (by[near] - pts.y[near]) / dist[near]
+            # towards the edge the level rises by the blade contrast from outside,
+            # and falls by it from inside the blade
+            ratio[near] = np.sign(d[near]) * sign * pose.contrast / max(line_c, 1e-9)
+        return correct_edge_bias(pts, edge_distance_px=best_d, edge_dir=(ex, ey),
+                                 edge_ratio=ratio, width_px=self.o.filament_width_px,
+                                 psf_px=self.o.psf_px)
+
+
+def _coarse_angle(image: np.ndarray, blade: Blade, guess: float, span: float) -> float:
+    """Angle within ``guess +- span`` whose blade axis differs most from its sides."""
+    r = np.linspace(blade.hub_px + 2, blade.tip_px - blade.tip_bevel_px - 2, 24)
+    step = 0.5 * blade.half_width_px / blade.tip_px
+    cand = guess + np.arange(-span, span + 1e-12, step)
+    img = np.ascontiguousarray(image, dtype=np.float32)
+    h, w = img.shape
+
+    def sample(angles, offset):
+        x = blade.pivot_x_px + r[None, :] * np.cos(angles[:, None]) - offset * np.sin(angles[:, None])
+        y = blade.pivot_y_px + r[None, :] * np.sin(angles[:, None]) + offset * np.cos(angles[:, None])
+        ok = (x >= 0) & (x <= w - 1) & (y >= 0) & (y <= h - 1)
+        v = cv2.remap(img, x.astype(np.float32), y.astype(np.float32), cv2.INTER_LINEAR)
+        return np.where(ok, v, np.nan)
+
+    off = 2.0 * blade.half_width_px + 3.0
+    on = sample(cand, 0.0)
+    side = 0.5 * (sample(cand, off) + sample(cand, -off))
+    diff = np.abs(on - side)
+    seen = np.isfinite(diff).any(axis=1)  # candidates with some of the axis in view
+    if not seen.any():
+        return guess
+    score = np.full(cand.size, -np.inf)
+    score[seen] = np.nanmedian(diff[seen], axis=1)
+    return float(cand[int(np.argmax(score))])
