@@ -18,7 +18,8 @@ closes), 5 ms. One parameter changes per row of the matrix:
   exact elimination (reports the constraint drift);
 - ``long``: 1 s (about 300 periods) for the energy drift, 4 elements.
 
-Every case runs ``rk4`` (at 0.9 of ``2.8 / omega_max``), ``rk45``,
+Every case runs ``rk4`` (at 0.9 of ``2.8 / omega_max``, or of the damped
+``2.8 / |lambda|_max`` where that is smaller: the Kelvin-Voigt row), ``rk45``,
 ``dop853`` (rtol 1e-6), ``generalized-alpha`` (adaptive, rtol 1e-6),
 ``generalized-alpha`` with a fixed step of 1/50 of the fundamental period and
 ``gauss-legendre`` at 1/20 of it (the big-step row: 1 ms for both),
@@ -53,7 +54,7 @@ import pandas as pd
 from filwind import UserError
 from filwind._io import write_json, write_table
 
-from ._bench_work_precision import AREA, E_POY, filament_scene, string_frequency
+from ._bench_work_precision import AREA, E_POY, _rk4_limits, filament_scene, string_frequency
 from ._driver import simulate
 from ._scene import build_model, parse_scene
 from .integrators import IntegratorOptions
@@ -163,11 +164,18 @@ def largest_stable_step(model, integrator: str, *, h_lim: float, max_wall_s: flo
     return best
 
 
+def _rk4_limit(model) -> float:
+    """RK4 stability limit [s]: ``2.8 / omega_max``, or the damped ``2.8 / |lambda|_max`` where
+    that is more than 10 % smaller (Kelvin-Voigt damping: its real-axis eigenvalue, not the
+    axial waves, limits the step; :func:`._bench_work_precision._rk4_limits`)."""
+    return min(_rk4_limits(model) + [2.8 / model.max_frequency_estimate()])
+
+
 def run_case(case: StabilityCase, *, max_wall_s: float, log) -> list[dict]:
     model = build_model(parse_scene(case.raw))
     moving = bool(case.raw.get("transport", {}).get("speed_m_s", 0.0))
     regime = model.transport_regime()
-    h_lim = math.nan if regime else 2.8 / model.max_frequency_estimate()
+    h_lim = math.nan if regime else _rk4_limit(model)
     t_end = case.raw["scene"]["t_end_s"]
     slack = case.raw["filament"]["length_m"] >= case.raw["filament"]["end_m"][0]
     f1 = math.nan if slack else string_frequency(case.raw)
