@@ -18,8 +18,10 @@ import cv2
 import numpy as np
 
 from ._link import Centreline, link_along, link_centreline
-from ._ridge import DETECTORS, RidgePoints, correct_edge_bias, noise_sigma
-from ._vanes import Blade, measure_blade
+from ._ridge import (_TABLE_D, _TABLE_Q, DETECTORS, RidgePoints, _edge_bias_table,
+                     correct_edge_bias, noise_sigma)
+from ._vane_kernels import _edge_correction
+from ._vanes import Blade, _signed_distance_numpy, measure_blade
 
 if TYPE_CHECKING:
     from ._pipeline import TrackOptions
@@ -215,26 +217,50 @@ class _FrameTracker:
         return hidden
 
     def _correct(self, pts: RidgePoints, active: list) -> RidgePoints:
-        reach = 0.5 * self.o.filament_width_px + 3.0 * self.sigma + 2.0
-        best_d = np.full(len(pts), np.inf)
-        ex, ey, ratio = np.zeros(len(pts)), np.zeros(len(pts)), np.zeros(len(pts))
-        line_c = float(np.median(pts.strength)) if len(pts) else 1.0
-        sign = 1.0 if pts.polarity == "bright" else -1.0
-        for blade, pose in active:
-            d, bx, by = blade.signed_distance(pose.theta_rad, pts.x, pts.y)
-            dist = np.abs(d)
-            near = (dist > 0) & (dist < reach) & (dist < best_d)
-            if not near.any():
-                continue
-            best_d[near] = dist[near]
-            ex[near] = (bx[near] - pts.x[near]) / dist[near]
-            ey[near] = (by[near] - pts.y[near]) / dist[near]
-            # towards the edge the level rises by the blade contrast from outside,
-            # and falls by it from inside the blade
-            ratio[near] = np.sign(d[near]) * sign * pose.contrast / max(line_c, 1e-9)
-        return correct_edge_bias(pts, edge_distance_px=best_d, edge_dir=(ex, ey),
-                                 edge_ratio=ratio, width_px=self.o.filament_width_px,
-                                 psf_px=self.o.psf_px)
+        """The points with the pull of the nearest blade edge removed (one compiled call)."""
+        outlines = np.array([blade.corners(pose.theta_rad) for blade, pose in active])
+        contrasts = np.array([pose.contrast for _, pose in active])
+        width, psf = float(self.o.filament_width_px), float(self.o.psf_px)
+        x, y = np.empty(len(pts)), np.empty(len(pts))
+        _edge_correction(np.ascontiguousarray(pts.x, float), np.ascontiguousarray(pts.y, float),
+                         np.ascontiguousarray(pts.strength, float), outlines, contrasts,
+                         1.0 if pts.polarity == "bright" else -1.0, self._edge_reach(),
+                         _edge_bias_table(float(pts.sigma), width, psf), _TABLE_D[1] - _TABLE_D[0],
+                         _TABLE_Q[0], _TABLE_Q[1] - _TABLE_Q[0], width, x, y)
+        return RidgePoints(x, y, pts.nx, pts.ny, pts.width, pts.strength, pts.response,
+                           pts.polarity, pts.sigma, pts.threshold)
+
+    def _edge_reach(self) -> float:
+        """Largest point-to-blade-edge distance whose pull is corrected, px."""
+        return 0.5 * self.o.filament_width_px + 3.0 * self.sigma + 2.0
+
+
+def _edge_correction_numpy(pts: RidgePoints, outlines: np.ndarray, contrasts: np.ndarray, *,
+                           reach: float, width_px: float, psf_px: float) -> RidgePoints:
+    """NumPy twin of :func:`tracking._vane_kernels._edge_correction` (the reference).
+
+    Each point is corrected for its nearest blade edge within `reach` px
+    (outlines (b, 4, 2), px; contrasts (b,), counts) by
+    :func:`tracking._ridge.correct_edge_bias`.
+    """
+    best_d = np.full(len(pts), np.inf)
+    ex, ey, ratio = np.zeros(len(pts)), np.zeros(len(pts)), np.zeros(len(pts))
+    line_c = float(np.median(pts.strength)) if len(pts) else 1.0
+    sign = 1.0 if pts.polarity == "bright" else -1.0
+    for outline, contrast in zip(outlines, contrasts):
+        d, bx, by = _signed_distance_numpy(outline, pts.x, pts.y)
+        dist = np.abs(d)
+        near = (dist > 0) & (dist < reach) & (dist < best_d)
+        if not near.any():
+            continue
+        best_d[near] = dist[near]
+        ex[near] = (bx[near] - pts.x[near]) / dist[near]
+        ey[near] = (by[near] - pts.y[near]) / dist[near]
+        # towards the edge the level rises by the blade contrast from outside,
+        # and falls by it from inside the blade
+        ratio[near] = np.sign(d[near]) * sign * contrast / max(line_c, 1e-9)
+    return correct_edge_bias(pts, edge_distance_px=best_d, edge_dir=(ex, ey), edge_ratio=ratio,
+                             width_px=width_px, psf_px=psf_px)
 
 
 def _coarse_angle(image: np.ndarray, blade: Blade, guess: float, span: float) -> float:

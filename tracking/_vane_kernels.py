@@ -13,7 +13,7 @@ import math
 import numba
 import numpy as np
 
-from ._kernels import _arc_edge_centroids
+from ._kernels import _arc_edge_centroids, _polygon_signed_distance
 
 __all__: list[str] = []
 
@@ -367,3 +367,72 @@ def _axis_in_view(px, py, c, s, r, w, h):  # pragma: no cover - jitted
         if x >= 0 and x <= w - 1 and y >= 0 and y <= h - 1:
             k += 1
     return k
+
+
+@numba.njit(cache=True)
+def _edge_correction(x, y, strength, outlines, contrasts, sign, reach, table, d_step, q_lo, q_step,
+                     width_px, out_x, out_y):  # pragma: no cover - jitted
+    """Line points moved back by the pull of the nearest blade edge.
+
+    Compiled twin of :func:`tracking._tracker._edge_correction_numpy` (the
+    reference; the same operations in the same order, so the same bits):
+    per point the nearest outline within `reach` (strictly closer wins,
+    blades in order), the edge direction and the edge-to-line contrast ratio
+    ``sign(d) sign contrast / median(strength)``; then two fixed-point
+    passes of the shift interpolated in `table` (as
+    :func:`tracking._ridge.edge_bias`) and the move along the edge direction.
+
+    Parameters
+    ----------
+    x, y, strength : float64 arrays of shape (n,)
+        Line points (px) and their contrast (counts).
+    outlines : float64 array of shape (b, 4, 2)
+        Blade outlines, px.
+    contrasts : float64 array of shape (b,)
+        Blade contrasts, counts (signed).
+    sign : float
+        +1 for a bright line, -1 for a dark one.
+    reach : float
+        Largest point-to-edge distance corrected, px.
+    table : float64 array of shape (nd, nq)
+        Shift (px) at clear gap ``i d_step`` and ratio ``q_lo + j q_step``.
+    d_step, q_lo, q_step, width_px : float
+        Table axes and the filament width, px.
+    out_x, out_y : float64 arrays of shape (n,), output
+        Corrected points, px (the input where no edge is near).
+    """
+    n = x.shape[0]
+    line_c = max(_median(strength), 1e-9) if n else 1.0
+    best = np.full(n, np.inf)
+    ex, ey, ratio = np.zeros(n), np.zeros(n), np.zeros(n)
+    d, bx, by = np.empty(n), np.empty(n), np.empty(n)
+    for b in range(outlines.shape[0]):
+        _polygon_signed_distance(outlines[b], x, y, d, bx, by)
+        for i in range(n):
+            dist = abs(d[i])
+            if dist > 0 and dist < reach and dist < best[i]:
+                best[i] = dist
+                ex[i] = (bx[i] - x[i]) / dist
+                ey[i] = (by[i] - y[i]) / dist
+                ratio[i] = (1.0 if d[i] > 0 else -1.0) * sign * contrasts[b] / line_c
+    nd, nq = table.shape
+    d_hi, q_hi = (nd - 1) * d_step, q_lo + (nq - 1) * q_step
+    for i in range(n):
+        out_x[i], out_y[i] = x[i], y[i]
+        if not math.isfinite(best[i]):
+            continue
+        q = ratio[i]
+        qi = min(max((q - q_lo) / q_step, 0.0), nq - 1.0)
+        j0 = min(int(qi), nq - 2)
+        fj = qi - j0
+        bias = 0.0
+        for _ in range(2):
+            gap = best[i] + bias - 0.5 * width_px
+            gi = min(max(gap / d_step, 0.0), nd - 1.0)
+            i0 = min(int(gi), nd - 2)
+            fi = gi - i0
+            val = ((table[i0, j0] * (1 - fj) + table[i0, j0 + 1] * fj) * (1 - fi)
+                   + (table[i0 + 1, j0] * (1 - fj) + table[i0 + 1, j0 + 1] * fj) * fi)
+            bias = val if gap >= 0 and gap <= d_hi and abs(q) <= q_hi else 0.0
+        out_x[i] = x[i] - bias * ex[i]
+        out_y[i] = y[i] - bias * ey[i]

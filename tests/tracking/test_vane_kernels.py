@@ -1,13 +1,17 @@
 """Compiled blade-measurement kernels (tracking._vane_kernels) against their NumPy twins."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from _track_scenes import render, renderer, straight_line
+from tracking._ridge import _TABLE_D, _TABLE_Q, _edge_bias_table, detect_ridges, sigma_for_width
+from tracking._tracker import _edge_correction_numpy
 from tracking._vane_kernels import (PASS_LOST, PASS_OK, _arc_maps, _avoid_test, _axis_in_view,
-                                    _edge_scan, _median, _pairwise_sum, _pool_edges)
+                                    _edge_correction, _edge_scan, _median, _pairwise_sum,
+                                    _pool_edges)
 from tracking._vanes import (_COMPILED, _NUMPY, Blade, _arc_grid, _arc_maps_numpy, _arc_samples,
                              _arc_samples_numpy, _avoid_numpy, _axis_in_view_numpy,
                              _edge_scan_numpy, _measure_blade, _pool_edges_numpy, measure_blade)
@@ -197,3 +201,29 @@ def test_axis_in_view_matches_numpy_twin():
     # an axis ending exactly on the last column counts that sample
     args = (0.0, 10.0, 1.0, 0.0, np.array([100.0, 255.0, 255.5]), 256, 256)
     assert _axis_in_view(*args) == _axis_in_view_numpy(*args) == 2
+
+
+@pytest.mark.parametrize("polarity", ["bright", "dark"])
+def test_edge_correction_matches_numpy_twin(polarity):
+    """Line points next to two blades (one brighter, one darker): the twin's shifts to 1e-9 px."""
+    rng = np.random.default_rng(69)
+    sigma = sigma_for_width(3.0)
+    theta = -math.radians(50.0)
+    img, _ = _frame(rng, theta)
+    # the sign of the ratio flips with the line polarity
+    pts = replace(detect_ridges(img, sigma=sigma, polarity="bright"), polarity=polarity)
+    other = Blade(vane=2, pivot_x_px=240.0, pivot_y_px=240.0, hub_px=40.0, tip_px=230.0,
+                  half_width_px=6.0, omega_rad_s=-30.0)
+    outlines = np.array([BLADE.corners(theta), other.corners(-math.radians(120.0))])
+    contrasts = np.array([600.0, -450.0])
+    reach = 0.5 * 3.0 + 3.0 * sigma + 2.0
+    ref = _edge_correction_numpy(pts, outlines, contrasts, reach=reach, width_px=3.0, psf_px=0.7)
+    x, y = np.empty(len(pts)), np.empty(len(pts))
+    _edge_correction(pts.x, pts.y, pts.strength, outlines, contrasts,
+                     1.0 if polarity == "bright" else -1.0, reach,
+                     _edge_bias_table(float(sigma), 3.0, 0.7), _TABLE_D[1] - _TABLE_D[0],
+                     _TABLE_Q[0], _TABLE_Q[1] - _TABLE_Q[0], 3.0, x, y)
+    np.testing.assert_allclose(x, ref.x, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(y, ref.y, rtol=0, atol=1e-9)
+    moved = np.hypot(x - pts.x, y - pts.y)
+    assert (moved > 0.01).sum() >= 5 and (moved == 0).sum() > len(pts) // 2  # near edges only
