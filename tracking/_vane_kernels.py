@@ -406,15 +406,21 @@ def _edge_correction(x, y, strength, outlines, contrasts, sign, reach, table, d_
     best = np.full(n, np.inf)
     ex, ey, ratio = np.zeros(n), np.zeros(n), np.zeros(n)
     d, bx, by = np.empty(n), np.empty(n), np.empty(n)
+    idx, cx, cy = np.empty(n, np.int64), np.empty(n), np.empty(n)
     for b in range(outlines.shape[0]):
-        _polygon_signed_distance(outlines[b], x, y, d, bx, by)
-        for i in range(n):
-            dist = abs(d[i])
+        # only the points within reach of every edge's line can be within reach
+        # of the outline (the margin covers rounding): their distances exactly
+        nc = _near_outline(outlines[b], x, y, reach + 1e-6, idx)
+        for c in range(nc):
+            cx[c], cy[c] = x[idx[c]], y[idx[c]]
+        _polygon_signed_distance(outlines[b], cx[:nc], cy[:nc], d[:nc], bx[:nc], by[:nc])
+        for c in range(nc):
+            i, dist = idx[c], abs(d[c])
             if dist > 0 and dist < reach and dist < best[i]:
                 best[i] = dist
-                ex[i] = (bx[i] - x[i]) / dist
-                ey[i] = (by[i] - y[i]) / dist
-                ratio[i] = (1.0 if d[i] > 0 else -1.0) * sign * contrasts[b] / line_c
+                ex[i] = (bx[c] - x[i]) / dist
+                ey[i] = (by[c] - y[i]) / dist
+                ratio[i] = (1.0 if d[c] > 0 else -1.0) * sign * contrasts[b] / line_c
     nd, nq = table.shape
     d_hi, q_hi = (nd - 1) * d_step, q_lo + (nq - 1) * q_step
     for i in range(n):
@@ -436,3 +442,33 @@ def _edge_correction(x, y, strength, outlines, contrasts, sign, reach, table, d_
             bias = val if gap >= 0 and gap <= d_hi and abs(q) <= q_hi else 0.0
         out_x[i] = x[i] - bias * ex[i]
         out_y[i] = y[i] - bias * ey[i]
+
+
+@numba.njit(cache=True)
+def _near_outline(poly, x, y, reach, idx):  # pragma: no cover - jitted
+    """Indices (into `idx`) of the points less than `reach` outside every edge line of `poly`.
+
+    A point farther than `reach` outside one edge's line of the convex
+    outline `poly` (m, 2) is farther than that from the outline; the others,
+    in order, are written to ``idx[:k]``. Returns k.
+    """
+    m = poly.shape[0]
+    c = ((poly[1, 0] - poly[0, 0]) * (poly[2, 1] - poly[1, 1])
+         - (poly[1, 1] - poly[0, 1]) * (poly[2, 0] - poly[1, 0]))
+    orient = 1.0 if c > 0 else -1.0
+    nx, ny, off = np.empty(m), np.empty(m), np.empty(m)
+    for e in range(m):
+        e2 = e + 1 if e + 1 < m else 0
+        ex, ey = poly[e2, 0] - poly[e, 0], poly[e2, 1] - poly[e, 1]
+        norm = math.hypot(ex, ey)
+        nx[e], ny[e] = orient * ey / norm, -orient * ex / norm  # outward unit normal
+        off[e] = nx[e] * poly[e, 0] + ny[e] * poly[e, 1]
+    k = 0
+    for i in range(x.shape[0]):
+        out = -np.inf
+        for e in range(m):
+            out = max(out, nx[e] * x[i] + ny[e] * y[i] - off[e])
+        if out < reach:
+            idx[k] = i
+            k += 1
+    return k
