@@ -904,133 +904,200 @@ def _reflect(i, n):  # pragma: no cover - jitted
 
 
 @numba.njit(cache=True)
-def _band_spans(vx, vy, radii, h, w):  # pragma: no cover - jitted
-    """Per band and image row, the column interval of the pixels within ``radii[q]`` of a vertex.
+def _band_spans(vx, vy, radius, grow, h, w):  # pragma: no cover - jitted
+    """Per band and image row, the column interval of the band's pixels.
 
-    Band ``q`` is the union of the discs about the vertices, taken row by
-    row from its first to its last column (where a row crosses the curve
-    twice, the columns between are included: a superset). A pixel of band
-    ``q`` has all pixels up to ``radii[p] - radii[q]`` away in band ``p``.
-    Rows beyond the image are folded back in (``BORDER_REFLECT``), so that
-    a vertical filter pass over a band reads only rows of the wider band.
+    Band 0 is the union of the discs of `radius` about the vertices (image
+    rows only), taken row by row from its first to its last column (where a
+    row crosses the curve twice, the columns between are included: a
+    superset). Band ``q >= 1`` is band 0 grown by ``grow[q - 1]`` px along
+    rows and columns (a square about every pixel, a superset of the disc),
+    so a pixel of band ``p`` has all pixels up to ``grow[q - 1] -
+    grow[p - 1]`` away in band ``q``. Rows of a grown band beyond the image
+    are folded back in (``BORDER_REFLECT``), so that a vertical filter pass
+    over a band reads only rows of the wider band.
+
+    Parameters
+    ----------
+    vx, vy : float64 arrays (m,)
+        Vertices, px.
+    radius : float
+        Disc radius of band 0, px.
+    grow : int64 array (nb - 1,)
+        Growth of the other bands, px (each < h).
+    h, w : int
+        Image shape.
 
     Returns
     -------
-    lo, hi : int64 arrays (len(radii), h)
-        First and last column (inclusive); ``lo > hi`` for an empty row.
+    lo, hi : int64 arrays (nb, h)
+        First and last column (inclusive, inside the image); ``lo > hi`` for
+        an empty row.
     """
-    nb = radii.shape[0]
+    nb = grow.shape[0] + 1
     lo = np.full((nb, h), w, dtype=np.int64)
     hi = np.full((nb, h), -1, dtype=np.int64)
-    big = radii.max()
+    big = w + 1  # unclamped band-0 columns, "empty" sentinels beyond any growth
+    lo0 = np.full(h, big + w, dtype=np.int64)
+    hi0 = np.full(h, -big, dtype=np.int64)
+    r2 = radius * radius
     for k in range(vx.shape[0]):
         cx, cy = vx[k], vy[k]
-        for y in range(int(math.ceil(cy - big)), int(math.floor(cy + big)) + 1):
-            if y < -h or y >= 2 * h:
+        for y in range(max(int(math.ceil(cy - radius)), 0), min(int(math.floor(cy + radius)), h - 1) + 1):
+            half = math.sqrt(max(r2 - (y - cy) * (y - cy), 0.0))
+            lo0[y] = min(lo0[y], int(math.ceil(cx - half)))
+            hi0[y] = max(hi0[y], int(math.floor(cx + half)))
+    for y in range(h):
+        if lo0[y] <= hi0[y]:
+            lo[0, y], hi[0, y] = max(lo0[y], 0), min(hi0[y], w - 1)
+    for q in range(1, nb):
+        g = grow[q - 1]
+        for y in range(-g, h + g):  # grown row y from band-0 rows y-g..y+g
+            a, b = big + w, -big
+            for yy in range(max(y - g, 0), min(y + g, h - 1) + 1):
+                a, b = min(a, lo0[yy]), max(b, hi0[yy])
+            if a > b:
                 continue
-            yy = y if 0 <= y < h else (-y - 1 if y < 0 else 2 * h - y - 1)
-            dy2 = (y - cy) * (y - cy)
-            for q in range(nb):
-                rq2 = radii[q] * radii[q]
-                if dy2 <= rq2:
-                    half = math.sqrt(rq2 - dy2)
-                    lo[q, yy] = min(lo[q, yy], max(int(math.ceil(cx - half)), 0))
-                    hi[q, yy] = max(hi[q, yy], min(int(math.floor(cx + half)), w - 1))
+            yy = _reflect(y, h)
+            lo[q, yy] = min(lo[q, yy], max(a - g, 0))
+            hi[q, yy] = max(hi[q, yy], min(b + g, w - 1))
     return lo, hi
 
 
 @numba.njit(cache=True)
-def _copy_spans(img, lo, hi, rad, out):  # pragma: no cover - jitted
-    """``out = float32(img)`` on the rows' intervals grown by `rad` columns (inside the image)."""
-    w = img.shape[1]
-    for y in range(img.shape[0]):
+def _copy_spans(img, flip, lo, hi, rad, out):  # pragma: no cover - jitted
+    """``out = float32(img)`` (of ``img.T`` with `flip`) on the rows' intervals grown by `rad` columns."""
+    w = out.shape[1]
+    for y in range(out.shape[0]):
         for x in range(max(lo[y] - rad, 0), min(hi[y] + rad, w - 1) + 1):
-            out[y, x] = img[y, x]
+            out[y, x] = img[x, y] if flip else img[y, x]
+
+
+@numba.njit(cache=True)
+def _padded_row(src, y, a, b, rad, buf):  # pragma: no cover - jitted
+    """Columns ``a - rad .. b + rad`` of row `y` of `src` (reflected at the border: a copy in `buf`)."""
+    w = src.shape[1]
+    if a >= rad and b + rad < w:
+        return src[y, a - rad:b + rad + 1]
+    n = b - a + 1 + 2 * rad
+    for i in range(n):
+        buf[i] = src[y, _reflect(a - rad + i, w)]
+    return buf[:n]
 
 
 @numba.njit(cache=True)
 def _row_pass(src, lo, hi, k, out, buf):  # pragma: no cover - jitted
-    """Horizontal correlation of the rows' intervals with kernel `k` (reflected at the border).
+    """Horizontal correlation of the rows' intervals with the symmetric kernel `k` (reflected border).
 
     `src` (h, w) float32, valid on the intervals grown by R columns; `lo, hi`
-    (h,) inclusive columns per row; `k` (2R+1,) float32; `out` (h, w)
-    float32, written on the intervals only; `buf` float32 scratch of at
-    least ``w + 2R``.
+    (h,) inclusive columns per row; `k` (2R+1,) float32 with ``k[t] ==
+    k[2R - t]``; `out` (h, w) float32, written on the intervals only; `buf`
+    float32 scratch of at least ``w + 2R``. Mirrored taps are added first
+    (``k[t] (s[x + t] + s[x + 2R - t])``): the float32 sums differ from a
+    tap-by-tap correlation by rounding only.
     """
-    h, w = src.shape
     rad = k.shape[0] // 2
-    for y in range(h):
+    for y in range(src.shape[0]):
         a, b = lo[y], hi[y]
         if a > b:
             continue
         n = b - a + 1
-        if a >= rad and b + rad < w:
-            row = src[y, a - rad:b + rad + 1]
-        else:
-            for i in range(n + 2 * rad):
-                buf[i] = src[y, _reflect(a - rad + i, w)]
-            row = buf[:n + 2 * rad]
-        o = out[y, a:b + 1]
-        o[:] = 0.0
-        for t in range(2 * rad + 1):
-            kt = k[t]
+        row = _padded_row(src, y, a, b, rad, buf)
+        o, c = out[y, a:b + 1], row[rad:rad + n]
+        kc = k[rad]
+        for x in range(n):
+            o[x] = kc * c[x]
+        for t in range(rad):  # views: plain indices, so the loops vectorise
+            kt, p, q = k[t], row[t:t + n], row[2 * rad - t:2 * rad - t + n]
             for x in range(n):
-                o[x] += kt * row[x + t]
+                o[x] += kt * (p[x] + q[x])
+
+
+@numba.njit(cache=True)
+def _row_pass_12(src, lo, hi, k1, k2, out1, out2, buf):  # pragma: no cover - jitted
+    """:func:`_row_pass` of the odd kernel `k1` (``k1[2R - t] == -k1[t]``) and even `k2` at once."""
+    rad = k1.shape[0] // 2
+    for y in range(src.shape[0]):
+        a, b = lo[y], hi[y]
+        if a > b:
+            continue
+        n = b - a + 1
+        row = _padded_row(src, y, a, b, rad, buf)
+        o1, o2, c = out1[y, a:b + 1], out2[y, a:b + 1], row[rad:rad + n]
+        kc = k2[rad]
+        for x in range(n):
+            o1[x] = 0.0
+            o2[x] = kc * c[x]
+        for t in range(rad):
+            ka, kb = k1[t], k2[t]
+            p, q = row[t:t + n], row[2 * rad - t:2 * rad - t + n]
+            for x in range(n):
+                o1[x] += ka * (p[x] - q[x])
+                o2[x] += kb * (p[x] + q[x])
 
 
 @numba.njit(cache=True)
 def _col_row(hq, k, y, a, b, out):  # pragma: no cover - jitted
-    """Vertical correlation of the row-filtered `hq` with `k` at row `y`, columns ``a..b``.
+    """Vertical correlation of the row-filtered `hq` with the even `k` at row `y`, columns ``a..b``.
 
-    Written into ``out[:b - a + 1]``.
+    Written into ``out[:b - a + 1]`` (mirrored taps first, as :func:`_row_pass`).
     """
     h = hq.shape[0]
     rad = k.shape[0] // 2
     n = b - a + 1
     o = out[:n]
-    o[:] = 0.0
-    for t in range(2 * rad + 1):
+    src = hq[y, a:b + 1]
+    kc = k[rad]
+    for x in range(n):
+        o[x] = kc * src[x]
+    for t in range(rad):
         kt = k[t]
-        src = hq[_reflect(y - rad + t, h), a:b + 1]
+        s1, s2 = hq[_reflect(y - rad + t, h), a:b + 1], hq[_reflect(y + rad - t, h), a:b + 1]
         for x in range(n):
-            o[x] += kt * src[x]
+            o[x] += kt * (s1[x] + s2[x])
 
 
 @numba.njit(cache=True)
 def _hessian_row(h0, h1, h2, k0, k1, k2, y, a, b, rxx, rxy, ryy):  # pragma: no cover - jitted
     """``rxx, rxy, ryy`` of row `y`, columns ``a..b``: the column passes of ``h2, h1, h0``.
 
-    With ``k0, k1, k2`` respectively (:func:`_col_row`, the three in one sweep).
+    With ``k0, k1, k2`` respectively (:func:`_col_row`, the three in one
+    sweep; `k1` odd, the others even).
     """
     h = h0.shape[0]
     rad = k0.shape[0] // 2
     n = b - a + 1
     oa, ob, oc = rxx[:n], rxy[:n], ryy[:n]
-    oa[:] = 0.0
-    ob[:] = 0.0
-    oc[:] = 0.0
-    for t in range(2 * rad + 1):
-        row = _reflect(y - rad + t, h)
-        sa, sb, sc = h2[row, a:b + 1], h1[row, a:b + 1], h0[row, a:b + 1]
+    sa, sc = h2[y, a:b + 1], h0[y, a:b + 1]
+    ka, kc = k0[rad], k2[rad]
+    for x in range(n):
+        oa[x] = ka * sa[x]
+        ob[x] = 0.0
+        oc[x] = kc * sc[x]
+    for t in range(rad):
+        up, dn = _reflect(y - rad + t, h), _reflect(y + rad - t, h)
+        a1, a2 = h2[up, a:b + 1], h2[dn, a:b + 1]
+        b1, b2 = h1[up, a:b + 1], h1[dn, a:b + 1]
+        c1, c2 = h0[up, a:b + 1], h0[dn, a:b + 1]
         ka, kb, kc = k0[t], k1[t], k2[t]
         for x in range(n):
-            oa[x] += ka * sa[x]
-            ob[x] += kb * sb[x]
-            oc[x] += kc * sc[x]
+            oa[x] += ka * (a1[x] + a2[x])
+            ob[x] += kb * (b1[x] - b2[x])
+            oc[x] += kc * (c1[x] + c2[x])
 
 
 @numba.njit(cache=True, inline="always")
-def _col_at(hq, k, y, x):  # pragma: no cover - jitted
-    """Vertical correlation of the row-filtered `hq` with kernel `k` at pixel (y, x)."""
+def _col_at(hq, k, y, x, odd):  # pragma: no cover - jitted
+    """Vertical correlation of the row-filtered `hq` with kernel `k` at pixel (y, x).
+
+    `k` even (``odd`` False) or odd; mirrored taps first, as :func:`_row_pass`.
+    """
     h = hq.shape[0]
     rad = k.shape[0] // 2
-    s = np.float32(0.0)
-    if rad <= y < h - rad:
-        for t in range(2 * rad + 1):
-            s += k[t] * hq[y - rad + t, x]
-    else:
-        for t in range(2 * rad + 1):
-            s += k[t] * hq[_reflect(y - rad + t, h), x]
+    s = np.float32(0.0) if odd else k[rad] * hq[y, x]
+    for t in range(rad):
+        p, q = hq[_reflect(y - rad + t, h), x], hq[_reflect(y + rad - t, h), x]
+        s += k[t] * (p - q if odd else p + q)
     return s
 
 
@@ -1046,9 +1113,30 @@ def _bilinear_at(r, x, y):  # pragma: no cover - jitted
             + (r[y0 + 1, x0] * (1 - fx) + r[y0 + 1, x0 + 1] * fx) * fy)
 
 
+@numba.njit(cache=True, inline="always")
+def _line_normal(hd, b, neg_root):  # pragma: no cover - jitted
+    """Unit eigenvector of ``[[c + 2 hd, b], [b, c]]`` for its smaller eigenvalue, ``ny >= 0``.
+
+    `neg_root` is ``-sqrt(hd^2 + b^2)`` (float32). The vector of the
+    whole-image detector, ``(-sin phi, cos phi)`` with ``phi = atan2(2 b,
+    2 hd) / 2``, without the trigonometry (to float32 rounding): from the
+    better conditioned of the two rows of ``A - lam I``.
+    """
+    if hd >= 0:
+        vx, vy = -b, hd - neg_root
+    else:
+        vx, vy = hd + neg_root, b
+        if b < 0:
+            vx, vy = -vx, -vy
+    norm = np.float32(math.sqrt(vx * vx + vy * vy))
+    if norm == 0:
+        return np.float32(0.0), np.float32(1.0)
+    return vx / norm, vy / norm
+
+
 @numba.njit(cache=True)
-def _band_ridges(img, vx, vy, band_px, reach, k0, k1, k2, sign, thr_noise, thr_floor, mask, mx0,
-                 my0, edge, s2, ftab, ztab, scratch, owner):  # pragma: no cover - jitted
+def _band_ridges(img, flip, vx, vy, band_px, reach, k0, k1, k2, sign, thr_noise, thr_floor, mask,
+                 mx0, my0, edge, s2, ftab, ztab, scratch, owner):  # pragma: no cover - jitted
     """Steger line points of the pixels within `band_px` of a polyline, in one pass.
 
     Compiled twin of the whole-image detector ``tracking._ridge._points``
@@ -1062,13 +1150,24 @@ def _band_ridges(img, vx, vy, band_px, reach, k0, k1, k2, sign, thr_noise, thr_f
     rounding of the intervals) are not examined; points are in row-major
     pixel order as in the reference.
 
+    With `flip` the kernel works on the transposed image (rows and columns
+    exchanged; the same sums of the same pixels, as the kernels are
+    separable and the same along both axes), which for a curve taller than
+    wide gives long row intervals -- the filter loops are then long
+    enough to vectorise; the points are returned in image coordinates,
+    row-major, with the reference's normal sign (``ny >= 0``).
+
     Parameters
     ----------
-    img : 2-D array (h, w), any real dtype
+    img : 2-D array (H, W), any real dtype
         The image, counts.
+    flip : bool
+        Work on ``img.T``: then `vx, vy` are the vertices' image rows and
+        columns, and `scratch`, `owner` have the transposed shape.
     vx, vy : float64 arrays of shape (m,)
-        Polyline vertices, px; every pixel within `band_px` of the polyline
-        must lie within `band_px` of a vertex.
+        Polyline vertices, px (of the transposed image with `flip`); every
+        pixel within `band_px` of the polyline must lie within `band_px` of
+        a vertex.
     band_px : float
         Half width of the band of examined pixels, px.
     reach : float
@@ -1082,14 +1181,15 @@ def _band_ridges(img, vx, vy, band_px, reach, k0, k1, k2, sign, thr_noise, thr_f
         with the maximum over the row-filtered pixels.
     mask : bool array (mh, mw), or (0, 0)
         Rejected pixels of the region with its pixel (0, 0) at image pixel
-        ``(mx0, my0)``; pixels outside it are not masked.
+        ``(mx0, my0)`` (image axes, also with `flip`); pixels outside it are
+        not masked.
     edge : int
         No points within `edge` px of the image border.
     s2 : float
         ``sigma^2 + psf^2 + 1/6``, px^2.
     ftab, ztab : float64 arrays
         Width table ``f(z)`` (increasing) and ``z``.
-    scratch : float32 array (5, h, w)
+    scratch : float32 array (5, h, w), (h, w) = (H, W), or (W, H) with `flip`
         The image as float32, its row passes with ``k0, k1, k2`` and ``r``
         (written on the band's intervals only).
     owner : int64 array (h, w)
@@ -1102,19 +1202,17 @@ def _band_ridges(img, vx, vy, band_px, reach, k0, k1, k2, sign, thr_noise, thr_f
     thr : float
         The threshold used.
     """
-    h, w = img.shape
+    h, w = owner.shape
     imf, h0, h1, h2, r = scratch[0], scratch[1], scratch[2], scratch[3], scratch[4]
     rad = k0.shape[0] // 2
     grow = int(math.ceil(reach + 2.5))  # background samples and their bilinear corners
     # bands: examined pixels; row passes of k1, k2 (their column reach); r (the
     # background samples and their bilinear corners); the row pass of k0 (r's reach)
-    lo, hi = _band_spans(vx, vy, np.array([band_px, band_px + rad, band_px + grow,
-                                           band_px + grow + rad]), h, w)
+    lo, hi = _band_spans(vx, vy, band_px, np.array([rad, grow, grow + rad]), h, w)
     buf = np.empty(w + 2 * rad + 2, dtype=np.float32)
-    _copy_spans(img, lo[3], hi[3], rad, imf)
+    _copy_spans(img, flip, lo[3], hi[3], rad, imf)
     _row_pass(imf, lo[3], hi[3], k0, h0, buf)
-    _row_pass(imf, lo[1], hi[1], k1, h1, buf)
-    _row_pass(imf, lo[1], hi[1], k2, h2, buf)
+    _row_pass_12(imf, lo[1], hi[1], k1, k2, h1, h2, buf)
     for y in range(h):
         if lo[2, y] <= hi[2, y]:
             _col_row(h0, k0, y, lo[2, y], hi[2, y], buf)
@@ -1143,14 +1241,13 @@ def _band_ridges(img, vx, vy, band_px, reach, k0, k1, k2, sign, thr_noise, thr_f
             lam = half * (a + c) - np.float32(math.sqrt(hd * hd + b * b))
             if not lam < neg_thr:
                 continue
-            if use_mask and 0 <= i - my0 < mask.shape[0] and 0 <= x - mx0 < mask.shape[1] \
-                    and mask[i - my0, x - mx0]:
-                continue
-            phi = half * np.float32(math.atan2(np.float32(2.0) * b, a - c))
-            nx = -np.float32(math.sin(phi))
-            ny = np.float32(math.cos(phi))
-            rx = sg * _col_at(h1, k0, i, x)
-            ry = sg * _col_at(h0, k1, i, x)
+            if use_mask:
+                my, mx = (x - my0, i - mx0) if flip else (i - my0, x - mx0)
+                if 0 <= my < mask.shape[0] and 0 <= mx < mask.shape[1] and mask[my, mx]:
+                    continue
+            nx, ny = _line_normal(hd, b, lam - half * (a + c))
+            rx = sg * _col_at(h1, k0, i, x, False)
+            ry = sg * _col_at(h0, k1, i, x, True)
             t = -(rx * nx + ry * ny) / lam
             if not abs(t) <= 1.0:
                 continue
@@ -1175,6 +1272,8 @@ def _band_ridges(img, vx, vy, band_px, reach, k0, k1, k2, sign, thr_noise, thr_f
             raw[0, n], raw[1, n], raw[2, n], raw[3, n] = i, x, fnx, fny
             raw[4, n], raw[5, n], raw[6, n], raw[7, n], raw[8, n] = lam, z, contrast, px, py
             n += 1
+    if flip:  # the reference's order: image rows (here columns) first
+        raw = _by_column(raw, n, w)
     keep = _tie_duplicates(raw, n, owner)
     s = math.sqrt(s2)
     m = 0
@@ -1188,11 +1287,31 @@ def _band_ridges(img, vx, vy, band_px, reach, k0, k1, k2, sign, thr_noise, thr_f
             pts[0, m] = raw[1, k] + raw[7, k]
             pts[1, m] = raw[0, k] + raw[8, k]
             pts[2, m], pts[3, m] = raw[2, k], raw[3, k]
+            if flip:  # back to image axes, normal with ny >= 0
+                pts[0, m], pts[1, m] = pts[1, m], pts[0, m]
+                sn = -1.0 if raw[2, k] < 0 else 1.0
+                pts[2, m], pts[3, m] = sn * raw[3, k], sn * raw[2, k]
             pts[4, m] = 2.0 * z * s
             pts[5, m] = max(raw[6, k], 0.0) / math.erf(z / math.sqrt(2.0))
             pts[6, m] = -raw[4, k]
             m += 1
     return pts, thr
+
+
+@numba.njit(cache=True)
+def _by_column(raw, n, w):  # pragma: no cover - jitted
+    """The first `n` columns of `raw` (rows ``iy, ix, ...``) stably sorted by ``ix`` in ``0..w-1``."""
+    count = np.zeros(w + 1, dtype=np.int64)
+    for k in range(n):
+        count[int(raw[1, k]) + 1] += 1
+    for c in range(w):
+        count[c + 1] += count[c]
+    out = np.empty((raw.shape[0], n))
+    for k in range(n):
+        c = int(raw[1, k])
+        out[:, count[c]] = raw[:, k]
+        count[c] += 1
+    return out
 
 
 @numba.njit(cache=True)

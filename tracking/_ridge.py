@@ -619,9 +619,13 @@ class StegerDetector(RidgeDetector):
         else:
             thr, floor = float(self.threshold), 0.0
         ftab, ztab = _width_table()
-        scratch, owner = self._scratch(image.shape)
+        # a curve taller than wide is searched in the transposed image (long rows)
+        flip = bool(np.ptp(vy) > np.ptp(vx))
+        h, w = image.shape
+        scratch, owner = self._scratch((w, h) if flip else (h, w))
         out, thr = _band_ridges(
-            image, vx, vy, radius, 0.5 * self.width_px + 2.5 * math.sqrt(s2),
+            image, flip, *((vy, vx) if flip else (vx, vy)), radius,
+            0.5 * self.width_px + 2.5 * math.sqrt(s2),
             *integrated_kernels(float(sigma)), -1.0 if self.polarity == "dark" else 1.0, thr,
             floor, _NO_MASK if mask is None else np.ascontiguousarray(mask, dtype=bool), box[0],
             box[1], max(int(math.ceil(3.0 * sigma)), 1), s2, ftab, ztab, scratch, owner)
@@ -630,9 +634,10 @@ class StegerDetector(RidgeDetector):
 
     def _scratch(self, shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
         """Filter buffers (5, h, w) float32 and the pixel -> point map (h, w), kept per shape."""
-        if getattr(self, "_buffers", (None,))[0] != shape:
-            self._buffers = (shape, np.empty((5, *shape), np.float32), np.full(shape, -1, np.int64))
-        return self._buffers[1], self._buffers[2]
+        buffers = self.__dict__.setdefault("_buffers", {})
+        if shape not in buffers:
+            buffers[shape] = (np.empty((5, *shape), np.float32), np.full(shape, -1, np.int64))
+        return buffers[shape]
 
 
 def _densified(x: np.ndarray, y: np.ndarray, step_px: float

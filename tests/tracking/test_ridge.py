@@ -203,13 +203,16 @@ def test_band_search_finds_the_whole_image_points_near_the_prior():
 
     mask = np.zeros(SHAPE, dtype=bool)
     mask[100:160, 40:90] = True
+    tall_mask = np.zeros(SHAPE, dtype=bool)
+    tall_mask[200:260, 280:340] = True  # across the tall curve
     cases = [("bright", sine_curve(), None), ("dark", sine_curve(), mask),
-             ("bright", straight_line(y0=6.3, slope=0.02), None)]
+             ("bright", straight_line(y0=6.3, slope=0.02), None),
+             ("dark", sine_curve()[:, ::-1], tall_mask)]  # taller than wide: transposed search
     for k, (polarity, poly, m) in enumerate(cases):
         eight = dict(bit_depth=8, background=40.0, contrast=120.0) if k == 2 else {}
         img = render(renderer(snr=10, polarity=polarity, **eight), poly,
                      rng=np.random.default_rng(50 + k))
-        noise = 120.0 if k < 2 else 12.0  # contrast / SNR
+        noise = 12.0 if k == 2 else 120.0  # contrast / SNR
         full = detect_ridges(img, sigma=SIGMA, polarity=polarity, noise_sigma=noise, mask=m)
         det = StegerDetector(sigma=SIGMA, polarity=polarity, threshold=None, psf_px=0.0,
                              width_px=3.0)
