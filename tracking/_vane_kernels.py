@@ -250,6 +250,43 @@ def _edge_scan(prof, u, r, ar, wr, half_width, search_px, reach, avoid_px, up, u
 
 
 @numba.njit(cache=True)
+def _scan_pool(prof, u, r, ar, aphi, theta, half_width, search_px, reach, avoid_px, arc_step_px,
+               out):  # pragma: no cover - jitted
+    """The edges and the angle of one pass from its samples, in one call.
+
+    Compiled twin of :func:`tracking._vanes._scan_pool_numpy` (the
+    reference; parameters and status there): the avoid points' angles from
+    the axis (wrapped by :func:`_wrapped`), :func:`_edge_scan`, the edge
+    offsets ``asin(h / r)`` and :func:`_pool_edges`. Angles agree with the
+    twin's to a few ulp (libm against NumPy's vectorised ``arctan2`` and
+    ``arcsin``).
+    """
+    k = r.shape[0]
+    wr = np.empty(ar.shape[0])
+    for i in range(ar.shape[0]):
+        wr[i] = _wrapped(aphi[i] - theta)
+    up, un = np.empty(k), np.empty(k)
+    clean_pos, clean_neg = np.empty(k, np.bool_), np.empty(k, np.bool_)
+    contrast, hh = _edge_scan(prof, u, r, ar, wr, half_width, search_px, reach, avoid_px, up, un,
+                              clean_pos, clean_neg)
+    out[2] = contrast
+    if contrast == 0:
+        return PASS_FLAT
+    off = np.empty(k)
+    for q in range(k):
+        off[q] = math.asin(min(max(hh / r[q], -1.0), 1.0))
+    return _pool_edges(theta, r, up, un, off, clean_pos, clean_neg, arc_step_px, out)
+
+
+@numba.njit(cache=True)
+def _wrapped(a):  # pragma: no cover - jitted
+    """Angle `a` (rad) wrapped to ``[-pi, pi)``."""
+    if -math.pi <= a < math.pi:
+        return a
+    return a - 2.0 * math.pi * math.floor((a + math.pi) / (2.0 * math.pi))
+
+
+@numba.njit(cache=True)
 def _pool_edges(theta, r, up, un, off, clean_pos, clean_neg, arc_step_px,
                 out):  # pragma: no cover - jitted
     """Angle from the clean edge crossings, pooled with a 4-MAD rejection.

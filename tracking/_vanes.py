@@ -51,7 +51,7 @@ from filwind import UserError
 
 from ._kernels import _polygon_signed_distance
 from ._vane_kernels import (PASS_FLAT, PASS_LOST, PASS_NOT_VISIBLE, PASS_OK, _arc_maps,
-                            _axis_in_view, _edge_scan, _pool_edges)
+                            _axis_in_view, _scan_pool)
 
 __all__ = ["Blade", "BladePose", "measure_blade", "fit_angle", "AngleFit", "blade_gap",
            "contact_events", "contact_state", "ContactEvent", "EVENT_KINDS"]
@@ -360,13 +360,12 @@ class _PassSteps(NamedTuple):
     ``samples(image, px, py, theta, radii, rc, rs) -> (prof, r) | None``:
     bilinear samples (float32 (k, m)) of the arcs wholly inside the frame
     and their radii (k,), None for fewer than 8 such arcs;
-    ``scan(...) -> (contrast, hh)`` as :func:`_edge_scan_numpy`;
-    ``pool(...) -> status`` as :func:`_pool_edges_numpy`.
+    ``measure(...) -> status`` as :func:`_scan_pool_numpy`: the edges and
+    the angle from the samples.
     """
 
     samples: Callable
-    scan: Callable
-    pool: Callable
+    measure: Callable
 
 
 def _measure_blade(steps: _PassSteps, image: np.ndarray, blade: Blade, theta_guess: float, *,
@@ -445,18 +444,33 @@ def _blade_pass(steps: _PassSteps, image: np.ndarray, blade: Blade, theta: float
     if got is None:
         return PASS_NOT_VISIBLE
     prof, r = got
+    return steps.measure(prof, u, r, ar, aphi, theta, blade.half_width_px, search_px, reach,
+                         avoid_px, arc_step_px, out)
+
+
+def _scan_pool_numpy(prof: np.ndarray, u: np.ndarray, r: np.ndarray, ar: np.ndarray,
+                     aphi: np.ndarray, theta: float, half_width: float, search_px: float,
+                     reach: float, avoid_px: float, arc_step_px: float, out: np.ndarray) -> int:
+    """NumPy ``measure`` step of a pass: :func:`_edge_scan_numpy`, then :func:`_pool_edges_numpy`.
+
+    Twin of :func:`tracking._vane_kernels._scan_pool`. `prof` (k, m),
+    `u` (m,), `r` (k,) as :func:`_edge_scan_numpy`; `ar`, `aphi` (p,) the
+    avoid points' radius (px) and polar angle (rad) about the pivot;
+    `theta` the pass's axis angle, rad; writes `out` and returns the status
+    as :func:`_blade_pass`.
+    """
     z = np.exp(1j * (aphi - theta))
     wrapped = np.arctan2(z.imag, z.real)  # numpy.angle; times r: arc length from the axis
     up, un = np.empty(r.size), np.empty(r.size)
     clean_pos, clean_neg = np.empty(r.size, dtype=bool), np.empty(r.size, dtype=bool)
-    contrast, hh = steps.scan(prof, u, r, ar, wrapped, blade.half_width_px, search_px, reach,
-                              avoid_px, up, un, clean_pos, clean_neg)
+    contrast, hh = _edge_scan_numpy(prof, u, r, ar, wrapped, half_width, search_px, reach,
+                                    avoid_px, up, un, clean_pos, clean_neg)
     out[2] = contrast
     if contrast == 0:
         return PASS_FLAT
-    # the u > 0 edge lies at theta + asin(h / r) (numpy.clip's values, quicker)
-    off = np.arcsin(np.maximum(np.minimum(hh / r, 1.0), -1.0))
-    return steps.pool(theta, r, up, un, off, clean_pos, clean_neg, arc_step_px, out)
+    # the u > 0 edge lies at theta + asin(h / r)
+    off = np.arcsin(np.clip(hh / r, -1.0, 1.0))
+    return _pool_edges_numpy(theta, r, up, un, off, clean_pos, clean_neg, arc_step_px, out)
 
 
 def _arc_samples(image: np.ndarray, px: float, py: float, theta: float, radii: np.ndarray,
@@ -605,8 +619,8 @@ def _pool_edges_numpy(theta: float, r: np.ndarray, up: np.ndarray, un: np.ndarra
     return PASS_OK
 
 
-_COMPILED = _PassSteps(_arc_samples, _edge_scan, _pool_edges)
-_NUMPY = _PassSteps(_arc_samples_numpy, _edge_scan_numpy, _pool_edges_numpy)
+_COMPILED = _PassSteps(_arc_samples, _scan_pool)
+_NUMPY = _PassSteps(_arc_samples_numpy, _scan_pool_numpy)
 
 
 @dataclass(frozen=True)

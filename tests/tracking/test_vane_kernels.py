@@ -11,7 +11,7 @@ from tracking._ridge import _TABLE_D, _TABLE_Q, _edge_bias_table, detect_ridges,
 from tracking._tracker import _edge_correction_numpy
 from tracking._vane_kernels import (PASS_LOST, PASS_OK, _arc_maps, _avoid_test, _axis_in_view,
                                     _edge_correction, _edge_scan, _median, _pairwise_sum,
-                                    _pool_edges)
+                                    _pool_edges, _wrapped)
 from tracking._vanes import (_COMPILED, _NUMPY, Blade, _arc_grid, _arc_maps_numpy, _arc_samples,
                              _arc_samples_numpy, _avoid_numpy, _axis_in_view_numpy,
                              _edge_scan_numpy, _measure_blade, _pool_edges_numpy, measure_blade)
@@ -227,3 +227,11 @@ def test_edge_correction_matches_numpy_twin(polarity):
     np.testing.assert_allclose(y, ref.y, rtol=0, atol=1e-9)
     moved = np.hypot(x - pts.x, y - pts.y)
     assert (moved > 0.01).sum() >= 5 and (moved == 0).sum() > len(pts) // 2  # near edges only
+
+
+def test_wrapped_angle_is_numpys_angle():
+    """Angles up to ~300 rad (a vane turning for seconds) wrap as numpy.angle does, to 1e-12."""
+    rng = np.random.default_rng(70)
+    for a in np.concatenate([rng.uniform(-300.0, 300.0, 200), [0.0, 3.0, -3.1, 7.0]]):
+        assert _wrapped(a) == pytest.approx(np.angle(np.exp(1j * a)), abs=1e-12)
+        assert -math.pi <= _wrapped(a) < math.pi
