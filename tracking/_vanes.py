@@ -145,16 +145,21 @@ class Blade:
         return d, bx, by
 
     def mask(self, theta: float, shape: tuple[int, int], *, grow_px: float,
-             origin: tuple[int, int] = (0, 0)) -> np.ndarray:
+             origin: tuple[int, int] = (0, 0), hole_px: float | None = None) -> np.ndarray:
         """Boolean image of the blade grown by `grow_px` (shrunk if negative).
 
         The image has `shape` (rows, columns) and its pixel (0, 0) is the
-        frame pixel ``origin = (x0, y0)`` (a region of the frame).
+        frame pixel ``origin = (x0, y0)`` (a region of the frame). With
+        `hole_px`, the pixels of the blade grown by `hole_px` are left out
+        (drawn over with 0: a band along the outline).
         """
         m = np.zeros(shape, dtype=np.uint8)
-        poly = self.corners(theta, grow_px=grow_px) - np.asarray(origin, float)
-        cv2.fillConvexPoly(m, np.round(poly * 16).astype(np.int32), 1, lineType=cv2.LINE_8,
-                           shift=4)
+        for grow, value in ((grow_px, 1), (hole_px, 0)):
+            if grow is None:
+                continue
+            poly = self.corners(theta, grow_px=grow) - np.asarray(origin, float)
+            cv2.fillConvexPoly(m, np.round(poly * 16).astype(np.int32), value,
+                               lineType=cv2.LINE_8, shift=4)
         return m.view(bool)
 
     def visible(self, theta: float, shape: tuple[int, int], *, min_fraction: float = 0.3) -> bool:

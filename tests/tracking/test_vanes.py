@@ -7,7 +7,8 @@ import pytest
 
 from _track_scenes import render, renderer, straight_line
 from filwind import UserError
-from tracking._vanes import Blade, blade_gap, contact_events, fit_angle, measure_blade
+from tracking._vanes import (Blade, _signed_distance_numpy, blade_gap, contact_events,
+                             fit_angle, measure_blade)
 
 BLADE = Blade(vane=1, pivot_x_px=20.0, pivot_y_px=240.0, hub_px=40.0, tip_px=230.0,
               half_width_px=6.0)
@@ -47,6 +48,22 @@ def test_signed_distance_of_the_blade_outline():
     grown = moved.corners(th, grow_px=1.5)
     dg, _, _ = moved.signed_distance(th, grown[:, 0], grown[:, 1])
     assert np.all(dg >= 1.5 - 1e-9)
+
+
+def test_blade_mask_with_a_hole_is_a_band_along_the_outline():
+    """mask(grow, hole) = mask(grow) minus mask(hole); centres >= 1 px inside the band set."""
+    theta, origin, shape = -0.9, (15, 40), (200, 180)
+    full = BLADE.mask(theta, shape, grow_px=2.9, origin=origin)
+    band = BLADE.mask(theta, shape, grow_px=2.9, origin=origin, hole_px=-0.5)
+    np.testing.assert_array_equal(band, full & ~BLADE.mask(theta, shape, grow_px=-0.5,
+                                                           origin=origin))
+    yy, xx = np.mgrid[:shape[0], :shape[1]]
+    x, y = xx.ravel() + origin[0], yy.ravel() + origin[1]
+    # distances to the grown and to the shrunk (mitred) outlines
+    d_out, d_in = (_signed_distance_numpy(BLADE.corners(theta, grow_px=g), x, y)[0].reshape(shape)
+                   for g in (2.9, -0.5))
+    inner, outer = (d_out < -1.0) & (d_in > 1.0), (d_out > 1.0) | (d_in < -1.0)
+    assert inner.sum() > 500 and band[inner].all() and not band[outer].any()
 
 
 def test_blade_angle_per_frame_at_snr10():
