@@ -1350,3 +1350,86 @@ def _tie_duplicates(raw, n, owner):  # pragma: no cover - jitted
     for k in range(n):
         owner[int(raw[0, k]), int(raw[1, k])] = -1
     return keep
+
+
+# -- the next frame's curve from the last two (twin: tracking._link._predict_numpy) ---------
+
+@numba.njit(cache=True)
+def _offsets_on(px, py, x, y):  # pragma: no cover - jitted
+    """Arc parameter and signed offset of points on a polyline, and whether inside its ends.
+
+    :func:`_project_on_polyline` after :func:`_nearest_vertices`; a point
+    whose projection is an end vertex of the polyline is not inside.
+    """
+    m = px.shape[0]
+    arc = np.empty(m)
+    arc[0] = 0.0
+    for j in range(1, m):
+        arc[j] = arc[j - 1] + math.hypot(px[j] - px[j - 1], py[j] - py[j - 1])
+    proj = np.empty((4, x.shape[0]))
+    _project_on_polyline(px, py, arc, x, y, _nearest_vertices(px, py, x, y), proj)
+    inside = (proj[0] > 0.0) & (proj[0] < arc[m - 1])
+    return proj[0], proj[1], inside, arc
+
+
+@numba.njit(cache=True)
+def _predict_along(ox, oy, cx, cy, qx, qy, extend_px):  # pragma: no cover - jitted
+    """Prediction error of the current curve and the next frame's curve (constant velocity).
+
+    Compiled twin of ``tracking._link._predict_numpy`` (the reference).
+
+    Parameters
+    ----------
+    ox, oy : float64 arrays (k,)
+        The previous frame's stations, px (k >= 2).
+    cx, cy : float64 arrays (m,)
+        The current frame's stations, px (m >= 2).
+    qx, qy : float64 arrays (p,)
+        The curve predicted for the current frame, px (p >= 2).
+    extend_px : float
+        Length added at both ends of the next frame's curve, px (``e``
+        vertices ``extend_px / e <= 4`` px apart).
+
+    Returns
+    -------
+    err : float
+        Largest distance of a current station from the predicted curve, px,
+        over the stations that project inside its ends (0 if none).
+    nx, ny : float64 arrays (m + 2 e,)
+        The next frame's curve: every current station moved along the
+        curve's normal by its displacement since the previous frame (the
+        previous curve's offset from the current one, interpolated in arc
+        length from the previous stations that project inside its ends;
+        unmoved if none do), and `e` vertices up to `extend_px` beyond each
+        end along the end segment.
+    """
+    _, d, inside, _ = _offsets_on(qx, qy, cx, cy)
+    err = 0.0
+    for i in range(cx.shape[0]):
+        if inside[i]:
+            err = max(err, abs(d[i]))
+    u, d, inside, arc = _offsets_on(cx, cy, ox, oy)
+    sel = np.flatnonzero(inside)
+    m = cx.shape[0]
+    e = int(math.ceil(extend_px / 4.0))
+    nx, ny = np.empty(m + 2 * e), np.empty(m + 2 * e)
+    nx[e:m + e], ny[e:m + e] = cx, cy
+    if sel.size:
+        order = np.argsort(u[sel], kind="mergesort")
+        us, ds = u[sel][order], d[sel][order]
+        for j in range(m):
+            a, b = max(j - 1, 0), min(j + 1, m - 1)
+            tx, ty = cx[b] - cx[a], cy[b] - cy[a]
+            tn = math.hypot(tx, ty)
+            if tn == 0:
+                continue
+            shift = _interp(arc[j], us, ds)  # the previous curve lies at +shift along the normal
+            nx[j + e] = cx[j] + shift * ty / tn  # normal (-ty, tx) / tn, moved by -shift
+            ny[j + e] = cy[j] - shift * tx / tn
+    for end, inner, step in ((e, e + 1, -1), (m + e - 1, m + e - 2, 1)):
+        tx, ty = nx[end] - nx[inner], ny[end] - ny[inner]
+        tn = max(math.hypot(tx, ty), 1e-12)
+        for i in range(1, e + 1):
+            nx[end + step * i] = nx[end] + extend_px * i / e * tx / tn
+            ny[end + step * i] = ny[end] + extend_px * i / e * ty / tn
+    return err, nx, ny

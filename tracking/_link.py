@@ -43,10 +43,11 @@ from scipy.spatial import cKDTree
 
 from filwind import UserError
 
-from ._kernels import _bspline_eval, _bspline_lsq, _order_along, _smooth_chain
+from ._kernels import _bspline_eval, _bspline_lsq, _order_along, _predict_along, _smooth_chain
 from ._ridge import RidgePoints
 
-__all__ = ["LinkOptions", "Centreline", "link_centreline", "link_along", "order_chains"]
+__all__ = ["LinkOptions", "Centreline", "link_centreline", "link_along", "order_chains",
+           "predict_next"]
 
 
 @dataclass(frozen=True)
@@ -426,6 +427,47 @@ def link_along(points: RidgePoints, prior_x: np.ndarray, prior_y: np.ndarray, *,
     return _smooth(points, idx, options=options, psf_px=psf_px)
 
 
+def predict_next(previous: Centreline, current: Centreline,
+                 predicted: tuple[np.ndarray, np.ndarray] | None = None, *,
+                 extend_px: float = 0.0) -> tuple[float, np.ndarray, np.ndarray]:
+    """The next frame's centreline at constant velocity, and how well the current one was predicted.
+
+    Each station of `current` is moved along the curve's normal by its
+    displacement since `previous` (the previous curve's offset along the
+    current normal, interpolated in arc length): a filament moving across
+    itself at a steady speed, whatever its shape. One compiled call
+    (:func:`tracking._kernels._predict_along`, twin :func:`_predict_numpy`).
+
+    Parameters
+    ----------
+    previous, current : Centreline
+        The centrelines of two consecutive frames.
+    predicted : (ndarray, ndarray), optional
+        The curve that was predicted for `current` (x, y, px).
+    extend_px : float
+        Length added to the predicted curve beyond both ends, along the
+        end segments, px (the stations stop short of the curve's ends by up
+        to a station spacing, and the ends move along the view's border).
+
+    Returns
+    -------
+    error_px : float
+        Largest distance of a station of `current` from `predicted` (over
+        the stations that project inside its ends), px; 0 without it, inf
+        for a curve of one station.
+    x, y : ndarray, shape (m + 2 e,)
+        The predicted curve, px (the stations of `current`, moved, and
+        ``e = ceil(extend_px / 4)`` vertices beyond each end).
+    """
+    f = lambda v: np.ascontiguousarray(v, dtype=float)  # noqa: E731
+    qx, qy = (current.x, current.y) if predicted is None else predicted
+    if min(previous.x.size, current.x.size, qx.size) < 2:  # a point: no normal
+        return math.inf, f(current.x), f(current.y)
+    err, x, y = _predict_along(f(previous.x), f(previous.y), f(current.x), f(current.y), f(qx),
+                               f(qy), float(extend_px))
+    return (float(err) if predicted is not None else 0.0), x, y
+
+
 def _joins_pass(joins: np.ndarray, options: LinkOptions,
                 hidden: Callable[[np.ndarray, np.ndarray], bool] | None) -> bool:
     """Whether every join of runs passes :func:`_bridge`'s rules.
@@ -484,6 +526,52 @@ def _order_along_numpy(points: RidgePoints, prior_x: np.ndarray, prior_y: np.nda
                                     or np.dot(v, -tb) < cos_max * gap))
         joins.append([gap, float(turn_ok), *pa, *pb])
     return 0, idx[np.concatenate(runs)], np.array(joins).reshape(-1, 6)
+
+
+def _predict_numpy(old_x: np.ndarray, old_y: np.ndarray, cur_x: np.ndarray, cur_y: np.ndarray,
+                   pred_x: np.ndarray, pred_y: np.ndarray, extend_px: float
+                   ) -> tuple[float, np.ndarray, np.ndarray]:
+    """NumPy twin of :func:`tracking._kernels._predict_along` (the reference).
+
+    Returns the largest distance (px) of the current stations from the
+    curve predicted for them (over the stations that project inside its
+    ends), and the next frame's curve: the current stations moved along
+    the normal by their displacement since the previous frame (constant
+    velocity), with vertices up to `extend_px` beyond each end along its
+    end segment, at most 4 px apart.
+    """
+    e = math.ceil(extend_px / 4.0)
+    step = extend_px * np.arange(1, e + 1) / e
+
+    def extended(x, y):
+        ends = []
+        for end, inner in ((0, 1), (-1, -2)):
+            t = np.array([x[end] - x[inner], y[end] - y[inner]])
+            t /= max(float(np.hypot(*t)), 1e-12)
+            ends.append(np.array([x[end], y[end]]) + step[:, None] * t)
+        return (np.concatenate([ends[0][::-1, 0], x, ends[1][:, 0]]),
+                np.concatenate([ends[0][::-1, 1], y, ends[1][:, 1]]))
+
+    def offsets(px, py, x, y):
+        arc = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(px), np.diff(py)))])
+        u, d, _, _ = _project_numpy(x, y, px, py)
+        return u, d, (u > 0.0) & (u < arc[-1]), arc
+
+    _, d, inside, _ = offsets(pred_x, pred_y, cur_x, cur_y)
+    err = float(np.abs(d[inside]).max(initial=0.0))
+    u, d, inside, arc = offsets(cur_x, cur_y, old_x, old_y)
+    if not inside.any():
+        return err, *extended(cur_x, cur_y)
+    order = np.argsort(u[inside], kind="stable")
+    shift = np.interp(arc, u[inside][order], d[inside][order])
+    idx = np.arange(cur_x.size)
+    a, b = np.maximum(idx - 1, 0), np.minimum(idx + 1, cur_x.size - 1)
+    tx, ty = cur_x[b] - cur_x[a], cur_y[b] - cur_y[a]
+    tn = np.hypot(tx, ty)
+    ok = tn > 0
+    tn = np.where(ok, tn, 1.0)
+    return err, *extended(np.where(ok, cur_x + shift * ty / tn, cur_x),
+                          np.where(ok, cur_y - shift * tx / tn, cur_y))
 
 
 def _nearest_vertex(x, y, px, py) -> tuple[np.ndarray, np.ndarray]:

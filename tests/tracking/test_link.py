@@ -223,3 +223,37 @@ def test_compiled_ordering_along_a_prior_matches_its_numpy_twin():
     assert ref[1].size == 0 and got[2].shape == (0, 6)
     gap = _order_along_numpy(cases[1][0], full.x + 1.0, full.y, band_px=10.0, options=o)[2]
     assert gap.shape == (1, 6) and 40 < gap[0, 0] < 50 and gap[0, 1] == 1.0  # one long join
+
+
+def test_prediction_at_constant_velocity_and_its_numpy_twin():
+    """Concentric arcs growing 2 px per frame: the next arc is predicted, the error measured.
+
+    Stations 4 px apart on arcs of radius 100 and 102 px: the prediction
+    lies on radius 104 (to the 0.02 px sagitta of the 4 px chords), the
+    current arc is 0.5 px from a prediction of radius 101.5, and the
+    added end vertices continue the end segments for `extend_px`. The
+    compiled kernel equals its NumPy twin (noisy stations, 1e-12 px).
+    """
+    from types import SimpleNamespace
+
+    from tracking._kernels import _predict_along
+    from tracking._link import _predict_numpy, predict_next
+
+    ang = np.arange(0.3, 2.6, 4.0 / 101.0)
+    arc = lambda r: SimpleNamespace(x=128 + r * np.cos(ang), y=200 - r * np.sin(ang))  # noqa: E731
+    old, cur, guess = arc(100.0), arc(102.0), arc(101.5)
+    err, x, y = predict_next(old, cur, (guess.x, guess.y), extend_px=6.0)
+    assert abs(err - 0.5) <= 0.03
+    assert x.size == ang.size + 4  # two vertices (3 and 6 px) beyond each end
+    np.testing.assert_allclose(np.hypot(x[2:-2] - 128, y[2:-2] - 200), 104.0, atol=0.02)
+    np.testing.assert_allclose(np.hypot(x[0] - x[2], y[0] - y[2]), 6.0, atol=1e-9)
+    np.testing.assert_allclose(np.hypot(x[-1] - x[-3], y[-1] - y[-3]), 6.0, atol=1e-9)
+    assert predict_next(old, cur)[0] == 0.0  # nothing predicted: no error
+    rng = np.random.default_rng(47)
+    jitter = lambda a: a + rng.normal(0, 0.2, a.size)  # noqa: E731
+    args = (jitter(old.x), jitter(old.y), jitter(cur.x), jitter(cur.y), guess.x, guess.y)
+    for extend in (0.0, 6.0, 9.0):
+        got, ref = _predict_along(*args, extend), _predict_numpy(*args, extend)
+        assert abs(got[0] - ref[0]) <= 1e-12
+        np.testing.assert_allclose(got[1], ref[1], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(got[2], ref[2], rtol=0, atol=1e-12)
