@@ -3,147 +3,191 @@
 After all chunks, per blade a local fit of its angle over time
 (:func:`tracking._vanes.fit_angle`), per frame the gap between the blade at
 the fitted angle and the frame's centreline stations, and per blade the
-contact state and sub-frame transition times. Passes 1 and 2 run in forked
-workers for long runs.
+contact state and sub-frame transition times. Pass 1 evaluates every
+blade's fit at all its frames at once, pass 2 computes all gaps in one
+compiled call (:mod:`tracking._gap_kernels`), pass 3 works on whole arrays.
 """
 
 from __future__ import annotations
 
 import math
-import multiprocessing as mp
-from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
 
 from . import schema
-from ._vanes import (Blade, _blade_gap_splines, _gap_splines, contact_events, contact_state,
+from ._gap_kernels import GAP_FALLBACK, _gaps
+from ._vanes import (AngleFit, Blade, _local_outline, blade_gap, contact_events, contact_state,
                      fit_angle)
 
 if TYPE_CHECKING:
     from ._pipeline import TrackOptions
 
 
-def _slide(blade: Blade, theta: float, bx: float, by: float, gap: float, gap_err: float,
-           rail_y_px: float | None) -> tuple[float, float]:
+def _slide(blade: Blade, theta: np.ndarray, bx: np.ndarray, by: np.ndarray, gap: np.ndarray,
+           gap_err: np.ndarray, rail_y_px: float | None) -> tuple[np.ndarray, np.ndarray]:
     """How far the rail point lies short of the blade's leading tip corner, px, and its error.
 
-    Along the blade axis, from the gap's blade point ``(bx, by)`` (on the
-    leading edge its axial coordinate is the rail point's). Model
-    assumptions: the filament rides the leading edge (true gap 0), and the
-    rail point, found on the rail row, errs only along the rail; a measured
-    ride offset ``gap`` then moves it by ``gap / n_x`` along the rail (``n``
-    the edge's outward normal), which shifts its axial coordinate by
-    ``gap d_x / n_x`` -- corrected here. Exactly 0 when the blade point is the
-    tip corner (the filament is past the tip); NaN without a rail, off the
-    leading edge, or for an edge within ~12 deg of the rail (``|n_x| < 0.2``).
+    Per frame (arrays of shape (m,)), along the blade axis, from the gap's
+    blade point ``(bx, by)`` (on the leading edge its axial coordinate is
+    the rail point's). Model assumptions: the filament rides the leading
+    edge (true gap 0), and the rail point, found on the rail row, errs only
+    along the rail; a measured ride offset ``gap`` then moves it by ``gap /
+    n_x`` along the rail (``n`` the edge's outward normal), which shifts its
+    axial coordinate by ``gap d_x / n_x`` -- corrected here. Exactly 0 when
+    the blade point is the tip corner or end (the filament is past the
+    tip); NaN without a rail, off the leading edge, or for an edge within
+    ~12 deg of the rail (``|n_x| < 0.2``).
     """
-    if rail_y_px is None or not (math.isfinite(bx) and math.isfinite(theta) and math.isfinite(gap)):
-        return math.nan, math.nan
-    dx, dy = math.cos(theta), math.sin(theta)
+    nan = np.full(len(theta), np.nan)
+    if rail_y_px is None or not len(theta):
+        return nan, nan.copy()
+    dx = np.array([math.cos(t) for t in theta.tolist()])  # Blade.corners' trigonometry
+    dy = np.array([math.sin(t) for t in theta.tolist()])
     sense = 1.0 if blade.omega_rad_s >= 0 else -1.0
     nx, ny = -sense * dy, sense * dx
-    ax = (bx - blade.pivot_x_px) * dx + (by - blade.pivot_y_px) * dy
-    across = (bx - blade.pivot_x_px) * nx + (by - blade.pivot_y_px) * ny
-    if abs(nx) < 0.2:
-        return math.nan, math.nan
-    corner = blade.corners(theta)
-    e = corner[2] - corner[1]  # the tip end, leading to trailing corner
-    u = min(max(((bx - corner[1, 0]) * e[0] + (by - corner[1, 1]) * e[1]) / float(e @ e), 0.0), 1.0)
-    if math.hypot(bx - corner[1, 0] - u * e[0], by - corner[1, 1] - u * e[1]) <= 1e-6:
-        return 0.0, math.nan  # the tip corner or end: past the tip
-    if abs(across - blade.half_width_px) > 1e-6:
-        return math.nan, math.nan  # not on the leading edge
-    gain = dx / nx
-    err = abs(gain) * gap_err if math.isfinite(gap_err) else math.nan
-    return float(blade.tip_px - ax + gap * gain), float(err)
+    rx, ry = bx - blade.pivot_x_px, by - blade.pivot_y_px
+    ax, across = rx * dx + ry * dy, rx * nx + ry * ny
+    (lx1, ly1), (lx2, ly2) = _local_outline(blade, 0.0)[1:3]  # tip corners, leading then trailing
+    c1x, c1y = blade.pivot_x_px + dx * lx1 - dy * ly1, blade.pivot_y_px + dy * lx1 + dx * ly1
+    ex = blade.pivot_x_px + dx * lx2 - dy * ly2 - c1x
+    ey = blade.pivot_y_px + dy * lx2 + dx * ly2 - c1y
+    with np.errstate(invalid="ignore", divide="ignore"):
+        u = np.clip(((bx - c1x) * ex + (by - c1y) * ey) / (ex * ex + ey * ey), 0.0, 1.0)
+        at_tip = np.hypot(bx - c1x - u * ex, by - c1y - u * ey) <= 1e-6
+        gain = dx / nx
+        value = blade.tip_px - ax + gap * gain
+        err = np.where(np.isfinite(gap_err), np.abs(gain) * gap_err, np.nan)
+    usable = np.isfinite(bx) & np.isfinite(theta) & np.isfinite(gap) & ~(np.abs(nx) < 0.2)
+    on_edge = usable & ~at_tip & ~(np.abs(across - blade.half_width_px) > 1e-6)
+    sl = np.where(on_edge, value, np.where(usable & at_tip, 0.0, np.nan))
+    return sl, np.where(on_edge, err, np.nan)
 
 
-#: the inputs of the running :func:`_vane_tables`, read by its forked workers
-_GAP_JOB: dict = {}
-#: blade-frame rows from which the gap stage runs in ``workers`` processes
-_PARALLEL_GAP_ROWS = 4000
+def _fitted(fit: AngleFit, t: np.ndarray) -> np.ndarray:
+    """``fit(t)`` at every time of `t` (m,): an (m, 3) array of theta, dtheta/dt, error.
 
-
-def _run_forked(func: Callable, items, parallel: bool, workers: int) -> list:
-    """``[func(i) for i in items]``, in `workers` forked processes when `parallel`."""
-    if not parallel:
-        return [func(i) for i in items]
-    with mp.get_context("fork").Pool(workers) as pool:
-        return pool.map(func, items)
-
-
-def _fit_blade(k: int) -> tuple:
-    """Pass 1 of the gap stage for blade `k`: its frames, times and fitted angles.
-
-    Returns ``(blade, frames, t_s, fitted, gaps)``; ``fitted`` lists
-    ``(theta, dtheta/dt, theta_err)`` per frame, ``gaps`` is a NaN (n, 3)
-    array for pass 2.
+    The local weighted quadratic of :meth:`tracking._vanes.AngleFit.__call__`
+    (its reference) for all times at once: each time's window of frames as
+    a row of a padded array, the normal equations of the centred angles and
+    their pseudo-inverse (the covariance, as there) stacked; rows with one
+    or two frames in the window fit a constant or a line.
     """
-    job = _GAP_JOB
-    options = job["options"]
-    blade = options.blades[k]
-    p = job["poses"]
-    p = p[p["vane"] == blade.vane].sort_values("frame")
+    t = np.asarray(t, float)
+    out = np.full((t.size, 3), np.nan)
+    order = np.argsort(fit.t_s, kind="stable")
+    ts, th, er = fit.t_s[order], fit.theta_rad[order], fit.theta_err_rad[order]
+    w = fit.window_s
+    live = np.isfinite(t)
+    if not ts.size or not live.any():
+        return out
+    slack = 1e-6 * w + 1e-12 * np.abs(t[live])
+    lo = np.searchsorted(ts, t[live] - w - slack, "left")
+    hi = np.searchsorted(ts, t[live] + w + slack, "right")
+    width = int((hi - lo).max())
+    if width == 0:
+        return out
+    col = np.arange(width)
+    idx = np.minimum(lo[:, None] + col, ts.size - 1)
+    tau = (ts[idx] - t[live, None]) / w
+    sel = (col < (hi - lo)[:, None]) & (np.abs(ts[idx] - t[live, None]) <= w)
+    n = sel.sum(axis=1)
+    rows = np.flatnonzero(live)
+    for deg in (0, 1, 2):
+        g = np.flatnonzero((np.minimum(n - 1, 2) == deg) & (n > 0))
+        if g.size:
+            out[rows[g]] = _local_fit(tau[g], th[idx[g]], er[idx[g]], sel[g], deg, w)
+    return out
+
+
+def _local_fit(tau: np.ndarray, th: np.ndarray, er: np.ndarray, sel: np.ndarray, deg: int,
+               window_s: float) -> np.ndarray:
+    """Weighted polynomial fits of degree `deg` of the rows of ``th(tau)`` (k, width) where `sel`.
+
+    Returns (k, 3): value at ``tau = 0``, slope per second, standard error
+    of the value (covariance scaled by the observed scatter when it exceeds
+    the stated errors, as :meth:`tracking._vanes.AngleFit.__call__`). The
+    normal equations are built from the weighted moments of `tau` and the
+    angles centred on each row's first one (no digits lost to a large
+    angle); their inverse is the covariance.
+    """
+    w2 = np.where(sel, 1.0 / np.maximum(er, 1e-9), 0.0) ** 2
+    ref = th[:, :1]
+    b = th - ref
+    powers = np.ones(tau.shape + (2 * deg + 1,))
+    for p in range(1, 2 * deg + 1):
+        powers[:, :, p] = powers[:, :, p - 1] * tau
+    moments = np.einsum("kn,knp->kp", w2, powers)
+    rhs = np.einsum("kn,knp->kp", w2 * b, powers[:, :, :deg + 1])
+    normal = moments[:, np.add.outer(np.arange(deg + 1), np.arange(deg + 1))]
+    try:
+        cov = np.linalg.inv(normal)
+    except np.linalg.LinAlgError:  # a singular window: the pseudo-inverse, as the reference
+        cov = np.linalg.pinv(normal)
+    coef = np.einsum("kij,kj->ki", cov, rhs)
+    dof = sel.sum(axis=1) - deg - 1
+    resid = np.einsum("knp,kp->kn", powers[:, :, :deg + 1], coef) - b
+    chi2 = np.sum(w2 * resid ** 2, axis=1) / np.maximum(dof, 1)
+    scale = np.where(dof > 0, np.maximum(chi2, 1.0), 1.0)
+    out = np.empty((tau.shape[0], 3))
+    out[:, 0] = coef[:, 0] + ref[:, 0]
+    out[:, 1] = coef[:, 1] / window_s if deg >= 1 else 0.0
+    out[:, 2] = np.sqrt(np.maximum(cov[:, 0, 0] * scale, 0.0))
+    return out
+
+
+def _fit_blade(blade: Blade, poses: pd.DataFrame, options: TrackOptions, fps_hz: float
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Pass 1 of the gap stage for one blade: its frames, times and fitted angles.
+
+    Returns ``frames (m,), t_s (m,), fitted (m, 3)`` (theta, dtheta/dt,
+    theta error per frame, :func:`_fitted`), frames in order.
+    """
+    p = poses[poses["vane"] == blade.vane].sort_values("frame")
     ok = (p["status"] == "ok").to_numpy()
     fit = fit_angle(p["t_s"].to_numpy()[ok], p["theta_rad"].to_numpy()[ok],
                     p["theta_err_rad"].to_numpy()[ok],
-                    window_s=options.angle_window_frames / job["fps_hz"])
-    frames_b, t_b = p["frame"].to_numpy(), p["t_s"].to_numpy()
-    fitted = [fit(t) if fit.t_s.size else (math.nan, math.nan, math.nan) for t in t_b]
-    return blade, frames_b, t_b, fitted, np.full((len(t_b), 3), np.nan)
+                    window_s=options.angle_window_frames / fps_hz)
+    t_b = p["t_s"].to_numpy(float)
+    return p["frame"].to_numpy(np.int64), t_b, _fitted(fit, t_b)
 
 
-def _requests(per_blade: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Blade index, row and frame of every (blade, frame) gap request, sorted by frame."""
-    req_b = np.concatenate([np.full(len(pb[1]), k, dtype=np.int64) for k, pb in enumerate(per_blade)]
-                           or [np.zeros(0, np.int64)])
-    req_j = np.concatenate([np.arange(len(pb[1])) for pb in per_blade] or [np.zeros(0, np.int64)])
-    req_f = np.concatenate([pb[1] for pb in per_blade] or [np.zeros(0, np.int64)])
-    order = np.argsort(req_f, kind="stable")
-    return req_b[order], req_j[order], req_f[order]
+def _blade_gaps(blades: tuple[Blade, ...], per_blade: list, stations: dict[str, np.ndarray],
+                options: TrackOptions) -> list[np.ndarray]:
+    """Pass 2: ``gap_px, x_px, y_px`` (m, 3) of every blade in each of its frames.
 
-
-def _frame_ranges(per_blade: list, parts: int) -> list[tuple[int, int]]:
-    """About `parts` contiguous ranges of the sorted requests, split between frames."""
-    _, _, req_f = _requests(per_blade)
-    cuts = [0]
-    for i in range(1, max(parts, 1)):
-        c = max(i * req_f.size // parts, cuts[-1])
-        while 0 < c < req_f.size and req_f[c] == req_f[c - 1]:
-            c += 1
-        cuts.append(c)
-    cuts.append(req_f.size)
-    return [(a, b) for a, b in zip(cuts[:-1], cuts[1:]) if b > a]
-
-
-def _gap_rows(bounds: tuple[int, int]) -> list[tuple[int, int, tuple[float, float, float]]]:
-    """Pass 2 of the gap stage for the sorted requests ``bounds[0]:bounds[1]``.
-
-    Returns ``(blade index, row, (gap_px, x_px, y_px))`` for every request
-    with a fitted angle and at least 4 stations (the rest stay NaN).
+    All (blade, frame) requests in one compiled call, sorted by frame so that
+    each frame's splines are fitted once (:func:`tracking._gap_kernels._gaps`,
+    the same values as :func:`tracking._vanes.blade_gap`, which computes the
+    few requests the kernel leaves to it).
     """
-    job = _GAP_JOB
-    options, stations, per_blade = job["options"], job["stations"], job["per_blade"]
+    blade_of = np.concatenate([np.full(len(f), k, np.int64) for k, (f, _, _) in enumerate(per_blade)]
+                              or [np.zeros(0, np.int64)])
+    row = np.concatenate([np.arange(len(f)) for f, _, _ in per_blade] or [np.zeros(0, np.int64)])
+    frame = np.concatenate([f for f, _, _ in per_blade] or [np.zeros(0, np.int64)])
+    theta = np.concatenate([fit[:, 0] for _, _, fit in per_blade] or [np.zeros(0)])
+    order = np.argsort(frame, kind="stable")
+    blade_of, row, frame, theta = blade_of[order], row[order], frame[order], theta[order]
     cl_frame = stations["frame"]
-    cl_s, cl_x, cl_y = stations["s_px"], stations["x_px"], stations["y_px"]
-    req_b, req_j, req_f = (v[bounds[0]:bounds[1]] for v in _requests(per_blade))
-    lo_all = np.searchsorted(cl_frame, req_f)
-    hi_all = np.searchsorted(cl_frame, req_f, "right")
-    cur_frame, splines, out = None, None, []
-    for k, j, f, a, b in zip(req_b.tolist(), req_j.tolist(), req_f.tolist(), lo_all, hi_all):
-        blade, fitted = per_blade[k][0], per_blade[k][3]
-        theta = fitted[j][0]
-        if a == b or not math.isfinite(theta) or b - a < 4:
-            continue  # gap NaN (blade_gap with fewer than 4 stations)
-        if f != cur_frame:
-            cur_frame = f
-            splines = _gap_splines(cl_s[a:b], cl_x[a:b], cl_y[a:b], options.rail_y_px)
-        out.append((k, j, _blade_gap_splines(blade, theta, cl_s[a:b], cl_x[a:b], cl_y[a:b],
-                                             splines, radius_px=0.5 * options.filament_width_px,
-                                             rail_y_px=options.rail_y_px)))
-    return out
+    lo, hi = np.searchsorted(cl_frame, frame), np.searchsorted(cl_frame, frame, "right")
+    out = np.empty((frame.size, 3))
+    status = np.empty(frame.size, np.int8)
+    rail = math.nan if options.rail_y_px is None else float(options.rail_y_px)
+    s, x, y = (np.ascontiguousarray(stations[c], dtype=float) for c in ("s_px", "x_px", "y_px"))
+    _gaps(s, x, y, lo.astype(np.int64), hi.astype(np.int64), blade_of, theta,
+          np.array([_local_outline(b, 0.0) for b in blades]).reshape(len(blades), 4, 2),
+          np.array([(b.pivot_x_px, b.pivot_y_px) for b in blades]).reshape(len(blades), 2),
+          0.5 * options.filament_width_px, rail, 6.0, out, status)
+    for r in np.flatnonzero(status == GAP_FALLBACK).tolist():
+        a, b = lo[r], hi[r]
+        out[r] = blade_gap(blades[blade_of[r]], theta[r], s[a:b], x[a:b], y[a:b],
+                           radius_px=0.5 * options.filament_width_px, rail_y_px=options.rail_y_px)
+    gaps = [np.full((len(f), 3), np.nan) for f, _, _ in per_blade]
+    for k in range(len(per_blade)):
+        mine = blade_of == k
+        gaps[k][row[mine]] = out[mine]
+    return gaps
 
 
 def _vane_tables(poses: pd.DataFrame, stations: dict[str, np.ndarray], options: TrackOptions,
@@ -153,52 +197,44 @@ def _vane_tables(poses: pd.DataFrame, stations: dict[str, np.ndarray], options: 
     `stations`: the centreline columns ``frame, s_px, x_px, y_px, residual_px``
     as arrays sorted by frame, then point (:func:`_read_stations`).
     """
-    # stations of every frame as slices of sorted arrays (no per-frame DataFrames)
-    cl_frame, cl_res = stations["frame"], stations["residual_px"]
-    rows, events, contact = [], [], []
     poses = poses[poses["status"] != "not_visible"]
-    _GAP_JOB.update(poses=poses, stations=stations, options=options, fps_hz=fps_hz)
-    parallel = options.workers > 1 and len(poses) >= _PARALLEL_GAP_ROWS
-    try:
-        # pass 1, per blade: its frames and the fitted angle in each
-        per_blade = _run_forked(_fit_blade, range(len(options.blades)), parallel, options.workers)
-        _GAP_JOB["per_blade"] = per_blade  # before the workers of pass 2 fork
-        # pass 2, frame by frame: the gaps of all blades from one spline of the frame's
-        # stations, in contiguous frame ranges (one per worker)
-        for part in _run_forked(_gap_rows, _frame_ranges(per_blade, options.workers), parallel,
-                                options.workers):
-            for k, j, gap in part:
-                per_blade[k][4][j] = gap
-    finally:
-        _GAP_JOB.clear()
-    # pass 3, per blade: errors, slide-off distances, contact state and events
-    for blade, frames_b, t_b, fitted, out in per_blade:
-        t_all, g_all, ge_all, sl_all, se_all = [], [], [], [], []
-        for j, (frame, t) in enumerate(zip(frames_b, t_b)):
-            theta, _, th_err = fitted[j]
-            a, b = np.searchsorted(cl_frame, frame), np.searchsorted(cl_frame, frame, "right")
-            gap, bx, by = (float(v) for v in out[j])
-            r = math.hypot(bx - blade.pivot_x_px, by - blade.pivot_y_px) if math.isfinite(bx) else 0.0
-            res = float(cl_res[a]) if a < b else math.nan
-            gerr = math.hypot(th_err * r, res / math.sqrt(2.0)) if math.isfinite(gap) else math.nan
-            rows.append((frame, t, blade.vane, theta, bx, by, gap))
-            t_all.append(t), g_all.append(gap), ge_all.append(gerr)
-            sl, se = _slide(blade, theta, bx, by, gap, gerr, options.rail_y_px)
-            sl_all.append(sl), se_all.append(se)
-        g_arr = np.array(g_all)
-        contact += list(contact_state(g_arr, band_px=options.contact_band_px))
-        events += contact_events(blade.vane, np.array(t_all), g_arr, np.array(ge_all),
-                                 n_fit=options.event_fit_frames, band_px=options.contact_band_px,
-                                 slide_px=np.array(sl_all), slide_err_px=np.array(se_all))
-    vanes = pd.DataFrame(rows, columns=["frame", "t_s", "vane", "theta_rad", "x_px", "y_px",
-                                        "gap_px"])
-    vanes["contact"] = np.array(contact, dtype=bool)
+    blades = options.blades
+    per_blade = [_fit_blade(blade, poses, options, fps_hz) for blade in blades]  # pass 1
+    gaps = _blade_gaps(blades, per_blade, stations, options)  # pass 2
+    cols: dict[str, list] = {c: [] for c in ("frame", "t_s", "vane", "theta_rad", "x_px", "y_px",
+                                             "gap_px", "contact")}
+    events = []
+    for blade, (frames_b, t_b, fitted), g in zip(blades, per_blade, gaps):  # pass 3
+        gap, bx, by = g[:, 0], g[:, 1], g[:, 2]
+        gerr = _gap_errors(blade, frames_b, fitted[:, 2], gap, bx, by, stations)
+        sl, se = _slide(blade, fitted[:, 0], bx, by, gap, gerr, options.rail_y_px)
+        for c, v in (("frame", frames_b), ("t_s", t_b), ("vane", np.full(len(t_b), blade.vane)),
+                     ("theta_rad", fitted[:, 0]), ("x_px", bx), ("y_px", by), ("gap_px", gap),
+                     ("contact", contact_state(gap, band_px=options.contact_band_px))):
+            cols[c].append(v)
+        events += contact_events(blade.vane, t_b, gap, gerr, n_fit=options.event_fit_frames,
+                                 band_px=options.contact_band_px, slide_px=sl, slide_err_px=se)
+    vanes = pd.DataFrame({c: np.concatenate(v) if v else np.zeros(0) for c, v in cols.items()})
     vanes = vanes.astype({"frame": "int64", "vane": "int64", "contact": bool})
-    gm = _gap_metres(calibration, vanes)
-    vanes.insert(7, "gap_m", gm)
+    vanes.insert(7, "gap_m", _gap_metres(calibration, vanes))
     ev = pd.DataFrame([(e.vane, e.kind, e.t_s, e.t_err_s) for e in events],
                       columns=list(schema.EVENTS)).astype({"vane": "int64"})
     return vanes[list(schema.VANES)], ev.sort_values(["t_s", "vane"], kind="stable").reset_index(drop=True)
+
+
+def _gap_errors(blade: Blade, frames: np.ndarray, theta_err: np.ndarray, gap: np.ndarray,
+                bx: np.ndarray, by: np.ndarray, stations: dict[str, np.ndarray]) -> np.ndarray:
+    """Standard error of each gap, px: the angle error at the blade point's radius and the
+    centreline's residual scatter (``residual_px / sqrt 2``) in quadrature; NaN without a gap."""
+    cl_frame, cl_res = stations["frame"], stations["residual_px"]
+    a = np.searchsorted(cl_frame, frames)
+    has = a < np.searchsorted(cl_frame, frames, "right")
+    res = np.where(has, cl_res[np.minimum(a, max(cl_res.size - 1, 0))] if cl_res.size else np.nan,
+                   np.nan)
+    fin = np.isfinite(bx)
+    r = np.where(fin, np.hypot(np.where(fin, bx, 0.0) - blade.pivot_x_px,
+                               np.where(fin, by, 0.0) - blade.pivot_y_px), 0.0)
+    return np.where(np.isfinite(gap), np.hypot(theta_err * r, res / math.sqrt(2.0)), np.nan)
 
 
 def _gap_metres(calibration, vanes: pd.DataFrame) -> np.ndarray:

@@ -8,7 +8,7 @@ import pytest
 from scipy.optimize import brentq
 
 from _track_scenes import Truth, handover_scene, render, renderer, straight_line, write_folder
-from tracking import _gapstage, schema
+from tracking import schema
 from tracking._cli_track import load_blades
 from tracking._footage import open_footage
 from tracking._pipeline import TrackOptions, track
@@ -81,9 +81,8 @@ def test_tables_angles_and_contact_times(footage, tmp_path):
     assert not res.vanes.loc[res.vanes["t_s"] < truth[0] - 1 / FPS, "contact"].any()
 
 
-def test_parallel_equals_serial_and_interrupted_run_resumes(footage, tmp_path, monkeypatch):
+def test_parallel_equals_serial_and_interrupted_run_resumes(footage, tmp_path):
     serial = _run(footage, tmp_path / "s")
-    monkeypatch.setattr(_gapstage, "_PARALLEL_GAP_ROWS", 1)  # the gap stage in workers too
     parallel = _run(footage, tmp_path / "p", workers=2)
     for name in ("centreline", "vanes", "frames", "events"):
         pd.testing.assert_frame_equal(getattr(serial, name), getattr(parallel, name))

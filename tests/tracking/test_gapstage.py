@@ -1,0 +1,114 @@
+"""The gap stage's compiled and vectorised parts against their references."""
+
+import math
+
+import numpy as np
+import pytest
+
+from tracking._gap_kernels import GAP_FALLBACK, GAP_NAN, GAP_OK, _gaps
+from tracking._gapstage import _fitted, _slide
+from tracking._vanes import AngleFit, Blade, _local_outline, blade_gap
+
+BLADES = (Blade(vane=0, pivot_x_px=150.0, pivot_y_px=400.0, hub_px=40.0, tip_px=300.0,
+                half_width_px=6.0, tip_bevel_px=12.0, omega_rad_s=40.0),
+          Blade(vane=1, pivot_x_px=300.0, pivot_y_px=420.0, hub_px=30.0, tip_px=330.0,
+                half_width_px=5.0, omega_rad_s=-35.0))
+
+
+def _curves(rng, n_frames):
+    """Stations of wavy filaments (4 px apart in s, ~130 per frame), sorted by frame."""
+    frames, s, x, y = [], [], [], []
+    for f in range(n_frames):
+        m = int(rng.integers(3, 140))
+        ss = np.cumsum(rng.uniform(3.5, 4.5, m))
+        amp, ph = rng.uniform(0, 60), rng.uniform(0, 2 * math.pi)
+        frames.append(np.full(m, f))
+        s.append(ss)
+        x.append(150 + rng.uniform(-40, 40) + amp * np.sin(ss / 90 + ph))
+        y.append(ss * rng.uniform(0.6, 1.0) + rng.normal(0, 0.3, m))
+    return tuple(np.concatenate(v) for v in (frames, s, x, y))
+
+
+def _kernel(stations, requests, rail):
+    frame, s, x, y = stations
+    f, k, theta = requests
+    lo, hi = np.searchsorted(frame, f), np.searchsorted(frame, f, "right")
+    out, status = np.empty((f.size, 3)), np.empty(f.size, np.int8)
+    _gaps(s, x, y, lo, hi, k, theta, np.array([_local_outline(b, 0.0) for b in BLADES]),
+          np.array([(b.pivot_x_px, b.pivot_y_px) for b in BLADES]), 1.5,
+          math.nan if rail is None else rail, 6.0, out, status)
+    return out, status, (lo, hi)
+
+
+@pytest.mark.parametrize("rail", [None, 160.0, 330.0])
+def test_gap_kernel_matches_blade_gap(rail):
+    """Every request: the NumPy blade_gap's gap and blade point to 1e-9 px, NaN where it is NaN.
+
+    Blades swept over the curves (overlapping, touching, far), curves that
+    cross the rail row several times, stop short of it (the end extended)
+    or miss it, frames with fewer than four stations.
+    """
+    rng = np.random.default_rng(61)
+    stations = _curves(rng, 150)
+    f = np.repeat(np.arange(150), 3)
+    k = rng.integers(0, 2, f.size)
+    theta = np.array([-math.pi / 2 + rng.uniform(-0.8, 0.8) for _ in f])
+    theta[::17] = np.nan
+    out, status, (lo, hi) = _kernel(stations, (f, k, theta), rail)
+    _, s, x, y = stations
+    ref = np.array([blade_gap(BLADES[kk], t, s[a:b], x[a:b], y[a:b], radius_px=1.5, rail_y_px=rail)
+                    for a, b, kk, t in zip(lo, hi, k, theta)])
+    assert not np.any(status == GAP_FALLBACK)
+    np.testing.assert_array_equal(status == GAP_OK, np.isfinite(ref[:, 0]))
+    assert np.all(np.isnan(out[status == GAP_NAN]))
+    np.testing.assert_allclose(out, ref, rtol=0, atol=1e-9, equal_nan=True)
+    assert (status == GAP_OK).sum() > 0.2 * f.size  # enough compared cases
+
+
+def test_gap_kernel_leaves_unsorted_stations_to_numpy():
+    rng = np.random.default_rng(62)
+    frame, s, x, y = _curves(rng, 3)
+    s[np.flatnonzero(frame == 1)[5]] = s[np.flatnonzero(frame == 1)[4]]  # a repeated station
+    out, status, _ = _kernel((frame, s, x, y), (np.array([0, 1, 2]), np.array([0, 1, 0]),
+                                                np.full(3, -math.pi / 2)), None)
+    assert status[1] == GAP_FALLBACK and np.isnan(out[1]).all()
+    assert status[0] != GAP_FALLBACK and status[2] != GAP_FALLBACK
+
+
+def test_vectorised_angle_fit_equals_the_scalar_fit():
+    """_fitted against AngleFit.__call__ at every frame: windows with 0..17 frames, gaps, ends."""
+    rng = np.random.default_rng(63)
+    fps = 4000.0
+    t = np.arange(4000) / fps
+    keep = rng.uniform(size=t.size) > 0.3
+    keep[1000:1030] = False  # a blade out of view
+    keep[2000:2040:13] = True
+    t = t[keep]
+    th = 100.0 + 40.0 * t + 3.0 * t ** 2 + rng.normal(0, 2e-3, t.size)  # unwrapped: large angles
+    er = rng.uniform(5e-4, 3e-3, t.size)
+    fit = AngleFit(t, th, er, 8 / fps)
+    query = np.concatenate([np.arange(-20, 4020) / fps, [np.nan]])
+    got = _fitted(fit, query)
+    ref = np.array([fit(q) for q in query])
+    np.testing.assert_allclose(got[:, 0], ref[:, 0], rtol=0, atol=1e-10, equal_nan=True)  # rad
+    np.testing.assert_allclose(got[:, 1:], ref[:, 1:], rtol=1e-9, atol=0, equal_nan=True)
+    assert np.isnan(got[:, 0]).sum() > 20  # the empty windows stay NaN
+
+
+def test_slide_is_the_rail_points_distance_short_of_the_tip():
+    """Blade pointing up (theta = -pi/2), leading edge on the +x side (omega < 0)."""
+    blade = Blade(vane=0, pivot_x_px=100.0, pivot_y_px=300.0, hub_px=20.0, tip_px=200.0,
+                  half_width_px=5.0, tip_bevel_px=10.0, omega_rad_s=-30.0)
+    theta = np.full(4, -math.pi / 2)
+    corner = blade.corners(-math.pi / 2)  # hub-leading, tip-leading, tip-trailing, hub-trailing
+    lead_x = corner[1, 0]
+    bx = np.array([lead_x, corner[1, 0], lead_x - 3.0, lead_x])
+    by = np.array([300.0 - 150.0, corner[1, 1], 300.0 - 150.0, 300.0 - 150.0])
+    gap = np.array([0.0, 0.0, 0.0, -0.4])
+    sl, se = _slide(blade, theta, bx, by, gap, np.full(4, 0.1), 250.0)
+    assert sl[0] == pytest.approx(50.0, abs=1e-9)  # 150 px along the axis of 200
+    assert sl[1] == 0.0 and np.isnan(se[1])  # the tip corner: past the tip
+    assert np.isnan(sl[2])  # not on the leading edge
+    # the edge normal is along the rail here (n_x = 1): the ride offset does not move it
+    assert sl[3] == pytest.approx(50.0, abs=1e-9) and se[3] == pytest.approx(0.0, abs=1e-12)
+    assert np.isnan(_slide(blade, theta, bx, by, gap, se, None)[0]).all()
