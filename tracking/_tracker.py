@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 import cv2
 import numpy as np
 
-from ._link import Centreline, link_along, link_centreline
+from ._link import Centreline, link_along, link_centreline, predict_next
 from ._ridge import (_TABLE_D, _TABLE_Q, DETECTORS, RidgePoints, _edge_bias_table,
                      correct_edge_bias, noise_sigma)
 from ._vane_kernels import _edge_correction
@@ -28,10 +28,25 @@ if TYPE_CHECKING:
 
 #: frames between whole-ROI searches while the filament is followed in a band
 REFRESH_FRAMES = 200
+#: half width of the band searched about the predicted curve: a filament
+#: pixel lies within 0.8 px of the curve, plus 1.2 px of slack, plus
+#: NARROW_GROWTH times the last frame's prediction error (px)
+NARROW_PX = 2.0
+NARROW_GROWTH = 2.0
+
 
 
 class _FrameTracker:
     """State carried from frame to frame inside one chunk."""
+
+    # centreline following (:meth:`_points`, :meth:`_follow`, :meth:`_predict`): the
+    # curve predicted for this frame and the band about it, whether this frame's
+    # band is that narrow one, frames searched again in the full band after it
+    prior: tuple[np.ndarray, np.ndarray] | None = None
+    band_px = math.inf
+    narrow = False
+    n_widened = 0
+    next_prior: tuple = (None,)  # (line, its predict_next) once computed by _follow
 
     def __init__(self, options: TrackOptions, *, polarity: str, shape: tuple[int, int],
                  roi: tuple[int, int, int, int] | None, blades: tuple[Blade, ...]) -> None:
@@ -139,12 +154,11 @@ class _FrameTracker:
             pts = self._correct(pts, active)
         line = None
         hidden = self._hidden(active) if active else None
-        if not self.searched_full:  # followed in a band: order the points by the previous curve
-            line = link_along(pts, self.prev.x, self.prev.y, band_px=self.o.roi_margin_px,
-                              options=self.o.link, psf_px=self.o.psf_px, hidden=hidden)
-            self.n_fast += line is not None
+        if not self.searched_full:  # followed in a band: order the points by the prediction
+            line, pts = self._follow(image, pts, hidden, active)
         if line is None:
             line = link_centreline(pts, options=self.o.link, psf_px=self.o.psf_px, hidden=hidden)
+        self._predict(line)
         self.prev = line
         if line is not None and self.searched_full:
             self.full_len = float(line.s[-1])
@@ -178,28 +192,88 @@ class _FrameTracker:
                 return False
         return True
 
-    def _points(self, image: np.ndarray, mask: Callable) -> RidgePoints:
-        """Line points of the ROI, or of the band of ``roi_margin_px`` around the previous curve.
+    def _points(self, image: np.ndarray, mask: Callable, *, wide: bool = False) -> RidgePoints:
+        """Line points of the ROI, or of a band about the predicted or the previous curve.
 
-        The band's pixels (and the duplicates' partners next to them, 2.5 px
-        more) are searched by :meth:`tracking._ridge.RidgeDetector.band`:
-        the whole-ROI detector's points there.
+        The band (:meth:`tracking._ridge.RidgeDetector.band`: the whole-ROI
+        detector's points there) is ``band_px`` about the curve predicted
+        from the last two frames (:meth:`_predict`), or, with `wide` or
+        without a prediction, ``roi_margin_px`` about the previous curve
+        (and the duplicates' partners next to them, 2.5 px more).
         """
         if not self.noise_sigma:  # once per chunk, from its first frame that has noise
             self.noise_sigma = noise_sigma(image) or None
+        self.mask_of = mask
         x0, y0, w, h = self.roi
         sub = image[y0:y0 + h, x0:x0 + w]
 
         def region(box: tuple[int, int, int, int]) -> np.ndarray | None:
             return mask((box[0] + x0, box[1] + y0, box[2] + x0, box[3] + y0))
 
-        if self._search_whole():
+        if not wide and self._search_whole():
+            self.narrow = False
             pts = self.detector(sub, mask=region((0, 0, w, h)), noise_sigma=self.noise_sigma)
         else:
-            pts = self.detector.band(sub, self.prev.x - x0, self.prev.y - y0,
-                                     band_px=self.o.roi_margin_px + 2.5, mask_of=region,
+            self.narrow = not wide and self.band_px < self.o.roi_margin_px
+            (px, py), band = ((self.prior, self.band_px) if self.narrow else
+                              ((self.prev.x, self.prev.y), self.o.roi_margin_px + 2.5))
+            pts = self.detector.band(sub, px - x0, py - y0, band_px=band, mask_of=region,
                                      noise_sigma=self.noise_sigma)
         return pts.shifted(x0, y0) if x0 or y0 else pts
+
+    def _follow(self, image: np.ndarray, pts: RidgePoints, hidden: Callable | None,
+                active: list) -> tuple[Centreline | None, RidgePoints]:
+        """The band's points linked along the prediction (None: the full linker must run), and the points.
+
+        A narrow band stands when the fitted curve stays within ``band_px -
+        1.2`` px of the prediction (so the filament, and every pixel with a
+        point of it, lay inside the band); otherwise -- a jerk, a reversal,
+        too few points -- the frame is searched again in the band of
+        ``roi_margin_px`` about the previous curve, as without a prediction.
+        """
+        def along(p: RidgePoints, prior: tuple[np.ndarray, np.ndarray], band: float):
+            return link_along(p, *prior, band_px=band, options=self.o.link,
+                              psf_px=self.o.psf_px, hidden=hidden)
+
+        if self.narrow:
+            line = along(pts, self.prior, self.band_px + 1.0)
+            if line is not None:
+                self.next_prior = (line, *predict_next(self.prev, line, self.prior,
+                                                       extend_px=self._extend_px))
+                if self.next_prior[1] <= self.band_px - 1.2:
+                    self.n_fast += 1
+                    return line, pts
+            self.n_widened += 1
+            pts = self._points(image, self.mask_of, wide=True)
+            if active and self.o.edge_correction and len(pts):
+                pts = self._correct(pts, active)
+        line = along(pts, (self.prev.x, self.prev.y), self.o.roi_margin_px)
+        self.n_fast += line is not None
+        return line, pts
+
+    @property
+    def _extend_px(self) -> float:
+        """Length of the predicted curve beyond the last stations: a station spacing and 2 px."""
+        return self.o.link.station_px + 2.0
+
+    def _predict(self, line: Centreline | None) -> None:
+        """The curve and band for the next frame (``prior``, ``band_px``) from this one and the last.
+
+        Constant velocity across the filament (:func:`tracking._link.predict_next`);
+        the band is ``NARROW_PX`` plus ``NARROW_GROWTH`` times how far this
+        frame's curve was from its own prediction, so that it widens after
+        a poorly predicted frame; without two consecutive curves the next
+        frame is searched about this one in the full band.
+        """
+        full = self.o.roi_margin_px
+        if line is None or self.prev is None or not self.o.predict:
+            self.prior, self.band_px = (None, full) if line is None else ((line.x, line.y), full)
+            return
+        known = self.next_prior
+        err, x, y = known[1:] if known[0] is line else predict_next(
+            self.prev, line, self.prior, extend_px=self._extend_px)
+        self.band_px = full if self.prior is None else min(NARROW_PX + NARROW_GROWTH * err, full)
+        self.prior = (x, y)
 
     def _hidden(self, active: list) -> Callable[[np.ndarray, np.ndarray], bool]:
         """Whether a straight join runs (80 % of it) within the masked band of a blade edge."""
