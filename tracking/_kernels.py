@@ -389,6 +389,25 @@ def _interp(xq, xp, fp):  # pragma: no cover - jitted
     return fp[lo] + (xq - xp[lo]) * ((fp[lo + 1] - fp[lo]) / (xp[lo + 1] - xp[lo]))
 
 
+@numba.njit(cache=True, inline="always")
+def _interp_from(xq, xp, fp, lo):  # pragma: no cover - jitted
+    """:func:`_interp` walking from interval `lo` (with ``xp[lo] <= xq`` or ``lo = 0``).
+
+    For non-decreasing abscissae: returns the value and the interval to
+    start the next one from. The interval found is the one the binary
+    search finds (the last ``lo`` with ``xp[lo] <= xq``), so the values are
+    the same.
+    """
+    n = xp.shape[0]
+    if xq <= xp[0]:
+        return fp[0], 0
+    if xq >= xp[n - 1]:
+        return fp[n - 1], lo
+    while xp[lo + 1] <= xq:
+        lo += 1
+    return fp[lo] + (xq - xp[lo]) * ((fp[lo + 1] - fp[lo]) / (xp[lo + 1] - xp[lo])), lo
+
+
 @numba.njit(cache=True)
 def _searchsorted(a, v, right):  # pragma: no cover - jitted
     """``numpy.searchsorted(a, v, "right" if right else "left")`` for one value."""
@@ -478,9 +497,12 @@ def _chain_knots(s, x, y, knot_px):  # pragma: no cover - jitted
     ng = max(int(math.ceil((s1 - 4.0 - (s0 + 4.0)) / 1.0)), 0)
     bent = np.empty(ng)
     nb = 0
+    ahead = behind = 0
     for i in range(ng):
         g = s0 + 4.0 + i * 1.0
-        if abs(_interp(g + 4.0, s, ang) - _interp(g - 4.0, s, ang)) > 0.32:
+        a_ahead, ahead = _interp_from(g + 4.0, s, ang, ahead)
+        a_behind, behind = _interp_from(g - 4.0, s, ang, behind)
+        if abs(a_ahead - a_behind) > 0.32:
             bent[nb] = g
             nb += 1
     if nb == 0:
@@ -668,8 +690,9 @@ def _smooth_chain(x, y, width, strength, idx, min_points, outlier_sd, knot_px, s
             break
         s_all = np.empty(m)
         posf = pos.astype(np.float64)
+        lo = 0
         for i in range(m):
-            s_all[i] = _interp(float(i), posf, s)
+            s_all[i], lo = _interp_from(float(i), posf, s, lo)
         f = _pp_eval(bp, a, s_all, 0)
         res = _across(ix - f[:, 0], iy - f[:, 1], _pp_eval(bp, a, s_all, 1))
         sd = 1.4826 * np.median(np.abs(res[keep]))
@@ -705,13 +728,16 @@ def _smooth_chain(x, y, width, strength, idx, min_points, outlier_sd, knot_px, s
     n_st = int(math.ceil((arc[nf - 1] + 1e-9) / station_px))
     st = np.empty(n_st)
     u = np.empty(n_st)
+    lo = 0
     for i in range(n_st):
         st[i] = i * station_px
-        u[i] = _interp(st[i], arc, fine)
+        u[i], lo = _interp_from(st[i], arc, fine, lo)
     stn = _pp_eval(bp, a, u, 0)
     cnt, sw, ss = np.zeros(n_st), np.zeros(n_st), np.zeros(n_st)
+    lo = 0
     for i in range(n_s):
-        b = int(np.rint(_interp(s[i], fine, arc) / station_px))
+        pos_i, lo = _interp_from(s[i], fine, arc, lo)
+        b = int(np.rint(pos_i / station_px))
         b = min(max(b, 0), n_st - 1)
         cnt[b] += 1.0
         sw[b] += width[sel[i]]
@@ -719,9 +745,10 @@ def _smooth_chain(x, y, width, strength, idx, min_points, outlier_sd, knot_px, s
     filled = np.flatnonzero(cnt)
     fb = filled.astype(np.float64)
     mw, ms = sw[filled] / cnt[filled], ss[filled] / cnt[filled]
+    lo = 0
     for i in range(n_st):
-        sw[i] = _interp(float(i), fb, mw)
-        ss[i] = _interp(float(i), fb, ms)
+        sw[i], _ = _interp_from(float(i), fb, mw, lo)
+        ss[i], lo = _interp_from(float(i), fb, ms, lo)
     fit = _pp_eval(bp, a, s, 0)
     res = _across(kx - fit[:, 0], ky - fit[:, 1], _pp_eval(bp, a, s, 1))
     return (sel, kx, ky, fit[:, 0].copy(), fit[:, 1].copy(), st, stn[:, 0].copy(),
@@ -1095,8 +1122,12 @@ def _col_at(hq, k, y, x, odd):  # pragma: no cover - jitted
     h = hq.shape[0]
     rad = k.shape[0] // 2
     s = np.float32(0.0) if odd else k[rad] * hq[y, x]
+    inside = rad <= y < h - rad
     for t in range(rad):
-        p, q = hq[_reflect(y - rad + t, h), x], hq[_reflect(y + rad - t, h), x]
+        if inside:
+            p, q = hq[y - rad + t, x], hq[y + rad - t, x]
+        else:
+            p, q = hq[_reflect(y - rad + t, h), x], hq[_reflect(y + rad - t, h), x]
         s += k[t] * (p - q if odd else p + q)
     return s
 
@@ -1136,7 +1167,7 @@ def _line_normal(hd, b, neg_root):  # pragma: no cover - jitted
 
 @numba.njit(cache=True)
 def _band_ridges(img, flip, vx, vy, band_px, reach, k0, k1, k2, sign, thr_noise, thr_floor, mask,
-                 mx0, my0, edge, s2, ftab, ztab, scratch, owner):  # pragma: no cover - jitted
+                 mx0, my0, edge, s2, ftab, ztab, fidx, scratch, owner):  # pragma: no cover - jitted
     """Steger line points of the pixels within `band_px` of a polyline, in one pass.
 
     Compiled twin of the whole-image detector ``tracking._ridge._points``
@@ -1189,6 +1220,11 @@ def _band_ridges(img, flip, vx, vy, band_px, reach, k0, k1, k2, sign, thr_noise,
         ``sigma^2 + psf^2 + 1/6``, px^2.
     ftab, ztab : float64 arrays
         Width table ``f(z)`` (increasing) and ``z``.
+    fidx : int64 array (b + 1,)
+        Per bucket ``q`` of ``b`` equal buckets over ``ftab[0] .. ftab[-1]``
+        the last ``j`` with ``ftab[j] <= ftab[0] + q (ftab[-1] - ftab[0]) /
+        b``: where the interpolation starts looking (the same values as
+        ``numpy.interp``).
     scratch : float32 array (5, h, w), (h, w) = (H, W), or (W, H) with `flip`
         The image as float32, its row passes with ``k0, k1, k2`` and ``r``
         (written on the band's intervals only).
@@ -1227,6 +1263,7 @@ def _band_ridges(img, flip, vx, vy, band_px, reach, k0, k1, k2, sign, thr_noise,
     neg_thr = np.float32(-thr)
     use_mask = mask.shape[0] > 0
     ra, rb, rcc = np.empty(w, np.float32), np.empty(w, np.float32), np.empty(w, np.float32)
+    fscale = (fidx.shape[0] - 1) / (ftab[ftab.shape[0] - 1] - ftab[0])
     cap = 1024
     raw = np.empty((9, cap))  # iy, ix, nx, ny, lam, z, contrast, px, py
     n = 0
@@ -1259,7 +1296,11 @@ def _band_ridges(img, flip, vx, vy, band_px, reach, k0, k1, k2, sign, thr_noise,
                         + sign * _bilinear_at(r, x0 - reach * fnx, y0 - reach * fny))
             contrast = centre - bg
             ratio = float(lam * np.float32(s2)) / contrast if contrast > 0 else -1.0
-            z = _interp(min(max(ratio, ftab[0]), ftab[ftab.shape[0] - 1]), ftab, ztab)
+            fq = min(max(ratio, ftab[0]), ftab[ftab.shape[0] - 1])
+            j = fidx[int((fq - ftab[0]) * fscale)]  # start of the bucket, then exact
+            while j > 0 and ftab[j] > fq:
+                j -= 1
+            z, _ = _interp_from(fq, ftab, ztab, j)
             tc = float(t) - (3.0 - z * z) / (3.0 * s2) * float(t * t * t)
             px, py = tc * fnx, tc * fny
             if not (abs(px) <= 0.55 and abs(py) <= 0.55):

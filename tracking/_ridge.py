@@ -144,6 +144,14 @@ def _width_table() -> tuple[np.ndarray, np.ndarray]:
     return f, z
 
 
+@lru_cache(maxsize=1)
+def _width_index(buckets: int = 1024) -> np.ndarray:
+    """Per equal bucket of :func:`_width_table`'s ``f`` range, the last entry at or below its start."""
+    f, _ = _width_table()
+    starts = f[0] + np.arange(buckets + 1) * ((f[-1] - f[0]) / buckets)
+    return np.maximum(np.searchsorted(f, starts, "right") - 1, 0).astype(np.int64)
+
+
 @dataclass(frozen=True)
 class RidgePoints:
     """Sub-pixel line points of one image (or region), unordered.
@@ -628,7 +636,8 @@ class StegerDetector(RidgeDetector):
             0.5 * self.width_px + 2.5 * math.sqrt(s2),
             *integrated_kernels(float(sigma)), -1.0 if self.polarity == "dark" else 1.0, thr,
             floor, _NO_MASK if mask is None else np.ascontiguousarray(mask, dtype=bool), box[0],
-            box[1], max(int(math.ceil(3.0 * sigma)), 1), s2, ftab, ztab, scratch, owner)
+            box[1], max(int(math.ceil(3.0 * sigma)), 1), s2, ftab, ztab, _width_index(), scratch,
+            owner)
         return RidgePoints(out[0], out[1], out[2], out[3], out[4], out[5], out[6],
                            self.polarity, float(sigma), float(thr))
 
