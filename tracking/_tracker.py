@@ -21,13 +21,15 @@ from ._link import Centreline, link_along, link_centreline, predict_next
 from ._ridge import (_TABLE_D, _TABLE_Q, DETECTORS, RidgePoints, _edge_bias_table,
                      correct_edge_bias, noise_sigma)
 from ._vane_kernels import _edge_correction
-from ._vanes import Blade, _signed_distance_numpy, measure_blade
+from ._vanes import Blade, BladePose, _signed_distance_numpy, measure_blade
 
 if TYPE_CHECKING:
     from ._pipeline import TrackOptions
 
 #: frames between whole-ROI searches while the filament is followed in a band
 REFRESH_FRAMES = 200
+#: the pose of a blade whose guess is out of view (as measure_blade gives it)
+_NOT_VISIBLE = BladePose(math.nan, math.nan, math.nan, 0, "not_visible")
 #: half width of the band searched about the predicted curve: a filament
 #: pixel lies within 0.8 px of the curve, plus 1.2 px of slack, plus
 #: NARROW_GROWTH times the last frame's prediction error (px)
@@ -69,18 +71,24 @@ class _FrameTracker:
         self.n_fast = 0  # frames linked along the previous curve
 
     # vanes ---------------------------------------------------------------------------
-    def _guess(self, image: np.ndarray, blade: Blade, t: float) -> tuple[float, float]:
-        """Predicted angle and contrast: extrapolated from the last two frames, else searched."""
+    def _guess(self, image: np.ndarray, blade: Blade, t: float) -> tuple[float, float, bool]:
+        """Predicted angle and contrast, and whether to measure.
+
+        Extrapolated from the last two frames, else searched about the
+        kinematic guess if that is in view (else not measured: the blade
+        is not visible there, which :func:`measure_blade` would find too).
+        """
         hist = self.prev_theta[blade.vane]
         if len(hist) >= 2:
             (t1, a1, _), (t2, a2, c2) = hist[-2], hist[-1]
-            return a2 + (a2 - a1) / (t2 - t1) * (t - t2), c2
+            return a2 + (a2 - a1) / (t2 - t1) * (t - t2), c2, True
         if hist:
-            return hist[-1][1] + blade.omega_rad_s * (t - hist[-1][0]), hist[-1][2]
+            return hist[-1][1] + blade.omega_rad_s * (t - hist[-1][0]), hist[-1][2], True
         kin = blade.predict(t)
         if not blade.visible(kin, self.shape):  # out of view: no search
-            return kin, math.nan
-        return _coarse_angle(image, blade, kin, math.radians(self.o.vane_search_deg)), math.nan
+            return kin, math.nan, False
+        return (_coarse_angle(image, blade, kin, math.radians(self.o.vane_search_deg)), math.nan,
+                True)
 
     def _mask(self, angles: list[tuple[Blade, float, float]]
               ) -> Callable[[tuple[int, int, int, int]], np.ndarray | None]:
@@ -96,9 +104,10 @@ class _FrameTracker:
         """
         sign = 1.0 if self.detector.polarity == "bright" else -1.0
         wide = self.sigma + 1.5
+        h, w = self.shape
         parts = []
         for blade, theta, contrast in angles:
-            if not math.isfinite(theta) or not blade.visible(theta, self.shape, min_fraction=0.0):
+            if not math.isfinite(theta):
                 continue
             if not math.isfinite(contrast):
                 g_out, g_in = wide, wide
@@ -107,19 +116,21 @@ class _FrameTracker:
             else:
                 g_out, g_in = wide, 0.5
             outline = blade.corners(theta, grow_px=g_out)
-            parts.append((blade, theta, g_out, g_in, outline.min(axis=0), outline.max(axis=0)))
+            lo, hi = outline.min(axis=0), outline.max(axis=0)
+            if hi[0] < 0 or lo[0] > w or hi[1] < 0 or lo[1] > h:
+                continue  # wholly outside the frame: in no region
+            hole = -g_in if g_in < blade.half_width_px - 0.5 else None
+            parts.append((blade, theta, g_out, hole, lo, hi))
 
         def region(box: tuple[int, int, int, int]) -> np.ndarray | None:
             x0, y0, x1, y1 = box
             mask = None
-            for blade, theta, g_out, g_in, lo, hi in parts:
+            for blade, theta, g_out, hole, lo, hi in parts:
                 if hi[0] < x0 or lo[0] > x1 or hi[1] < y0 or lo[1] > y1:
                     continue
-                shape = (y1 - y0, x1 - x0)
-                m = blade.mask(theta, shape, grow_px=g_out, origin=(x0, y0))
-                if g_in < blade.half_width_px - 0.5:
-                    m &= ~blade.mask(theta, shape, grow_px=-g_in, origin=(x0, y0))
-                mask = m if mask is None else mask | m
+                m = blade.mask(theta, (y1 - y0, x1 - x0), grow_px=g_out, origin=(x0, y0),
+                               hole_px=hole)
+                mask = m if mask is None else np.bitwise_or(mask, m, out=mask)
             return mask
 
         return region
@@ -129,14 +140,14 @@ class _FrameTracker:
         tic = time.perf_counter()
         guesses = [(b, *self._guess(image, b, t)) for b in self.blades]
         self.vane_s += time.perf_counter() - tic
-        pts = self._points(image, self._mask(guesses))
+        pts = self._points(image, self._mask([g[:3] for g in guesses]))
         tic = time.perf_counter()
         poses = []
-        for blade, theta_g, _ in guesses:
-            pose = measure_blade(image, blade, theta_g, avoid=(pts.x[::3], pts.y[::3]),
-                                 avoid_px=0.5 * self.o.filament_width_px + 3.0 * self.sigma,
-                                 arc_step_px=self.o.arc_step_px,
-                                 refine=len(self.prev_theta[blade.vane]) < 2)
+        for blade, theta_g, _, seen in guesses:
+            pose = _NOT_VISIBLE if not seen else measure_blade(
+                image, blade, theta_g, avoid=(pts.x[::3], pts.y[::3]),
+                avoid_px=0.5 * self.o.filament_width_px + 3.0 * self.sigma,
+                arc_step_px=self.o.arc_step_px, refine=len(self.prev_theta[blade.vane]) < 2)
             hist = self.prev_theta[blade.vane]
             if pose.status == "ok":
                 hist.append((t, pose.theta_rad, pose.contrast))
