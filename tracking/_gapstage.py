@@ -169,13 +169,12 @@ def _blade_gaps(blades: tuple[Blade, ...], per_blade: list, stations: dict[str, 
     theta = np.concatenate([fit[:, 0] for _, _, fit in per_blade] or [np.zeros(0)])
     order = np.argsort(frame, kind="stable")
     blade_of, row, frame, theta = blade_of[order], row[order], frame[order], theta[order]
-    cl_frame = stations["frame"]
-    lo, hi = np.searchsorted(cl_frame, frame), np.searchsorted(cl_frame, frame, "right")
+    lo, hi = _station_rows(stations, frame)
     out = np.empty((frame.size, 3))
     status = np.empty(frame.size, np.int8)
     rail = math.nan if options.rail_y_px is None else float(options.rail_y_px)
     s, x, y = (np.ascontiguousarray(stations[c], dtype=float) for c in ("s_px", "x_px", "y_px"))
-    _gaps(s, x, y, lo.astype(np.int64), hi.astype(np.int64), blade_of, theta,
+    _gaps(s, x, y, lo, hi, blade_of, theta,
           np.array([_local_outline(b, 0.0) for b in blades]).reshape(len(blades), 4, 2),
           np.array([(b.pivot_x_px, b.pivot_y_px) for b in blades]).reshape(len(blades), 2),
           0.5 * options.filament_width_px, rail, 6.0, out, status)
@@ -194,8 +193,10 @@ def _vane_tables(poses: pd.DataFrame, stations: dict[str, np.ndarray], options: 
                  fps_hz: float, calibration) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Fitted angles, gaps and contact events for every blade (rows: frames it is in view).
 
-    `stations`: the centreline columns ``frame, s_px, x_px, y_px, residual_px``
-    as arrays sorted by frame, then point (:func:`_read_stations`).
+    `stations`: the centreline columns ``s_px, x_px, y_px`` of all stations,
+    sorted by frame then point, and per frame with stations its ``frame``
+    number, its rows ``first:last`` and its ``residual_px``
+    (:func:`tracking._pipeline._gather`).
     """
     poses = poses[poses["status"] != "not_visible"]
     blades = options.blades
@@ -222,15 +223,24 @@ def _vane_tables(poses: pd.DataFrame, stations: dict[str, np.ndarray], options: 
     return vanes[list(schema.VANES)], ev.sort_values(["t_s", "vane"], kind="stable").reset_index(drop=True)
 
 
+def _station_rows(stations: dict[str, np.ndarray], frames: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """Rows ``lo:hi`` of the stations of each of `frames` (empty for a frame without any)."""
+    known = stations["frame"]
+    i = np.minimum(np.searchsorted(known, frames), max(known.size - 1, 0))
+    found = (known[i] == frames) if known.size else np.zeros(frames.size, bool)
+    lo = np.where(found, stations["first"][i] if known.size else 0, 0).astype(np.int64)
+    return lo, np.where(found, stations["last"][i] if known.size else 0, 0).astype(np.int64)
+
+
 def _gap_errors(blade: Blade, frames: np.ndarray, theta_err: np.ndarray, gap: np.ndarray,
                 bx: np.ndarray, by: np.ndarray, stations: dict[str, np.ndarray]) -> np.ndarray:
     """Standard error of each gap, px: the angle error at the blade point's radius and the
     centreline's residual scatter (``residual_px / sqrt 2``) in quadrature; NaN without a gap."""
-    cl_frame, cl_res = stations["frame"], stations["residual_px"]
-    a = np.searchsorted(cl_frame, frames)
-    has = a < np.searchsorted(cl_frame, frames, "right")
-    res = np.where(has, cl_res[np.minimum(a, max(cl_res.size - 1, 0))] if cl_res.size else np.nan,
-                   np.nan)
+    known = stations["frame"]
+    i = np.minimum(np.searchsorted(known, frames), max(known.size - 1, 0))
+    res = (np.where(known[i] == frames, stations["residual_px"][i], np.nan) if known.size
+           else np.full(frames.size, np.nan))
     fin = np.isfinite(bx)
     r = np.where(fin, np.hypot(np.where(fin, bx, 0.0) - blade.pivot_x_px,
                                np.where(fin, by, 0.0) - blade.pivot_y_px), 0.0)

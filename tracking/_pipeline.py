@@ -33,6 +33,7 @@ import contextlib
 import functools
 import hashlib
 import json
+import math
 import multiprocessing as mp
 import os
 import shutil
@@ -44,6 +45,9 @@ from typing import Callable
 import cv2
 import numpy as np
 import pandas as pd
+import pyarrow as pa
+import pyarrow.feather as feather
+import pyarrow.parquet as pq
 
 from filwind import UserError
 from filwind._io import atomic_path, read_table, write_json, write_table
@@ -261,9 +265,14 @@ class _ChunkSpec:
 
 
 def _chunk_files(out: Path, index: int) -> dict[str, Path]:
+    """The files of chunk `index`: its tables (Arrow IPC, uncompressed) and its done marker."""
     base = out / CHUNK_DIR
-    return {k: base / f"{k}_{index:06d}.parquet" for k in ("centreline", "frames", "poses")} | {
+    return {k: base / f"{k}_{index:06d}.arrow" for k in ("centreline", "frames", "poses")} | {
         "done": base / f"done_{index:06d}.json"}
+
+
+#: version of the chunk files (part of the fingerprint: chunks of other versions are discarded)
+CHUNK_FORMAT = "arrow-1"
 
 
 #: the footage of the running :func:`track`, by chunk key, when its reader
@@ -291,7 +300,7 @@ def _run_chunk(spec: _ChunkSpec) -> dict:
                                                          fps_hz=spec.fps_hz)
     tracker = _FrameTracker(spec.options, polarity=spec.polarity, shape=seq.shape, roi=seq.roi,
                             blades=spec.blades)
-    cl_rows: list[tuple] = []
+    lines: list = []  # per frame with a centreline: its smoothed line
     fr_rows: list[tuple] = []
     po_rows: list[tuple] = []
     t_dec = t_det = 0.0
@@ -299,46 +308,78 @@ def _run_chunk(spec: _ChunkSpec) -> dict:
     for fr in seq.iter_frames(start=spec.start, stop=spec.stop):
         t_dec += time.perf_counter() - tic
         if fr.status != "ok":
-            fr_rows.append((fr.index, fr.t_s, fr.status, 0, fr.reason))
+            fr_rows.append((fr.index, fr.t_s, fr.status, 0, fr.reason, math.nan))
             tracker.prev = None
             tic = time.perf_counter()
             continue
-        img = fr.image
         t0 = time.perf_counter()
-        poses, line = tracker.step(img, fr.t_s)
+        poses, line = tracker.step(fr.image, fr.t_s)
         t_det += time.perf_counter() - t0
         for blade, pose in poses:
             po_rows.append((fr.index, fr.t_s, blade.vane, pose.theta_rad, pose.theta_err_rad,
                             pose.contrast, pose.status))
         if line is None:
-            fr_rows.append((fr.index, fr.t_s, "no_filament", 0, "no chain of enough line points"))
+            fr_rows.append((fr.index, fr.t_s, "no_filament", 0, "no chain of enough line points",
+                            math.nan))
         else:
-            n = line.s.size
-            fr_rows.append((fr.index, fr.t_s, "ok", n, ""))
-            cl_rows.append((np.full(n, fr.index), np.full(n, fr.t_s), np.arange(n), line.s,
-                            line.x, line.y, line.width, line.strength,
-                            np.full(n, line.residual_sd)))
+            fr_rows.append((fr.index, fr.t_s, "ok", line.s.size, "", line.residual_sd))
+            lines.append(line)
         tic = time.perf_counter()
+    calibration = seq.calibration
     if shared is None:
         seq.close()
     files = _chunk_files(Path(spec.out), spec.index)
-    cols = _CL_COLS
-    if cl_rows:
-        cl = pd.DataFrame({c: np.concatenate([r[i] for r in cl_rows]) for i, c in enumerate(cols)})
-    else:
-        cl = pd.DataFrame({c: np.empty(0) for c in cols})
-    cl = cl.astype({"frame": "int64", "point": "int64"})
-    fr_df = pd.DataFrame(fr_rows, columns=["frame", "t_s", "status", "n_points", "reason"]).astype(
-        {"frame": "int64", "n_points": "int64"})
-    po = pd.DataFrame(po_rows, columns=["frame", "t_s", "vane", "theta_rad", "theta_err_rad",
-                                        "contrast", "status"]).astype({"frame": "int64"})
-    write_table(cl, files["centreline"])
-    write_table(fr_df, files["frames"])
-    write_table(po, files["poses"])
+    _write_chunk_table(_centreline_table(fr_rows, lines, calibration), files["centreline"])
+    _write_chunk_table(_rows_table(fr_rows, _FRAME_COLS), files["frames"])
+    _write_chunk_table(_rows_table(po_rows, _POSE_COLS), files["poses"])
     stats = {"index": spec.index, "start": spec.start, "stop": spec.stop, "decode_s": t_dec,
              "detect_s": t_det - tracker.vane_s, "vanes_s": tracker.vane_s}
     write_json(stats, files["done"])  # written last: the chunk counts as done
     return stats
+
+
+#: columns of a chunk's frames table (``residual_px``: robust sd of the centreline's point
+#: residuals across the curve, NaN without one; the gap error uses it, not an output) and
+#: of its poses table
+_FRAME_COLS = (("frame", pa.int64()), ("t_s", pa.float64()), ("status", pa.string()),
+               ("n_points", pa.int64()), ("reason", pa.string()), ("residual_px", pa.float64()))
+_POSE_COLS = (("frame", pa.int64()), ("t_s", pa.float64()), ("vane", pa.int64()),
+              ("theta_rad", pa.float64()), ("theta_err_rad", pa.float64()),
+              ("contrast", pa.float64()), ("status", pa.string()))
+
+
+def _rows_table(rows: list[tuple], columns: tuple) -> pa.Table:
+    """A table of `rows` (tuples in the order of `columns`, ``(name, arrow type)`` pairs)."""
+    cols = list(zip(*rows)) if rows else [()] * len(columns)
+    return pa.table({name: pa.array(list(v), type=typ) for (name, typ), v in zip(columns, cols)})
+
+
+def _centreline_table(fr_rows: list[tuple], lines: list, calibration) -> pa.Table:
+    """A chunk's centreline rows in the :data:`tracking.schema.CENTRELINE` columns.
+
+    `fr_rows` are the chunk's frame rows (:data:`_FRAME_COLS` order), `lines`
+    the smoothed lines of its ``ok`` frames, in order; metres from
+    `calibration` (NaN without one).
+    """
+    ok = [r for r in fr_rows if r[2] == "ok"]
+    n = np.array([r[3] for r in ok], dtype=np.int64)
+    cat = (lambda name: np.concatenate([getattr(ln, name) for ln in lines]).astype(float)
+           if lines else np.zeros(0))
+    x, y = cat("x"), cat("y")
+    xm, ym = _to_metres(calibration, x, y)
+    starts = np.repeat(np.cumsum(n) - n, n)
+    cols = {"frame": np.repeat(np.array([r[0] for r in ok], dtype=np.int64), n),
+            "t_s": np.repeat(np.array([r[1] for r in ok], dtype=float), n),
+            "point": np.arange(int(n.sum()), dtype=np.int64) - starts,
+            "s_px": cat("s"), "x_px": x, "y_px": y, "x_m": xm, "y_m": ym,
+            "width_px": cat("width"), "strength": cat("strength")}
+    return pa.table({c: cols[c] for c in schema.CENTRELINE})
+
+
+def _write_chunk_table(table: pa.Table, path: Path) -> None:
+    """Write a chunk table atomically (Arrow IPC file, uncompressed: memory-mapped on reading)."""
+    with atomic_path(path) as tmp:
+        feather.write_feather(table, tmp, compression="uncompressed")
 
 
 # -- global stage -----------------------------------------------------------------------
@@ -395,7 +436,7 @@ def track(footage: FrameSequence, *, options: TrackOptions = TrackOptions(),
         out = Path(out_dir)
     chunk_root = out / CHUNK_DIR
     chunk_root.mkdir(parents=True, exist_ok=True)
-    fp = options.fingerprint(footage) + polarity
+    fp = options.fingerprint(footage) + polarity + CHUNK_FORMAT
     manifest = chunk_root / "manifest.json"
     if manifest.exists() and json.loads(manifest.read_text()).get("fingerprint") != fp:
         shutil.rmtree(chunk_root)  # results of other options or footage: start over
@@ -436,34 +477,14 @@ def track(footage: FrameSequence, *, options: TrackOptions = TrackOptions(),
                     progress(done, len(specs))
     finally:
         _SHARED_FOOTAGE.pop(key, None)
-    # gather: frames and poses in memory, the centreline streamed to one file
-    parts = {"frames": [], "poses": []}
-    dec = det = van = 0.0
-    done_chunks = []
-    for spec in specs:
-        files = _chunk_files(out, spec.index)
-        if not files["done"].exists():
-            continue
-        stats = json.loads(files["done"].read_text())
-        dec, det, van = dec + stats["decode_s"], det + stats["detect_s"], van + stats["vanes_s"]
-        done_chunks.append(spec.index)
-        for k in parts:
-            parts[k].append(read_table(files[k]))
-    cat = lambda k: pd.concat(parts[k], ignore_index=True) if parts[k] else None  # noqa: E731
-    frames, poses = cat("frames"), cat("poses")
-    parts.clear()
-    if frames is None:
-        frames = pd.DataFrame(columns=["frame", "t_s", "status", "n_points", "reason"])
-        poses = pd.DataFrame(columns=["frame", "t_s", "vane", "theta_rad", "theta_err_rad",
-                                      "contrast", "status"])
-    cl_file, residual = _gather_centreline(out, done_chunks, footage.calibration)
+    frames, poses, (dec, det, van), cl_file, stations = _gather(out, specs, footage.calibration)
     if blades:
-        vanes, events = _vane_tables(poses, _read_stations(cl_file, residual),
-                                     replace(options, blades=blades), footage.fps_hz,
-                                     footage.calibration)
+        vanes, events = _vane_tables(poses, stations, replace(options, blades=blades),
+                                     footage.fps_hz, footage.calibration)
     else:
         vanes = pd.DataFrame({c: pd.Series(dtype=float) for c in schema.VANES})
         events = pd.DataFrame({c: pd.Series(dtype=float) for c in schema.EVENTS})
+    del stations
     counts = frames["status"].value_counts().to_dict() if len(frames) else {}
     notes = []
     if options.blades and not vanes_on:
@@ -490,67 +511,79 @@ def track(footage: FrameSequence, *, options: TrackOptions = TrackOptions(),
         centreline_file=cl_file, centreline_table=cl_table)
 
 
-_CL_COLS = ("frame", "t_s", "point", "s_px", "x_px", "y_px", "width_px", "strength",
-            "residual_px")
+#: Parquet dictionary encoding for the centreline columns that repeat by construction (frame
+#: number and time per station, station index and arc-length grid, NaN metres without a
+#: calibration); the measured positions, widths and strengths are written plain
+_DICTIONARY = ("frame", "t_s", "point", "s_px")
 
 
-def _gather_centreline(out: Path, chunks: list[int], calibration
-                       ) -> tuple[Path, dict[int, float]]:
-    """Stream the chunks' centrelines into ``<out>/.track-chunks/centreline.parquet``.
+def _gather(out: Path, specs: list[_ChunkSpec], calibration
+            ) -> tuple[pd.DataFrame, pd.DataFrame, tuple[float, float, float], Path, dict]:
+    """Collect the finished chunks: frames and poses, timings, the centreline file, the stations.
 
-    One chunk at a time (``pyarrow.parquet.ParquetWriter``, written under a
-    temporary name and renamed when complete), in chunk order, so rows are
-    sorted by frame and point; metres are added per chunk. Memory: one chunk.
+    The chunks' centrelines are streamed, one chunk at a time, into
+    ``<out>/.track-chunks/centreline.parquet`` (``pyarrow.parquet.ParquetWriter``,
+    written under a temporary name and renamed when complete), in chunk
+    order, so rows are sorted by frame and point. Memory: the chunk files
+    are memory-mapped; the station columns the gap stage needs are kept.
 
     Returns
     -------
+    frames, poses : DataFrame
+        All chunks' frame rows (``residual_px`` dropped) and blade poses.
+    timings : tuple of float
+        Decode, detect and vane seconds summed over the chunks.
     path : Path
-    residual : dict
-        Frame -> robust sd of the point residuals across the curve, px (not
-        an output column; the gap error uses it).
+        The gathered centreline.
+    stations : dict
+        ``s_px, x_px, y_px`` (n,) of every station, and per frame with
+        stations ``frame, first, last`` (its rows ``first:last``) and
+        ``residual_px`` (:func:`tracking._gapstage._vane_tables`).
     """
-    import pyarrow as pa
-    import pyarrow.parquet as pq
-
     dest = out / CHUNK_DIR / "centreline.parquet"
+    timing = np.zeros(3)
+    tables: dict[str, list[pa.Table]] = {"frames": [], "poses": [], "centreline": []}
     writer = None
-    residual: dict[int, float] = {}
     with atomic_path(dest) as tmp:
-        for index in chunks:
-            cl = read_table(_chunk_files(out, index)["centreline"])
-            first = cl.drop_duplicates("frame")
-            residual.update(zip(first["frame"].tolist(), first["residual_px"].tolist()))
-            xm, ym = _to_metres(calibration, cl["x_px"].to_numpy(float), cl["y_px"].to_numpy(float))
-            table = pa.Table.from_pandas(cl.assign(x_m=xm, y_m=ym)[list(schema.CENTRELINE)],
-                                         preserve_index=False)
+        for spec in specs:
+            files = _chunk_files(out, spec.index)
+            if not files["done"].exists():
+                continue
+            stats = json.loads(files["done"].read_text())
+            timing += (stats["decode_s"], stats["detect_s"], stats["vanes_s"])
+            for k in tables:
+                tables[k].append(feather.read_table(files[k], memory_map=True))
+            cl = tables["centreline"][-1]
             if writer is None:
-                writer = pq.ParquetWriter(tmp, table.schema)
-            writer.write_table(table)
+                dictionary = list(_DICTIONARY) + (["x_m", "y_m"] if calibration is None else [])
+                writer = pq.ParquetWriter(tmp, cl.schema, use_dictionary=dictionary)
+            writer.write_table(cl)
         if writer is None:  # no chunk: an empty table of the schema
             empty = pd.DataFrame({c: np.empty(0) for c in schema.CENTRELINE}).astype(
                 {"frame": "int64", "point": "int64"})
             empty.to_parquet(tmp, index=False)
         else:
             writer.close()
-    return dest, residual
+    frames = (pa.concat_tables(tables["frames"]) if tables["frames"]
+              else _rows_table([], _FRAME_COLS))
+    poses = pa.concat_tables(tables["poses"]) if tables["poses"] else _rows_table([], _POSE_COLS)
+    stations = _stations(frames, tables["centreline"])
+    frames = frames.drop_columns(["residual_px"]).to_pandas()
+    return frames, poses.to_pandas(), tuple(timing), dest, stations
 
 
-def _read_stations(path: Path, residual: dict[int, float]) -> dict[str, np.ndarray]:
-    """The stations of the gathered centreline for the gap stage, as arrays.
-
-    ``frame, s_px, x_px, y_px`` from `path` and ``residual_px`` per row from
-    `residual` (frame -> px).
-    """
-    import pyarrow.parquet as pq
-
-    pf = pq.ParquetFile(path)  # one column at a time: peak = the arrays + one column
-    out = {c: pf.read(columns=[c]).column(c).to_numpy() for c in ("frame", "s_px", "x_px", "y_px")}
-    if out["frame"].size and np.any(np.diff(out["frame"]) < 0):  # gathered in chunk order
-        raise RuntimeError(f"{path}: centreline rows are not sorted by frame")
-    frames, first = np.unique(out["frame"], return_index=True)
-    sd = np.array([residual[f] for f in frames.tolist()])
-    out["residual_px"] = np.repeat(sd, np.diff(np.append(first, out["frame"].size)))
-    return out
+def _stations(frames: pa.Table, centrelines: list[pa.Table]) -> dict[str, np.ndarray]:
+    """The station columns and per-frame slices of the gathered chunks (see :func:`_gather`)."""
+    cols = {c: np.concatenate([t.column(c).to_numpy() for t in centrelines] or [np.zeros(0)])
+            for c in ("s_px", "x_px", "y_px")}
+    status = frames.column("status").to_numpy(zero_copy_only=False)
+    n = frames.column("n_points").to_numpy()
+    has = (status == "ok") & (n > 0)
+    last = np.cumsum(n[has])
+    if (last[-1] if last.size else 0) != cols["s_px"].size:
+        raise RuntimeError("chunk centrelines do not match their frame tables")
+    return cols | {"frame": frames.column("frame").to_numpy()[has], "first": last - n[has],
+                   "last": last, "residual_px": frames.column("residual_px").to_numpy()[has]}
 
 
 def _safe_chunk(spec: _ChunkSpec) -> dict:

@@ -16,6 +16,7 @@ and the caller decodes with ``tifffile``, which also reports damaged files.
 
 from __future__ import annotations
 
+import os
 import struct
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,7 +24,7 @@ from typing import BinaryIO
 
 import numpy as np
 
-__all__ = ["RawLayout", "parse_strips", "read_raw"]
+__all__ = ["RawLayout", "RawReader", "parse_strips", "read_raw"]
 
 #: TIFF field type -> (struct code, size in bytes) for the integer types a
 #: layout tag may use (BYTE, SHORT, LONG)
@@ -165,4 +166,109 @@ def read_raw(path: str | Path) -> np.ndarray | None:
         f.seek(layout.offset)
         if f.readinto(image.reshape(-1).view(np.uint8)) != image.nbytes:
             return None
+    return _native(image)
+
+
+class _Recorder:
+    """A binary file that notes the byte ranges read from it (for :class:`RawReader`)."""
+
+    def __init__(self, f: BinaryIO) -> None:
+        self._f = f
+        self.ranges: list[tuple[int, int]] = []
+
+    def read(self, n: int = -1) -> bytes:
+        pos = self._f.tell()
+        data = self._f.read(n)
+        self.ranges.append((pos, pos + len(data)))
+        return data
+
+    def seek(self, offset: int, whence: int = 0) -> int:
+        return self._f.seek(offset, whence)
+
+    def tell(self) -> int:
+        return self._f.tell()
+
+
+class RawReader:
+    """:func:`read_raw` for a sequence of files that share one layout, one system call each.
+
+    :func:`parse_strips` decides from the bytes it reads (the header, the
+    IFD entries, the integer arrays they point to) and from the file being
+    long enough. When all of those bytes lie before the pixel data, the
+    next file whose bytes at the same places are equal has the same layout:
+    its header block and pixels are read together (one ``os.preadv``), the
+    recorded bytes compared, and only a file that differs there (or is too
+    short) is parsed again. The result is :func:`read_raw`'s for every file.
+    """
+
+    def __init__(self) -> None:
+        #: (layout, the byte ranges the parse read, the file's first ``offset`` bytes)
+        self._proof: tuple[RawLayout, list[tuple[int, int]], bytes] | None = None
+
+    def read(self, path: str | Path) -> np.ndarray | None:
+        """The pixels of a provably simple TIFF (native byte order), else ``None``."""
+        if self._proof is not None:
+            image = self._read_proven(path)
+            if image is not None:
+                return image
+        with open(path, "rb") as f:
+            layout = self._parse(f)
+            if layout is None:
+                return None
+            image = np.empty(layout.shape, dtype=layout.dtype)
+            f.seek(layout.offset)
+            if f.readinto(image.reshape(-1).view(np.uint8)) != image.nbytes:
+                return None
+        return _native(image)
+
+    def probe(self, path: str | Path) -> RawLayout | None:
+        """:func:`parse_strips` of the file at `path` (its header block only, when proven)."""
+        if self._proof is not None:
+            layout, ranges, head = self._proof
+            fd = os.open(path, os.O_RDONLY)
+            try:
+                block = os.pread(fd, layout.offset, 0)
+                size = os.fstat(fd).st_size
+            finally:
+                os.close(fd)
+            if size >= layout.offset + _nbytes(layout) and _same(block, head, ranges):
+                return layout
+        with open(path, "rb") as f:
+            return self._parse(f)
+
+    def _parse(self, f: BinaryIO) -> RawLayout | None:
+        """:func:`parse_strips`, keeping the proof for the next files when it allows one."""
+        rec = _Recorder(f)
+        layout = parse_strips(rec)
+        self._proof = None
+        if layout is not None and hasattr(os, "preadv") and all(
+                b <= layout.offset for _, b in rec.ranges):
+            f.seek(0)
+            self._proof = (layout, rec.ranges, f.read(layout.offset))
+        return layout
+
+    def _read_proven(self, path: str | Path) -> np.ndarray | None:
+        layout, ranges, head = self._proof
+        image = np.empty(layout.shape, dtype=layout.dtype)
+        block = bytearray(layout.offset)
+        fd = os.open(path, os.O_RDONLY)
+        try:
+            n = os.preadv(fd, [block, image.reshape(-1).view(np.uint8)], 0)
+        finally:
+            os.close(fd)
+        if n != layout.offset + image.nbytes or not _same(block, head, ranges):
+            return None
+        return _native(image)
+
+
+def _nbytes(layout: RawLayout) -> int:
+    return layout.shape[0] * layout.shape[1] * layout.dtype.itemsize
+
+
+def _same(block: bytes | bytearray, head: bytes, ranges: list[tuple[int, int]]) -> bool:
+    """Whether `block` equals `head` at every byte range of `ranges`."""
+    return all(block[a:b] == head[a:b] for a, b in ranges)
+
+
+def _native(image: np.ndarray) -> np.ndarray:
     return image if image.dtype.isnative else image.astype(image.dtype.newbyteorder("="))

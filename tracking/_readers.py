@@ -69,7 +69,7 @@ import tifffile
 
 from filwind import UserError
 
-from ._rawtiff import parse_strips, read_raw
+from ._rawtiff import RawReader
 
 __all__ = [
     "FrameReader", "ImageFolderReader", "TiffStackReader", "VideoReader", "HxlinkReader",
@@ -209,13 +209,16 @@ def _quiet_tifffile() -> Iterator[None]:
         log.setLevel(level)
 
 
-def _probe_image(path: Path) -> tuple[tuple[int, int], np.dtype] | str:
-    """Size and dtype from the file header without decoding; a reason on failure."""
+def _probe_image(path: Path, raw: RawReader | None = None
+                 ) -> tuple[tuple[int, int], np.dtype] | str:
+    """Size and dtype from the file header without decoding; a reason on failure.
+
+    `raw` (one per footage) remembers the last TIFF layout it proved.
+    """
     suffix = path.suffix.lower()
     try:
         if suffix in (".tif", ".tiff"):
-            with open(path, "rb") as f:
-                layout = parse_strips(f)
+            layout = (raw or RawReader()).probe(path)
             if layout is not None:  # uncompressed grey strips: no need for tifffile
                 return layout.shape, np.dtype(layout.dtype.newbyteorder("="))
             with _quiet_tifffile(), tifffile.TiffFile(path) as tif:
@@ -234,11 +237,13 @@ def _probe_image(path: Path) -> tuple[tuple[int, int], np.dtype] | str:
         return f"corrupt: unreadable header ({type(err).__name__}: {err})"
 
 
-def _decode_image(path: Path) -> tuple[np.ndarray | None, str | None]:
+def _decode_image(path: Path, raw: RawReader | None = None
+                  ) -> tuple[np.ndarray | None, str | None]:
     suffix = path.suffix.lower()
     try:
         if suffix in (".tif", ".tiff"):
-            image = read_raw(path)  # None unless provably uncompressed grey strips
+            # None unless provably uncompressed grey strips
+            image = (raw or RawReader()).read(path)
             if image is None:
                 with _quiet_tifffile():
                     image = tifffile.imread(path, key=0)
@@ -294,8 +299,9 @@ class ImageFolderReader(FrameReader):
         """Probe every header; map frame numbers to slots; check sizes and types."""
         first: tuple[Path, tuple[int, int], np.dtype] | None = None
         self._probe_fail: dict[Path, str] = {}
+        self._raw = RawReader()  # the TIFF layout proven last (probing, then decoding)
         for path in images:
-            probe = _probe_image(path)
+            probe = _probe_image(path, self._raw)
             if isinstance(probe, str):
                 self._probe_fail[path] = probe
                 continue
@@ -340,7 +346,7 @@ class ImageFolderReader(FrameReader):
             return None, f"dropped: no file for frame number {index + self.first_number}", ""
         if path in self._probe_fail:
             return None, self._probe_fail[path], path.name
-        image, reason = _decode_image(path)
+        image, reason = _decode_image(path, self._raw)
         return image, reason, path.name
 
 

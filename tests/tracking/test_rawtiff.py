@@ -100,3 +100,52 @@ def test_not_a_tiff_is_refused(tmp_path):
     with open(path, "rb") as f:
         assert parse_strips(f) is None
     assert isinstance(_probe_image(path), str)
+
+
+def test_reader_reusing_a_proven_layout_reads_what_read_raw_reads(tmp_path, monkeypatch):
+    """A sequence with one layout, then files that differ where the parser looks, or are short.
+
+    Every file: RawReader.read / probe give read_raw's / parse_strips' answer
+    (the proof of the previous file is reused only where it holds).
+    """
+    from tracking import _rawtiff
+    from tracking._rawtiff import RawReader
+
+    paths = []
+    for k in range(4):  # the same layout: the proof is reused
+        paths.append(tmp_path / f"a{k}.tif")
+        tifffile.imwrite(paths[-1], _image(np.uint8, seed=k))
+    paths.append(tmp_path / "wide.tif")  # another size: the header differs
+    tifffile.imwrite(paths[-1], _image(np.uint8, shape=(37, 54), seed=9))
+    paths.append(tmp_path / "big_endian.tif")
+    tifffile.imwrite(paths[-1], _image(np.uint16, seed=3), byteorder=">")
+    paths.append(tmp_path / "zlib.tif")  # not a direct layout: None
+    tifffile.imwrite(paths[-1], _image(np.uint16, seed=4), compression="zlib")
+    paths.append(tmp_path / "b0.tif")
+    tifffile.imwrite(paths[-1], _image(np.uint8, seed=5))
+    paths.append(tmp_path / "truncated.tif")  # the proven header, the pixels cut short
+    paths[-1].write_bytes(paths[-2].read_bytes()[:-100])
+    paths.append(tmp_path / "b1.tif")
+    tifffile.imwrite(paths[-1], _image(np.uint8, seed=6))
+    scattered = tmp_path / "scattered.tif"
+    _strip_tiff(scattered, _image(np.uint8, shape=(20, 9), seed=7), "<", (1, 0))
+    paths.append(scattered)
+    parses = []
+    monkeypatch.setattr(_rawtiff, "parse_strips",
+                        lambda f: parses.append(1) or parse_strips(f))
+    reader = RawReader()
+    for path in paths[:4]:
+        reader.read(path)
+    assert len(parses) == 1  # the first file proved the layout of the next three
+    reader = RawReader()
+    for path in paths:
+        ref, got = read_raw(path), reader.read(path)
+        assert (ref is None) == (got is None), path.name
+        if ref is not None:
+            assert got.dtype == ref.dtype and got.dtype.isnative
+            np.testing.assert_array_equal(got, ref)
+    probe = RawReader()
+    for path in paths:
+        with open(path, "rb") as f:
+            assert probe.probe(path) == parse_strips(f), path.name
+    assert reader._proof is None  # the last file is not a direct layout: no proof kept
