@@ -678,13 +678,15 @@ def _smooth_chain(x, y, width, strength, idx, min_points, outlier_sd, knot_px, s
     if along[idx[m - 1]] < along[idx[0]]:
         idx = idx[::-1].copy()
     keep = np.ones(m, dtype=np.bool_)
+    knots = np.empty(0)
     ix, iy = x[idx], y[idx]
     for attempt in range(3):
         pos = np.flatnonzero(keep)
         sel = idx[pos]
         px, py = x[sel], y[sel]
         s = _chord_length(px, py)
-        knots = _chain_knots(s, px, py, knot_px)
+        # knots placed once; later passes keep those with points either side
+        knots = _chain_knots(s, px, py, knot_px) if attempt == 0 else _supported_knots(s, knots)
         bp, a = _curve_fit(s, px, py, knots)
         if attempt == 2:
             break
@@ -931,13 +933,14 @@ def _reflect(i, n):  # pragma: no cover - jitted
 
 
 @numba.njit(cache=True)
-def _band_spans(vx, vy, radius, grow, h, w):  # pragma: no cover - jitted
+def _band_spans(vx, vy, step, radius, grow, h, w):  # pragma: no cover - jitted
     """Per band and image row, the column interval of the band's pixels.
 
-    Band 0 is the union of the discs of `radius` about the vertices (image
-    rows only), taken row by row from its first to its last column (where a
-    row crosses the curve twice, the columns between are included: a
-    superset). Band ``q >= 1`` is band 0 grown by ``grow[q - 1]`` px along
+    Band 0 is the union of the discs of `radius` about the vertices and
+    about points added on the segments so that none is longer than
+    `step` (image rows only), taken row by row from its first to its last
+    column (where a row crosses the curve twice, the columns between are
+    included: a superset). Band ``q >= 1`` is band 0 grown by ``grow[q - 1]`` px along
     rows and columns (a square about every pixel, a superset of the disc),
     so a pixel of band ``p`` has all pixels up to ``grow[q - 1] -
     grow[p - 1]`` away in band ``q``. Rows of a grown band beyond the image
@@ -948,6 +951,8 @@ def _band_spans(vx, vy, radius, grow, h, w):  # pragma: no cover - jitted
     ----------
     vx, vy : float64 arrays (m,)
         Vertices, px.
+    step : float
+        Longest spacing of the disc centres along the polyline, px.
     radius : float
         Disc radius of band 0, px.
     grow : int64 array (nb - 1,)
@@ -968,27 +973,67 @@ def _band_spans(vx, vy, radius, grow, h, w):  # pragma: no cover - jitted
     lo0 = np.full(h, big + w, dtype=np.int64)
     hi0 = np.full(h, -big, dtype=np.int64)
     r2 = radius * radius
-    for k in range(vx.shape[0]):
-        cx, cy = vx[k], vy[k]
-        for y in range(max(int(math.ceil(cy - radius)), 0), min(int(math.floor(cy + radius)), h - 1) + 1):
-            half = math.sqrt(max(r2 - (y - cy) * (y - cy), 0.0))
-            lo0[y] = min(lo0[y], int(math.ceil(cx - half)))
-            hi0[y] = max(hi0[y], int(math.floor(cx + half)))
+    m = vx.shape[0]
+    for k in range(m):
+        parts = 1
+        if k + 1 < m:
+            parts = max(int(math.ceil(math.hypot(vx[k + 1] - vx[k], vy[k + 1] - vy[k]) / step)), 1)
+        for p in range(parts):  # the vertex, then the points inside its segment
+            f = p / parts
+            cx = vx[k] + f * (vx[k + 1] - vx[k]) if p else vx[k]
+            cy = vy[k] + f * (vy[k + 1] - vy[k]) if p else vy[k]
+            for y in range(max(int(math.ceil(cy - radius)), 0),
+                           min(int(math.floor(cy + radius)), h - 1) + 1):
+                half = math.sqrt(max(r2 - (y - cy) * (y - cy), 0.0))
+                lo0[y] = min(lo0[y], int(math.ceil(cx - half)))
+                hi0[y] = max(hi0[y], int(math.floor(cx + half)))
     for y in range(h):
         if lo0[y] <= hi0[y]:
             lo[0, y], hi[0, y] = max(lo0[y], 0), min(hi0[y], w - 1)
     for q in range(1, nb):
         g = grow[q - 1]
+        wlo, whi = _window_extremes(lo0, hi0, g, big + w, -big)
         for y in range(-g, h + g):  # grown row y from band-0 rows y-g..y+g
-            a, b = big + w, -big
-            for yy in range(max(y - g, 0), min(y + g, h - 1) + 1):
-                a, b = min(a, lo0[yy]), max(b, hi0[yy])
+            a, b = wlo[y + g], whi[y + g]
             if a > b:
                 continue
             yy = _reflect(y, h)
             lo[q, yy] = min(lo[q, yy], max(a - g, 0))
             hi[q, yy] = max(hi[q, yy], min(b + g, w - 1))
     return lo, hi
+
+
+@numba.njit(cache=True)
+def _window_extremes(lo0, hi0, g, empty_lo, empty_hi):  # pragma: no cover - jitted
+    """Minimum of `lo0` and maximum of `hi0` over rows ``y - g .. y + g``, for ``y = -g .. n + g - 1``.
+
+    Rows outside ``0..n-1`` count as `empty_lo`, `empty_hi`. Van Herk's
+    block prefix and suffix extremes: linear in ``n``, whatever `g`.
+    Returns two int64 arrays of length ``n + 2 g`` (entry ``y + g``).
+    """
+    n = lo0.shape[0]
+    width = 2 * g + 1
+    size = n + 4 * g
+    pad_lo = np.full(size, empty_lo, dtype=np.int64)
+    pad_hi = np.full(size, empty_hi, dtype=np.int64)
+    pad_lo[2 * g:2 * g + n] = lo0
+    pad_hi[2 * g:2 * g + n] = hi0
+    pre_lo, pre_hi = pad_lo.copy(), pad_hi.copy()
+    suf_lo, suf_hi = pad_lo.copy(), pad_hi.copy()
+    for i in range(1, size):
+        if i % width:
+            pre_lo[i] = min(pre_lo[i - 1], pad_lo[i])
+            pre_hi[i] = max(pre_hi[i - 1], pad_hi[i])
+    for i in range(size - 2, -1, -1):
+        if (i + 1) % width:
+            suf_lo[i] = min(suf_lo[i + 1], pad_lo[i])
+            suf_hi[i] = max(suf_hi[i + 1], pad_hi[i])
+    out_lo = np.empty(n + 2 * g, dtype=np.int64)
+    out_hi = np.empty(n + 2 * g, dtype=np.int64)
+    for j in range(n + 2 * g):  # window j .. j + 2g of the padded rows
+        out_lo[j] = min(suf_lo[j], pre_lo[j + 2 * g])
+        out_hi[j] = max(suf_hi[j], pre_hi[j + 2 * g])
+    return out_lo, out_hi
 
 
 @numba.njit(cache=True)
@@ -1085,19 +1130,22 @@ def _col_row(hq, k, y, a, b, out):  # pragma: no cover - jitted
 
 
 @numba.njit(cache=True)
-def _hessian_row(h0, h1, h2, k0, k1, k2, y, a, b, rxx, rxy, ryy):  # pragma: no cover - jitted
-    """``rxx, rxy, ryy`` of row `y`, columns ``a..b``: the column passes of ``h2, h1, h0``.
+def _derivs_row(h0, h1, h2, k0, k1, k2, y, a, b, out):  # pragma: no cover - jitted
+    """``rx, ry, rxx, rxy, ryy`` of row `y`, columns ``a..b``, into ``out[:, :b - a + 1]``.
 
-    With ``k0, k1, k2`` respectively (:func:`_col_row`, the three in one
-    sweep; `k1` odd, the others even).
+    The column passes (:func:`_col_row`, all five in one sweep; `k1` odd,
+    the others even) of ``h1`` with ``k0`` and ``h0`` with ``k1``, ``h2``
+    with ``k0``, ``h1`` with ``k1``, ``h0`` with ``k2``.
     """
     h = h0.shape[0]
     rad = k0.shape[0] // 2
     n = b - a + 1
-    oa, ob, oc = rxx[:n], rxy[:n], ryy[:n]
-    sa, sc = h2[y, a:b + 1], h0[y, a:b + 1]
+    ox, oy, oa, ob, oc = out[0, :n], out[1, :n], out[2, :n], out[3, :n], out[4, :n]
+    sa, sb, sc = h2[y, a:b + 1], h1[y, a:b + 1], h0[y, a:b + 1]
     ka, kc = k0[rad], k2[rad]
     for x in range(n):
+        ox[x] = ka * sb[x]
+        oy[x] = 0.0
         oa[x] = ka * sa[x]
         ob[x] = 0.0
         oc[x] = kc * sc[x]
@@ -1108,28 +1156,11 @@ def _hessian_row(h0, h1, h2, k0, k1, k2, y, a, b, rxx, rxy, ryy):  # pragma: no 
         c1, c2 = h0[up, a:b + 1], h0[dn, a:b + 1]
         ka, kb, kc = k0[t], k1[t], k2[t]
         for x in range(n):
+            ox[x] += ka * (b1[x] + b2[x])
+            oy[x] += kb * (c1[x] - c2[x])
             oa[x] += ka * (a1[x] + a2[x])
             ob[x] += kb * (b1[x] - b2[x])
             oc[x] += kc * (c1[x] + c2[x])
-
-
-@numba.njit(cache=True, inline="always")
-def _col_at(hq, k, y, x, odd):  # pragma: no cover - jitted
-    """Vertical correlation of the row-filtered `hq` with kernel `k` at pixel (y, x).
-
-    `k` even (``odd`` False) or odd; mirrored taps first, as :func:`_row_pass`.
-    """
-    h = hq.shape[0]
-    rad = k.shape[0] // 2
-    s = np.float32(0.0) if odd else k[rad] * hq[y, x]
-    inside = rad <= y < h - rad
-    for t in range(rad):
-        if inside:
-            p, q = hq[y - rad + t, x], hq[y + rad - t, x]
-        else:
-            p, q = hq[_reflect(y - rad + t, h), x], hq[_reflect(y + rad - t, h), x]
-        s += k[t] * (p - q if odd else p + q)
-    return s
 
 
 @numba.njit(cache=True, inline="always")
@@ -1196,9 +1227,7 @@ def _band_ridges(img, flip, vx, vy, band_px, reach, k0, k1, k2, sign, thr_noise,
         Work on ``img.T``: then `vx, vy` are the vertices' image rows and
         columns, and `scratch`, `owner` have the transposed shape.
     vx, vy : float64 arrays of shape (m,)
-        Polyline vertices, px (of the transposed image with `flip`); every
-        pixel within `band_px` of the polyline must lie within `band_px` of
-        a vertex.
+        Polyline vertices, px (of the transposed image with `flip`).
     band_px : float
         Half width of the band of examined pixels, px.
     reach : float
@@ -1244,7 +1273,9 @@ def _band_ridges(img, flip, vx, vy, band_px, reach, k0, k1, k2, sign, thr_noise,
     grow = int(math.ceil(reach + 2.5))  # background samples and their bilinear corners
     # bands: examined pixels; row passes of k1, k2 (their column reach); r (the
     # background samples and their bilinear corners); the row pass of k0 (r's reach)
-    lo, hi = _band_spans(vx, vy, band_px, np.array([rad, grow, grow + rad]), h, w)
+    # discs at most 4.5 px apart along the polyline cover its band of band_px
+    lo, hi = _band_spans(vx, vy, 4.5, math.hypot(band_px, 2.25), np.array([rad, grow, grow + rad]),
+                         h, w)
     buf = np.empty(w + 2 * rad + 2, dtype=np.float32)
     _copy_spans(img, flip, lo[3], hi[3], rad, imf)
     _row_pass(imf, lo[3], hi[3], k0, h0, buf)
@@ -1262,7 +1293,7 @@ def _band_ridges(img, flip, vx, vy, band_px, reach, k0, k1, k2, sign, thr_noise,
     half = np.float32(0.5)
     neg_thr = np.float32(-thr)
     use_mask = mask.shape[0] > 0
-    ra, rb, rcc = np.empty(w, np.float32), np.empty(w, np.float32), np.empty(w, np.float32)
+    d = np.empty((5, w), np.float32)  # rx, ry, rxx, rxy, ryy of a row
     fscale = (fidx.shape[0] - 1) / (ftab[ftab.shape[0] - 1] - ftab[0])
     cap = 1024
     raw = np.empty((9, cap))  # iy, ix, nx, ny, lam, z, contrast, px, py
@@ -1271,9 +1302,9 @@ def _band_ridges(img, flip, vx, vy, band_px, reach, k0, k1, k2, sign, thr_noise,
         xa, xb = max(lo[0, i], edge), min(hi[0, i], w - 1 - edge)
         if xa > xb:
             continue
-        _hessian_row(h0, h1, h2, k0, k1, k2, i, xa, xb, ra, rb, rcc)
+        _derivs_row(h0, h1, h2, k0, k1, k2, i, xa, xb, d)
         for x in range(xa, xb + 1):
-            a, b, c = sg * ra[x - xa], sg * rb[x - xa], sg * rcc[x - xa]
+            a, b, c = sg * d[2, x - xa], sg * d[3, x - xa], sg * d[4, x - xa]
             hd = half * (a - c)
             lam = half * (a + c) - np.float32(math.sqrt(hd * hd + b * b))
             if not lam < neg_thr:
@@ -1283,8 +1314,7 @@ def _band_ridges(img, flip, vx, vy, band_px, reach, k0, k1, k2, sign, thr_noise,
                 if 0 <= my < mask.shape[0] and 0 <= mx < mask.shape[1] and mask[my, mx]:
                     continue
             nx, ny = _line_normal(hd, b, lam - half * (a + c))
-            rx = sg * _col_at(h1, k0, i, x, False)
-            ry = sg * _col_at(h0, k1, i, x, True)
+            rx, ry = sg * d[0, x - xa], sg * d[1, x - xa]
             t = -(rx * nx + ry * ny) / lam
             if not abs(t) <= 1.0:
                 continue

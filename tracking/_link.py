@@ -629,7 +629,9 @@ def _smooth_numpy(points: RidgePoints, idx: np.ndarray, *, options: LinkOptions,
     for attempt in range(3):
         sel = idx[keep]
         s = _chord(points.x[sel], points.y[sel])
-        knots = _knots(s, points.x[sel], points.y[sel], options.knot_px)
+        # knots placed once; later passes keep those with points either side
+        knots = (_knots(s, points.x[sel], points.y[sel], options.knot_px) if attempt == 0
+                 else _supported(s, knots))
         curve = _Curve(s, xy[sel], knots)
         if attempt == 2:  # fitted without the outliers of two passes
             break

@@ -573,19 +573,21 @@ class RidgeDetector:
         RidgePoints
             Image coordinates.
         """
-        box = _band_box(prior_x, prior_y, band_px + math.ceil(4.0 * self.sigma) + 2, image.shape)
+        lo = (float(np.min(prior_x)), float(np.min(prior_y)))
+        hi = (float(np.max(prior_x)), float(np.max(prior_y)))
+        box = _band_box(lo, hi, band_px + math.ceil(4.0 * self.sigma) + 2, image.shape)
         x0, y0, x1, y1 = box
         pts = self(image[y0:y1, x0:x1], mask=mask_of(box), noise_sigma=noise_sigma)
         return pts.shifted(x0, y0)
 
 
-def _band_box(x: np.ndarray, y: np.ndarray, margin_px: float, shape: tuple[int, int]
-             ) -> tuple[int, int, int, int]:
-    """Pixel box ``(x0, y0, x1, y1)`` (end exclusive) of points grown by `margin_px`, in `shape`."""
-    return (max(int(math.floor(float(x.min()) - margin_px)), 0),
-            max(int(math.floor(float(y.min()) - margin_px)), 0),
-            min(int(math.ceil(float(x.max()) + margin_px)) + 1, shape[1]),
-            min(int(math.ceil(float(y.max()) + margin_px)) + 1, shape[0]))
+def _band_box(lo: tuple[float, float], hi: tuple[float, float], margin_px: float,
+              shape: tuple[int, int]) -> tuple[int, int, int, int]:
+    """Pixel box ``(x0, y0, x1, y1)`` (end exclusive) of ``lo..hi`` (x, y) grown by `margin_px`, in `shape`."""
+    return (max(int(math.floor(float(lo[0]) - margin_px)), 0),
+            max(int(math.floor(float(lo[1]) - margin_px)), 0),
+            min(int(math.ceil(float(hi[0]) + margin_px)) + 1, shape[1]),
+            min(int(math.ceil(float(hi[1]) + margin_px)) + 1, shape[0]))
 
 
 class StegerDetector(RidgeDetector):
@@ -616,9 +618,10 @@ class StegerDetector(RidgeDetector):
         if self.threshold is None and not noise_sigma:
             return super().band(image, prior_x, prior_y, band_px=band_px, mask_of=mask_of,
                                 noise_sigma=noise_sigma)
-        vx, vy, spacing = _densified(np.asarray(prior_x, float), np.asarray(prior_y, float), 4.5)
-        radius = math.hypot(band_px, 0.5 * spacing)  # discs around the vertices cover the band
-        box = _band_box(vx, vy, radius + 1.0, image.shape)
+        vx = np.ascontiguousarray(prior_x, dtype=float)
+        vy = np.ascontiguousarray(prior_y, dtype=float)
+        lo, hi = (vx.min(), vy.min()), (vx.max(), vy.max())
+        box = _band_box(lo, hi, math.hypot(band_px, 2.25) + 1.0, image.shape)  # the kernel's discs
         mask = mask_of(box)
         sigma = self.sigma
         s2 = sigma * sigma + self.psf_px * self.psf_px + 1.0 / 6.0
@@ -628,11 +631,11 @@ class StegerDetector(RidgeDetector):
             thr, floor = float(self.threshold), 0.0
         ftab, ztab = _width_table()
         # a curve taller than wide is searched in the transposed image (long rows)
-        flip = bool(np.ptp(vy) > np.ptp(vx))
+        flip = bool(hi[1] - lo[1] > hi[0] - lo[0])
         h, w = image.shape
         scratch, owner = self._scratch((w, h) if flip else (h, w))
         out, thr = _band_ridges(
-            image, flip, *((vy, vx) if flip else (vx, vy)), radius,
+            image, flip, *((vy, vx) if flip else (vx, vy)), float(band_px),
             0.5 * self.width_px + 2.5 * math.sqrt(s2),
             *integrated_kernels(float(sigma)), -1.0 if self.polarity == "dark" else 1.0, thr,
             floor, _NO_MASK if mask is None else np.ascontiguousarray(mask, dtype=bool), box[0],
@@ -647,23 +650,6 @@ class StegerDetector(RidgeDetector):
         if shape not in buffers:
             buffers[shape] = (np.empty((5, *shape), np.float32), np.full(shape, -1, np.int64))
         return buffers[shape]
-
-
-def _densified(x: np.ndarray, y: np.ndarray, step_px: float
-               ) -> tuple[np.ndarray, np.ndarray, float]:
-    """The polyline with vertices added where they are more than `step_px` apart.
-
-    Returns the vertices and the largest spacing left, px.
-    """
-    seg = np.hypot(np.diff(x), np.diff(y))
-    if seg.size == 0 or seg.max() <= step_px:
-        return np.ascontiguousarray(x), np.ascontiguousarray(y), float(seg.max(initial=0.0))
-    parts = np.ceil(seg / step_px).astype(int)
-    first = np.repeat(np.arange(seg.size), parts)
-    u = np.append(first + (np.arange(first.size) - np.repeat(np.cumsum(parts) - parts, parts))
-                  / np.repeat(parts, parts), x.size - 1)
-    k = np.arange(x.size)
-    return np.interp(u, k, x), np.interp(u, k, y), float((seg / parts).max())
 
 
 #: name -> detector class
