@@ -26,8 +26,10 @@ from ._vanes import Blade, BladePose, _signed_distance_numpy, measure_blade
 if TYPE_CHECKING:
     from ._pipeline import TrackOptions
 
-#: frames between whole-ROI searches while the filament is followed in a band
-REFRESH_FRAMES = 200
+#: frames between whole-ROI searches while the filament is followed in a band (one
+#: per chunk of the default 1000 frames: a followed curve that spans the view at
+#: 0.9 of its searched length is what a whole search would find, see _search_whole)
+REFRESH_FRAMES = 1000
 #: the pose of a blade whose guess is out of view (as measure_blade gives it)
 _NOT_VISIBLE = BladePose(math.nan, math.nan, math.nan, 0, "not_visible")
 #: half width of the band searched about the predicted curve: a filament
@@ -49,6 +51,7 @@ class _FrameTracker:
     narrow = False
     n_widened = 0
     next_prior: tuple = (None,)  # (line, its predict_next) once computed by _follow
+    decided = False  # whether this frame's search (whole or band) is decided
 
     def __init__(self, options: TrackOptions, *, polarity: str, shape: tuple[int, int],
                  roi: tuple[int, int, int, int] | None, blades: tuple[Blade, ...]) -> None:
@@ -170,14 +173,25 @@ class _FrameTracker:
         if line is None:
             line = link_centreline(pts, options=self.o.link, psf_px=self.o.psf_px, hidden=hidden)
         self._predict(line)
-        self.prev = line
+        self.prev, self.decided = line, False
         if line is not None and self.searched_full:
             self.full_len = float(line.s[-1])
         return poses, line
 
     # filament ------------------------------------------------------------------------
     def _search_whole(self) -> bool:
-        """Whether to search the whole ROI (else the band around the previous centreline)."""
+        """Whether to search the whole ROI (else a band about the predicted or previous curve).
+
+        A frame followed in a band has the whole-ROI detector's points
+        there, linked only if :func:`tracking._link.link_along`'s checks
+        pass; the next frame is searched whole when that curve lost a tenth
+        of the length found by the last whole search or has an end inside
+        the view. What a whole search could add to such a curve is a longer
+        line elsewhere in the view, a second filament, which the model of
+        one filament per frame excludes: so besides those cases the whole
+        ROI is searched once per ``REFRESH_FRAMES`` (1000) frames, the
+        first frame of a chunk (every 200 frames before).
+        """
         self.since_full += 1
         # search everything when there is nothing to follow, when the filament
         # followed has lost a piece (a tenth of its length, or an end inside
@@ -221,7 +235,10 @@ class _FrameTracker:
         def region(box: tuple[int, int, int, int]) -> np.ndarray | None:
             return mask((box[0] + x0, box[1] + y0, box[2] + x0, box[3] + y0))
 
-        if not wide and self._search_whole():
+        if not self.decided:  # once per frame (a second call re-detects at the measured poses)
+            self.decided = True
+            self._search_whole()
+        if not wide and self.searched_full:
             self.narrow = False
             pts = self.detector(sub, mask=region((0, 0, w, h)), noise_sigma=self.noise_sigma)
         else:
