@@ -402,6 +402,25 @@ def _decide_polarity(footage: FrameSequence, options: TrackOptions) -> str:
     return "bright"
 
 
+#: frames a throw-away tracker follows before the workers fork (:func:`_warm_up`)
+WARM_UP_FRAMES = 3
+
+
+def _warm_up(footage: FrameSequence, spec: _ChunkSpec) -> None:
+    """Compile the per-frame kernels once, before forking, by tracking the first frames.
+
+    The numba kernels compile lazily (or load from numba's disk cache) on
+    their first call in a process; forked workers inherit what the parent
+    has compiled, so without this every worker compiles them itself (tens
+    of seconds of CPU each with a cold cache). The tracker is thrown away.
+    """
+    tracker = _FrameTracker(spec.options, polarity=spec.polarity, shape=footage.shape,
+                            roi=footage.roi, blades=spec.blades)
+    for fr in footage.iter_frames(stop=min(len(footage), WARM_UP_FRAMES)):
+        if fr.status == "ok":
+            tracker.step(fr.image, fr.t_s)
+
+
 def track(footage: FrameSequence, *, options: TrackOptions = TrackOptions(),
           out_dir: str | os.PathLike | None = None,
           progress: Callable[[int, int], None] | None = None) -> TrackResult:
@@ -463,7 +482,12 @@ def track(footage: FrameSequence, *, options: TrackOptions = TrackOptions(),
         _SHARED_FOOTAGE[key] = footage
     try:
         with contextlib.ExitStack() as stack:
+            # the centreline file is written while the chunks run, in chunk order
+            gather = _Gather(out, specs, footage.calibration,
+                             stack.enter_context(atomic_path(chunk_root / "centreline.parquet")))
+            gather.advance()  # the resumed chunks at the start
             if options.workers > 1 and len(todo) > 1:
+                _warm_up(footage, specs[0])
                 pool = stack.enter_context(
                     mp.get_context("fork").Pool(min(options.workers, len(todo))))
                 results = pool.imap_unordered(_safe_chunk, todo)
@@ -473,11 +497,13 @@ def track(footage: FrameSequence, *, options: TrackOptions = TrackOptions(),
                 done += 1
                 if "error" in res:
                     failures.append(res["error"])
+                gather.advance(res["index"])
                 if progress:
                     progress(done, len(specs))
+            frames, poses, (dec, det, van), stations = gather.finish()
     finally:
         _SHARED_FOOTAGE.pop(key, None)
-    frames, poses, (dec, det, van), cl_file, stations = _gather(out, specs, footage.calibration)
+    cl_file = chunk_root / "centreline.parquet"
     if blades:
         vanes, events = _vane_tables(poses, stations, replace(options, blades=blades),
                                      footage.fps_hz, footage.calibration)
@@ -517,63 +543,82 @@ def track(footage: FrameSequence, *, options: TrackOptions = TrackOptions(),
 _DICTIONARY = ("frame", "t_s", "point", "s_px")
 
 
-def _gather(out: Path, specs: list[_ChunkSpec], calibration
-            ) -> tuple[pd.DataFrame, pd.DataFrame, tuple[float, float, float], Path, dict]:
-    """Collect the finished chunks: frames and poses, timings, the centreline file, the stations.
+class _Gather:
+    """Collect the finished chunks in chunk order, while the others still run.
 
-    The chunks' centrelines are streamed, one chunk at a time, into
-    ``<out>/.track-chunks/centreline.parquet`` (``pyarrow.parquet.ParquetWriter``,
-    written under a temporary name and renamed when complete), in chunk
-    order, so rows are sorted by frame and point. Memory: the chunk files
-    are memory-mapped; the station columns the gap stage needs are kept.
-
-    Returns
-    -------
-    frames, poses : DataFrame
-        All chunks' frame rows (``residual_px`` dropped) and blade poses.
-    timings : tuple of float
-        Decode, detect and vane seconds summed over the chunks.
-    path : Path
-        The gathered centreline.
-    stations : dict
-        ``s_px, x_px, y_px`` (n,) of every station, and per frame with
-        stations ``frame, first, last`` (its rows ``first:last``) and
-        ``residual_px`` (:func:`tracking._gapstage._vane_tables`).
+    The chunks' centrelines are streamed, one chunk at a time, into the
+    temporary file `dest` (``pyarrow.parquet.ParquetWriter``; the caller
+    renames it when complete), in chunk order, so rows are sorted by frame
+    and point. Memory: the chunk files are memory-mapped; the station
+    columns the gap stage needs are kept.
     """
-    dest = out / CHUNK_DIR / "centreline.parquet"
-    timing = np.zeros(3)
-    tables: dict[str, list[pa.Table]] = {"frames": [], "poses": [], "centreline": []}
-    writer = None
-    with atomic_path(dest) as tmp:
-        for spec in specs:
-            files = _chunk_files(out, spec.index)
-            if not files["done"].exists():
-                continue
-            stats = json.loads(files["done"].read_text())
-            timing += (stats["decode_s"], stats["detect_s"], stats["vanes_s"])
-            for k in tables:
-                tables[k].append(feather.read_table(files[k], memory_map=True))
-            cl = tables["centreline"][-1]
-            if writer is None:
-                dictionary = list(_DICTIONARY) + (["x_m", "y_m"] if calibration is None else [])
-                writer = pq.ParquetWriter(tmp, cl.schema, use_dictionary=dictionary)
-            writer.write_table(cl)
-        if writer is None:  # no chunk: an empty table of the schema
+
+    def __init__(self, out: Path, specs: list[_ChunkSpec], calibration, dest: Path) -> None:
+        self._out, self._specs, self._calibration, self._dest = out, specs, calibration, dest
+        self._finished: set[int] = set()
+        self._next = 0  # the first chunk not yet gathered
+        self._timing = np.zeros(3)
+        self._tables: dict[str, list[pa.Table]] = {"frames": [], "poses": [], "centreline": []}
+        self._writer: pq.ParquetWriter | None = None
+
+    def advance(self, finished: int | None = None) -> None:
+        """Note chunk `finished` as done or failed; gather every chunk that is next in order."""
+        if finished is not None:
+            self._finished.add(finished)
+        while self._next < len(self._specs):
+            spec = self._specs[self._next]
+            files = _chunk_files(self._out, spec.index)
+            done = files["done"].exists()
+            if not (done or spec.index in self._finished):
+                return  # still running
+            if done:
+                self._take(files)
+            self._next += 1
+
+    def _take(self, files: dict[str, Path]) -> None:
+        stats = json.loads(files["done"].read_text())
+        self._timing += (stats["decode_s"], stats["detect_s"], stats["vanes_s"])
+        for k in self._tables:
+            self._tables[k].append(feather.read_table(files[k], memory_map=True))
+        cl = self._tables["centreline"][-1]
+        if self._writer is None:
+            dictionary = list(_DICTIONARY) + (["x_m", "y_m"] if self._calibration is None else [])
+            self._writer = pq.ParquetWriter(self._dest, cl.schema, use_dictionary=dictionary)
+        self._writer.write_table(cl)
+
+    def finish(self) -> tuple[pd.DataFrame, pd.DataFrame, tuple[float, float, float], dict]:
+        """Close the centreline file; the rest of what was gathered.
+
+        Returns
+        -------
+        frames, poses : DataFrame
+            All gathered chunks' frame rows (``residual_px`` dropped) and blade poses.
+        timings : tuple of float
+            Decode, detect and vane seconds summed over the chunks.
+        stations : dict
+            ``s_px, x_px, y_px`` (n,) of every station, and per frame with
+            stations ``frame, first, last`` (its rows ``first:last``) and
+            ``residual_px`` (:func:`tracking._gapstage._vane_tables`).
+        """
+        self.advance()
+        if self._writer is None:  # no chunk: an empty table of the schema
             empty = pd.DataFrame({c: np.empty(0) for c in schema.CENTRELINE}).astype(
                 {"frame": "int64", "point": "int64"})
-            empty.to_parquet(tmp, index=False)
+            empty.to_parquet(self._dest, index=False)
         else:
-            writer.close()
-    frames = (pa.concat_tables(tables["frames"]) if tables["frames"]
-              else _rows_table([], _FRAME_COLS))
-    poses = pa.concat_tables(tables["poses"]) if tables["poses"] else _rows_table([], _POSE_COLS)
-    stations = _stations(frames, tables["centreline"])
-    frames = frames.drop_columns(["residual_px"]).to_pandas()
-    return frames, poses.to_pandas(), tuple(timing), dest, stations
+            self._writer.close()
+        tables = self._tables
+        frames = (pa.concat_tables(tables["frames"]) if tables["frames"]
+                  else _rows_table([], _FRAME_COLS))
+        poses = (pa.concat_tables(tables["poses"]) if tables["poses"]
+                 else _rows_table([], _POSE_COLS))
+        stations = _stations(frames, tables["centreline"])
+        frames = frames.drop_columns(["residual_px"]).to_pandas()
+        return frames, poses.to_pandas(), tuple(self._timing), stations
 
 
 def _stations(frames: pa.Table, centrelines: list[pa.Table]) -> dict[str, np.ndarray]:
-    """The station columns and per-frame slices of the gathered chunks (see :func:`_gather`)."""
+    """The station columns and per-frame slices of the gathered chunks (see :meth:`_Gather.finish`)."""
     cols = {c: np.concatenate([t.column(c).to_numpy() for t in centrelines] or [np.zeros(0)])
             for c in ("s_px", "x_px", "y_px")}
     status = frames.column("status").to_numpy(zero_copy_only=False)
@@ -591,10 +636,11 @@ def _safe_chunk(spec: _ChunkSpec) -> dict:
     try:
         return _run_chunk(spec)
     except UserError as err:
-        return {"error": f"chunk {spec.index} (frames {spec.start}-{spec.stop - 1}): {err}"}
+        return {"index": spec.index,
+                "error": f"chunk {spec.index} (frames {spec.start}-{spec.stop - 1}): {err}"}
     except Exception as err:  # noqa: BLE001 - a bad chunk must not lose the others
-        return {"error": f"chunk {spec.index} (frames {spec.start}-{spec.stop - 1}): "
-                         f"{type(err).__name__}: {err}"}
+        return {"index": spec.index, "error": f"chunk {spec.index} (frames {spec.start}-"
+                                              f"{spec.stop - 1}): {type(err).__name__}: {err}"}
 
 
 def discard_chunks(out_dir: str | os.PathLike) -> None:
