@@ -201,6 +201,11 @@ class TrackResult:
     decode_s, detect_s, vanes_s, wall_s : float
         Time spent decoding frames, finding/linking the filament, measuring
         blades (summed over workers), and the wall time of the call.
+    counters : dict
+        ``vanes_detected``, ``n_events``; the main process's serial wall
+        time before the chunks start (polarity, edge model, kernel warm-up:
+        ``start_s``) and after the last one is done (the rest of the gather,
+        the gap stage: ``tail_s``), s.
     centreline_file : Path or None
         The gathered centreline table (Parquet, in ``<out_dir>/.track-chunks``),
         or None when it is held in memory (`centreline_table`).
@@ -493,6 +498,7 @@ def track(footage: FrameSequence, *, options: TrackOptions = TrackOptions(),
                 results = pool.imap_unordered(_safe_chunk, todo)
             else:
                 results = map(_safe_chunk, todo)
+            start_s = time.perf_counter() - wall0
             for res in results:
                 done += 1
                 if "error" in res:
@@ -500,6 +506,7 @@ def track(footage: FrameSequence, *, options: TrackOptions = TrackOptions(),
                 gather.advance(res["index"])
                 if progress:
                     progress(done, len(specs))
+            tail0 = time.perf_counter()
             frames, poses, (dec, det, van), stations = gather.finish()
     finally:
         _SHARED_FOOTAGE.pop(key, None)
@@ -533,7 +540,8 @@ def track(footage: FrameSequence, *, options: TrackOptions = TrackOptions(),
         n_no_filament=int(counts.get("no_filament", 0)), n_dropped=int(counts.get("dropped", 0)),
         n_corrupt=int(counts.get("corrupt", 0)), n_chunks=len(specs), n_chunks_resumed=resumed,
         decode_s=dec, detect_s=det, vanes_s=van, wall_s=time.perf_counter() - wall0,
-        counters={"vanes_detected": bool(blades), "n_events": int(len(events))},
+        counters={"vanes_detected": bool(blades), "n_events": int(len(events)),
+                  "start_s": start_s, "tail_s": time.perf_counter() - tail0},
         centreline_file=cl_file, centreline_table=cl_table)
 
 
