@@ -36,7 +36,6 @@ from zero).
 
 from __future__ import annotations
 
-import bisect
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -167,62 +166,14 @@ class Blade:
         """Whether at least `min_fraction` of the blade axis lies in the image.
 
         The axis is sampled at 32 radii from hub to tip; ``min_fraction <=
-        0`` holds for any angle (NaN included). The count is looked up in
-        the angle intervals over which it is constant (:func:`_view_counts`,
-        once per blade and frame size) and counted directly only within
-        1e-9 rad of an interval's end.
+        0`` holds for any angle (NaN included).
         """
         if min_fraction <= 0:
             return True
-        if not math.isfinite(theta):
-            return False
-        breaks, counts = _view_counts(self, shape[1], shape[0])
-        a = math.remainder(theta, 2.0 * math.pi)
-        i = bisect.bisect_right(breaks, a)
-        if (math.pi - abs(a) < _VIEW_EPS or (i and a - breaks[i - 1] < _VIEW_EPS)
-                or (i < len(breaks) and breaks[i] - a < _VIEW_EPS)):
-            n = _axis_count(self, theta, shape[1], shape[0])
-        else:
-            n = counts[i]
-        return n / _AXIS_SAMPLES >= min_fraction
-
-
-#: how many radii of the blade axis :meth:`Blade.visible` tests; how close
-#: (rad) to a change of their count in view it counts them directly
-_AXIS_SAMPLES, _VIEW_EPS = 32, 1e-9
-
-
-def _axis_count(blade: Blade, theta: float, w: int, h: int) -> int:
-    """How many of the axis samples at angle `theta` lie in ``[0, w-1] x [0, h-1]``."""
-    return _axis_in_view(blade.pivot_x_px, blade.pivot_y_px, math.cos(theta), math.sin(theta),
-                         _axis_samples(blade.hub_px, blade.tip_px), w, h)
-
-
-@lru_cache(maxsize=64)
-def _view_counts(blade: Blade, w: int, h: int) -> tuple[list[float], list[int]]:
-    """The angles in ``[-pi, pi)`` where an axis sample enters or leaves the frame, sorted,
-    and the count in view on each interval between them (one more than angles).
-
-    A sample at radius r crosses the line ``x = 0`` where ``cos theta =
-    -px / r``, ``x = w - 1`` where ``cos theta = (w - 1 - px) / r``, and
-    likewise ``y = 0``, ``y = h - 1`` with ``sin theta``; between these
-    angles its side of every line, and so the count, is constant (counted
-    at each interval's middle).
-    """
-    px, py = blade.pivot_x_px, blade.pivot_y_px
-    breaks = set()
-    for r in _axis_samples(blade.hub_px, blade.tip_px):
-        if r <= 0:
-            continue
-        for c in (-px / r, (w - 1 - px) / r):
-            if -1.0 <= c <= 1.0:
-                breaks.update((math.acos(c), -math.acos(c)))
-        for c in (-py / r, (h - 1 - py) / r):
-            if -1.0 <= c <= 1.0:
-                breaks.update((math.asin(c), math.remainder(math.pi - math.asin(c), 2 * math.pi)))
-    ends = sorted(b for b in breaks if -math.pi <= b < math.pi)
-    edges = [-math.pi, *ends, math.pi]
-    return ends, [_axis_count(blade, 0.5 * (lo + hi), w, h) for lo, hi in zip(edges, edges[1:])]
+        r = _axis_samples(self.hub_px, self.tip_px)
+        n = _axis_in_view(self.pivot_x_px, self.pivot_y_px, math.cos(theta), math.sin(theta), r,
+                          shape[1], shape[0])
+        return n / r.size >= min_fraction
 
 
 @lru_cache(maxsize=256)
@@ -244,7 +195,7 @@ def _local_outline(blade: Blade, grow_px: float) -> tuple[tuple[float, float], .
 @lru_cache(maxsize=64)
 def _axis_samples(hub_px: float, tip_px: float) -> np.ndarray:
     """32 radii from hub to tip, px (read-only, cached)."""
-    r = np.linspace(hub_px, tip_px, _AXIS_SAMPLES)
+    r = np.linspace(hub_px, tip_px, 32)
     r.flags.writeable = False
     return r
 

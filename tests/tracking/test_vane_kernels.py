@@ -13,9 +13,8 @@ from tracking._vane_kernels import (PASS_LOST, PASS_OK, _arc_maps, _avoid_test, 
                                     _edge_correction, _edge_scan, _median, _pairwise_sum,
                                     _pool_edges, _wrapped)
 from tracking._vanes import (_COMPILED, _NUMPY, Blade, _arc_grid, _arc_maps_numpy, _arc_samples,
-                             _arc_samples_numpy, _avoid_numpy, _axis_count, _axis_in_view_numpy,
-                             _edge_scan_numpy, _measure_blade, _pool_edges_numpy, _view_counts,
-                             measure_blade)
+                             _arc_samples_numpy, _avoid_numpy, _axis_in_view_numpy,
+                             _edge_scan_numpy, _measure_blade, _pool_edges_numpy, measure_blade)
 
 BLADE = Blade(vane=1, pivot_x_px=20.0, pivot_y_px=240.0, hub_px=40.0, tip_px=230.0,
               half_width_px=6.0, tip_bevel_px=12.0, omega_rad_s=30.0)
@@ -236,27 +235,3 @@ def test_wrapped_angle_is_numpys_angle():
     for a in np.concatenate([rng.uniform(-300.0, 300.0, 200), [0.0, 3.0, -3.1, 7.0]]):
         assert _wrapped(a) == pytest.approx(np.angle(np.exp(1j * a)), abs=1e-12)
         assert -math.pi <= _wrapped(a) < math.pi
-
-
-def test_visible_by_angle_intervals_is_the_direct_count():
-    """Blade.visible's interval lookup against counting the 32 axis samples, at random angles,
-    at the interval ends (+- 1e-12 ... 1e-6 rad) and at angles of many turns."""
-    rng = np.random.default_rng(71)
-    seen = set()
-    for px, py, hub in ((150.0, 640.0, 60.0), (20.0, 240.0, 40.0), (300.0, 200.0, 0.0),
-                        (-50.0, -30.0, 10.0)):
-        blade = Blade(vane=1, pivot_x_px=px, pivot_y_px=py, hub_px=hub, tip_px=420.0,
-                      half_width_px=6.0)
-        breaks, _ = _view_counts(blade, 512, 400)
-        ends = np.array(breaks)
-        angles = np.concatenate([rng.uniform(-math.pi, math.pi, 300), rng.uniform(-300, 300, 100),
-                                 *(ends + d for d in (-1e-6, -1e-9, -1e-12, 0.0, 1e-12, 1e-6)),
-                                 [math.pi, -math.pi, 2 * math.pi * 40 + ends[0]]])
-        for theta in angles:
-            n = _axis_count(blade, theta, 512, 400)
-            for frac in (0.3, 0.05, 1.0):
-                assert blade.visible(theta, (400, 512), min_fraction=frac) == (n / 32 >= frac)
-            seen.add(blade.visible(theta, (400, 512)))
-        assert not blade.visible(math.nan, (400, 512)) and blade.visible(math.nan, (400, 512),
-                                                                         min_fraction=0.0)
-    assert seen == {True, False}
