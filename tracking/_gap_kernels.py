@@ -374,15 +374,54 @@ def _pick(poly, x, y, lb, m, res, wk):  # pragma: no cover - jitted
 
 
 @numba.njit(cache=True)
-def _first_min(poly, planes, x, y, res, wk, lb):  # pragma: no cover - jitted
+def _paths(x, y, paths):  # pragma: no cover - jitted
+    """L1 length of the polyline ``(x, y)`` over each block of `_STRIDE` points into `paths`.
+
+    Block `b` runs from point ``b * _STRIDE`` to ``min((b + 1) * _STRIDE, n - 1)``.
+    Returns the number of blocks.
+    """
+    n = x.shape[0]
+    nb = (n + _STRIDE - 2) // _STRIDE
+    for b in range(nb):
+        total = 0.0
+        for j in range(b * _STRIDE, min((b + 1) * _STRIDE, n - 1)):
+            total += abs(x[j + 1] - x[j]) + abs(y[j + 1] - y[j])
+        paths[b] = total
+    return nb
+
+
+@numba.njit(cache=True)
+def _first_min(poly, planes, x, y, paths, res, wk, lb):  # pragma: no cover - jitted
     """Index of the first smallest signed distance of the points ``(x, y)`` to `poly`.
 
     As ``numpy.argmin`` over :func:`tracking._kernels._polygon_signed_distance`
-    of all points (see :func:`_pick`); `lb` (>= n) is work space.
+    of all points (see :func:`_pick`). With the blocks' path lengths `paths`
+    (:func:`_paths`; empty: no blocks) the lower bound is first taken at the
+    block ends only: it is 1-Lipschitz, so a block whose end bounds, less
+    its path length, average above the exact distance of the best end (+
+    `_SLACK`) holds no winner and its points get no bound. `lb` (>= n) is
+    work space.
     """
     n = x.shape[0]
-    for j in range(n):
+    nb = paths.shape[0]
+    if nb == 0:
+        for j in range(n):
+            lb[j] = _lower(planes, x[j], y[j])
+        return _pick(poly, x, y, lb, n, res, wk)
+    top = 0
+    for b in range(nb + 1):
+        j = min(b * _STRIDE, n - 1)
         lb[j] = _lower(planes, x[j], y[j])
+        if lb[j] < lb[top]:
+            top = j
+    wk[0, 0], wk[1, 0] = x[top], y[top]
+    _polygon_signed_distance(poly, wk[0, :1], wk[1, :1], wk[2, :1], wk[3, :1], wk[4, :1])
+    bound = wk[2, 0] + _SLACK
+    for b in range(nb):
+        p0, p1 = b * _STRIDE, min((b + 1) * _STRIDE, n - 1)
+        skip = 0.5 * (lb[p0] + lb[p1] - paths[b]) > bound
+        for j in range(p0 + 1, p1):
+            lb[j] = np.inf if skip else _lower(planes, x[j], y[j])
     return _pick(poly, x, y, lb, n, res, wk)
 
 
@@ -543,6 +582,8 @@ def _gaps(s, x, y, lo, hi, blade, theta, outlines, pivots, radius, rail, extend,
     fx, fy = np.empty(16), np.empty(16)
     wk, lb = np.empty((5, 16)), np.empty(16)
     planes = np.empty((4, 3))
+    paths, no_blocks = np.empty(16), np.empty(0)
+    nb = 0
     for r in range(lo.shape[0]):
         out[r, 0] = out[r, 1] = out[r, 2] = np.nan
         a, b = lo[r], hi[r]
@@ -557,7 +598,8 @@ def _gaps(s, x, y, lo, hi, blade, theta, outlines, pivots, radius, rail, extend,
             need = max(4 * (b - a) + 2, int((ss[-1] - ss[0]) / FINE_PX) + 4)
             if fx.shape[0] < need:
                 fx, fy = np.empty(need), np.empty(need)
-                wk, lb = np.empty((5, need)), np.empty(need)
+                wk, lb, paths = np.empty((5, need)), np.empty(need), np.empty(need)
+            nb = _paths(xs, ys, paths)
             if ok and rail == rail:
                 m_rail = _rail_points(ss, xs, ys, cxy, rail, extend, fx, fy)
         if not ok:
@@ -570,9 +612,9 @@ def _gaps(s, x, y, lo, hi, blade, theta, outlines, pivots, radius, rail, extend,
             if m_rail == 0:
                 status[r] = GAP_NAN
                 continue
-            _first_min(poly, planes, fx[:m_rail], fy[:m_rail], res, wk, lb)
+            _first_min(poly, planes, fx[:m_rail], fy[:m_rail], no_blocks, res, wk, lb)
         else:
-            k = _first_min(poly, planes, xs, ys, res, wk, lb)
+            k = _first_min(poly, planes, xs, ys, paths[:nb], res, wk, lb)
             _fine_min(ss, cxy, k, poly, planes, res, wk, lb, fx, fy)
         status[r] = GAP_OK
         out[r, 0], out[r, 1], out[r, 2] = res[0] - radius, res[1], res[2]
