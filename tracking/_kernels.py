@@ -1197,8 +1197,9 @@ def _line_normal(hd, b, neg_root):  # pragma: no cover - jitted
 
 
 @numba.njit(cache=True)
-def _band_ridges(img, flip, vx, vy, band_px, reach, k0, k1, k2, sign, thr_noise, thr_floor, mask,
-                 mx0, my0, edge, s2, ftab, ztab, fidx, scratch, owner):  # pragma: no cover - jitted
+def _band_ridges(img, flip, vx, vy, band_px, wide_px, reach, k0, k1, k2, sign, thr_noise,
+                 thr_floor, mask, mx0, my0, edge, s2, ftab, ztab, fidx, scratch,
+                 owner):  # pragma: no cover - jitted
     """Steger line points of the pixels within `band_px` of a polyline, in one pass.
 
     Compiled twin of the whole-image detector ``tracking._ridge._points``
@@ -1230,6 +1231,9 @@ def _band_ridges(img, flip, vx, vy, band_px, reach, k0, k1, k2, sign, thr_noise,
         Polyline vertices, px (of the transposed image with `flip`).
     band_px : float
         Half width of the band of examined pixels, px.
+    wide_px : float
+        The half width used instead where `mask` rejects a pixel within
+        `wide_px` of the polyline (``<= band_px``: no such test).
     reach : float
         Background sampling distance along the normal, px.
     k0, k1, k2 : float32 arrays (2R+1,)
@@ -1266,6 +1270,8 @@ def _band_ridges(img, flip, vx, vy, band_px, reach, k0, k1, k2, sign, thr_noise,
         Rows ``x, y, nx, ny, width, strength, response``.
     thr : float
         The threshold used.
+    used_px : float
+        The half width of the band examined (`band_px` or `wide_px`).
     """
     h, w = owner.shape
     imf, h0, h1, h2, r = scratch[0], scratch[1], scratch[2], scratch[3], scratch[4]
@@ -1273,6 +1279,10 @@ def _band_ridges(img, flip, vx, vy, band_px, reach, k0, k1, k2, sign, thr_noise,
     grow = int(math.ceil(reach + 2.5))  # background samples and their bilinear corners
     # bands: examined pixels; row passes of k1, k2 (their column reach); r (the
     # background samples and their bilinear corners); the row pass of k0 (r's reach)
+    if wide_px > band_px and mask.shape[0] > 0 and _masked_within(
+            mask, flip, mx0, my0, *_band_spans(vx, vy, 4.5, math.hypot(wide_px, 2.25),
+                                               np.empty(0, dtype=np.int64), h, w)):
+        band_px = wide_px
     # discs at most 4.5 px apart along the polyline cover its band of band_px
     lo, hi = _band_spans(vx, vy, 4.5, math.hypot(band_px, 2.25), np.array([rad, grow, grow + rad]),
                          h, w)
@@ -1366,7 +1376,21 @@ def _band_ridges(img, flip, vx, vy, band_px, reach, k0, k1, k2, sign, thr_noise,
             pts[5, m] = max(raw[6, k], 0.0) / math.erf(z / math.sqrt(2.0))
             pts[6, m] = -raw[4, k]
             m += 1
-    return pts, thr
+    return pts, thr, band_px
+
+
+@numba.njit(cache=True)
+def _masked_within(mask, flip, mx0, my0, lo, hi):  # pragma: no cover - jitted
+    """Whether `mask` (image axes, origin ``(mx0, my0)``) rejects a pixel of band ``lo[0], hi[0]``.
+
+    The band's rows and columns are those of the transposed image with `flip`.
+    """
+    for i in range(lo.shape[1]):
+        for x in range(lo[0, i], hi[0, i] + 1):
+            my, mx = (x - my0, i - mx0) if flip else (i - my0, x - mx0)
+            if 0 <= my < mask.shape[0] and 0 <= mx < mask.shape[1] and mask[my, mx]:
+                return True
+    return False
 
 
 @numba.njit(cache=True)

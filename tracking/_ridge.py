@@ -549,11 +549,12 @@ class RidgeDetector:
 
     def band(self, image: np.ndarray, prior_x: np.ndarray, prior_y: np.ndarray, *,
              band_px: float, mask_of: Callable[[tuple[int, int, int, int]], np.ndarray | None],
-             noise_sigma: float | None = None) -> RidgePoints:
+             noise_sigma: float | None = None, wide_px: float | None = None) -> RidgePoints:
         """Line points near a predicted curve: at least those of the pixels within `band_px` of it.
 
         This default searches the curve's bounding box grown by `band_px`
-        and the kernel reach (a detector may examine fewer pixels).
+        (or `wide_px`) and the kernel reach (a detector may examine fewer
+        pixels). After the call, ``band_used`` is the half width examined.
 
         Parameters
         ----------
@@ -567,15 +568,20 @@ class RidgeDetector:
             The rejected pixels of an image region (shape ``(y1 - y0, x1 - x0)``).
         noise_sigma : float, optional
             As for :meth:`__call__`.
+        wide_px : float, optional
+            A wider half width, px, used instead when a rejected pixel lies
+            within it (next to a blade the filament may be pushed out of a
+            narrow band, and the points near a blade matter to it).
 
         Returns
         -------
         RidgePoints
             Image coordinates.
         """
+        self.band_used = max(band_px, wide_px or 0.0)
         lo = (float(np.min(prior_x)), float(np.min(prior_y)))
         hi = (float(np.max(prior_x)), float(np.max(prior_y)))
-        box = _band_box(lo, hi, band_px + math.ceil(4.0 * self.sigma) + 2, image.shape)
+        box = _band_box(lo, hi, self.band_used + math.ceil(4.0 * self.sigma) + 2, image.shape)
         x0, y0, x1, y1 = box
         pts = self(image[y0:y1, x0:x1], mask=mask_of(box), noise_sigma=noise_sigma)
         return pts.shifted(x0, y0)
@@ -603,7 +609,7 @@ class StegerDetector(RidgeDetector):
 
     def band(self, image: np.ndarray, prior_x: np.ndarray, prior_y: np.ndarray, *,
              band_px: float, mask_of: Callable[[tuple[int, int, int, int]], np.ndarray | None],
-             noise_sigma: float | None = None) -> RidgePoints:
+             noise_sigma: float | None = None, wide_px: float | None = None) -> RidgePoints:
         """The points of :meth:`__call__` on the whole image, at the pixels near the curve.
 
         One compiled call (:func:`tracking._kernels._band_ridges`): the
@@ -611,17 +617,20 @@ class StegerDetector(RidgeDetector):
         `band_px` of the curve (and the rows and columns their kernels and
         background samples reach), not on a box; a pixel's responses are
         those of the whole image, so the points are the whole-image
-        detector's (tested). With a threshold estimated from the image
-        itself (no `noise_sigma`) the bounding box is searched instead
+        detector's (tested). With `wide_px`, the kernel first looks for a
+        rejected pixel within `wide_px` of the curve, and then examines that
+        wider band. With a threshold estimated from the image itself (no
+        `noise_sigma`) the bounding box is searched instead
         (:meth:`RidgeDetector.band`).
         """
         if self.threshold is None and not noise_sigma:
             return super().band(image, prior_x, prior_y, band_px=band_px, mask_of=mask_of,
-                                noise_sigma=noise_sigma)
+                                noise_sigma=noise_sigma, wide_px=wide_px)
+        wide_px = band_px if wide_px is None else max(wide_px, band_px)
         vx = np.ascontiguousarray(prior_x, dtype=float)
         vy = np.ascontiguousarray(prior_y, dtype=float)
         lo, hi = (vx.min(), vy.min()), (vx.max(), vy.max())
-        box = _band_box(lo, hi, math.hypot(band_px, 2.25) + 1.0, image.shape)  # the kernel's discs
+        box = _band_box(lo, hi, math.hypot(wide_px, 2.25) + 1.0, image.shape)  # the kernel's discs
         mask = mask_of(box)
         sigma = self.sigma
         s2 = sigma * sigma + self.psf_px * self.psf_px + 1.0 / 6.0
@@ -634,8 +643,8 @@ class StegerDetector(RidgeDetector):
         flip = bool(hi[1] - lo[1] > hi[0] - lo[0])
         h, w = image.shape
         scratch, owner = self._scratch((w, h) if flip else (h, w))
-        out, thr = _band_ridges(
-            image, flip, *((vy, vx) if flip else (vx, vy)), float(band_px),
+        out, thr, self.band_used = _band_ridges(
+            image, flip, *((vy, vx) if flip else (vx, vy)), float(band_px), float(wide_px),
             0.5 * self.width_px + 2.5 * math.sqrt(s2),
             *integrated_kernels(float(sigma)), -1.0 if self.polarity == "dark" else 1.0, thr,
             floor, _NO_MASK if mask is None else np.ascontiguousarray(mask, dtype=bool), box[0],

@@ -52,6 +52,7 @@ class _FrameTracker:
     n_widened = 0
     next_prior: tuple = (None,)  # (line, its predict_next) once computed by _follow
     decided = False  # whether this frame's search (whole or band) is decided
+    searched_about: tuple = ()  # the curve this frame's band was searched about
 
     def __init__(self, options: TrackOptions, *, polarity: str, shape: tuple[int, int],
                  roi: tuple[int, int, int, int] | None, blades: tuple[Blade, ...]) -> None:
@@ -118,8 +119,8 @@ class _FrameTracker:
                 g_out, g_in = 0.5, wide
             else:
                 g_out, g_in = wide, 0.5
-            outline = blade.corners(theta, grow_px=g_out)
-            lo, hi = outline.min(axis=0), outline.max(axis=0)
+            xs, ys = zip(*blade.corners(theta, grow_px=g_out).tolist())
+            lo, hi = (min(xs), min(ys)), (max(xs), max(ys))
             if hi[0] < 0 or lo[0] > w or hi[1] < 0 or lo[1] > h:
                 continue  # wholly outside the frame: in no region
             hole = -g_in if g_in < blade.half_width_px - 0.5 else None
@@ -224,7 +225,11 @@ class _FrameTracker:
         detector's points there) is ``band_px`` about the curve predicted
         from the last two frames (:meth:`_predict`), or, with `wide` or
         without a prediction, ``roi_margin_px`` about the previous curve
-        (and the duplicates' partners next to them, 2.5 px more).
+        (and the duplicates' partners next to them, 2.5 px more). Where a
+        blade edge is masked within that full band of the predicted curve,
+        the full band is searched about it: a vane may push the filament
+        out of the narrow band there, and the blade measurement avoids the
+        filament points near it.
         """
         if not self.noise_sigma:  # once per chunk, from its first frame that has noise
             self.noise_sigma = noise_sigma(image) or None
@@ -242,11 +247,15 @@ class _FrameTracker:
             self.narrow = False
             pts = self.detector(sub, mask=region((0, 0, w, h)), noise_sigma=self.noise_sigma)
         else:
-            self.narrow = not wide and self.band_px < self.o.roi_margin_px
-            (px, py), band = ((self.prior, self.band_px) if self.narrow else
-                              ((self.prev.x, self.prev.y), self.o.roi_margin_px + 2.5))
+            full = self.o.roi_margin_px + 2.5
+            narrow = not wide and self.band_px < self.o.roi_margin_px
+            (px, py), band = ((self.prior, self.band_px) if narrow else
+                              ((self.prev.x, self.prev.y), full))
             pts = self.detector.band(sub, px - x0, py - y0, band_px=band, mask_of=region,
-                                     noise_sigma=self.noise_sigma)
+                                     noise_sigma=self.noise_sigma, wide_px=full)
+            # next to a blade (a masked pixel within the full band) the full band is searched
+            self.narrow = narrow and self.detector.band_used < full
+            self.searched_about = (px, py)
         return pts.shifted(x0, y0) if x0 or y0 else pts
 
     def _follow(self, image: np.ndarray, pts: RidgePoints, hidden: Callable | None,
@@ -255,9 +264,14 @@ class _FrameTracker:
 
         A narrow band stands when the fitted curve stays within ``band_px -
         1.2`` px of the prediction (so the filament, and every pixel with a
-        point of it, lay inside the band); otherwise -- a jerk, a reversal,
-        too few points -- the frame is searched again in the band of
+        point of it, lay inside the band) and its points leave no gap longer
+        than ``2 link_px`` (a piece of filament missing -- masked next to a
+        blade, or outside the band where a vane pushes it -- which the band
+        cannot tell apart); otherwise -- a jerk, a reversal, a gap, too few
+        points -- the frame is searched again in the band of
         ``roi_margin_px`` about the previous curve, as without a prediction.
+        The full band (next to a blade: :meth:`_points`) is linked along the
+        curve it was searched about.
         """
         def along(p: RidgePoints, prior: tuple[np.ndarray, np.ndarray], band: float):
             return link_along(p, *prior, band_px=band, options=self.o.link,
@@ -265,7 +279,7 @@ class _FrameTracker:
 
         if self.narrow:
             line = along(pts, self.prior, self.band_px + 1.0)
-            if line is not None:
+            if line is not None and _largest_step(line.points) <= 2.0 * self.o.link.link_px:
                 self.next_prior = (line, *predict_next(self.prev, line, self.prior,
                                                        extend_px=self._extend_px))
                 if self.next_prior[1] <= self.band_px - 1.2:
@@ -275,7 +289,7 @@ class _FrameTracker:
             pts = self._points(image, self.mask_of, wide=True)
             if active and self.o.edge_correction and len(pts):
                 pts = self._correct(pts, active)
-        line = along(pts, (self.prev.x, self.prev.y), self.o.roi_margin_px)
+        line = along(pts, self.searched_about, self.o.roi_margin_px)
         self.n_fast += line is not None
         return line, pts
 
@@ -363,6 +377,11 @@ def _edge_correction_numpy(pts: RidgePoints, outlines: np.ndarray, contrasts: np
         ratio[near] = np.sign(d[near]) * sign * contrast / max(line_c, 1e-9)
     return correct_edge_bias(pts, edge_distance_px=best_d, edge_dir=(ex, ey), edge_ratio=ratio,
                              width_px=width_px, psf_px=psf_px)
+
+
+def _largest_step(points: RidgePoints) -> float:
+    """Longest distance between consecutive (ordered) points, px."""
+    return float(np.hypot(np.diff(points.x), np.diff(points.y)).max(initial=0.0))
 
 
 def _coarse_angle(image: np.ndarray, blade: Blade, guess: float, span: float) -> float:
