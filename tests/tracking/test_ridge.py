@@ -274,3 +274,31 @@ def test_band_search_without_a_noise_level_searches_the_bounding_box():
     assert len(a) == len(b) > 200
     np.testing.assert_allclose(b.x, a.x, rtol=0, atol=1e-4)
     np.testing.assert_allclose(b.y, a.y, rtol=0, atol=1e-4)
+
+
+def test_band_search_widens_next_to_a_masked_pixel():
+    """`wide_px`: the narrow band unless a rejected pixel lies within `wide_px` of the curve.
+
+    The prior runs 3 px off a line. With a masked block 27 px away the
+    points are those of the narrow band (2.5 px: only part of the line);
+    with the block next to the prior the wide band is examined, and the
+    points are the wide band's (the whole line).
+    """
+    from tracking._ridge import StegerDetector
+
+    poly = straight_line(y0=128.3, slope=0.05)
+    img = render(renderer(snr=10), poly, rng=np.random.default_rng(56))
+    det = StegerDetector(sigma=SIGMA, polarity="bright", threshold=None, psf_px=0.0, width_px=3.0)
+    px = np.arange(-10.0, 266.0, 4.0)
+    py = np.interp(px, poly[:, 0], poly[:, 1])
+    for offset, expect in ((30, 2.5), (6, 12.5)):
+        mask = np.zeros(SHAPE, dtype=bool)
+        mask[128 + offset:140 + offset, 100:140] = True
+        mask_of = lambda box: mask[box[1]:box[3], box[0]:box[2]]  # noqa: E731
+        got = det.band(img, px, py + 3.0, band_px=2.5, wide_px=12.5, mask_of=mask_of,
+                       noise_sigma=120.0)
+        assert det.band_used == expect
+        ref = det.band(img, px, py + 3.0, band_px=expect, mask_of=mask_of, noise_sigma=120.0)
+        np.testing.assert_array_equal(got.x, ref.x)
+        np.testing.assert_array_equal(got.y, ref.y)
+        assert (len(got) > 200) == (expect > 3)  # the line is 3 px off: only the wide band has it
