@@ -448,6 +448,32 @@ def track(footage: FrameSequence, *, options: TrackOptions = TrackOptions(),
     TrackResult
     """
     wall0 = time.perf_counter()
+    with _single_threaded_cv2():
+        return _track(footage, options, out_dir, progress, wall0)
+
+
+@contextlib.contextmanager
+def _single_threaded_cv2():
+    """OpenCV without its thread pool for the duration (the previous thread count restored).
+
+    :func:`track` runs OpenCV functions (polarity, kernel warm-up) and then
+    forks workers; a child forked while OpenCV's pool threads exist inherits
+    their locks and condition variables without the threads, and its
+    ``cv2.setNumThreads(1)`` can then wait forever (seen: a worker blocked in
+    ``pthread_cond_destroy``). Setting one thread first stops the pool
+    threads cleanly in the parent.
+    """
+    threads = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    try:
+        yield
+    finally:
+        cv2.setNumThreads(threads)
+
+
+def _track(footage: FrameSequence, options: TrackOptions, out_dir, progress, wall0: float
+           ) -> TrackResult:
+    """:func:`track` with OpenCV single-threaded (see :func:`_single_threaded_cv2`)."""
     polarity = _decide_polarity(footage, options)
     vanes_on = bool(options.blades) and bool(getattr(footage, "vanes_in_view", True))
     blades = options.blades if vanes_on else ()
