@@ -592,7 +592,9 @@ class _Gather:
         self._finished: set[int] = set()
         self._next = 0  # the first chunk not yet gathered
         self._timing = np.zeros(3)
-        self._tables: dict[str, list[pa.Table]] = {"frames": [], "poses": [], "centreline": []}
+        self._tables: dict[str, list[pa.Table]] = {"frames": [], "poses": []}
+        self._columns = np.empty((3, 0))  # s_px, x_px, y_px of the stations gathered so far
+        self._n_stations = 0
         self._writer: pq.ParquetWriter | None = None
 
     def advance(self, finished: int | None = None) -> None:
@@ -614,7 +616,15 @@ class _Gather:
         self._timing += (stats["decode_s"], stats["detect_s"], stats["vanes_s"])
         for k in self._tables:
             self._tables[k].append(feather.read_table(files[k], memory_map=True))
-        cl = self._tables["centreline"][-1]
+        cl = feather.read_table(files["centreline"], memory_map=True)
+        end = self._n_stations + cl.num_rows
+        if end > self._columns.shape[1]:  # grown by doubling, while the other chunks run
+            grown = np.empty((3, max(end, 2 * self._columns.shape[1])))
+            grown[:, :self._n_stations] = self._columns[:, :self._n_stations]
+            self._columns = grown
+        for i, c in enumerate(("s_px", "x_px", "y_px")):
+            self._columns[i, self._n_stations:end] = cl.column(c).to_numpy()
+        self._n_stations = end
         if self._writer is None:
             dictionary = list(_DICTIONARY) + (["x_m", "y_m"] if self._calibration is None else [])
             self._writer = pq.ParquetWriter(self._dest, cl.schema, use_dictionary=dictionary)
@@ -646,15 +656,17 @@ class _Gather:
                   else _rows_table([], _FRAME_COLS))
         poses = (pa.concat_tables(tables["poses"]) if tables["poses"]
                  else _rows_table([], _POSE_COLS))
-        stations = _stations(frames, tables["centreline"])
+        stations = _stations(frames, self._columns[:, :self._n_stations])
         frames = frames.drop_columns(["residual_px"]).to_pandas()
         return frames, poses.to_pandas(), tuple(self._timing), stations
 
 
-def _stations(frames: pa.Table, centrelines: list[pa.Table]) -> dict[str, np.ndarray]:
-    """The station columns and per-frame slices of the gathered chunks (see :meth:`_Gather.finish`)."""
-    cols = {c: np.concatenate([t.column(c).to_numpy() for t in centrelines] or [np.zeros(0)])
-            for c in ("s_px", "x_px", "y_px")}
+def _stations(frames: pa.Table, columns: np.ndarray) -> dict[str, np.ndarray]:
+    """The station columns and per-frame slices of the gathered chunks (see :meth:`_Gather.finish`).
+
+    `columns`: (3, n) ``s_px, x_px, y_px`` of all stations.
+    """
+    cols = dict(zip(("s_px", "x_px", "y_px"), columns))
     status = frames.column("status").to_numpy(zero_copy_only=False)
     n = frames.column("n_points").to_numpy()
     has = (status == "ok") & (n > 0)
