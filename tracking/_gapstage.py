@@ -196,7 +196,7 @@ def _vane_tables(poses: pd.DataFrame, stations: dict[str, np.ndarray], options: 
     `stations`: the centreline columns ``s_px, x_px, y_px`` of all stations,
     sorted by frame then point, and per frame with stations its ``frame``
     number, its rows ``first:last`` and its ``residual_px``
-    (:func:`tracking._pipeline._gather`).
+    (:class:`tracking._pipeline._Gather`).
     """
     poses = poses[poses["status"] != "not_visible"]
     blades = options.blades
