@@ -271,7 +271,8 @@ class _FrameTracker:
         points -- the frame is searched again in the band of
         ``roi_margin_px`` about the previous curve, as without a prediction.
         The full band (next to a blade: :meth:`_points`) is linked along the
-        curve it was searched about.
+        curve it was searched about; when that was the prediction and the
+        linking fails, the band about the previous curve is searched too.
         """
         def along(p: RidgePoints, prior: tuple[np.ndarray, np.ndarray], band: float):
             return link_along(p, *prior, band_px=band, options=self.o.link,
@@ -285,13 +286,23 @@ class _FrameTracker:
                 if self.next_prior[1] <= self.band_px - 1.2:
                     self.n_fast += 1
                     return line, pts
-            self.n_widened += 1
-            pts = self._points(image, self.mask_of, wide=True)
-            if active and self.o.edge_correction and len(pts):
-                pts = self._correct(pts, active)
+            pts = self._search_wide(image, active)
         line = along(pts, self.searched_about, self.o.roi_margin_px)
+        if line is None and self.searched_about[0] is not self.prev.x:
+            # widened next to a blade about a prediction that was off (a vane's kink):
+            # the band about the previous curve, as without a prediction
+            pts = self._search_wide(image, active)
+            line = along(pts, self.searched_about, self.o.roi_margin_px)
         self.n_fast += line is not None
         return line, pts
+
+    def _search_wide(self, image: np.ndarray, active: list) -> RidgePoints:
+        """The points of the band of ``roi_margin_px`` about the previous curve, corrected."""
+        self.n_widened += 1
+        pts = self._points(image, self.mask_of, wide=True)
+        if active and self.o.edge_correction and len(pts):
+            pts = self._correct(pts, active)
+        return pts
 
     @property
     def _extend_px(self) -> float:

@@ -35,3 +35,37 @@ def test_a_hard_accelerating_filament_is_followed_with_the_whole_frame_points():
         np.testing.assert_allclose(fast.y, whole.y, rtol=0, atol=0.01)
     assert narrow >= len(frames) // 2
     assert trackers[0].n_widened >= 3  # the three reversals
+
+
+def test_a_reversal_next_to_a_blade_is_searched_about_the_previous_curve():
+    """A filament reversing next to a blade is found where the prediction is far off.
+
+    Near a blade the band is widened about the constant-velocity prediction;
+    at a reversal of 10 px/frame the prediction is 20 px off (beyond the
+    full band) while the previous curve is 10 px away. The frame must then
+    be searched about the previous curve and give the whole-frame path's
+    centreline (stations within 0.1 px of its curve); searching only about the
+    prediction lost the filament in that frame.
+    """
+    from tracking._vanes import Blade
+
+    blade = Blade(vane=1, pivot_x_px=60.0, pivot_y_px=400.0, hub_px=100.0, tip_px=250.0,
+                  half_width_px=6.0, theta0_rad=-np.pi / 2, omega_rad_s=1e-6)
+    velocity = [0, 4, 8, 10, 10, 10, -10, -10, -10, 0, 0]
+    rend = renderer(snr=10)
+    rng = np.random.default_rng(67)
+    y0 = 100.2 + np.cumsum(velocity)
+    frames = [render(rend, straight_line(y0=y, slope=0.12), rng=rng,
+                     vanes=(blade.corners(blade.theta0_rad),)) for y in y0]
+    trackers = [_FrameTracker(TrackOptions(predict=p, blades=(blade,)), polarity="bright",
+                              shape=frames[0].shape, roi=None, blades=(blade,))
+                for p in (True, False)]
+    for k, img in enumerate(frames):
+        fast, whole = (tr.step(img, k / 4000.0)[1] for tr in trackers)
+        assert fast is not None and whole is not None, f"frame {k}"
+        assert fast.s[-1] > 0.95 * whole.s[-1], f"frame {k}"
+        inner = (fast.x > 20) & (fast.x < 236)  # the ends may differ by a point
+        # the two paths' point sets differ next to the blade (outliers), so their splines
+        # agree to the spline's noise (0.03 px RMS at SNR 10), not to the digit
+        np.testing.assert_allclose(fast.y[inner], np.interp(fast.x[inner], whole.x, whole.y),
+                                   rtol=0, atol=0.1, err_msg=f"frame {k}")
