@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import os
 import struct
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import BinaryIO
@@ -158,8 +159,14 @@ def read_raw(path: str | Path) -> np.ndarray | None:
         Shape ``(height, width)``, ``uint8`` or ``uint16``; ``None`` when
         :func:`parse_strips` does not accept the file (decode it otherwise).
     """
+    return _read_parsed(path, parse_strips)
+
+
+def _read_parsed(path: str | Path, parse: Callable[[BinaryIO], RawLayout | None]
+                 ) -> np.ndarray | None:
+    """The pixels at the layout `parse` finds in the file (native byte order), else ``None``."""
     with open(path, "rb") as f:
-        layout = parse_strips(f)
+        layout = parse(f)
         if layout is None:
             return None
         image = np.empty(layout.shape, dtype=layout.dtype)
@@ -211,15 +218,7 @@ class RawReader:
             image = self._read_proven(path)
             if image is not None:
                 return image
-        with open(path, "rb") as f:
-            layout = self._parse(f)
-            if layout is None:
-                return None
-            image = np.empty(layout.shape, dtype=layout.dtype)
-            f.seek(layout.offset)
-            if f.readinto(image.reshape(-1).view(np.uint8)) != image.nbytes:
-                return None
-        return _native(image)
+        return _read_parsed(path, self._parse)
 
     def probe(self, path: str | Path) -> RawLayout | None:
         """:func:`parse_strips` of the file at `path` (its header block only, when proven)."""
