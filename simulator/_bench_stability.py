@@ -168,7 +168,8 @@ def _rk4_limit(model) -> float:
     """RK4 stability limit [s]: ``2.8 / omega_max``, or the damped ``2.8 / |lambda|_max`` where
     that is more than 10 % smaller (Kelvin-Voigt damping: its real-axis eigenvalue, not the
     axial waves, limits the step; :func:`._bench_work_precision._rk4_limits`)."""
-    return min(_rk4_limits(model) + [2.8 / model.max_frequency_estimate()])
+    undamped, damped = 2.8 / model.max_frequency_estimate(), min(_rk4_limits(model))
+    return damped if damped < 0.9 * undamped else undamped
 
 
 def run_case(case: StabilityCase, *, max_wall_s: float, log) -> list[dict]:

@@ -11,8 +11,10 @@ def _model(name):
     return case, build_model(parse_scene(case.raw))
 
 
-def test_undamped_limit_is_the_axial_wave_limit():
-    _, model = _model("base")
+@pytest.mark.parametrize("name", ["base", "E=15GPa"])
+def test_undamped_limit_is_the_axial_wave_limit(name):
+    # E = 15 GPa: the Arnoldi spectral radius is 0.6 % above omega_max; not a damped limit
+    _, model = _model(name)
     assert _rk4_limit(model) == pytest.approx(2.8 / model.max_frequency_estimate(), rel=1e-12)
 
 
