@@ -134,24 +134,35 @@ def _bspline_lsq(t, x, v, coef):  # pragma: no cover - jitted
         Data, r right-hand sides fitted with the same basis.
     coef : float64 array of shape (m + 4, r), output
     """
+    _lsq_solve(*_lsq_factor(t, x), v, coef)
+
+
+@numba.njit(cache=True)
+def _lsq_factor(t, x):  # pragma: no cover - jitted
+    """The basis values at `x` and the Cholesky factor of :func:`_bspline_lsq`'s normal equations.
+
+    Returns ``chol`` (m + 4, 4) with ``chol[j, 0] = L[j, j]``, ``chol[j, d]
+    = L[j + d, j]``; ``basis`` (n, 4), the cubic B-splines nonzero at each
+    ``x[p]``, and ``span`` (n,), the first of them minus 3 plus 3 (its knot
+    interval): what :func:`_lsq_solve` needs for any data at the same `x`.
+    """
     k = 3
     nc = t.shape[0] - k - 1
-    r = v.shape[1]
     band = np.zeros((nc, k + 1))  # band[j, d] = (B^T B)[j, j + d]
-    rhs = np.zeros((nc, r))
-    b, left, right = np.empty(k + 1), np.empty(k + 1), np.empty(k + 1)
+    basis = np.empty((x.shape[0], k + 1))
+    span = np.empty(x.shape[0], dtype=np.int64)
+    left, right = np.empty(k + 1), np.empty(k + 1)
     i = k
     for p in range(x.shape[0]):
         xp = x[p]
         if not (t[i] <= xp < t[i + 1]) or i >= nc:  # increasing x: walk, else search
             i = _span(t, k, xp)
+        b = basis[p]
         _basis(t, k, i, xp, b, left, right)
+        span[p] = i
         for a in range(k + 1):
-            ja = i - k + a
             for c in range(a, k + 1):
-                band[ja, c - a] += b[a] * b[c]
-            for q in range(r):
-                rhs[ja, q] += b[a] * v[p, q]
+                band[i - k + a, c - a] += b[a] * b[c]
     # banded Cholesky: band[j, 0] = L[j, j], band[j, d] = L[j + d, j]
     for j in range(nc):
         s = band[j, 0]
@@ -167,19 +178,34 @@ def _bspline_lsq(t, x, v, coef):  # pragma: no cover - jitted
                     if j - e >= 0:
                         s -= band[j - e, e] * band[j - e, e + d]
                 band[j, d] = s / ljj
+    return band, basis, span
+
+
+@numba.njit(cache=True)
+def _lsq_solve(chol, basis, span, v, coef):  # pragma: no cover - jitted
+    """Coefficients (m + 4, r) into `coef` for data `v` (n, r) at the abscissae of :func:`_lsq_factor`."""
+    k = 3
+    nc = chol.shape[0]
+    r = v.shape[1]
+    rhs = np.zeros((nc, r))
+    for p in range(v.shape[0]):
+        i = span[p]
+        for a in range(k + 1):
+            for q in range(r):
+                rhs[i - k + a, q] += basis[p, a] * v[p, q]
     for q in range(r):
         for j in range(nc):  # forward: L y = rhs
             s = rhs[j, q]
             for d in range(1, k + 1):
                 if j - d >= 0:
-                    s -= band[j - d, d] * coef[j - d, q]
-            coef[j, q] = s / band[j, 0]
+                    s -= chol[j - d, d] * coef[j - d, q]
+            coef[j, q] = s / chol[j, 0]
         for j in range(nc - 1, -1, -1):  # back: L^T c = y
             s = coef[j, q]
             for d in range(1, k + 1):
                 if j + d < nc:
-                    s -= band[j, d] * coef[j + d, q]
-            coef[j, q] = s / band[j, 0]
+                    s -= chol[j, d] * coef[j + d, q]
+            coef[j, q] = s / chol[j, 0]
 
 
 @numba.njit(cache=True)
@@ -534,25 +560,35 @@ def _chain_knots(s, x, y, knot_px):  # pragma: no cover - jitted
 
 
 @numba.njit(cache=True)
-def _curve_fit(s, px, py, knots):  # pragma: no cover - jitted
-    """Least-squares cubic ``x(s), y(s)`` on `knots` as piecewise cubics (:func:`_pp_eval`).
-
-    Returns ``bp`` (p + 1,) breakpoints (``s[0]``, the knots, ``s[-1]``) and
-    ``a`` (p, 4, 2): per interval the power coefficients in ``h = u - bp[i]``,
-    from the B-spline of :func:`_bspline_lsq` sampled at four points of the
-    interval (rounding ~1e-12 px against its de Boor evaluation).
-    """
-    n = s.shape[0]
+def _knot_vector(s, knots):  # pragma: no cover - jitted
+    """The cubic spline's full knot vector on ``s[0] .. s[-1]``: ends four times, `knots` inside."""
     nk = knots.shape[0]
     t = np.empty(nk + 8)
     t[:4] = s[0]
     t[4:4 + nk] = knots
-    t[4 + nk:] = s[n - 1]
+    t[4 + nk:] = s[s.shape[0] - 1]
+    return t
+
+
+@numba.njit(cache=True)
+def _curve_fit(t, chol, basis, span, px, py):  # pragma: no cover - jitted
+    """Least-squares cubic ``x(s), y(s)`` on the knots `t` as piecewise cubics (:func:`_pp_eval`).
+
+    ``chol, basis, span`` are :func:`_lsq_factor` of ``t`` and the
+    abscissae ``s`` of `px`, `py` (one factor serves every fit at the same
+    ``s``). Returns ``bp`` (p + 1,) breakpoints (``s[0]``, the knots,
+    ``s[-1]``) and ``a`` (p, 4, 2): per interval the power coefficients in
+    ``h = u - bp[i]``, from the B-spline of :func:`_bspline_lsq` sampled at
+    four points of the interval (rounding ~1e-12 px against its de Boor
+    evaluation).
+    """
+    n = px.shape[0]
+    nk = t.shape[0] - 8
     v = np.empty((n, 2))
     v[:, 0] = px
     v[:, 1] = py
     c = np.empty((t.shape[0] - 4, 2))
-    _bspline_lsq(t, s, v, c)
+    _lsq_solve(chol, basis, span, v, c)
     bp = t[3:t.shape[0] - 3].copy()
     a = np.empty((nk + 1, 4, 2))
     b, left, right = np.empty(4), np.empty(4), np.empty(4)
@@ -687,7 +723,9 @@ def _smooth_chain(x, y, width, strength, idx, min_points, outlier_sd, knot_px, s
         s = _chord_length(px, py)
         # knots placed once; later passes keep those with points either side
         knots = _chain_knots(s, px, py, knot_px) if attempt == 0 else _supported_knots(s, knots)
-        bp, a = _curve_fit(s, px, py, knots)
+        t = _knot_vector(s, knots)
+        chol, basis, span = _lsq_factor(t, s)
+        bp, a = _curve_fit(t, chol, basis, span, px, py)
         if attempt == 2:
             break
         s_all = np.empty(m)
@@ -712,7 +750,7 @@ def _smooth_chain(x, y, width, strength, idx, min_points, outlier_sd, knot_px, s
             proj = (d2[i, 0] * d1[i, 0] + d2[i, 1] * d1[i, 1]) / t2n
             kx[i] -= curv_c * ((d2[i, 0] - proj * d1[i, 0]) / t2n)
             ky[i] -= curv_c * ((d2[i, 1] - proj * d1[i, 1]) / t2n)
-        bp, a = _curve_fit(s, kx, ky, knots)
+        bp, a = _curve_fit(t, chol, basis, span, kx, ky)  # same s and knots: same factor
     n_s = s.shape[0]
     nf = max(int((s[n_s - 1] - s[0]) * 4), 2)
     fine = np.empty(nf)
