@@ -234,9 +234,11 @@ def _arc_edge_centroids(prof, u, sign, half_px, up, un):  # pragma: no cover - j
     reference): per row the gradient along `u` (``numpy.gradient``'s
     second-order formula, rounded to float32 like it), times `sign`; on the
     ``u > 0`` side the centroid of the gradient, on the ``u < 0`` side of its
-    negative, over ``+-half_px`` about the maximum, the window's floor
-    subtracted. Sums are accumulated in float64 (the twin sums float32), so
-    the centroids agree to ~1e-6 px.
+    negative, over ``+-half_px`` about the maximum (its first occurrence),
+    the window's floor subtracted. Sums are accumulated in float64 (the twin
+    sums float32), so the centroids agree to ~1e-6 px. The maximum is found
+    with four running maxima and then its first index (the same index as a
+    left-to-right scan: no chain of dependent comparisons).
 
     Parameters
     ----------
@@ -259,36 +261,56 @@ def _arc_edge_centroids(prof, u, sign, half_px, up, un):  # pragma: no cover - j
         if u[j + 1] - u[j] != du:
             uniform = False
     nwin = int(math.ceil(half_px / du))
+    # u increases: the u > 0 side is the columns [jp, m), the u < 0 side [0, jn)
+    jp, jn = m, 0
+    for j in range(m):
+        jn += u[j] < 0
+        jp -= u[j] > 0
     g = np.empty(m, dtype=np.float32)
     for i in range(n):
         f = prof[i]
         g[0] = np.float32((f[1] - f[0]) / (u[1] - u[0])) * sign
         g[m - 1] = np.float32((f[m - 1] - f[m - 2]) / (u[m - 1] - u[m - 2])) * sign
-        for j in range(1, m - 1):
-            if uniform:
-                v = (f[j + 1] - f[j - 1]) / (2.0 * du)
-            else:
+        if uniform:
+            for j in range(1, m - 1):
+                g[j] = np.float32((f[j + 1] - f[j - 1]) / (2.0 * du)) * sign
+        else:
+            for j in range(1, m - 1):
                 h1, h2 = u[j] - u[j - 1], u[j + 1] - u[j]
                 v = (-h2 / (h1 * (h1 + h2)) * f[j - 1] + (h2 - h1) / (h1 * h2) * f[j]
                      + h1 / (h2 * (h1 + h2)) * f[j + 1])
-            g[j] = np.float32(v) * sign
-        for side in (1.0, -1.0):
-            best, k = -np.inf, -1
-            for j in range(m):
-                if side * u[j] > 0 and side * g[j] > best:
-                    best, k = side * g[j], j
+                g[j] = np.float32(v) * sign
+        for side, lo_j, hi_j in ((1.0, jp, m), (-1.0, 0, jn)):
+            b0 = b1 = b2 = b3 = -np.inf
+            j = lo_j
+            while j + 4 <= hi_j:
+                v0, v1, v2, v3 = side * g[j], side * g[j + 1], side * g[j + 2], side * g[j + 3]
+                b0 = v0 if v0 > b0 else b0
+                b1 = v1 if v1 > b1 else b1
+                b2 = v2 if v2 > b2 else b2
+                b3 = v3 if v3 > b3 else b3
+                j += 4
+            for q in range(j, hi_j):
+                v = side * g[q]
+                b0 = v if v > b0 else b0
+            best, k = max(max(b0, b1), max(b2, b3)), -1
+            if best > -np.inf:
+                for j in range(lo_j, hi_j):
+                    if side * g[j] == best:
+                        k = j
+                        break
             lo = 0.0
             first = True
             for o in range(-nwin, nwin + 1):
                 j = min(max(k + o, 0), m - 1)
-                w = side * g[j] if side * u[j] > 0 else 0.0
+                w = side * g[j] if lo_j <= j < hi_j else 0.0
                 if first or w < lo:
                     lo, first = w, False
             tot = 0.0
             mom = 0.0
             for o in range(-nwin, nwin + 1):
                 j = min(max(k + o, 0), m - 1)
-                w = side * g[j] if side * u[j] > 0 else 0.0
+                w = side * g[j] if lo_j <= j < hi_j else 0.0
                 w = max(w - lo, 0.0)
                 tot += w
                 mom += w * u[j]
@@ -297,7 +319,6 @@ def _arc_edge_centroids(prof, u, sign, half_px, up, un):  # pragma: no cover - j
                 up[i] = c
             else:
                 un[i] = c
-
 
 @numba.njit(cache=True)
 def _steger_candidates(rx, ry, rxx, rxy, ryy, sign, thr, mask, edge, out):  # pragma: no cover
