@@ -139,30 +139,36 @@ def _median(a):  # pragma: no cover - jitted
     in the array's dtype, as NumPy computes it. A long array is spread over
     1024 buckets by a monotone map of its values first, so that only the
     middle ranks' bucket is searched (without the data-dependent branches of
-    a quickselect over all of it, which mispredict on every new frame). NaN
-    gives NaN.
+    a quickselect over all of it, which mispredict on every new frame); the
+    extremes, the bucket of each value and the gathering of the middle
+    buckets' values are branch-free loops (they vectorise). NaN gives NaN.
     """
     n = a.shape[0]
     k1, k2 = (n - 1) // 2, n // 2  # the middle ranks (equal for odd n)
-    lo, hi = np.float64(a[0]), np.float64(a[0])
-    bad = False
+    lo, hi = a[0], a[0]
+    nan = 0
     for i in range(n):
-        v = np.float64(a[i])
-        lo, hi = min(lo, v), max(hi, v)
-        bad |= v != v
-    if bad:
+        v = a[i]
+        lo = v if v < lo else lo
+        hi = v if v > hi else hi
+        nan += v != v
+    if nan:
         return np.nan
-    if n <= 64 or not math.isfinite(hi - lo) or lo == hi:
+    flo, fhi = np.float64(lo), np.float64(hi)
+    if n <= 64 or not math.isfinite(fhi - flo) or flo == fhi:
         x1, x2 = _middle_pair(a.copy(), k1, k2)
     else:
         nb = 1024
-        scale = (nb - 1) / (hi - lo)
-        counts = np.zeros((4, nb), dtype=np.int64)  # four interleaved histograms: fewer stalls
+        scale = (nb - 1) / (fhi - flo)
+        bucket = np.empty(n, dtype=np.int32)
         for i in range(n):
-            counts[i & 3, int((np.float64(a[i]) - lo) * scale)] += 1
+            bucket[i] = int((np.float64(a[i]) - flo) * scale)
+        counts = np.zeros(4 * nb, dtype=np.int32)  # four interleaved histograms: fewer stalls
+        for i in range(n):
+            counts[(i & 3) * nb + bucket[i]] += 1
         below, b1, b2, base = 0, -1, -1, 0
         for b in range(nb):
-            c = counts[0, b] + counts[1, b] + counts[2, b] + counts[3, b]
+            c = counts[b] + counts[nb + b] + counts[2 * nb + b] + counts[3 * nb + b]
             if b1 < 0 and below + c > k1:
                 b1, base = b, below
             if below + c > k2:
@@ -172,15 +178,12 @@ def _median(a):  # pragma: no cover - jitted
         cand = np.empty_like(a)
         m = 0
         for i in range(n):
-            b = int((np.float64(a[i]) - lo) * scale)
-            if b >= b1 and b <= b2:
-                cand[m] = a[i]
-                m += 1
+            cand[m] = a[i]
+            m += (bucket[i] >= b1) & (bucket[i] <= b2)
         x1, x2 = _middle_pair(cand[:m], k1 - base, k2 - base)
     if k1 == k2:
         return np.float64(x1)
     return np.float64(x1 + x2) / 2.0  # the sum in the array's dtype, halved exactly
-
 
 @numba.njit(cache=True)
 def _middle_pair(w, k1, k2):  # pragma: no cover - jitted
