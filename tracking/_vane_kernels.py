@@ -28,7 +28,9 @@ def _arc_maps(px, py, theta, rc, rs, w, h, mx, my, rows, box):  # pragma: no cov
     Compiled twin of :func:`tracking._vanes._arc_maps_numpy` (the
     reference): ``x = float32(px + (cos theta rc - sin theta rs))``, ``y =
     float32(py + (sin theta rc + cos theta rs))`` in the twin's order; an arc
-    is kept when all its samples lie in ``[1, w - 2] x [1, h - 2]``.
+    is kept when all its samples lie in ``[1, w - 2] x [1, h - 2]`` (one
+    whose first or last sample lies outside is passed over without the
+    others).
 
     Parameters
     ----------
@@ -58,20 +60,30 @@ def _arc_maps(px, py, theta, rc, rs, w, h, mx, my, rows, box):  # pragma: no cov
     k = 0
     x0, y0, x1, y1 = w, h, 0, 0
     for i in range(n):
-        good = 0  # (counts rather than early exits: the loops vectorise)
+        # an end sample outside: not wholly inside, whatever the others (most arcs out of view)
+        ok = True
+        for j in (0, m - 1):
+            x = np.float32(px + (ct * rc[i, j] - st * rs[i, j]))
+            y = np.float32(py + (st * rc[i, j] + ct * rs[i, j]))
+            ok &= (x >= one) & (x <= w2) & (y >= one) & (y <= h2)
+        if not ok:
+            continue
+        good = 0  # (counts rather than early exits: the loop vectorises)
+        lx, ly, hx, hy = w, h, 0, 0
         for j in range(m):
             x = np.float32(px + (ct * rc[i, j] - st * rs[i, j]))
             y = np.float32(py + (st * rc[i, j] + ct * rs[i, j]))
             mx[k, j] = x
             my[k, j] = y
             good += (x >= one) & (x <= w2) & (y >= one) & (y <= h2)
+            ix, iy = np.int32(x), np.int32(y)  # the floor where it counts (>= 1)
+            lx, hx = min(lx, ix), max(hx, ix)
+            ly, hy = min(ly, iy), max(hy, iy)
         if good < m:
             continue
         rows[k] = i
-        for j in range(m):  # >= 1: truncation is the floor
-            ix, iy = np.int32(mx[k, j]), np.int32(my[k, j])
-            x0, x1 = min(x0, ix), max(x1, ix)
-            y0, y1 = min(y0, iy), max(y1, iy)
+        x0, x1 = min(x0, lx), max(x1, hx)
+        y0, y1 = min(y0, ly), max(y1, hy)
         k += 1
     if k == 0:
         return 0

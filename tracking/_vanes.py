@@ -486,15 +486,25 @@ def _arc_samples(image: np.ndarray, px: float, py: float, theta: float, radii: n
     ``cv2.remap`` samples, read from the pixels the arcs cover only
     (converted to float32; the integer shift of the positions is exact).
     """
-    n, m = rc.shape
-    mx, my = np.empty((n, m), dtype=np.float32), np.empty((n, m), dtype=np.float32)
-    rows, box = np.empty(n, dtype=np.int64), np.empty(4, dtype=np.int64)
+    mx, my, rows, box = _map_buffers(*rc.shape)
     k = _arc_maps(px, py, theta, rc, rs, image.shape[1], image.shape[0], mx, my, rows, box)
     if k < 8:
         return None
     x0, y0, x1, y1 = box
     sub = np.ascontiguousarray(image[y0:y1 + 1, x0:x1 + 1], dtype=np.float32)
     return cv2.remap(sub, mx[:k], my[:k], cv2.INTER_LINEAR), radii[rows[:k]]
+
+
+@lru_cache(maxsize=16)
+def _map_buffers(n: int, m: int) -> tuple[np.ndarray, ...]:
+    """Scratch space of :func:`_arc_samples` for n arcs of m samples, reused by every pass.
+
+    The positions (float32 (n, m) each), kept rows (int64 (n,)) and box
+    (int64 (4,)) that :func:`tracking._vane_kernels._arc_maps` writes; what
+    a pass returns is computed from them (new arrays), never a view.
+    """
+    return (np.empty((n, m), dtype=np.float32), np.empty((n, m), dtype=np.float32),
+            np.empty(n, dtype=np.int64), np.empty(4, dtype=np.int64))
 
 
 def _arc_samples_numpy(image: np.ndarray, px: float, py: float, theta: float, radii: np.ndarray,
