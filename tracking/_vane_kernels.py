@@ -130,16 +130,12 @@ def _avoid_test(r, ar, wr, reach, avoid_px, clean_pos, clean_neg):  # pragma: no
 def _column_median(prof, cols):  # pragma: no cover - jitted
     """Median of ``prof[:, cols]`` (float32 (k, m), `cols` bool (m,)), float32, as NumPy's."""
     k, m = prof.shape
-    nc = 0
-    for j in range(m):
-        nc += cols[j]
+    idx = np.flatnonzero(cols)
+    nc = idx.shape[0]
     buf = np.empty(k * nc, dtype=np.float32)
-    p = 0
-    for i in range(k):
-        for j in range(m):
-            if cols[j]:
-                buf[p] = prof[i, j]
-                p += 1
+    for i in range(k):  # row by row through the chosen columns (no branch per value)
+        for q in range(nc):
+            buf[i * nc + q] = prof[i, idx[q]]
     return np.float32(_median(buf))
 
 
