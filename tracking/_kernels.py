@@ -669,6 +669,25 @@ def _pp_eval(bp, a, u, nu):  # pragma: no cover - jitted
 
 
 @numba.njit(cache=True)
+def _extent(x, y):  # pragma: no cover - jitted
+    """``min x, min y, max x, max y`` of points (n >= 1), in one pass."""
+    x0, y0, x1, y1 = x[0], y[0], x[0], y[0]
+    for i in range(1, x.shape[0]):
+        x0, x1 = min(x0, x[i]), max(x1, x[i])
+        y0, y1 = min(y0, y[i]), max(y1, y[i])
+    return x0, y0, x1, y1
+
+
+@numba.njit(cache=True)
+def _largest_step(x, y):  # pragma: no cover - jitted
+    """Longest distance between consecutive points, px (0 for fewer than two)."""
+    d = 0.0
+    for i in range(1, x.shape[0]):
+        d = max(d, math.hypot(x[i] - x[i - 1], y[i] - y[i - 1]))
+    return d
+
+
+@numba.njit(cache=True)
 def _chord_length(x, y):  # pragma: no cover - jitted
     """Chord length along the points, nudged by ``1e-6 i`` (twin: ``tracking._link._chord``)."""
     n = x.shape[0]

@@ -42,7 +42,7 @@ from scipy.special import ndtr
 
 from filwind import UserError
 
-from ._kernels import _band_ridges, _steger_candidates
+from ._kernels import _band_ridges, _extent, _steger_candidates
 
 __all__ = [
     "RidgePoints", "RidgeDetector", "StegerDetector", "DETECTORS",
@@ -629,7 +629,8 @@ class StegerDetector(RidgeDetector):
         wide_px = band_px if wide_px is None else max(wide_px, band_px)
         vx = np.ascontiguousarray(prior_x, dtype=float)
         vy = np.ascontiguousarray(prior_y, dtype=float)
-        lo, hi = (vx.min(), vy.min()), (vx.max(), vy.max())
+        x0, y0, x1, y1 = _extent(vx, vy)
+        lo, hi = (x0, y0), (x1, y1)
         box = _band_box(lo, hi, math.hypot(wide_px, 2.25) + 1.0, image.shape)  # the kernel's discs
         mask = mask_of(box)
         sigma = self.sigma

@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING
 import cv2
 import numpy as np
 
+from ._kernels import _largest_step
 from ._link import Centreline, link_along, link_centreline, predict_next
 from ._ridge import (_TABLE_D, _TABLE_Q, DETECTORS, RidgePoints, _edge_bias_table,
                      correct_edge_bias, noise_sigma)
@@ -280,7 +281,8 @@ class _FrameTracker:
 
         if self.narrow:
             line = along(pts, self.prior, self.band_px + 1.0)
-            if line is not None and _largest_step(line.points) <= 2.0 * self.o.link.link_px:
+            if (line is not None and _largest_step(line.points.x, line.points.y)
+                    <= 2.0 * self.o.link.link_px):
                 self.next_prior = (line, *predict_next(self.prev, line, self.prior,
                                                        extend_px=self._extend_px))
                 if self.next_prior[1] <= self.band_px - 1.2:
@@ -388,11 +390,6 @@ def _edge_correction_numpy(pts: RidgePoints, outlines: np.ndarray, contrasts: np
         ratio[near] = np.sign(d[near]) * sign * contrast / max(line_c, 1e-9)
     return correct_edge_bias(pts, edge_distance_px=best_d, edge_dir=(ex, ey), edge_ratio=ratio,
                              width_px=width_px, psf_px=psf_px)
-
-
-def _largest_step(points: RidgePoints) -> float:
-    """Longest distance between consecutive (ordered) points, px."""
-    return float(np.hypot(np.diff(points.x), np.diff(points.y)).max(initial=0.0))
 
 
 def _coarse_angle(image: np.ndarray, blade: Blade, guess: float, span: float) -> float:
