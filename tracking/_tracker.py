@@ -22,7 +22,7 @@ from ._link import Centreline, link_along, link_centreline, predict_next
 from ._ridge import (_TABLE_D, _TABLE_Q, DETECTORS, RidgePoints, _edge_bias_table,
                      correct_edge_bias, noise_sigma)
 from ._vane_kernels import _edge_correction
-from ._vanes import Blade, BladePose, _signed_distance_numpy, measure_blade
+from ._vanes import Blade, BladePose, _outline_mask, _signed_distance_numpy, measure_blade
 
 if TYPE_CHECKING:
     from ._pipeline import TrackOptions
@@ -120,21 +120,23 @@ class _FrameTracker:
                 g_out, g_in = 0.5, wide
             else:
                 g_out, g_in = wide, 0.5
-            xs, ys = zip(*blade.corners(theta, grow_px=g_out).tolist())
+            outline = blade._corner_points(theta, g_out)
+            xs, ys = zip(*outline)
             lo, hi = (min(xs), min(ys)), (max(xs), max(ys))
             if hi[0] < 0 or lo[0] > w or hi[1] < 0 or lo[1] > h:
                 continue  # wholly outside the frame: in no region
-            hole = -g_in if g_in < blade.half_width_px - 0.5 else None
-            parts.append((blade, theta, g_out, hole, lo, hi))
+            # the outlines once per frame; each region draws them (as Blade.mask would)
+            hole = (blade.corners(theta, grow_px=-g_in) if g_in < blade.half_width_px - 0.5
+                    else None)
+            parts.append((np.array(outline), hole, lo, hi))
 
         def region(box: tuple[int, int, int, int]) -> np.ndarray | None:
             x0, y0, x1, y1 = box
             mask = None
-            for blade, theta, g_out, hole, lo, hi in parts:
+            for outline, hole, lo, hi in parts:
                 if hi[0] < x0 or lo[0] > x1 or hi[1] < y0 or lo[1] > y1:
                     continue
-                m = blade.mask(theta, (y1 - y0, x1 - x0), grow_px=g_out, origin=(x0, y0),
-                               hole_px=hole)
+                m = _outline_mask(outline, hole, (y1 - y0, x1 - x0), (x0, y0))
                 mask = m if mask is None else np.bitwise_or(mask, m, out=mask)
             return mask
 

@@ -120,11 +120,15 @@ class Blade:
 
         Order: hub-leading, tip-leading, tip-trailing, hub-trailing.
         """
+        return np.array(self._corner_points(theta, grow_px))
+
+    def _corner_points(self, theta: float, grow_px: float = 0.0) -> list[tuple[float, float]]:
+        """:meth:`corners` as four ``(x, y)`` tuples, px (what the per-frame masks need)."""
         c, s = math.cos(theta), math.sin(theta)
         px, py = self.pivot_x_px, self.pivot_y_px
         # the outline at theta = 0, pivot at 0, rotated (four points: Python floats are quickest)
-        return np.array([(px + c * x - s * y, py + s * x + c * y)
-                         for x, y in _local_outline(self, float(grow_px))])
+        return [(px + c * x - s * y, py + s * x + c * y)
+                for x, y in _local_outline(self, float(grow_px))]
 
     def signed_distance(self, theta: float, x: np.ndarray, y: np.ndarray
                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -153,14 +157,8 @@ class Blade:
         `hole_px`, the pixels of the blade grown by `hole_px` are left out
         (drawn over with 0: a band along the outline).
         """
-        m = np.zeros(shape, dtype=np.uint8)
-        for grow, value in ((grow_px, 1), (hole_px, 0)):
-            if grow is None:
-                continue
-            poly = self.corners(theta, grow_px=grow) - np.asarray(origin, float)
-            cv2.fillConvexPoly(m, np.round(poly * 16).astype(np.int32), value,
-                               lineType=cv2.LINE_8, shift=4)
-        return m.view(bool)
+        hole = None if hole_px is None else self.corners(theta, grow_px=hole_px)
+        return _outline_mask(self.corners(theta, grow_px=grow_px), hole, shape, origin)
 
     def visible(self, theta: float, shape: tuple[int, int], *, min_fraction: float = 0.3) -> bool:
         """Whether at least `min_fraction` of the blade axis lies in the image.
@@ -174,6 +172,23 @@ class Blade:
         n = _axis_in_view(self.pivot_x_px, self.pivot_y_px, math.cos(theta), math.sin(theta), r,
                           shape[1], shape[0])
         return n / r.size >= min_fraction
+
+
+def _outline_mask(outline: np.ndarray, hole: np.ndarray | None, shape: tuple[int, int],
+                  origin: tuple[int, int]) -> np.ndarray:
+    """Boolean image of the convex `outline` (4, 2) less the convex `hole` (4, 2) or None, px.
+
+    The image has `shape` (rows, columns) and its pixel (0, 0) is the frame
+    pixel ``origin = (x0, y0)``; pixels are drawn at 1/16 px precision
+    (``cv2.fillConvexPoly``, 8-connected), the hole drawn over with 0.
+    """
+    m = np.zeros(shape, dtype=np.uint8)
+    o = np.asarray(origin, float)
+    for poly, value in ((outline, 1), (hole, 0)):
+        if poly is not None:
+            cv2.fillConvexPoly(m, np.round((poly - o) * 16).astype(np.int32), value,
+                               lineType=cv2.LINE_8, shift=4)
+    return m.view(bool)
 
 
 @lru_cache(maxsize=256)
