@@ -349,7 +349,7 @@ class _FrameTracker:
 
     def _correct(self, pts: RidgePoints, active: list) -> RidgePoints:
         """The points with the pull of the nearest blade edge removed (one compiled call)."""
-        outlines = np.array([blade.corners(pose.theta_rad) for blade, pose in active])
+        outlines = np.array([blade._corner_points(pose.theta_rad) for blade, pose in active])
         contrasts = np.array([pose.contrast for _, pose in active])
         width, psf = float(self.o.filament_width_px), float(self.o.psf_px)
         x, y = np.empty(len(pts)), np.empty(len(pts))

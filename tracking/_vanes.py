@@ -124,11 +124,16 @@ class Blade:
 
     def _corner_points(self, theta: float, grow_px: float = 0.0) -> list[tuple[float, float]]:
         """:meth:`corners` as four ``(x, y)`` tuples, px (what the per-frame masks need)."""
+        grow = float(grow_px)
+        # the outline at theta = 0, pivot at 0 (kept on the instance, not a field: looking it up
+        # in _local_outline's cache would hash all ten fields), rotated (four points: Python
+        # floats are quickest)
+        local = self.__dict__.setdefault("_outlines", {}).get(grow)
+        if local is None:
+            local = self.__dict__["_outlines"][grow] = _local_outline(self, grow)
         c, s = math.cos(theta), math.sin(theta)
         px, py = self.pivot_x_px, self.pivot_y_px
-        # the outline at theta = 0, pivot at 0, rotated (four points: Python floats are quickest)
-        return [(px + c * x - s * y, py + s * x + c * y)
-                for x, y in _local_outline(self, float(grow_px))]
+        return [(px + c * x - s * y, py + s * x + c * y) for x, y in local]
 
     def signed_distance(self, theta: float, x: np.ndarray, y: np.ndarray
                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
