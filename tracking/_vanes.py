@@ -173,10 +173,16 @@ class Blade:
         """
         if min_fraction <= 0:
             return True
+        c, s = math.cos(theta), math.sin(theta)
+        px, py, w, h = self.pivot_x_px, self.pivot_y_px, shape[1], shape[0]
+        # a sample's x = px + r c and y are monotone in r: with both ends of the axis beyond
+        # one side of the frame none of it is in view (most blades of a frame, at no call)
+        xa, xb = px + self.hub_px * c, px + self.tip_px * c
+        ya, yb = py + self.hub_px * s, py + self.tip_px * s
+        if max(xa, xb) < 0 or min(xa, xb) > w - 1 or max(ya, yb) < 0 or min(ya, yb) > h - 1:
+            return False
         r = _axis_samples(self.hub_px, self.tip_px)
-        n = _axis_in_view(self.pivot_x_px, self.pivot_y_px, math.cos(theta), math.sin(theta), r,
-                          shape[1], shape[0])
-        return n / r.size >= min_fraction
+        return _axis_in_view(px, py, c, s, r, w, h) / r.size >= min_fraction
 
 
 def _outline_mask(outline: np.ndarray, hole: np.ndarray | None, shape: tuple[int, int],

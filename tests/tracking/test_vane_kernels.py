@@ -203,6 +203,23 @@ def test_axis_in_view_matches_numpy_twin():
     assert _axis_in_view(*args) == _axis_in_view_numpy(*args) == 2
 
 
+def test_blade_visible_is_the_counted_fraction_of_its_axis():
+    """Blade.visible (which skips the count when both axis ends lie beyond one frame side)
+    equals the fraction of the 32 axis samples the NumPy twin counts in view, >= 0.3."""
+    rng = np.random.default_rng(71)
+    r = np.linspace(BLADE.hub_px, BLADE.tip_px, 32)
+    thetas = np.concatenate([rng.uniform(-math.pi, math.pi, 400), [math.nan]])
+    seen = []
+    for blade in (BLADE, replace(BLADE, pivot_x_px=128.0, pivot_y_px=300.0),
+                  replace(BLADE, pivot_x_px=-50.0, pivot_y_px=128.0)):  # pivots in and out of view
+        for theta in thetas:
+            n = _axis_in_view_numpy(blade.pivot_x_px, blade.pivot_y_px, math.cos(theta),
+                                    math.sin(theta), r, 256, 256)
+            seen.append(blade.visible(theta, (256, 256)))
+            assert seen[-1] == (n / 32 >= 0.3)
+    assert 0.2 < np.mean(seen) < 0.8  # both outcomes, often
+
+
 @pytest.mark.parametrize("polarity", ["bright", "dark"])
 def test_edge_correction_matches_numpy_twin(polarity):
     """Line points next to two blades (one brighter, one darker): the twin's shifts to 1e-9 px."""
