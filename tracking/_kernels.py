@@ -1136,7 +1136,7 @@ def _padded_row(src, y, a, b, rad, buf):  # pragma: no cover - jitted
 
 
 @numba.njit(cache=True)
-def _row_pass(src, lo, hi, k, out, buf):  # pragma: no cover - jitted
+def _row_pass(src, lo, hi, k, out, buf, k_odd, out_odd):  # pragma: no cover - jitted
     """Horizontal correlation of the rows' intervals with the symmetric kernel `k` (reflected border).
 
     `src` (h, w) float32, valid on the intervals grown by R columns; `lo, hi`
@@ -1144,9 +1144,12 @@ def _row_pass(src, lo, hi, k, out, buf):  # pragma: no cover - jitted
     k[2R - t]``; `out` (h, w) float32, written on the intervals only; `buf`
     float32 scratch of at least ``w + 2R``. Mirrored taps are added first
     (``k[t] (s[x + t] + s[x + 2R - t])``): the float32 sums differ from a
-    tap-by-tap correlation by rounding only.
+    tap-by-tap correlation by rounding only. With a non-empty odd kernel
+    `k_odd` (``k_odd[2R - t] == -k_odd[t]``) its correlation goes into
+    `out_odd` in the same sweep (else `out_odd` is not touched).
     """
     rad = k.shape[0] // 2
+    odd = k_odd.shape[0] > 0
     for y in range(src.shape[0]):
         a, b = lo[y], hi[y]
         if a > b:
@@ -1154,36 +1157,22 @@ def _row_pass(src, lo, hi, k, out, buf):  # pragma: no cover - jitted
         n = b - a + 1
         row = _padded_row(src, y, a, b, rad, buf)
         o, c = out[y, a:b + 1], row[rad:rad + n]
+        o1 = out_odd[y, a:b + 1] if odd else o
         kc = k[rad]
         for x in range(n):
             o[x] = kc * c[x]
+        if odd:
+            o1[:] = 0.0
         for t in range(rad):  # views: plain indices, so the loops vectorise
             kt, p, q = k[t], row[t:t + n], row[2 * rad - t:2 * rad - t + n]
-            for x in range(n):
-                o[x] += kt * (p[x] + q[x])
-
-
-@numba.njit(cache=True)
-def _row_pass_12(src, lo, hi, k1, k2, out1, out2, buf):  # pragma: no cover - jitted
-    """:func:`_row_pass` of the odd kernel `k1` (``k1[2R - t] == -k1[t]``) and even `k2` at once."""
-    rad = k1.shape[0] // 2
-    for y in range(src.shape[0]):
-        a, b = lo[y], hi[y]
-        if a > b:
-            continue
-        n = b - a + 1
-        row = _padded_row(src, y, a, b, rad, buf)
-        o1, o2, c = out1[y, a:b + 1], out2[y, a:b + 1], row[rad:rad + n]
-        kc = k2[rad]
-        for x in range(n):
-            o1[x] = 0.0
-            o2[x] = kc * c[x]
-        for t in range(rad):
-            ka, kb = k1[t], k2[t]
-            p, q = row[t:t + n], row[2 * rad - t:2 * rad - t + n]
-            for x in range(n):
-                o1[x] += ka * (p[x] - q[x])
-                o2[x] += kb * (p[x] + q[x])
+            if odd:
+                ka = k_odd[t]
+                for x in range(n):
+                    o1[x] += ka * (p[x] - q[x])
+                    o[x] += kt * (p[x] + q[x])
+            else:
+                for x in range(n):
+                    o[x] += kt * (p[x] + q[x])
 
 
 @numba.njit(cache=True)
@@ -1366,8 +1355,8 @@ def _band_ridges(img, flip, vx, vy, band_px, wide_px, reach, k0, k1, k2, sign, t
                          h, w)
     buf = np.empty(w + 2 * rad + 2, dtype=np.float32)
     _copy_spans(img, flip, lo[3], hi[3], rad, imf)
-    _row_pass(imf, lo[3], hi[3], k0, h0, buf)
-    _row_pass_12(imf, lo[1], hi[1], k1, k2, h1, h2, buf)
+    _row_pass(imf, lo[3], hi[3], k0, h0, buf, k0[:0], h0)
+    _row_pass(imf, lo[1], hi[1], k2, h2, buf, k1, h1)
     for y in range(h):
         if lo[2, y] <= hi[2, y]:
             _col_row(h0, k0, y, lo[2, y], hi[2, y], buf)
