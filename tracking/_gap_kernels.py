@@ -391,6 +391,26 @@ def _paths(x, y, paths):  # pragma: no cover - jitted
 
 
 @numba.njit(cache=True)
+def _ends_bound(poly, planes, x, y, n, nb, lb, wk):  # pragma: no cover - jitted
+    """Lower bounds at the block ends, and an upper bound of the smallest distance.
+
+    Fills ``lb[j]`` (:func:`_lower`) for the ends ``j = min(b * _STRIDE, n - 1)``,
+    ``b = 0 .. nb``, of the points ``(x, y)``; returns the exact signed
+    distance to `poly` of the end with the smallest bound, plus `_SLACK`
+    (`wk`: work space, as :func:`_pick`'s).
+    """
+    top = 0
+    for b in range(nb + 1):
+        j = min(b * _STRIDE, n - 1)
+        lb[j] = _lower(planes, x[j], y[j])
+        if lb[j] < lb[top]:
+            top = j
+    wk[0, 0], wk[1, 0] = x[top], y[top]
+    _polygon_signed_distance(poly, wk[0, :1], wk[1, :1], wk[2, :1], wk[3, :1], wk[4, :1])
+    return wk[2, 0] + _SLACK
+
+
+@numba.njit(cache=True)
 def _first_min(poly, planes, x, y, paths, res, wk, lb):  # pragma: no cover - jitted
     """Index of the first smallest signed distance of the points ``(x, y)`` to `poly`.
 
@@ -408,15 +428,7 @@ def _first_min(poly, planes, x, y, paths, res, wk, lb):  # pragma: no cover - ji
         for j in range(n):
             lb[j] = _lower(planes, x[j], y[j])
         return _pick(poly, x, y, lb, n, res, wk)
-    top = 0
-    for b in range(nb + 1):
-        j = min(b * _STRIDE, n - 1)
-        lb[j] = _lower(planes, x[j], y[j])
-        if lb[j] < lb[top]:
-            top = j
-    wk[0, 0], wk[1, 0] = x[top], y[top]
-    _polygon_signed_distance(poly, wk[0, :1], wk[1, :1], wk[2, :1], wk[3, :1], wk[4, :1])
-    bound = wk[2, 0] + _SLACK
+    bound = _ends_bound(poly, planes, x, y, n, nb, lb, wk)
     for b in range(nb):
         p0, p1 = b * _STRIDE, min((b + 1) * _STRIDE, n - 1)
         skip = 0.5 * (lb[p0] + lb[p1] - paths[b]) > bound
@@ -461,19 +473,12 @@ def _fine_min(s, cxy, k, poly, planes, res, wk, lb, fx, fy):  # pragma: no cover
     for i in range(i0, min(i1 + 1, n - 1)):
         speed = max(speed, _speed(cxy, i, s[i + 1] - s[i] + 1e-9))
     nb = (m - 1) // _STRIDE + 1  # blocks j*S .. (j+1)*S (the last one shorter)
-    top = 0
     for blk in range(nb + 1):
         j = min(blk * _STRIDE, m - 1)
         u = _grid(start, delta, j)
         i = _piece(s, u)
         fx[j], fy[j] = _value(cxy[0], i, u - s[i]), _value(cxy[1], i, u - s[i])
-        lb[j] = _lower(planes, fx[j], fy[j])
-        if lb[j] < lb[top]:
-            top = j
-    # an upper bound of the smallest distance: the exact one at the best of those points
-    wk[0, 0], wk[1, 0] = fx[top], fy[top]
-    _polygon_signed_distance(poly, wk[0, :1], wk[1, :1], wk[2, :1], wk[3, :1], wk[4, :1])
-    bound = wk[2, 0] + _SLACK
+    bound = _ends_bound(poly, planes, fx, fy, m, nb, lb, wk)
     for blk in range(nb):
         p0, p1 = blk * _STRIDE, min((blk + 1) * _STRIDE, m - 1)
         span = speed * (_grid(start, delta, p1) - _grid(start, delta, p0))
