@@ -414,6 +414,20 @@ def _pixel_step(yc: np.ndarray, edge: float, psf: float) -> np.ndarray:
     return sp * (psi((yc + 0.5 - edge) / sp) - psi((yc - 0.5 - edge) / sp))
 
 
+def _edge_profiles(yc: np.ndarray, centres: np.ndarray, q: np.ndarray, *, width_px: float,
+                   gap_px: float, psf_px: float) -> np.ndarray:
+    """The edge model's profiles at rows `yc`, shape (len(yc), len(centres)).
+
+    Column ``b``: a bar of width `width_px` and contrast 1000 centred at
+    ``centres[b]`` and a step of ``q[b] * 1000`` at ``width/2 + gap_px``
+    beyond it, both blurred by a Gaussian PSF before pixel integration
+    (:func:`_pixel_step`).
+    """
+    y, h = yc[:, None], 0.5 * width_px
+    return 1000.0 * (_pixel_step(y, centres - h, psf_px) - _pixel_step(y, centres + h, psf_px)
+                     + q * _pixel_step(y, centres + h + gap_px, psf_px))
+
+
 _TABLE_D = np.arange(0.0, 10.01, 0.5)
 _TABLE_Q = np.linspace(-1.5, 1.5, 13)
 _PHASES = np.arange(4) / 4.0
@@ -427,25 +441,36 @@ def _edge_bias_table(sigma: float, width_px: float, psf_px: float) -> np.ndarray
     of width `width_px` (contrast 1000) and a step of ``q * 1000`` at
     ``width/2 + D`` from its centre (so ``D`` is the clear gap between the
     filament surface and the edge), both blurred by a Gaussian PSF *before*
-    pixel integration, averaged over four sub-pixel phases.
+    pixel integration, averaged over four sub-pixel phases. The profiles of
+    one ``D`` are detected in one image, side by side in blocks of equal
+    columns; the points of a block's middle column, which the filters see
+    as one profile, are those of that profile alone, and only the rows
+    within 2 px of the bar's centre are searched (the mask): the same
+    points there as one whole image per profile (tested).
     """
     rows = 2 * int(math.ceil(10.0 + 6.0 * sigma)) + 16
+    reach = int(math.ceil(4.0 * sigma)) + 1  # beyond the kernels' radius (integrated_kernels)
+    cols = 2 * reach + 1
     yc = np.arange(rows, dtype=float)
+    centres = rows / 2.0 - 8.0 + np.tile(_PHASES, _TABLE_Q.size)  # block b: q[b // 4], phase b % 4
+    qs = np.repeat(_TABLE_Q, _PHASES.size)
+    middle = np.arange(centres.size) * cols + reach
+    mask = np.ones((rows, centres.size * cols), dtype=bool)
+    for b, c in enumerate(centres):
+        mask[int(math.floor(c)) - 2:int(math.ceil(c)) + 3, middle[b]] = False
     out = np.zeros((_TABLE_D.size, _TABLE_Q.size))
-    h = 0.5 * width_px
     for i, gap in enumerate(_TABLE_D):
-        for j, q in enumerate(_TABLE_Q):
-            shifts = []
-            for ph in _PHASES:
-                c = rows / 2.0 - 8.0 + ph
-                prof = 1000.0 * (_pixel_step(yc, c - h, psf_px) - _pixel_step(yc, c + h, psf_px)
-                                 + q * _pixel_step(yc, c + h + gap, psf_px))
-                img = np.repeat(prof[:, None], 4 * int(math.ceil(4 * sigma)) + 3, axis=1)
-                pts, _ = _points(img, sigma=sigma, polarity="bright", threshold=1e-6,
-                                 known_noise=0.0, psf_px=psf_px, width_px=width_px, mask=None)
-                near = np.abs(pts.y - c) < 1.0
-                shifts.append(float(np.median(pts.y[near] - c)) if near.any() else 0.0)
-            out[i, j] = np.mean(shifts)
+        prof = _edge_profiles(yc, centres, qs, width_px=width_px, gap_px=gap, psf_px=psf_px)
+        pts, _ = _points(np.repeat(prof, cols, axis=1), sigma=sigma, polarity="bright",
+                         threshold=1e-6, known_noise=0.0, psf_px=psf_px, width_px=width_px,
+                         mask=mask)
+        block = np.rint(pts.x - reach).astype(int) // cols
+        shifts = np.zeros(centres.size)
+        for b in range(centres.size):
+            sel = (block == b) & (np.abs(pts.y - centres[b]) < 1.0)
+            if sel.any():
+                shifts[b] = np.median(pts.y[sel] - centres[b])
+        out[i] = shifts.reshape(_TABLE_Q.size, _PHASES.size).mean(axis=1)
     return out
 
 

@@ -177,6 +177,37 @@ def test_vane_edge_bias_is_corrected():
     assert edge_bias(np.array([3.0]), width_px=3.0, edge_ratio=-0.5, sigma=SIGMA)[0] < -0.05
 
 
+def test_edge_bias_table_is_the_detector_on_one_image_per_profile():
+    """`_edge_bias_table` (profiles side by side, a masked image per gap) against its definition.
+
+    The reference detects each profile alone, in an image of its own
+    (constant columns, reflected border: every column alike), and takes the
+    median shift of the points within 1 px of the bar's centre, averaged over
+    the four phases. Same table entries to 1e-9 px, at gaps and edge ratios
+    across the table (shifts from -0.65 to +0.6 px, and an entry where the
+    bar has no point left near its centre, 0 in both).
+    """
+    from tracking._ridge import (_PHASES, _TABLE_D, _TABLE_Q, _edge_bias_table, _edge_profiles,
+                                 _points)
+
+    sigma, width, psf = 1.3, 3.0, 0.6
+    table = _edge_bias_table(sigma, width, psf)
+    rows = 2 * int(np.ceil(10.0 + 6.0 * sigma)) + 16
+    yc = np.arange(rows, dtype=float)
+    for i, j in ((0, 0), (1, 9), (2, 12), (3, 11), (4, 3), (6, 9), (20, 6)):
+        shifts = []
+        for ph in _PHASES:
+            c = rows / 2.0 - 8.0 + ph
+            prof = _edge_profiles(yc, np.array([c]), np.array([_TABLE_Q[j]]), width_px=width,
+                                  gap_px=_TABLE_D[i], psf_px=psf)
+            pts, _ = _points(np.repeat(prof, 27, axis=1), sigma=sigma, polarity="bright",
+                             threshold=1e-6, known_noise=0.0, psf_px=psf, width_px=width,
+                             mask=None)
+            near = np.abs(pts.y - c) < 1.0
+            shifts.append(float(np.median(pts.y[near] - c)) if near.any() else 0.0)
+        assert table[i, j] == pytest.approx(np.mean(shifts), abs=1e-9)
+
+
 def test_width_estimate_with_known_psf():
     _, _, _, pts = _errors(sine_curve(), renderer(snr=10), (3,), psf_px=0.7)
     assert np.median(pts.width) == pytest.approx(3.0, abs=0.25)
