@@ -405,7 +405,7 @@ def _measure_blade(steps: _PassSteps, image: np.ndarray, blade: Blade, theta_gue
                    refine: bool) -> BladePose:
     """:func:`measure_blade` with its passes computed by `steps` (the tests compare both sets)."""
     if not blade.visible(theta_guess, image.shape):
-        return BladePose(math.nan, math.nan, math.nan, 0, "not_visible")
+        return _POSE_NOT_VISIBLE
     h = blade.half_width_px
     reach = h + search_px + 4.0
     grid = _arc_grid(blade.hub_px, blade.tip_px - blade.tip_bevel_px, h, reach, arc_step_px)
@@ -416,13 +416,13 @@ def _measure_blade(steps: _PassSteps, image: np.ndarray, blade: Blade, theta_gue
         dy = np.asarray(avoid[1], dtype=float) - blade.pivot_y_px
         ar, aphi = np.hypot(dx, dy), np.arctan2(dy, dx)
     theta = theta_guess
-    pose = BladePose(math.nan, math.nan, math.nan, 0, "lost")
+    pose = _POSE_LOST
     out = np.empty(4)
     for _ in range(2 if refine else 1):
         code = _blade_pass(steps, image, blade, theta, grid, ar, aphi, search_px=search_px,
                            reach=reach, avoid_px=avoid_px, arc_step_px=arc_step_px, out=out)
         if code == PASS_NOT_VISIBLE:
-            return BladePose(math.nan, math.nan, math.nan, 0, "not_visible")
+            return _POSE_NOT_VISIBLE
         if code == PASS_FLAT:  # no contrast: the previous pass stands
             return pose
         if code == PASS_LOST:
@@ -434,6 +434,9 @@ def _measure_blade(steps: _PassSteps, image: np.ndarray, blade: Blade, theta_gue
 
 _NO_POINTS = np.zeros(0)
 _NO_POINTS.flags.writeable = False
+#: the poses without a measurement (frozen: shared rather than built per call)
+_POSE_NOT_VISIBLE = BladePose(math.nan, math.nan, math.nan, 0, "not_visible")
+_POSE_LOST = BladePose(math.nan, math.nan, math.nan, 0, "lost")
 
 
 def _blade_pass(steps: _PassSteps, image: np.ndarray, blade: Blade, theta: float,
