@@ -339,6 +339,8 @@ def _throughput(tmp: Path, n_frames: int, workers: int) -> list[dict]:
                      "detect_ms_per_frame": 1e3 * res.detect_s / n,
                      "vanes_ms_per_frame": 1e3 * res.vanes_s / n,
                      "cpu_ms_per_frame": 1e3 * cpu / n,
+                     # serial main-process time before the chunks and after them
+                     "start_s": res.counters["start_s"], "tail_s": res.counters["tail_s"],
                      "load_1min_before": load0, "load_1min_after": os.getloadavg()[0],
                      "n_ok": res.n_ok, "status": res.status,
                      "peak_rss_main_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
