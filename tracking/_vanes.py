@@ -37,6 +37,7 @@ from zero).
 from __future__ import annotations
 
 import math
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
@@ -515,7 +516,7 @@ def _arc_samples(image: np.ndarray, px: float, py: float, theta: float, radii: n
     ``cv2.remap`` samples, read from the pixels the arcs cover only
     (converted to float32; the integer shift of the positions is exact).
     """
-    mx, my, rows, box = _map_buffers(*rc.shape)
+    mx, my, rows, box = _map_buffers(*rc.shape, threading.get_ident())
     k = _arc_maps(px, py, theta, rc, rs, image.shape[1], image.shape[0], mx, my, rows, box)
     if k < 8:
         return None
@@ -525,12 +526,14 @@ def _arc_samples(image: np.ndarray, px: float, py: float, theta: float, radii: n
 
 
 @lru_cache(maxsize=16)
-def _map_buffers(n: int, m: int) -> tuple[np.ndarray, ...]:
+def _map_buffers(n: int, m: int, thread: int) -> tuple[np.ndarray, ...]:
     """Scratch space of :func:`_arc_samples` for n arcs of m samples, reused by every pass.
 
     The positions (float32 (n, m) each), kept rows (int64 (n,)) and box
     (int64 (4,)) that :func:`tracking._vane_kernels._arc_maps` writes; what
-    a pass returns is computed from them (new arrays), never a view.
+    a pass returns is computed from them (new arrays), never a view. One set
+    per `thread` (``threading.get_ident()``), so that threads measuring
+    blades at once do not share it.
     """
     return (np.empty((n, m), dtype=np.float32), np.empty((n, m), dtype=np.float32),
             np.empty(n, dtype=np.int64), np.empty(4, dtype=np.int64))

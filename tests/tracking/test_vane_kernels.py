@@ -1,6 +1,7 @@
 """Compiled blade-measurement kernels (tracking._vane_kernels) against their NumPy twins."""
 
 import math
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import replace
 
 import numpy as np
@@ -169,6 +170,25 @@ def test_measure_blade_matches_the_numpy_passes(refine):
             assert got.theta_err_rad == pytest.approx(ref.theta_err_rad, rel=1e-3)
             assert got.theta_rad == pytest.approx(theta, abs=math.radians(0.1))
     assert _measure_blade(_COMPILED, img, BLADE, math.radians(90), **opts).status == "not_visible"
+
+
+def test_measure_blade_from_threads_equals_one_thread():
+    """Threads measuring at once (cv2.remap runs without the GIL) keep their own scratch maps."""
+    rng = np.random.default_rng(73)
+    jobs = []
+    for _ in range(6):
+        theta = -math.radians(rng.uniform(40, 70))
+        img, avoid = _frame(rng, theta, bit_depth=8, line_y=rng.uniform(90, 150))
+        jobs.append((img, theta + math.radians(rng.uniform(-1.0, 1.0)), avoid))
+
+    def run(job):
+        img, guess, avoid = job
+        return measure_blade(img, BLADE, guess, arc_step_px=1.0, avoid=avoid, avoid_px=7.0)
+
+    ref = [run(job) for job in jobs]
+    with ThreadPoolExecutor(4) as pool:
+        for _ in range(5):
+            assert list(pool.map(run, jobs * 4)) == ref * 4
 
 
 @pytest.mark.parametrize("dtype", [np.float32, np.float64])
