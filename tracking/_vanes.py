@@ -995,7 +995,7 @@ def contact_events(vane: int, t_s: np.ndarray, gap_px: np.ndarray, gap_err_px: n
         sl = np.asarray(slide_px, float)[ok]
         se = (np.asarray(slide_err_px, float)[ok] if slide_err_px is not None
               else np.full(sl.size, np.nan))
-        se = np.where(np.isfinite(se) & (se > 0), se, np.nanmedian(ge))
+        se = np.where(np.isfinite(se) & (se > 0), se, np.median(ge) if ge.size else 1.0)
     contact = contact_state(g, band_px=band_px)
     events = []
     side = max(2, n_fit // 2)
