@@ -873,18 +873,32 @@ def _nearest_vertices(px, py, x, y):  # pragma: no cover - jitted
 
 @numba.njit(cache=True)
 def _median9(v, i, n):  # pragma: no cover - jitted
-    """Median of ``v[clip(i - 4 .. i + 4, 0, n - 1)]`` (edge-padded window of 9)."""
-    w = np.empty(9)
-    for o in range(9):
-        w[o] = v[min(max(i - 4 + o, 0), n - 1)]
-    for a in range(1, 9):  # insertion sort
-        t = w[a]
-        b = a - 1
-        while b >= 0 and w[b] > t:
-            w[b + 1] = w[b]
-            b -= 1
-        w[b + 1] = t
-    return w[4]
+    """Median of ``v[clip(i - 4 .. i + 4, 0, n - 1)]`` (edge-padded window of 9).
+
+    Paeth's 19-exchange median network on locals (no array per call).
+    """
+    p0, p1, p2 = v[max(i - 4, 0)], v[max(i - 3, 0)], v[max(i - 2, 0)]
+    p3, p4, p5 = v[max(i - 1, 0)], v[i], v[min(i + 1, n - 1)]
+    p6, p7, p8 = v[min(i + 2, n - 1)], v[min(i + 3, n - 1)], v[min(i + 4, n - 1)]
+    p1, p2 = min(p1, p2), max(p1, p2)
+    p4, p5 = min(p4, p5), max(p4, p5)
+    p7, p8 = min(p7, p8), max(p7, p8)
+    p0, p1 = min(p0, p1), max(p0, p1)
+    p3, p4 = min(p3, p4), max(p3, p4)
+    p6, p7 = min(p6, p7), max(p6, p7)
+    p1, p2 = min(p1, p2), max(p1, p2)
+    p4, p5 = min(p4, p5), max(p4, p5)
+    p7, p8 = min(p7, p8), max(p7, p8)
+    p3 = max(p0, p3)
+    p5 = min(p5, p8)
+    p4, p7 = min(p4, p7), max(p4, p7)
+    p6 = max(p3, p6)
+    p4 = max(p1, p4)
+    p2 = min(p2, p5)
+    p4 = min(p4, p7)
+    p4, p2 = min(p4, p2), max(p4, p2)
+    p4 = max(p6, p4)
+    return min(p4, p2)
 
 
 @numba.njit(cache=True)
