@@ -173,3 +173,20 @@ def test_projection_on_a_polyline_matches_numpy_twin():
     seg = np.hypot(np.diff(px), np.diff(py))
     np.testing.assert_allclose(u, np.cumsum(seg)[9:11] + 0.5 * seg[10:12], atol=1e-9)
     np.testing.assert_allclose(np.hypot(tx, ty), 1.0)
+
+
+def test_running_median_of_nine_is_the_median_of_the_padded_window():
+    """`_median9` (a median network) against `numpy.median` of the edge-padded window.
+
+    Random lengths 1-40, normal values and small integers (many ties), every
+    position: the same value exactly.
+    """
+    from tracking._kernels import _median9
+
+    rng = np.random.default_rng(47)
+    for trial in range(600):
+        n = int(rng.integers(1, 41))
+        v = rng.normal(size=n) if trial % 2 else rng.integers(0, 4, size=n).astype(float)
+        padded = np.pad(v, 4, mode="edge")
+        for i in range(n):
+            assert _median9(v, i, n) == np.median(padded[i:i + 9])
