@@ -399,12 +399,15 @@ def _project_on_polyline(px, py, arc, x, y, k, out):  # pragma: no cover - jitte
         unit tangent x and y of the segment used.
     """
     m = px.shape[0]
+    seg = np.empty(m - 1)  # segment lengths, once per polyline rather than twice per point
+    for j in range(m - 1):
+        seg[j] = max(math.hypot(px[j + 1] - px[j], py[j + 1] - py[j]), 1e-12)
     for i in range(x.shape[0]):
         best = np.inf
         for j in (k[i] - 1, k[i]):
             j = min(max(j, 0), m - 2)
             ex, ey = px[j + 1] - px[j], py[j + 1] - py[j]
-            ln = max(math.hypot(ex, ey), 1e-12)
+            ln = seg[j]
             t = ((x[i] - px[j]) * ex + (y[i] - py[j]) * ey) / (ln * ln)
             t = min(max(t, 0.0), 1.0)
             dist = math.hypot(x[i] - px[j] - t * ex, y[i] - py[j] - t * ey)
