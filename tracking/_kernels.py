@@ -1082,14 +1082,16 @@ def _band_spans(vx, vy, step, radius, grow, h, w):  # pragma: no cover - jitted
                 half = math.sqrt(max(r2 - (y - cy) * (y - cy), 0.0))
                 lo0[y] = min(lo0[y], int(math.ceil(cx - half)))
                 hi0[y] = max(hi0[y], int(math.floor(cx + half)))
+    ya, yb = h, -1  # the rows band 0 reaches: the growth works on those alone
     for y in range(h):
         if lo0[y] <= hi0[y]:
             lo[0, y], hi[0, y] = max(lo0[y], 0), min(hi0[y], w - 1)
+            ya, yb = min(ya, y), y
     for q in range(1, nb):
         g = grow[q - 1]
-        wlo, whi = _window_extremes(lo0, hi0, g, big + w, -big)
-        for y in range(-g, h + g):  # grown row y from band-0 rows y-g..y+g
-            a, b = wlo[y + g], whi[y + g]
+        wlo, whi = _window_extremes(lo0[ya:yb + 1], hi0[ya:yb + 1], g, big + w, -big)
+        for y in range(ya - g, yb + g + 1):  # grown row y from band-0 rows y-g..y+g
+            a, b = wlo[y - ya + g], whi[y - ya + g]
             if a > b:
                 continue
             yy = _reflect(y, h)
