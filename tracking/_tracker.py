@@ -22,7 +22,8 @@ from ._link import Centreline, link_along, link_centreline, predict_next
 from ._ridge import (_TABLE_D, _TABLE_Q, DETECTORS, RidgePoints, _edge_bias_table,
                      correct_edge_bias, noise_sigma)
 from ._vane_kernels import _edge_correction
-from ._vanes import Blade, BladePose, _outline_mask, _signed_distance_numpy, measure_blade
+from ._vanes import (_POSE_NOT_VISIBLE, Blade, _outline_mask,
+                     _signed_distance_numpy, measure_blade)
 
 if TYPE_CHECKING:
     from ._pipeline import TrackOptions
@@ -31,8 +32,6 @@ if TYPE_CHECKING:
 #: per chunk of the default 1000 frames: a followed curve that spans the view at
 #: 0.9 of its searched length is what a whole search would find, see _search_whole)
 REFRESH_FRAMES = 1000
-#: the pose of a blade whose guess is out of view (as measure_blade gives it)
-_NOT_VISIBLE = BladePose(math.nan, math.nan, math.nan, 0, "not_visible")
 #: half width of the band searched about the predicted curve: a filament
 #: pixel lies within 0.8 px of the curve, plus 1.2 px of slack, plus
 #: NARROW_GROWTH times the last frame's prediction error (px)
@@ -151,7 +150,7 @@ class _FrameTracker:
         tic = time.perf_counter()
         poses = []
         for blade, theta_g, _, seen in guesses:
-            pose = _NOT_VISIBLE if not seen else measure_blade(
+            pose = _POSE_NOT_VISIBLE if not seen else measure_blade(
                 image, blade, theta_g, avoid=(pts.x[::3], pts.y[::3]),
                 avoid_px=0.5 * self.o.filament_width_px + 3.0 * self.sigma,
                 arc_step_px=self.o.arc_step_px, refine=len(self.prev_theta[blade.vane]) < 2)
