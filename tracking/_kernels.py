@@ -1389,7 +1389,7 @@ def _band_ridges(img, flip, vx, vy, band_px, wide_px, reach, k0, k1, k2, sign, t
     half = np.float32(0.5)
     neg_thr = np.float32(-thr)
     use_mask = mask.shape[0] > 0
-    d = np.empty((5, w), np.float32)  # rx, ry, rxx, rxy, ryy of a row
+    d = np.empty((6, w), np.float32)  # rx, ry, rxx, rxy, ryy and lambda of a row
     fscale = (fidx.shape[0] - 1) / (ftab[ftab.shape[0] - 1] - ftab[0])
     cap = 1024
     raw = np.empty((9, cap))  # iy, ix, nx, ny, lam, z, contrast, px, py
@@ -1399,12 +1399,17 @@ def _band_ridges(img, flip, vx, vy, band_px, wide_px, reach, k0, k1, k2, sign, t
         if xa > xb:
             continue
         _derivs_row(h0, h1, h2, k0, k1, k2, i, xa, xb, d)
-        for x in range(xa, xb + 1):
-            a, b, c = sg * d[2, x - xa], sg * d[3, x - xa], sg * d[4, x - xa]
+        lams = d[5]
+        for x in range(xb - xa + 1):  # the eigenvalue of the whole row first: it vectorises
+            a, b, c = sg * d[2, x], sg * d[3, x], sg * d[4, x]
             hd = half * (a - c)
-            lam = half * (a + c) - np.float32(math.sqrt(hd * hd + b * b))
+            lams[x] = half * (a + c) - np.float32(math.sqrt(hd * hd + b * b))
+        for x in range(xa, xb + 1):
+            lam = lams[x - xa]
             if not lam < neg_thr:
                 continue
+            a, b, c = sg * d[2, x - xa], sg * d[3, x - xa], sg * d[4, x - xa]
+            hd = half * (a - c)
             if use_mask:
                 my, mx = (x - my0, i - mx0) if flip else (i - my0, x - mx0)
                 if 0 <= my < mask.shape[0] and 0 <= mx < mask.shape[1] and mask[my, mx]:
