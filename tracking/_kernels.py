@@ -143,8 +143,8 @@ def _lsq_factor(t, x):  # pragma: no cover - jitted
 
     Returns ``chol`` (m + 4, 4) with ``chol[j, 0] = L[j, j]``, ``chol[j, d]
     = L[j + d, j]``; ``basis`` (n, 4), the cubic B-splines nonzero at each
-    ``x[p]``, and ``span`` (n,), the first of them minus 3 plus 3 (its knot
-    interval): what :func:`_lsq_solve` needs for any data at the same `x`.
+    ``x[p]``, and ``span`` (n,), its knot interval ``i`` (those B-splines are
+    ``i - 3 .. i``): what :func:`_lsq_solve` needs for any data at the same `x`.
     """
     k = 3
     nc = t.shape[0] - k - 1

@@ -193,6 +193,7 @@ def _median(a):  # pragma: no cover - jitted
         return np.float64(x1)
     return np.float64(x1 + x2) / 2.0  # the sum in the array's dtype, halved exactly
 
+
 @numba.njit(cache=True)
 def _middle_pair(w, k1, k2):  # pragma: no cover - jitted
     """The `k1`-th and `k2`-th smallest values of `w` (``k2`` is ``k1`` or ``k1 + 1``).
