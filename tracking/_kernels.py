@@ -1135,11 +1135,24 @@ def _window_extremes(lo0, hi0, g, empty_lo, empty_hi):  # pragma: no cover - jit
 
 @numba.njit(cache=True)
 def _copy_spans(img, flip, lo, hi, rad, out):  # pragma: no cover - jitted
-    """``out = float32(img)`` (of ``img.T`` with `flip`) on the rows' intervals grown by `rad` columns."""
+    """``out = float32(img)`` (of ``img.T`` with `flip`) on the rows' intervals grown by `rad` columns.
+
+    Row slices with plain indices (without `flip` the copy vectorises; with
+    it the pixels are gathered down a column of `img`).
+    """
     w = out.shape[1]
     for y in range(out.shape[0]):
-        for x in range(max(lo[y] - rad, 0), min(hi[y] + rad, w - 1) + 1):
-            out[y, x] = img[x, y] if flip else img[y, x]
+        a, b = max(lo[y] - rad, 0), min(hi[y] + rad, w - 1)
+        if a > b:
+            continue
+        o = out[y, a:b + 1]
+        if flip:
+            for x in range(b - a + 1):
+                o[x] = img[a + x, y]
+        else:
+            src = img[y, a:b + 1]
+            for x in range(b - a + 1):
+                o[x] = src[x]
 
 
 @numba.njit(cache=True)
