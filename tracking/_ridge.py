@@ -42,7 +42,8 @@ from scipy.special import ndtr
 
 from filwind import UserError
 
-from ._kernels import _band_ridges, _extent, _steger_candidates
+from ._band_kernels import _band_ridges
+from ._kernels import _extent, _steger_candidates
 
 __all__ = [
     "RidgePoints", "RidgeDetector", "StegerDetector", "DETECTORS",
@@ -637,7 +638,7 @@ class StegerDetector(RidgeDetector):
              noise_sigma: float | None = None, wide_px: float | None = None) -> RidgePoints:
         """The points of :meth:`__call__` on the whole image, at the pixels near the curve.
 
-        One compiled call (:func:`tracking._kernels._band_ridges`): the
+        One compiled call (:func:`tracking._band_kernels._band_ridges`): the
         filters run on per-row column intervals covering the pixels within
         `band_px` of the curve (and the rows and columns their kernels and
         background samples reach), not on a box; a pixel's responses are
