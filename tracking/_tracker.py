@@ -266,12 +266,14 @@ class _FrameTracker:
 
         A narrow band stands when the fitted curve stays within ``band_px -
         1.2`` px of the prediction (so the filament, and every pixel with a
-        point of it, lay inside the band) and its points leave no gap longer
-        than ``2 link_px`` (a piece of filament missing -- masked next to a
-        blade, or outside the band where a vane pushes it -- which the band
-        cannot tell apart); otherwise -- a jerk, a reversal, a gap, too few
-        points -- the frame is searched again in the band of
-        ``roi_margin_px`` about the previous curve, as without a prediction.
+        point of it, lay inside the band) and the band's points leave no
+        stretch of it longer than ``2 link_px`` empty (a piece of filament
+        missing -- masked next to a blade, or outside the band where a vane
+        pushes it -- which the band cannot tell apart; points the spline
+        rejected at a sharp bend do not make a gap, :func:`_steps_covered`);
+        otherwise -- a jerk, a reversal, a gap, too few points -- the frame
+        is searched again in the band of ``roi_margin_px`` about the previous
+        curve, as without a prediction.
         The full band (next to a blade: :meth:`_points`) is linked along the
         curve it was searched about; when that was the prediction and the
         linking fails, the band about the previous curve is searched too.
@@ -282,8 +284,7 @@ class _FrameTracker:
 
         if self.narrow:
             line = along(pts, self.prior, self.band_px + 1.0)
-            if (line is not None and _largest_step(line.points.x, line.points.y)
-                    <= 2.0 * self.o.link.link_px):
+            if line is not None and _steps_covered(line.points, pts, 2.0 * self.o.link.link_px):
                 self.next_prior = (line, *predict_next(self.prev, line, self.prior,
                                                        extend_px=self._extend_px))
                 if self.next_prior[1] <= self.band_px - 1.2:
@@ -363,6 +364,30 @@ class _FrameTracker:
     def _edge_reach(self) -> float:
         """Largest point-to-blade-edge distance whose pull is corrected, px."""
         return 0.5 * self.o.filament_width_px + 3.0 * self.sigma + 2.0
+
+
+def _steps_covered(kept: RidgePoints, pts: RidgePoints, limit: float) -> bool:
+    """Whether the band's points leave no stretch of the kept chain longer than `limit` px empty.
+
+    A step between consecutive kept points longer than `limit` is covered
+    when the band's points within 1 px of its straight join, projected on
+    it, leave no interval longer than `limit`: points the smoothing spline
+    rejected as outliers at a sharp bend still show that the filament lay
+    in the band there, while a masked or pushed-out piece has none.
+    """
+    if _largest_step(kept.x, kept.y) <= limit:
+        return True
+    dx, dy = np.diff(kept.x), np.diff(kept.y)
+    step = np.hypot(dx, dy)
+    for k in np.flatnonzero(step > limit):
+        ux, uy = dx[k] / step[k], dy[k] / step[k]
+        rx, ry = pts.x - kept.x[k], pts.y - kept.y[k]
+        u = rx * ux + ry * uy
+        near = (np.abs(rx * uy - ry * ux) <= 1.0) & (u > 0.0) & (u < step[k])
+        cover = np.concatenate(([0.0], np.sort(u[near]), [step[k]]))
+        if np.diff(cover).max() > limit:
+            return False
+    return True
 
 
 def _edge_correction_numpy(pts: RidgePoints, outlines: np.ndarray, contrasts: np.ndarray, *,

@@ -69,3 +69,35 @@ def test_a_reversal_next_to_a_blade_is_searched_about_the_previous_curve():
         # agree to the spline's noise (0.03 px RMS at SNR 10), not to the digit
         np.testing.assert_allclose(fast.y[inner], np.interp(fast.x[inner], whole.x, whole.y),
                                    rtol=0, atol=0.1, err_msg=f"frame {k}")
+
+
+def _points_at(x, y):
+    from tracking._ridge import RidgePoints
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    one = np.ones_like(x)
+    return RidgePoints(x, y, one, 0 * one, 3 * one, 50 * one, 20 * one, "bright", 1.5, 5.0)
+
+
+def test_a_chain_step_counts_as_a_gap_only_where_the_band_has_no_points():
+    """``_steps_covered``: the narrow band's gap check on the band's points, not the kept ones.
+
+    Kept points every 1 px along x = 0.3 y, but none for y in (10, 16)
+    (a 6.3 px step, longer than the 3.8 px limit). Covered: the band also
+    holds the points the spline rejected there (0.4 px off the join, as at
+    a sharp bend), or one point in the middle (two 3.1 px halves). Not
+    covered: the band holds nothing there (a masked piece), points 2 px
+    off the join (another line), or one point that leaves 5.2 px empty.
+    """
+    from tracking._tracker import _steps_covered
+    y = np.r_[np.arange(0.0, 11.0), np.arange(16.0, 30.0)]
+    kept = _points_at(0.3 * y, y)
+    gap_y = np.arange(11.0, 16.0)
+    bend = _points_at(np.r_[0.3 * y, 0.3 * gap_y + 0.4], np.r_[y, gap_y])
+    assert _steps_covered(bend, bend, 3.8)  # nothing longer than the limit in the band
+    assert _steps_covered(kept, bend, 3.8)
+    assert not _steps_covered(kept, kept, 3.8)
+    assert _steps_covered(kept, _points_at(np.r_[0.3 * y, 3.9], np.r_[y, 13.0]), 3.8)
+    off = _points_at(np.r_[0.3 * y, 0.3 * gap_y + 2.0], np.r_[y, gap_y])
+    assert not _steps_covered(kept, off, 3.8)
+    sparse = _points_at(np.r_[0.3 * y, 3.3], np.r_[y, 11.0])  # leaves 15 - 11 = 5 px empty
+    assert not _steps_covered(kept, sparse, 3.8)
