@@ -298,7 +298,7 @@ def _line_normal(hd, b, neg_root):  # pragma: no cover - jitted
 
 @numba.njit(cache=True)
 def _band_ridges(img, flip, vx, vy, band_px, wide_px, reach, k0, k1, k2, sign, thr_noise,
-                 thr_floor, mask, mx0, my0, edge, s2, ftab, ztab, fidx, scratch,
+                 thr_floor, img_bound, mask, mx0, my0, edge, s2, ftab, ztab, fidx, scratch,
                  owner):  # pragma: no cover - jitted
     """Steger line points of the pixels within `band_px` of a polyline, in one pass.
 
@@ -343,6 +343,11 @@ def _band_ridges(img, flip, vx, vy, band_px, wide_px, reach, k0, k1, k2, sign, t
     thr_noise, thr_floor : float
         Threshold on ``-lambda``: ``max(thr_noise, thr_floor * max|img|)``
         with the maximum over the row-filtered pixels.
+    img_bound : float
+        Largest ``|value|`` the image can hold (its integer dtype's range;
+        ``inf`` for floats): where ``thr_floor * img_bound <= thr_noise`` the
+        threshold is `thr_noise` whatever the pixels, and the maximum is not
+        taken (a scan of every row-filtered pixel, ~5 % of the call).
     mask : bool array (mh, mw), or (0, 0)
         Rejected pixels of the region with its pixel (0, 0) at image pixel
         ``(mx0, my0)`` (image axes, also with `flip`); pixels outside it are
@@ -395,9 +400,10 @@ def _band_ridges(img, flip, vx, vy, band_px, wide_px, reach, k0, k1, k2, sign, t
             _col_row(h0, k0, y, lo[2, y], hi[2, y], buf)
             r[y, lo[2, y]:hi[2, y] + 1] = buf[:hi[2, y] - lo[2, y] + 1]
     big = 0.0
-    for y in range(h):
-        for x in range(lo[1, y], hi[1, y] + 1):
-            big = max(big, abs(imf[y, x]))
+    if thr_floor * img_bound > thr_noise:  # else the floor cannot raise the threshold
+        for y in range(h):
+            for x in range(lo[1, y], hi[1, y] + 1):
+                big = max(big, abs(imf[y, x]))
     thr = max(thr_noise, thr_floor * big)
     sg = np.float32(sign)
     half = np.float32(0.5)

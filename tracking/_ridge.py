@@ -613,6 +613,14 @@ class RidgeDetector:
         return pts.shifted(x0, y0)
 
 
+def _dtype_bound(dtype: np.dtype) -> float:
+    """Largest ``|value|`` an image of `dtype` holds: its integer range, else ``inf``."""
+    if np.issubdtype(dtype, np.integer):
+        info = np.iinfo(dtype)
+        return float(max(info.max, -int(info.min)))
+    return math.inf
+
+
 def _band_box(lo: tuple[float, float], hi: tuple[float, float], margin_px: float,
               shape: tuple[int, int]) -> tuple[int, int, int, int]:
     """Pixel box ``(x0, y0, x1, y1)`` (end exclusive) of ``lo..hi`` (x, y) grown by `margin_px`, in `shape`."""
@@ -674,7 +682,7 @@ class StegerDetector(RidgeDetector):
             image, flip, *((vy, vx) if flip else (vx, vy)), float(band_px), float(wide_px),
             0.5 * self.width_px + 2.5 * math.sqrt(s2),
             *integrated_kernels(float(sigma)), -1.0 if self.polarity == "dark" else 1.0, thr,
-            floor, _NO_MASK if mask is None else np.ascontiguousarray(mask, dtype=bool), box[0],
+            floor, _dtype_bound(image.dtype), _NO_MASK if mask is None else np.ascontiguousarray(mask, dtype=bool), box[0],
             box[1], max(int(math.ceil(3.0 * sigma)), 1), s2, ftab, ztab, _width_index(), scratch,
             owner)
         return RidgePoints(out[0], out[1], out[2], out[3], out[4], out[5], out[6],
