@@ -69,7 +69,46 @@ def _polygon_signed_distance(poly, x, y, d, bx, by):  # pragma: no cover - jitte
         by[i] = ny
 
 
-@numba.njit(cache=True)
+#: glibc's hypot constants: inputs scaled by 2^-600 above 2^511 (by 2^600 below 2^-459),
+#: and the smaller part negligible below 2^-54 of the larger
+_HYPOT_LARGE, _HYPOT_TINY, _HYPOT_SCALE, _HYPOT_EPS = 2.0 ** 511, 2.0 ** -459, 2.0 ** -600, 2.0 ** -54
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def _hypot(x, y):  # pragma: no cover - jitted
+    """``math.hypot(x, y)`` without the libm call: inlined, branch-free (loops of it vectorise).
+
+    Borges' corrected algorithm ("An improved algorithm for hypot(a, b)",
+    2019) in the operations of glibc's ``__hypot`` (2.35 and later, built
+    without FMA): ``h = sqrt(ax^2 + ay^2)`` (``ax >= ay``) corrected by
+    one Newton step with the rounding error of the squares, the inputs
+    scaled by a power of two where their squares would over- or underflow,
+    ``ax + ay`` where ``ay`` is negligible; infinite if either part is.
+    The result is the correctly rounded ``sqrt(x^2 + y^2)`` (tested against
+    exact rational arithmetic), hence the same double as glibc's. The
+    selects replace the library's branches.
+    """
+    x, y = abs(x), abs(y)
+    ax = y if x < y else x
+    ay = x if x < y else y
+    big = ax > _HYPOT_LARGE
+    tiny = ay < _HYPOT_TINY
+    sc = _HYPOT_SCALE if big else (1.0 / _HYPOT_SCALE if tiny else 1.0)
+    bx, by = ax * sc, ay * sc  # exact (powers of two)
+    h = math.sqrt(bx * bx + by * by)
+    d1 = h - by
+    d2 = h - bx
+    c = h <= 2.0 * by
+    t1 = bx * (2.0 * d1 - bx) if c else 2.0 * d2 * (bx - 2.0 * by)
+    t2 = (d1 - 2.0 * (bx - by)) * d1 if c else (4.0 * d2 - by) * by + d2 * d2
+    r = (h - (t1 + t2) / (2.0 * h)) / sc
+    # glibc's negligibility tests: ay <= ax eps, or ax >= ay / eps when ay is tiny
+    small = ax >= ay / _HYPOT_EPS if (tiny and not big) else ay <= ax * _HYPOT_EPS
+    r = ax + ay if small else r
+    return math.inf if (ax == math.inf or ay == math.inf) else r
+
+
+@numba.njit(cache=True, error_model="numpy")
 def _span(t, k, x):  # pragma: no cover - jitted
     """Knot interval ``t[i] <= x < t[i+1]`` with ``k <= i < len(t) - k - 1`` (clamped)."""
     n = t.shape[0] - k - 1  # number of coefficients
@@ -87,7 +126,7 @@ def _span(t, k, x):  # pragma: no cover - jitted
     return lo
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _basis(t, k, i, x, out, left, right):  # pragma: no cover - jitted
     """The ``k + 1`` B-splines of degree `k` nonzero on interval `i` at `x` (Cox-de Boor).
 
@@ -106,7 +145,7 @@ def _basis(t, k, i, x, out, left, right):  # pragma: no cover - jitted
         out[j] = saved
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _basis_at(t, k, x, out, left, right):  # pragma: no cover - jitted
     """Knot interval of `x` (returned) and the B-splines nonzero there (into `out`)."""
     i = _span(t, k, x)
@@ -114,7 +153,7 @@ def _basis_at(t, k, x, out, left, right):  # pragma: no cover - jitted
     return i
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _bspline_lsq(t, x, v, coef):  # pragma: no cover - jitted
     """Least-squares cubic spline coefficients on the full knot vector `t`.
 
@@ -137,7 +176,7 @@ def _bspline_lsq(t, x, v, coef):  # pragma: no cover - jitted
     _lsq_solve(*_lsq_factor(t, x), v, coef)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _lsq_factor(t, x):  # pragma: no cover - jitted
     """The basis values at `x` and the Cholesky factor of :func:`_bspline_lsq`'s normal equations.
 
@@ -181,7 +220,7 @@ def _lsq_factor(t, x):  # pragma: no cover - jitted
     return band, basis, span
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _lsq_solve(chol, basis, span, v, coef):  # pragma: no cover - jitted
     """Coefficients (m + 4, r) into `coef` for data `v` (n, r) at the abscissae of :func:`_lsq_factor`."""
     k = 3
@@ -208,7 +247,7 @@ def _lsq_solve(chol, basis, span, v, coef):  # pragma: no cover - jitted
             coef[j, q] = s / chol[j, 0]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _bspline_eval(t, k, coef, x, out):  # pragma: no cover - jitted
     """Values of the degree-`k` spline ``(t, coef)`` at `x` (clamped to its interval).
 
@@ -374,7 +413,7 @@ def _steger_candidates(rx, ry, rxx, rxy, ryy, sign, thr, mask, edge, out):  # pr
     return n
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _project_on_polyline(px, py, arc, x, y, k, out):  # pragma: no cover - jitted
     """Projection of points on a polyline near their nearest vertex.
 
@@ -401,7 +440,7 @@ def _project_on_polyline(px, py, arc, x, y, k, out):  # pragma: no cover - jitte
     m = px.shape[0]
     seg = np.empty(m - 1)  # segment lengths, once per polyline rather than twice per point
     for j in range(m - 1):
-        seg[j] = max(math.hypot(px[j + 1] - px[j], py[j + 1] - py[j]), 1e-12)
+        seg[j] = max(_hypot(px[j + 1] - px[j], py[j + 1] - py[j]), 1e-12)
     for i in range(x.shape[0]):
         best = np.inf
         for j in (k[i] - 1, k[i]):
@@ -410,7 +449,7 @@ def _project_on_polyline(px, py, arc, x, y, k, out):  # pragma: no cover - jitte
             ln = seg[j]
             t = ((x[i] - px[j]) * ex + (y[i] - py[j]) * ey) / (ln * ln)
             t = min(max(t, 0.0), 1.0)
-            dist = math.hypot(x[i] - px[j] - t * ex, y[i] - py[j] - t * ey)
+            dist = _hypot(x[i] - px[j] - t * ex, y[i] - py[j] - t * ey)
             if dist < best:
                 best = dist
                 out[0, i] = arc[j] + t * ln
@@ -421,7 +460,7 @@ def _project_on_polyline(px, py, arc, x, y, k, out):  # pragma: no cover - jitte
 
 # -- smoothing spline of an ordered chain (twin: tracking._link._smooth_numpy) --------------
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _interp(xq, xp, fp):  # pragma: no cover - jitted
     """``numpy.interp(xq, xp, fp)`` for one abscissa (`xp` increasing, clamped ends)."""
     n = xp.shape[0]
@@ -439,7 +478,7 @@ def _interp(xq, xp, fp):  # pragma: no cover - jitted
     return fp[lo] + (xq - xp[lo]) * ((fp[lo + 1] - fp[lo]) / (xp[lo + 1] - xp[lo]))
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, inline="always", error_model="numpy")
 def _interp_from(xq, xp, fp, lo):  # pragma: no cover - jitted
     """:func:`_interp` walking from interval `lo` (with ``xp[lo] <= xq`` or ``lo = 0``).
 
@@ -458,7 +497,7 @@ def _interp_from(xq, xp, fp, lo):  # pragma: no cover - jitted
     return fp[lo] + (xq - xp[lo]) * ((fp[lo + 1] - fp[lo]) / (xp[lo + 1] - xp[lo])), lo
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _searchsorted(a, v, right):  # pragma: no cover - jitted
     """``numpy.searchsorted(a, v, "right" if right else "left")`` for one value."""
     lo, hi = 0, a.shape[0]
@@ -471,7 +510,7 @@ def _searchsorted(a, v, right):  # pragma: no cover - jitted
     return lo
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _supported_knots(s, knots):  # pragma: no cover - jitted
     """Compiled twin of ``tracking._link._supported``: knots with >= 2 points per interval."""
     kept = np.empty(knots.shape[0], dtype=np.int64)
@@ -487,7 +526,7 @@ def _supported_knots(s, knots):  # pragma: no cover - jitted
     return knots[kept[:nk]]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _smoothed_angle(s, x, y, k):  # pragma: no cover - jitted
     """Unwrapped direction of the chain, its gradient box-smoothed over ``2k + 1`` points.
 
@@ -530,7 +569,7 @@ def _smoothed_angle(s, x, y, k):  # pragma: no cover - jitted
     return ang
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _chain_knots(s, x, y, knot_px):  # pragma: no cover - jitted
     """Compiled twin of ``tracking._link._knots`` (same rules, same order of operations)."""
     s0, s1 = s[0], s[s.shape[0] - 1]
@@ -583,7 +622,7 @@ def _chain_knots(s, x, y, knot_px):  # pragma: no cover - jitted
     return _supported_knots(s, np.sort(both[:nf + nd]))
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _knot_vector(s, knots):  # pragma: no cover - jitted
     """The cubic spline's full knot vector on ``s[0] .. s[-1]``: ends four times, `knots` inside."""
     nk = knots.shape[0]
@@ -594,7 +633,7 @@ def _knot_vector(s, knots):  # pragma: no cover - jitted
     return t
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _curve_fit(t, chol, basis, span, px, py):  # pragma: no cover - jitted
     """Least-squares cubic ``x(s), y(s)`` on the knots `t` as piecewise cubics (:func:`_pp_eval`).
 
@@ -638,7 +677,7 @@ def _curve_fit(t, chol, basis, span, px, py):  # pragma: no cover - jitted
     return bp, a
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _pp_eval(bp, a, u, nu):  # pragma: no cover - jitted
     """Derivative `nu` (0, 1, 2) of the piecewise cubic ``(bp, a)`` at `u`, shape (len(u), 2).
 
@@ -671,7 +710,7 @@ def _pp_eval(bp, a, u, nu):  # pragma: no cover - jitted
     return out
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _extent(x, y):  # pragma: no cover - jitted
     """``min x, min y, max x, max y`` of points (n >= 1), in one pass."""
     x0, y0, x1, y1 = x[0], y[0], x[0], y[0]
@@ -681,41 +720,54 @@ def _extent(x, y):  # pragma: no cover - jitted
     return x0, y0, x1, y1
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _largest_step(x, y):  # pragma: no cover - jitted
     """Longest distance between consecutive points, px (0 for fewer than two)."""
     d = 0.0
     for i in range(1, x.shape[0]):
-        d = max(d, math.hypot(x[i] - x[i - 1], y[i] - y[i - 1]))
+        d = max(d, _hypot(x[i] - x[i - 1], y[i] - y[i - 1]))
     return d
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _chord_length(x, y):  # pragma: no cover - jitted
     """Chord length along the points, nudged by ``1e-6 i`` (twin: ``tracking._link._chord``)."""
-    n = x.shape[0]
-    s = np.empty(n)
-    acc = 0.0
-    s[0] = 0.0
-    for i in range(1, n):
-        acc += math.hypot(x[i] - x[i - 1], y[i] - y[i - 1])
-        s[i] = acc
-    for i in range(n):
+    s = _arc_along(x, y)
+    for i in range(s.shape[0]):
         s[i] += i * 1e-6
     return s
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
+def _arc_along(x, y):  # pragma: no cover - jitted
+    """Length along the points (n >= 1) from the first, px: the steps summed in order.
+
+    The steps first (:func:`_hypot`, a loop that vectorises), then their
+    running sum.
+    """
+    n = x.shape[0]
+    arc = np.empty(n)
+    arc[0] = 0.0
+    for i in range(1, n):
+        arc[i] = _hypot(x[i] - x[i - 1], y[i] - y[i - 1])
+    acc = 0.0
+    for i in range(1, n):
+        acc += arc[i]
+        arc[i] = acc
+    return arc
+
+
+@numba.njit(cache=True, error_model="numpy")
 def _across(rx, ry, tan):  # pragma: no cover - jitted
     """Residual components across the tangents (twin: ``tracking._link._perp``)."""
     out = np.empty(rx.shape[0])
     for i in range(rx.shape[0]):
-        tn = math.hypot(tan[i, 0], tan[i, 1])
+        tn = _hypot(tan[i, 0], tan[i, 1])
         out[i] = (rx[i] * tan[i, 1] - ry[i] * tan[i, 0]) / (tn if tn > 0 else 1.0)
     return out
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _smooth_chain(x, y, width, strength, idx, min_points, outlier_sd, knot_px, station_px,
                   curv_c):  # pragma: no cover - jitted
     """Spline, outliers, curvature correction and stations of an ordered chain.
@@ -802,12 +854,7 @@ def _smooth_chain(x, y, width, strength, idx, min_points, outlier_sd, knot_px, s
         fine[i] = i * step + s[0]
     fine[nf - 1] = s[n_s - 1]
     f = _pp_eval(bp, a, fine, 0)
-    arc = np.empty(nf)
-    arc[0] = 0.0
-    acc = 0.0
-    for i in range(1, nf):
-        acc += math.hypot(f[i, 0] - f[i - 1, 0], f[i, 1] - f[i - 1, 1])
-        arc[i] = acc
+    arc = _arc_along(f[:, 0], f[:, 1])
     n_st = int(math.ceil((arc[nf - 1] + 1e-9) / station_px))
     st = np.empty(n_st)
     u = np.empty(n_st)
@@ -840,7 +887,7 @@ def _smooth_chain(x, y, width, strength, idx, min_points, outlier_sd, knot_px, s
 
 # -- ordering along a predicted curve (twin: tracking._link._order_along_numpy) -------------
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _nearest_vertices(px, py, x, y):  # pragma: no cover - jitted
     """Index of the nearest polyline vertex of every point (ties: the lower index).
 
@@ -874,7 +921,7 @@ def _nearest_vertices(px, py, x, y):  # pragma: no cover - jitted
     return out
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _median9(v, i, n):  # pragma: no cover - jitted
     """Median of ``v[clip(i - 4 .. i + 4, 0, n - 1)]`` (edge-padded window of 9).
 
@@ -904,7 +951,7 @@ def _median9(v, i, n):  # pragma: no cover - jitted
     return min(p4, p2)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _end_tangent(x, y, lo, hi, at_end):  # pragma: no cover - jitted
     """End point and outward unit tangent of the run ``lo..hi-1`` (twin: ``_link._end_state``)."""
     k = min(hi - lo, 6)
@@ -913,13 +960,13 @@ def _end_tangent(x, y, lo, hi, at_end):  # pragma: no cover - jitted
     else:
         a, b = lo + k - 1, lo
     dx, dy = x[b] - x[a], y[b] - y[a]
-    nrm = math.hypot(dx, dy)
+    nrm = _hypot(dx, dy)
     if nrm > 0:
         dx, dy = dx / nrm, dy / nrm
     return x[b], y[b], dx, dy
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _order_along(x, y, nx, ny, px, py, band_px, sin_max, link_px, cos_max, min_points
                  ):  # pragma: no cover - jitted
     """Points near a predicted curve, ordered along it and cut into runs.
@@ -951,14 +998,8 @@ def _order_along(x, y, nx, ny, px, py, band_px, sin_max, link_px, cos_max, min_p
         two end points (x, y of the earlier run's end, of the later run's start).
     """
     n = x.shape[0]
-    m = px.shape[0]
     empty_i, empty_j = np.empty(0, dtype=np.int64), np.empty((0, 6))
-    arc = np.empty(m)
-    arc[0] = 0.0
-    acc = 0.0
-    for j in range(1, m):
-        acc += math.hypot(px[j] - px[j - 1], py[j] - py[j - 1])
-        arc[j] = acc
+    arc = _arc_along(px, py)
     proj = np.empty((4, n))
     _project_on_polyline(px, py, arc, x, y, _nearest_vertices(px, py, x, y), proj)
     cand = np.empty(n, dtype=np.int64)
@@ -985,7 +1026,7 @@ def _order_along(x, y, nx, ny, px, py, band_px, sin_max, link_px, cos_max, min_p
     nr = 0
     lo = 0
     for i in range(1, nc + 1):
-        if i == nc or math.hypot(cx[i] - cx[i - 1], cy[i] - cy[i - 1]) > link_px:
+        if i == nc or _hypot(cx[i] - cx[i - 1], cy[i] - cy[i - 1]) > link_px:
             if i - lo >= 3:
                 starts[nr] = lo
                 starts[nr + 1] = i  # run nr is lo..i-1; kept as (start, stop) pairs
@@ -1008,7 +1049,7 @@ def _order_along(x, y, nx, ny, px, py, band_px, sin_max, link_px, cos_max, min_p
             ax, ay, tax, tay = _end_tangent(cx, cy, runs[r - 1, 0], runs[r - 1, 1], True)
             bx, by, tbx, tby = _end_tangent(cx, cy, runs[r, 0], runs[r, 1], False)
             vx, vy = bx - ax, by - ay
-            gap = math.hypot(vx, vy)
+            gap = _hypot(vx, vy)
             turn_ok = not (gap > 0 and (vx * tax + vy * tay < cos_max * gap
                                         or -(vx * tbx + vy * tby) < cos_max * gap))
             joins[r - 1, 0] = gap
@@ -1019,7 +1060,7 @@ def _order_along(x, y, nx, ny, px, py, band_px, sin_max, link_px, cos_max, min_p
 
 # -- the next frame's curve from the last two (twin: tracking._link._predict_numpy) ---------
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _offsets_on(px, py, x, y):  # pragma: no cover - jitted
     """Arc parameter and signed offset of points on a polyline, and whether inside its ends.
 
@@ -1027,17 +1068,14 @@ def _offsets_on(px, py, x, y):  # pragma: no cover - jitted
     whose projection is an end vertex of the polyline is not inside.
     """
     m = px.shape[0]
-    arc = np.empty(m)
-    arc[0] = 0.0
-    for j in range(1, m):
-        arc[j] = arc[j - 1] + math.hypot(px[j] - px[j - 1], py[j] - py[j - 1])
+    arc = _arc_along(px, py)
     proj = np.empty((4, x.shape[0]))
     _project_on_polyline(px, py, arc, x, y, _nearest_vertices(px, py, x, y), proj)
     inside = (proj[0] > 0.0) & (proj[0] < arc[m - 1])
     return proj[0], proj[1], inside, arc
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _predict_along(ox, oy, cx, cy, qx, qy, extend_px):  # pragma: no cover - jitted
     """Prediction error of the current curve and the next frame's curve (constant velocity).
 
@@ -1085,7 +1123,7 @@ def _predict_along(ox, oy, cx, cy, qx, qy, extend_px):  # pragma: no cover - jit
         for j in range(m):
             a, b = max(j - 1, 0), min(j + 1, m - 1)
             tx, ty = cx[b] - cx[a], cy[b] - cy[a]
-            tn = math.hypot(tx, ty)
+            tn = _hypot(tx, ty)
             if tn == 0:
                 continue
             shift = _interp(arc[j], us, ds)  # the previous curve lies at +shift along the normal
@@ -1093,7 +1131,7 @@ def _predict_along(ox, oy, cx, cy, qx, qy, extend_px):  # pragma: no cover - jit
             ny[j + e] = cy[j] - shift * tx / tn
     for end, inner, step in ((e, e + 1, -1), (m + e - 1, m + e - 2, 1)):
         tx, ty = nx[end] - nx[inner], ny[end] - ny[inner]
-        tn = max(math.hypot(tx, ty), 1e-12)
+        tn = max(_hypot(tx, ty), 1e-12)
         for i in range(1, e + 1):
             nx[end + step * i] = nx[end] + extend_px * i / e * tx / tn
             ny[end + step * i] = ny[end] + extend_px * i / e * ty / tn

@@ -190,3 +190,66 @@ def test_running_median_of_nine_is_the_median_of_the_padded_window():
         padded = np.pad(v, 4, mode="edge")
         for i in range(n):
             assert _median9(v, i, n) == np.median(padded[i:i + 9])
+
+
+def _hypots(x, y):
+    """`_hypot` over arrays, in a compiled loop (the way the kernels use it)."""
+    import numba
+
+    from tracking._kernels import _hypot
+
+    @numba.njit(error_model="numpy")
+    def run(x, y):
+        out = np.empty(x.shape[0])
+        for i in range(x.shape[0]):
+            out[i] = _hypot(x[i], y[i])
+        return out
+
+    return run(x, y)
+
+
+def test_hypot_is_within_an_ulp_and_equals_the_c_library():
+    """`_hypot` against exact arithmetic and, with glibc >= 2.35, against its ``hypot``.
+
+    Random pairs over wide ranges of size and ratio, near-equal parts, a
+    negligible part, parts whose squares would under- or overflow, zeros and
+    non-finite values. Exact reference: ``sqrt(x^2 + y^2)`` in 80-digit
+    decimals; the error stays below one unit in the last place (and is
+    mostly nought). glibc's ``hypot`` (what numba's ``math.hypot`` and
+    ``numpy.hypot`` call there) computes the same operations, so the two
+    are the same double -- the property that keeps the kernels' outputs
+    those of ``math.hypot``.
+    """
+    import platform
+    from decimal import Decimal, localcontext
+
+    rng = np.random.default_rng(48)
+    n = 4000
+    size = 10.0 ** rng.uniform(-3, 3, n)
+    x = rng.normal(size=n) * size
+    y = np.concatenate([rng.normal(size=n // 4) * size[:n // 4],
+                        x[n // 4:n // 2] * rng.uniform(0.99, 1.01, n // 4),  # near-equal
+                        x[n // 2:3 * n // 4] * 10.0 ** rng.uniform(-20, -7, n // 4),  # negligible
+                        np.round(x[3 * n // 4:] * 4) / 4])  # quarter pixels, ties of sizes
+    x[3 * n // 4:] = np.round(x[3 * n // 4:] * 4) / 4
+    scales = (1.0, 1e-150, 2.0 ** -470, 1e-300, 1e150, 2.0 ** 520, 1e300)
+    xs = np.concatenate([x * k for k in scales])
+    ys = np.concatenate([y * k for k in scales])
+    h = _hypots(xs, ys)
+    with localcontext() as ctx:
+        ctx.prec, ctx.Emin, ctx.Emax = 80, -99999, 99999
+        for a, b, v in zip(xs[::7].tolist(), ys[::7].tolist(), h[::7].tolist()):
+            exact = (Decimal(a) ** 2 + Decimal(b) ** 2).sqrt()
+            if exact > Decimal(np.finfo(float).max):
+                assert v == np.inf
+                continue
+            ulp = Decimal(np.spacing(v)) if v > 0 else Decimal(5e-324)
+            assert abs(Decimal(v) - exact) < ulp
+    special = np.array([0.0, -0.0, 5e-324, 2.0 ** -1022, 1.0, -3.0, 1.7e308, np.inf, -np.inf, np.nan])
+    sx, sy = (a.ravel() for a in np.meshgrid(special, special))
+    got = _hypots(sx, sy)
+    with np.errstate(over="ignore"):
+        np.testing.assert_array_equal(got, np.hypot(sx, sy))  # inf, nan, zeros: IEEE rules
+        libc = platform.libc_ver()
+        if libc[0] == "glibc" and tuple(int(p) for p in libc[1].split(".")[:2]) >= (2, 35):
+            np.testing.assert_array_equal(h, np.hypot(xs, ys))
