@@ -124,18 +124,19 @@ class _FrameTracker:
             lo, hi = (min(xs), min(ys)), (max(xs), max(ys))
             if hi[0] < 0 or lo[0] > w or hi[1] < 0 or lo[1] > h:
                 continue  # wholly outside the frame: in no region
-            # the outlines once per frame; each region draws them (as Blade.mask would)
-            hole = (blade.corners(theta, grow_px=-g_in) if g_in < blade.half_width_px - 0.5
-                    else None)
-            parts.append((np.array(outline), hole, lo, hi))
+            # the outlines once per frame (x 16, as _outline_mask draws them); each region draws
+            # them (as Blade.mask would)
+            polys = ([outline, blade._corner_points(theta, -g_in)]
+                     if g_in < blade.half_width_px - 0.5 else [outline])
+            parts.append((np.array(polys) * 16.0, lo, hi))
 
         def region(box: tuple[int, int, int, int]) -> np.ndarray | None:
             x0, y0, x1, y1 = box
             mask = None
-            for outline, hole, lo, hi in parts:
+            for polys16, lo, hi in parts:
                 if hi[0] < x0 or lo[0] > x1 or hi[1] < y0 or lo[1] > y1:
                     continue
-                m = _outline_mask(outline, hole, (y1 - y0, x1 - x0), (x0, y0))
+                m = _outline_mask(polys16, (y1 - y0, x1 - x0), (x0, y0))
                 mask = m if mask is None else np.bitwise_or(mask, m, out=mask)
             return mask
 

@@ -163,8 +163,10 @@ class Blade:
         `hole_px`, the pixels of the blade grown by `hole_px` are left out
         (drawn over with 0: a band along the outline).
         """
-        hole = None if hole_px is None else self.corners(theta, grow_px=hole_px)
-        return _outline_mask(self.corners(theta, grow_px=grow_px), hole, shape, origin)
+        polys = [self._corner_points(theta, grow_px)]
+        if hole_px is not None:
+            polys.append(self._corner_points(theta, hole_px))
+        return _outline_mask(np.array(polys) * 16.0, shape, origin)
 
     def visible(self, theta: float, shape: tuple[int, int], *, min_fraction: float = 0.3) -> bool:
         """Whether at least `min_fraction` of the blade axis lies in the image.
@@ -186,20 +188,23 @@ class Blade:
         return _axis_in_view(px, py, c, s, r, w, h) / r.size >= min_fraction
 
 
-def _outline_mask(outline: np.ndarray, hole: np.ndarray | None, shape: tuple[int, int],
-                  origin: tuple[int, int]) -> np.ndarray:
-    """Boolean image of the convex `outline` (4, 2) less the convex `hole` (4, 2) or None, px.
+def _outline_mask(polys16: np.ndarray, shape: tuple[int, int], origin: tuple[int, int]
+                  ) -> np.ndarray:
+    """Boolean image of a convex outline, less a convex hole.
 
-    The image has `shape` (rows, columns) and its pixel (0, 0) is the frame
-    pixel ``origin = (x0, y0)``; pixels are drawn at 1/16 px precision
-    (``cv2.fillConvexPoly``, 8-connected), the hole drawn over with 0.
+    `polys16` (1 or 2, 4, 2) holds the outline and optionally the hole,
+    frame px times 16 (so that the vertices in the image are ``rint(polys16
+    - 16 origin)``, the same as ``rint(16 (poly - origin))``: scaling by 16
+    is exact). The image has `shape` (rows, columns) and its pixel (0, 0)
+    is the frame pixel ``origin = (x0, y0)``; pixels are drawn at 1/16 px
+    precision (``cv2.fillConvexPoly``, 8-connected), the hole drawn over
+    with 0.
     """
     m = np.zeros(shape, dtype=np.uint8)
-    o = np.asarray(origin, float)
-    for poly, value in ((outline, 1), (hole, 0)):
-        if poly is not None:
-            cv2.fillConvexPoly(m, np.round((poly - o) * 16).astype(np.int32), value,
-                               lineType=cv2.LINE_8, shift=4)
+    v = np.rint(polys16 - (16.0 * origin[0], 16.0 * origin[1])).astype(np.int32)
+    cv2.fillConvexPoly(m, v[0], 1, lineType=cv2.LINE_8, shift=4)
+    if len(v) > 1:
+        cv2.fillConvexPoly(m, v[1], 0, lineType=cv2.LINE_8, shift=4)
     return m.view(bool)
 
 
