@@ -173,7 +173,34 @@ def _bspline_lsq(t, x, v, coef):  # pragma: no cover - jitted
         Data, r right-hand sides fitted with the same basis.
     coef : float64 array of shape (m + 4, r), output
     """
-    _lsq_solve(*_lsq_factor(t, x), v, coef)
+    chol, basis, span = _lsq_factor(t, x)
+    for q in range(v.shape[1]):
+        _lsq_solve(chol, basis, span, v[:, q], coef[:, q])
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def _cubic_basis(t, i, x):  # pragma: no cover - jitted
+    """The four cubic B-splines nonzero on knot interval `i` at `x`.
+
+    :func:`_basis` for ``k = 3`` on locals: the same operations in the same
+    order (Cox-de Boor), so the same values, without scratch arrays.
+    """
+    left1, right1 = x - t[i], t[i + 1] - x
+    tmp = 1.0 / (right1 + left1)
+    b0, b1 = 0.0 + right1 * tmp, left1 * tmp
+    left2, right2 = x - t[i - 1], t[i + 2] - x
+    tmp = b0 / (right1 + left2)
+    b0, saved = 0.0 + right1 * tmp, left2 * tmp
+    tmp = b1 / (right2 + left1)
+    b1, b2 = saved + right2 * tmp, left1 * tmp
+    left3, right3 = x - t[i - 2], t[i + 3] - x
+    tmp = b0 / (right1 + left3)
+    b0, saved = 0.0 + right1 * tmp, left3 * tmp
+    tmp = b1 / (right2 + left2)
+    b1, saved = saved + right2 * tmp, left2 * tmp
+    tmp = b2 / (right3 + left1)
+    b2, b3 = saved + right3 * tmp, left1 * tmp
+    return b0, b1, b2, b3
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -184,36 +211,56 @@ def _lsq_factor(t, x):  # pragma: no cover - jitted
     = L[j + d, j]``; ``basis`` (n, 4), the cubic B-splines nonzero at each
     ``x[p]``, and ``span`` (n,), its knot interval ``i`` (those B-splines are
     ``i - 3 .. i``): what :func:`_lsq_solve` needs for any data at the same `x`.
+    The normal equations are summed point by point in the order of `x`.
     """
-    k = 3
-    nc = t.shape[0] - k - 1
-    band = np.zeros((nc, k + 1))  # band[j, d] = (B^T B)[j, j + d]
-    basis = np.empty((x.shape[0], k + 1))
-    span = np.empty(x.shape[0], dtype=np.int64)
-    left, right = np.empty(k + 1), np.empty(k + 1)
-    i = k
-    for p in range(x.shape[0]):
-        xp = x[p]
-        if not (t[i] <= xp < t[i + 1]) or i >= nc:  # increasing x: walk, else search
-            i = _span(t, k, xp)
-        b = basis[p]
-        _basis(t, k, i, xp, b, left, right)
+    nc = t.shape[0] - 4
+    n = x.shape[0]
+    band = np.zeros((nc, 4))  # band[j, d] = (B^T B)[j, j + d]
+    basis = np.empty((n, 4))
+    span = np.empty(n, dtype=np.int64)
+    i = 3
+    for p in range(n):
+        if not (t[i] <= x[p] < t[i + 1]) or i >= nc:  # increasing x: walk, else search
+            i = _span(t, 3, x[p])
         span[p] = i
-        for a in range(k + 1):
-            for c in range(a, k + 1):
-                band[i - k + a, c - a] += b[a] * b[c]
+    for p in range(n):
+        basis[p, 0], basis[p, 1], basis[p, 2], basis[p, 3] = _cubic_basis(t, span[p], x[p])
+    p = 0
+    while p < n:  # each run of points in one interval adds to its ten entries, in registers
+        r = span[p] - 3
+        e00, e01, e02, e03 = band[r, 0], band[r, 1], band[r, 2], band[r, 3]
+        e11, e12, e13 = band[r + 1, 0], band[r + 1, 1], band[r + 1, 2]
+        e22, e23, e33 = band[r + 2, 0], band[r + 2, 1], band[r + 3, 0]
+        q = p
+        while q < n and span[q] == r + 3:
+            b0, b1, b2, b3 = basis[q, 0], basis[q, 1], basis[q, 2], basis[q, 3]
+            e00 += b0 * b0
+            e01 += b0 * b1
+            e02 += b0 * b2
+            e03 += b0 * b3
+            e11 += b1 * b1
+            e12 += b1 * b2
+            e13 += b1 * b3
+            e22 += b2 * b2
+            e23 += b2 * b3
+            e33 += b3 * b3
+            q += 1
+        band[r, 0], band[r, 1], band[r, 2], band[r, 3] = e00, e01, e02, e03
+        band[r + 1, 0], band[r + 1, 1], band[r + 1, 2] = e11, e12, e13
+        band[r + 2, 0], band[r + 2, 1], band[r + 3, 0] = e22, e23, e33
+        p = q
     # banded Cholesky: band[j, 0] = L[j, j], band[j, d] = L[j + d, j]
     for j in range(nc):
         s = band[j, 0]
-        for d in range(1, k + 1):
+        for d in range(1, 4):
             if j - d >= 0:
                 s -= band[j - d, d] ** 2
         ljj = math.sqrt(s)
         band[j, 0] = ljj
-        for d in range(1, k + 1):
+        for d in range(1, 4):
             if j + d < nc:
                 s = band[j, d]
-                for e in range(1, k + 1 - d):
+                for e in range(1, 4 - d):
                     if j - e >= 0:
                         s -= band[j - e, e] * band[j - e, e + d]
                 band[j, d] = s / ljj
@@ -222,29 +269,35 @@ def _lsq_factor(t, x):  # pragma: no cover - jitted
 
 @numba.njit(cache=True, error_model="numpy")
 def _lsq_solve(chol, basis, span, v, coef):  # pragma: no cover - jitted
-    """Coefficients (m + 4, r) into `coef` for data `v` (n, r) at the abscissae of :func:`_lsq_factor`."""
-    k = 3
+    """Coefficients (m + 4,) into `coef` for data `v` (n,) at the abscissae of :func:`_lsq_factor`."""
     nc = chol.shape[0]
-    r = v.shape[1]
-    rhs = np.zeros((nc, r))
-    for p in range(v.shape[0]):
-        i = span[p]
-        for a in range(k + 1):
-            for q in range(r):
-                rhs[i - k + a, q] += basis[p, a] * v[p, q]
-    for q in range(r):
-        for j in range(nc):  # forward: L y = rhs
-            s = rhs[j, q]
-            for d in range(1, k + 1):
-                if j - d >= 0:
-                    s -= chol[j - d, d] * coef[j - d, q]
-            coef[j, q] = s / chol[j, 0]
-        for j in range(nc - 1, -1, -1):  # back: L^T c = y
-            s = coef[j, q]
-            for d in range(1, k + 1):
-                if j + d < nc:
-                    s -= chol[j, d] * coef[j + d, q]
-            coef[j, q] = s / chol[j, 0]
+    n = v.shape[0]
+    rhs = np.zeros(nc)
+    p = 0
+    while p < n:  # B^T v, a run of points of one interval at a time, in registers
+        r = span[p] - 3
+        e0, e1, e2, e3 = rhs[r], rhs[r + 1], rhs[r + 2], rhs[r + 3]
+        q = p
+        while q < n and span[q] == r + 3:
+            e0 += basis[q, 0] * v[q]
+            e1 += basis[q, 1] * v[q]
+            e2 += basis[q, 2] * v[q]
+            e3 += basis[q, 3] * v[q]
+            q += 1
+        rhs[r], rhs[r + 1], rhs[r + 2], rhs[r + 3] = e0, e1, e2, e3
+        p = q
+    for j in range(nc):  # forward: L y = rhs
+        s = rhs[j]
+        for d in range(1, 4):
+            if j - d >= 0:
+                s -= chol[j - d, d] * coef[j - d]
+        coef[j] = s / chol[j, 0]
+    for j in range(nc - 1, -1, -1):  # back: L^T c = y
+        s = coef[j]
+        for d in range(1, 4):
+            if j + d < nc:
+                s -= chol[j, d] * coef[j + d]
+        coef[j] = s / chol[j, 0]
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -527,12 +580,13 @@ def _supported_knots(s, knots):  # pragma: no cover - jitted
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _smoothed_angle(s, x, y, k):  # pragma: no cover - jitted
-    """Unwrapped direction of the chain, its gradient box-smoothed over ``2k + 1`` points.
+def _smoothed_tangent(s, x, y, k):  # pragma: no cover - jitted
+    """The chain's gradient ``d(x, y)/ds``, box-smoothed over ``2k + 1`` points: tx, ty (n,).
 
-    The steps of ``tracking._link._knots``: ``numpy.gradient(x, s)`` (second
-    order inside, first order at the ends), ``numpy.convolve(.., box,
-    "same")`` and ``numpy.unwrap(numpy.arctan2(ty, tx))``.
+    The steps of ``tracking._link._knots``: ``numpy.gradient(x, s)``
+    (second order inside, first order at the ends) and ``numpy.convolve(..,
+    box, "same")``, each point's window summed in order from its first
+    point (the loops run over the points for each offset: they vectorise).
     """
     n = s.shape[0]
     gx, gy = np.empty(n), np.empty(n)
@@ -548,13 +602,21 @@ def _smoothed_angle(s, x, y, k):  # pragma: no cover - jitted
         gx[i] = a * x[i - 1] + b * x[i] + c * x[i + 1]
         gy[i] = a * y[i - 1] + b * y[i] + c * y[i + 1]
     w = 1.0 / (2 * k + 1)
+    tx, ty = np.zeros(n), np.zeros(n)
+    for o in range(-k, k + 1):
+        for i in range(max(-o, 0), min(n - o, n)):
+            tx[i] += gx[i + o] * w
+            ty[i] += gy[i + o] * w
+    return tx, ty
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _unwrapped_angle(tx, ty):  # pragma: no cover - jitted
+    """``numpy.unwrap(numpy.arctan2(ty, tx))``."""
+    n = tx.shape[0]
     ang = np.empty(n)
     for i in range(n):
-        tx, ty = 0.0, 0.0
-        for m in range(max(i - k, 0), min(i + k, n - 1) + 1):
-            tx += gx[m] * w
-            ty += gy[m] * w
-        ang[i] = math.atan2(ty, tx)
+        ang[i] = math.atan2(ty[i], tx[i])
     corr = 0.0
     prev = ang[0]
     for i in range(1, n):
@@ -570,6 +632,40 @@ def _smoothed_angle(s, x, y, k):  # pragma: no cover - jitted
 
 
 @numba.njit(cache=True, error_model="numpy")
+def _turns_below(s, tx, ty, ng, limit):  # pragma: no cover - jitted
+    """Whether :func:`_chain_knots` surely finds no grid point bent, without the angles.
+
+    The test there compares the unwrapped direction interpolated 4 px
+    ahead of and behind each grid point ``s[0] + 4 + i`` (i < `ng`); each
+    interpolated value lies between the angles of the two points about it,
+    so their difference is at most the sum of the turns ``|dtheta|`` from
+    the point behind to the one ahead. Each turn is bounded by ``tan
+    |dtheta| = |t_i x t_i+1| / (t_i . t_i+1)`` (infinite when the tangents
+    are 90 degrees apart or more); True when every grid point's sum stays
+    1e-6 rad under `limit` (far above the rounding of the angles).
+    """
+    n = s.shape[0]
+    bound = np.empty(n)
+    bound[0] = 0.0
+    for i in range(n - 1):
+        cross = tx[i] * ty[i + 1] - ty[i] * tx[i + 1]
+        dot = tx[i] * tx[i + 1] + ty[i] * ty[i + 1]
+        bound[i + 1] = abs(cross) / dot if dot > 0 else np.inf
+    for i in range(1, n):  # running sum: the bound of the turn from point 0 to point i
+        bound[i] += bound[i - 1]
+    ahead = behind = 0
+    for i in range(ng):
+        g = s[0] + 4.0 + i * 1.0
+        while ahead + 1 < n and s[ahead + 1] <= g + 4.0:
+            ahead += 1
+        while behind + 1 < n and s[behind + 1] <= g - 4.0:
+            behind += 1
+        if not bound[min(ahead + 1, n - 1)] - bound[behind] <= limit - 1e-6:
+            return False
+    return True
+
+
+@numba.njit(cache=True, error_model="numpy")
 def _chain_knots(s, x, y, knot_px):  # pragma: no cover - jitted
     """Compiled twin of ``tracking._link._knots`` (same rules, same order of operations)."""
     s0, s1 = s[0], s[s.shape[0] - 1]
@@ -582,8 +678,11 @@ def _chain_knots(s, x, y, knot_px):  # pragma: no cover - jitted
     if s1 - s0 < 24.0:
         return regular
     k = min(5, max(s.shape[0] // 10, 1))
-    ang = _smoothed_angle(s, x, y, k)
+    tx, ty = _smoothed_tangent(s, x, y, k)
     ng = max(int(math.ceil((s1 - 4.0 - (s0 + 4.0)) / 1.0)), 0)
+    if _turns_below(s, tx, ty, ng, 0.32):
+        return regular
+    ang = _unwrapped_angle(tx, ty)
     bent = np.empty(ng)
     nb = 0
     ahead = behind = 0
@@ -634,43 +733,54 @@ def _knot_vector(s, knots):  # pragma: no cover - jitted
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _curve_fit(t, chol, basis, span, px, py):  # pragma: no cover - jitted
+def _pp_basis(t):  # pragma: no cover - jitted
+    """The cubic B-splines of the knots `t` at four points of each interval, for :func:`_curve_fit`.
+
+    Shape (p, 4, 4): interval ``q`` (``t[q + 3] .. t[q + 4]``, of p), point
+    ``j`` (a third of the interval apart), the B-splines ``q .. q + 3``.
+    They depend on the knots only: one table serves every fit on them.
+    """
+    nk = t.shape[0] - 8
+    out = np.empty((nk + 1, 4, 4))
+    for q in range(nk + 1):
+        lo, ln = t[q + 3], t[q + 4] - t[q + 3]
+        for j in range(4):
+            out[q, j, 0], out[q, j, 1], out[q, j, 2], out[q, j, 3] = _cubic_basis(
+                t, q + 3, lo + j * ln / 3.0)
+    return out
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _curve_fit(t, chol, basis, span, ppb, px, py):  # pragma: no cover - jitted
     """Least-squares cubic ``x(s), y(s)`` on the knots `t` as piecewise cubics (:func:`_pp_eval`).
 
     ``chol, basis, span`` are :func:`_lsq_factor` of ``t`` and the
-    abscissae ``s`` of `px`, `py` (one factor serves every fit at the same
-    ``s``). Returns ``bp`` (p + 1,) breakpoints (``s[0]``, the knots,
-    ``s[-1]``) and ``a`` (p, 4, 2): per interval the power coefficients in
-    ``h = u - bp[i]``, from the B-spline of :func:`_bspline_lsq` sampled at
-    four points of the interval (rounding ~1e-12 px against its de Boor
-    evaluation).
+    abscissae ``s`` of `px`, `py`, ``ppb`` is :func:`_pp_basis` of ``t``
+    (one factor and table serve every fit at the same ``s``). Returns
+    ``bp`` (p + 1,) breakpoints (``s[0]``, the knots, ``s[-1]``) and ``a``
+    (p, 4, 2): per interval the power coefficients in ``h = u - bp[i]``,
+    from the B-spline of :func:`_bspline_lsq` sampled at four points of the
+    interval (rounding ~1e-12 px against its de Boor evaluation).
     """
-    n = px.shape[0]
     nk = t.shape[0] - 8
-    v = np.empty((n, 2))
-    v[:, 0] = px
-    v[:, 1] = py
-    c = np.empty((t.shape[0] - 4, 2))
-    _lsq_solve(chol, basis, span, v, c)
+    c = np.empty((2, t.shape[0] - 4))
+    _lsq_solve(chol, basis, span, px, c[0])
+    _lsq_solve(chol, basis, span, py, c[1])
     bp = t[3:t.shape[0] - 3].copy()
     a = np.empty((nk + 1, 4, 2))
-    b, left, right = np.empty(4), np.empty(4), np.empty(4)
-    val = np.empty((4, 2))
+    val = np.empty(4)
     for q in range(nk + 1):
-        ln = bp[q + 1] - bp[q]
-        for j in range(4):
-            _basis(t, 3, q + 3, bp[q] + j * ln / 3.0, b, left, right)
-            for d in range(2):
+        g = 3.0 / (bp[q + 1] - bp[q])
+        for d in range(2):
+            for j in range(4):
                 acc = 0.0
                 for e in range(4):
-                    acc += b[e] * c[q + e, d]
-                val[j, d] = acc
-        g = 3.0 / ln
-        for d in range(2):
-            d1 = val[1, d] - val[0, d]
-            d2 = val[2, d] - 2.0 * val[1, d] + val[0, d]
-            d3 = val[3, d] - 3.0 * val[2, d] + 3.0 * val[1, d] - val[0, d]
-            a[q, 0, d] = val[0, d]
+                    acc += ppb[q, j, e] * c[d, q + e]
+                val[j] = acc
+            d1 = val[1] - val[0]
+            d2 = val[2] - 2.0 * val[1] + val[0]
+            d3 = val[3] - 3.0 * val[2] + 3.0 * val[1] - val[0]
+            a[q, 0, d] = val[0]
             a[q, 1, d] = (d1 - 0.5 * d2 + d3 / 3.0) * g
             a[q, 2, d] = (0.5 * d2 - 0.5 * d3) * g * g
             a[q, 3, d] = d3 / 6.0 * g * g * g
@@ -679,16 +789,19 @@ def _curve_fit(t, chol, basis, span, px, py):  # pragma: no cover - jitted
 
 @numba.njit(cache=True, error_model="numpy")
 def _pp_eval(bp, a, u, nu):  # pragma: no cover - jitted
-    """Derivative `nu` (0, 1, 2) of the piecewise cubic ``(bp, a)`` at `u`, shape (len(u), 2).
+    """Derivative `nu` (0, 1, 2) of the piecewise cubic ``(bp, a)`` at `u`: x and y, each (len(u),).
 
     Outside ``[bp[0], bp[-1]]`` the end pieces are extrapolated (as a
-    B-spline evaluation does). Fastest for increasing `u` (the interval is
-    walked, not searched).
+    B-spline evaluation does). Each run of consecutive `u` in one piece is
+    evaluated in a loop of its own (it vectorises); fastest for increasing
+    `u` (the piece is walked, not searched).
     """
     nint = a.shape[0]
-    out = np.empty((u.shape[0], 2))
+    n = u.shape[0]
+    ox, oy = np.empty(n), np.empty(n)
     q = 0
-    for p in range(u.shape[0]):
+    p = 0
+    while p < n:
         x = u[p]
         if not (bp[q] <= x < bp[q + 1]):
             if q + 2 <= nint and bp[q + 1] <= x < bp[q + 2]:
@@ -699,15 +812,31 @@ def _pp_eval(bp, a, u, nu):  # pragma: no cover - jitted
                 q = nint - 1
             else:
                 q = _searchsorted(bp, x, True) - 1
-        h = x - bp[q]
-        for d in range(2):
-            if nu == 0:
-                out[p, d] = a[q, 0, d] + h * (a[q, 1, d] + h * (a[q, 2, d] + h * a[q, 3, d]))
-            elif nu == 1:
-                out[p, d] = a[q, 1, d] + h * (2.0 * a[q, 2, d] + h * 3.0 * a[q, 3, d])
-            else:
-                out[p, d] = 2.0 * a[q, 2, d] + h * 6.0 * a[q, 3, d]
-    return out
+        lo = bp[q] if q > 0 else -np.inf  # the piece's points: the end pieces extrapolate
+        hi = bp[q + 1] if q < nint - 1 else np.inf
+        e = p + 1
+        while e < n and lo <= u[e] < hi:
+            e += 1
+        b = bp[q]
+        ax0, ax1, ax2, ax3 = a[q, 0, 0], a[q, 1, 0], a[q, 2, 0], a[q, 3, 0]
+        ay0, ay1, ay2, ay3 = a[q, 0, 1], a[q, 1, 1], a[q, 2, 1], a[q, 3, 1]
+        if nu == 0:
+            for r in range(p, e):
+                h = u[r] - b
+                ox[r] = ax0 + h * (ax1 + h * (ax2 + h * ax3))
+                oy[r] = ay0 + h * (ay1 + h * (ay2 + h * ay3))
+        elif nu == 1:
+            for r in range(p, e):
+                h = u[r] - b
+                ox[r] = ax1 + h * (2.0 * ax2 + h * 3.0 * ax3)
+                oy[r] = ay1 + h * (2.0 * ay2 + h * 3.0 * ay3)
+        else:
+            for r in range(p, e):
+                h = u[r] - b
+                ox[r] = 2.0 * ax2 + h * 6.0 * ax3
+                oy[r] = 2.0 * ay2 + h * 6.0 * ay3
+        p = e
+    return ox, oy
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -758,12 +887,12 @@ def _arc_along(x, y):  # pragma: no cover - jitted
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _across(rx, ry, tan):  # pragma: no cover - jitted
-    """Residual components across the tangents (twin: ``tracking._link._perp``)."""
+def _across(rx, ry, tx, ty):  # pragma: no cover - jitted
+    """Residual components across the tangents ``(tx, ty)`` (twin: ``tracking._link._perp``)."""
     out = np.empty(rx.shape[0])
     for i in range(rx.shape[0]):
-        tn = _hypot(tan[i, 0], tan[i, 1])
-        out[i] = (rx[i] * tan[i, 1] - ry[i] * tan[i, 0]) / (tn if tn > 0 else 1.0)
+        tn = _hypot(tx[i], ty[i])
+        out[i] = (rx[i] * ty[i] - ry[i] * tx[i]) / (tn if tn > 0 else 1.0)
     return out
 
 
@@ -820,32 +949,39 @@ def _smooth_chain(x, y, width, strength, idx, min_points, outlier_sd, knot_px, s
         knots = _chain_knots(s, px, py, knot_px) if attempt == 0 else _supported_knots(s, knots)
         t = _knot_vector(s, knots)
         chol, basis, span = _lsq_factor(t, s)
-        bp, a = _curve_fit(t, chol, basis, span, px, py)
+        ppb = _pp_basis(t)
+        bp, a = _curve_fit(t, chol, basis, span, ppb, px, py)
+        slope = None  # the fit's slope at s, when evaluated below
         if attempt == 2:
             break
-        s_all = np.empty(m)
-        posf = pos.astype(np.float64)
-        lo = 0
-        for i in range(m):
-            s_all[i], lo = _interp_from(float(i), posf, s, lo)
-        f = _pp_eval(bp, a, s_all, 0)
-        res = _across(ix - f[:, 0], iy - f[:, 1], _pp_eval(bp, a, s_all, 1))
+        if pos.shape[0] == m:
+            s_all = s  # every point kept: the interpolation below would give s itself
+        else:
+            s_all = np.empty(m)
+            posf = pos.astype(np.float64)
+            lo = 0
+            for i in range(m):
+                s_all[i], lo = _interp_from(float(i), posf, s, lo)
+        fx, fy = _pp_eval(bp, a, s_all, 0)
+        tx, ty = _pp_eval(bp, a, s_all, 1)
+        res = _across(ix - fx, iy - fy, tx, ty)
         sd = 1.4826 * np.median(np.abs(res[keep]))
         lim = max(outlier_sd * sd, 0.5)
         new_keep = np.abs(res) <= lim
         if np.array_equal(new_keep, keep) or new_keep.sum() < min_points:
+            slope = (tx[pos], ty[pos])  # s_all is s at the kept points (interpolation nodes)
             break
         keep = new_keep
     kx, ky = px.copy(), py.copy()
     if curv_c >= 0:
-        d1 = _pp_eval(bp, a, s, 1)
-        d2 = _pp_eval(bp, a, s, 2)
+        d1x, d1y = _pp_eval(bp, a, s, 1) if slope is None else slope
+        d2x, d2y = _pp_eval(bp, a, s, 2)
         for i in range(s.shape[0]):
-            t2n = max(d1[i, 0] * d1[i, 0] + d1[i, 1] * d1[i, 1], 1e-12)
-            proj = (d2[i, 0] * d1[i, 0] + d2[i, 1] * d1[i, 1]) / t2n
-            kx[i] -= curv_c * ((d2[i, 0] - proj * d1[i, 0]) / t2n)
-            ky[i] -= curv_c * ((d2[i, 1] - proj * d1[i, 1]) / t2n)
-        bp, a = _curve_fit(t, chol, basis, span, kx, ky)  # same s and knots: same factor
+            t2n = max(d1x[i] * d1x[i] + d1y[i] * d1y[i], 1e-12)
+            proj = (d2x[i] * d1x[i] + d2y[i] * d1y[i]) / t2n
+            kx[i] -= curv_c * ((d2x[i] - proj * d1x[i]) / t2n)
+            ky[i] -= curv_c * ((d2y[i] - proj * d1y[i]) / t2n)
+        bp, a = _curve_fit(t, chol, basis, span, ppb, kx, ky)  # same s and knots: same factor
     n_s = s.shape[0]
     nf = max(int((s[n_s - 1] - s[0]) * 4), 2)
     fine = np.empty(nf)
@@ -853,8 +989,7 @@ def _smooth_chain(x, y, width, strength, idx, min_points, outlier_sd, knot_px, s
     for i in range(nf):
         fine[i] = i * step + s[0]
     fine[nf - 1] = s[n_s - 1]
-    f = _pp_eval(bp, a, fine, 0)
-    arc = _arc_along(f[:, 0], f[:, 1])
+    arc = _arc_along(*_pp_eval(bp, a, fine, 0))
     n_st = int(math.ceil((arc[nf - 1] + 1e-9) / station_px))
     st = np.empty(n_st)
     u = np.empty(n_st)
@@ -862,7 +997,7 @@ def _smooth_chain(x, y, width, strength, idx, min_points, outlier_sd, knot_px, s
     for i in range(n_st):
         st[i] = i * station_px
         u[i], lo = _interp_from(st[i], arc, fine, lo)
-    stn = _pp_eval(bp, a, u, 0)
+    stx, sty = _pp_eval(bp, a, u, 0)
     cnt, sw, ss = np.zeros(n_st), np.zeros(n_st), np.zeros(n_st)
     lo = 0
     for i in range(n_s):
@@ -879,10 +1014,9 @@ def _smooth_chain(x, y, width, strength, idx, min_points, outlier_sd, knot_px, s
     for i in range(n_st):
         sw[i], _ = _interp_from(float(i), fb, mw, lo)
         ss[i], lo = _interp_from(float(i), fb, ms, lo)
-    fit = _pp_eval(bp, a, s, 0)
-    res = _across(kx - fit[:, 0], ky - fit[:, 1], _pp_eval(bp, a, s, 1))
-    return (sel, kx, ky, fit[:, 0].copy(), fit[:, 1].copy(), st, stn[:, 0].copy(),
-            stn[:, 1].copy(), sw, ss, 1.4826 * np.median(np.abs(res)))
+    fx, fy = _pp_eval(bp, a, s, 0)
+    res = _across(kx - fx, ky - fy, *_pp_eval(bp, a, s, 1))
+    return sel, kx, ky, fx, fy, st, stx, sty, sw, ss, 1.4826 * np.median(np.abs(res))
 
 
 # -- ordering along a predicted curve (twin: tracking._link._order_along_numpy) -------------

@@ -253,3 +253,27 @@ def test_hypot_is_within_an_ulp_and_equals_the_c_library():
         libc = platform.libc_ver()
         if libc[0] == "glibc" and tuple(int(p) for p in libc[1].split(".")[:2]) >= (2, 35):
             np.testing.assert_array_equal(h, np.hypot(xs, ys))
+
+
+def test_chain_knots_equal_the_numpy_rules_about_the_bend_threshold():
+    """`_chain_knots` against `_link._knots` about the 0.32 rad per 8 px bend threshold.
+
+    The kernel skips the angles when a bound on the turns rules out a bend
+    (`_turns_below`); noisy arcs turning 0.28-0.36 rad per 8 px and straight
+    or gently curved chains take both branches and give the same knots exactly.
+    """
+    from tracking._kernels import _chain_knots, _chord_length, _smoothed_tangent, _turns_below
+    from tracking._link import _knots
+
+    rng = np.random.default_rng(49)
+    skipped = []
+    for radius in (1e6, 200.0, 8 / 0.36, 8 / 0.33, 8 / 0.321, 8 / 0.319, 8 / 0.31, 8 / 0.28):
+        for noise in (0.0, 0.05, 0.3):
+            arc = np.arange(0.0, min(180.0, 5.0 * radius), 0.9)
+            x = 20 + radius * np.sin(arc / radius) + rng.normal(0, noise, arc.size)
+            y = 40 + radius * (1 - np.cos(arc / radius)) + rng.normal(0, noise, arc.size)
+            s = _chord_length(x, y)
+            np.testing.assert_array_equal(_chain_knots(s, x, y, 20.0), _knots(s, x, y, 20.0))
+            tx, ty = _smoothed_tangent(s, x, y, 5)
+            skipped.append(_turns_below(s, tx, ty, int(np.ceil(s[-1] - s[0] - 8.0)), 0.32))
+    assert 3 <= sum(skipped) <= len(skipped) - 3  # both branches taken
