@@ -141,32 +141,26 @@ def _column_median(prof, cols):  # pragma: no cover - jitted
 
 @numba.njit(cache=True)
 def _median(a):  # pragma: no cover - jitted
-    """``numpy.median`` of a 1-d float array (n >= 1), as float64.
+    """``numpy.median`` of a 1-d contiguous float32 or float64 array (n >= 1), as float64.
 
     The middle order statistics, and for even n the mean of the middle pair
     in the array's dtype, as NumPy computes it. A long array is spread over
-    1024 buckets by a monotone map of its values first, so that only the
-    middle ranks' bucket is searched (without the data-dependent branches of
-    a quickselect over all of it, which mispredict on every new frame); the
-    extremes, the bucket of each value and the gathering of the middle
-    buckets' values are branch-free loops (they vectorise). NaN gives NaN.
+    up to 1024 buckets (about one per four values) by a monotone map of its
+    values first, so that only the middle ranks' bucket is searched (without
+    the data-dependent branches of a quickselect over all of it, which
+    mispredict on every new frame); the extremes (:func:`_extremes`), the
+    bucket of each value and the gathering of the middle buckets' values are
+    branch-free loops (they vectorise). NaN gives NaN.
     """
     n = a.shape[0]
     k1, k2 = (n - 1) // 2, n // 2  # the middle ranks (equal for odd n)
-    lo, hi = a[0], a[0]
-    nan = 0
-    for i in range(n):
-        v = a[i]
-        lo = v if v < lo else lo
-        hi = v if v > hi else hi
-        nan += v != v
+    flo, fhi, nan = _extremes(a)
     if nan:
         return np.nan
-    flo, fhi = np.float64(lo), np.float64(hi)
     if n <= 64 or not math.isfinite(fhi - flo) or flo == fhi:
         x1, x2 = _middle_pair(a.copy(), k1, k2)
     else:
-        nb = 1024
+        nb = min(1024, n // 4)
         scale = (nb - 1) / (fhi - flo)
         bucket = np.empty(n, dtype=np.int32)
         for i in range(n):
@@ -192,6 +186,38 @@ def _median(a):  # pragma: no cover - jitted
     if k1 == k2:
         return np.float64(x1)
     return np.float64(x1 + x2) / 2.0  # the sum in the array's dtype, halved exactly
+
+
+@numba.njit(cache=True)
+def _extremes(a):  # pragma: no cover - jitted
+    """Smallest and largest value (as float64) and the NaN count of a contiguous float array.
+
+    The extremes are taken over the values' sortable integer keys (the bits,
+    the magnitude bits flipped for negative values: the order of the
+    floats), a reduction that vectorises, where a float minimum does not
+    (NaN); with NaN present (the count) they are meaningless. Float32 or
+    float64.
+    """
+    if a.itemsize == 4:
+        return _key_extremes(a, a.view(np.int32), np.int32(31), np.int32(0x7FFFFFFF))
+    return _key_extremes(a, a.view(np.int64), np.int64(63), np.int64(0x7FFFFFFFFFFFFFFF))
+
+
+@numba.njit(cache=True)
+def _key_extremes(a, bits, shift, low):  # pragma: no cover - jitted
+    """:func:`_extremes` of `a` from `bits`, `a` viewed as signed integers of its width
+    (``shift`` = width - 1, ``low`` = all bits but the sign bit)."""
+    nan = 0
+    for i in range(a.shape[0]):
+        nan += a[i] != a[i]
+    klo, khi = low, ~low  # the largest key and the smallest
+    for i in range(bits.shape[0]):
+        key = bits[i] ^ ((bits[i] >> shift) & low)
+        klo, khi = min(klo, key), max(khi, key)
+    ends = np.empty(2, dtype=bits.dtype)
+    ends[0], ends[1] = klo ^ ((klo >> shift) & low), khi ^ ((khi >> shift) & low)
+    v = ends.view(a.dtype)
+    return np.float64(v[0]), np.float64(v[1]), nan
 
 
 @numba.njit(cache=True)

@@ -11,8 +11,8 @@ from _track_scenes import render, renderer, straight_line
 from tracking._ridge import _TABLE_D, _TABLE_Q, _edge_bias_table, detect_ridges, sigma_for_width
 from tracking._tracker import _edge_correction_numpy
 from tracking._vane_kernels import (PASS_LOST, PASS_OK, _arc_maps, _avoid_test, _axis_in_view,
-                                    _edge_correction, _edge_scan, _median, _pairwise_sum,
-                                    _pool_edges, _wrapped)
+                                    _edge_correction, _edge_scan, _extremes, _median,
+                                    _pairwise_sum, _pool_edges, _wrapped)
 from tracking._vanes import (_COMPILED, _NUMPY, Blade, _arc_grid, _arc_maps_numpy, _arc_samples,
                              _arc_samples_numpy, _avoid_numpy, _axis_in_view_numpy,
                              _edge_scan_numpy, _measure_blade, _pool_edges_numpy, measure_blade)
@@ -197,11 +197,14 @@ def test_median_is_numpys_median(dtype):
     for n in [1, 2, 3, 7, 8, 64, 65, 129, 1000, 4200, 7057]:
         for a in (rng.normal(40.0, 3.0, n), rng.integers(0, 4, n).astype(float),  # many ties
                   np.concatenate([rng.normal(40, 1, n - n // 3), rng.normal(1e4, 1, n // 3)]),
-                  np.full(n, 7.25),
-                  np.where(rng.uniform(size=n) < 0.1, np.inf, rng.normal(size=n))):
+                  np.full(n, 7.25), -np.abs(rng.normal(size=n)),  # negative: keys flipped
+                  np.where(rng.uniform(size=n) < 0.1, np.inf, rng.normal(size=n)),
+                  np.where(rng.uniform(size=n) < 0.1, -np.inf, rng.normal(size=n))):
             a = a.astype(dtype)
             assert _median(a) == np.median(a)
+            assert _extremes(a) == (a.min(), a.max(), 0)
     assert math.isnan(_median(np.array([1.0, np.nan, 3.0], dtype)))
+    assert _extremes(np.array([1.0, np.nan, 3.0, np.nan], dtype))[2] == 2
 
 
 def test_pairwise_sum_is_numpys_sum():
