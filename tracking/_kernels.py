@@ -494,21 +494,40 @@ def _project_on_polyline(px, py, arc, x, y, k, out):  # pragma: no cover - jitte
     seg = np.empty(m - 1)  # segment lengths, once per polyline rather than twice per point
     for j in range(m - 1):
         seg[j] = max(_hypot(px[j + 1] - px[j], py[j + 1] - py[j]), 1e-12)
-    for i in range(x.shape[0]):
-        best = np.inf
-        for j in (k[i] - 1, k[i]):
-            j = min(max(j, 0), m - 2)
-            ex, ey = px[j + 1] - px[j], py[j + 1] - py[j]
-            ln = seg[j]
-            t = ((x[i] - px[j]) * ex + (y[i] - py[j]) * ey) / (ln * ln)
-            t = min(max(t, 0.0), 1.0)
-            dist = _hypot(x[i] - px[j] - t * ex, y[i] - py[j] - t * ey)
-            if dist < best:
-                best = dist
-                out[0, i] = arc[j] + t * ln
-                out[1, i] = (ex * (y[i] - py[j]) - ey * (x[i] - px[j])) / ln
-                out[2, i] = ex / ln
-                out[3, i] = ey / ln
+    n = x.shape[0]
+    # the two segments' vertices gathered first, so that the arithmetic below vectorises
+    g = np.empty((10, n))
+    for i in range(n):
+        ja, jb = min(max(k[i] - 1, 0), m - 2), min(max(k[i], 0), m - 2)
+        g[0, i], g[1, i], g[2, i], g[3, i], g[4, i] = px[ja], py[ja], px[ja + 1], py[ja + 1], seg[ja]
+        g[5, i], g[6, i], g[7, i], g[8, i], g[9, i] = px[jb], py[jb], px[jb + 1], py[jb + 1], seg[jb]
+    jv = np.empty(n, dtype=np.int64)
+    for i in range(n):  # both segments, then the winner's values (selects, no branches)
+        ta, da = _segment_projection(g[0, i], g[1, i], g[2, i], g[3, i], g[4, i], x[i], y[i])
+        tb, db = _segment_projection(g[5, i], g[6, i], g[7, i], g[8, i], g[9, i], x[i], y[i])
+        later = db < da
+        ax, ay = (g[5, i], g[6, i]) if later else (g[0, i], g[1, i])
+        ex = (g[7, i] if later else g[2, i]) - ax
+        ey = (g[8, i] if later else g[3, i]) - ay
+        ln = g[9, i] if later else g[4, i]
+        t = tb if later else ta
+        jv[i] = 1 if later else 0
+        out[0, i] = t * ln
+        out[1, i] = (ex * (y[i] - ay) - ey * (x[i] - ax)) / ln
+        out[2, i] = ex / ln
+        out[3, i] = ey / ln
+    for i in range(n):
+        j = min(max(k[i] - 1 + jv[i], 0), m - 2)
+        out[0, i] = arc[j] + out[0, i]
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def _segment_projection(ax, ay, bx, by, ln, x, y):  # pragma: no cover - jitted
+    """Parameter (0..1) of the point of segment ``a b`` (length `ln`) nearest ``(x, y)``, and the distance to it."""
+    ex, ey = bx - ax, by - ay
+    t = ((x - ax) * ex + (y - ay) * ey) / (ln * ln)
+    t = min(max(t, 0.0), 1.0)
+    return t, _hypot(x - ax - t * ex, y - ay - t * ey)
 
 
 # -- smoothing spline of an ordered chain (twin: tracking._link._smooth_numpy) --------------
@@ -1033,7 +1052,7 @@ def _nearest_vertices(px, py, x, y):  # pragma: no cover - jitted
     m = px.shape[0]
     wide_x = px.max() - px.min() >= py.max() - py.min()
     key = px if wide_x else py
-    order = np.argsort(key, kind="mergesort")
+    order = _stable_argsort(key)
     ks = key[order]
     out = np.empty(x.shape[0], dtype=np.int64)
     for i in range(x.shape[0]):
@@ -1053,6 +1072,33 @@ def _nearest_vertices(px, py, x, y):  # pragma: no cover - jitted
                 j += direction
         out[i] = bi
     return out
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _stable_argsort(v):  # pragma: no cover - jitted
+    """``numpy.argsort(v, kind="stable")`` of finite `v`, fast when `v` is nearly ordered.
+
+    Insertion sort (stable: an element moves only past strictly greater
+    ones), which costs a step per inversion; past ``8 n`` steps, or for
+    NaN, it gives way to numpy's merge sort. The stable order is unique, so
+    either gives the same indices.
+    """
+    n = v.shape[0]
+    order = np.arange(n)
+    budget = 8 * n
+    for i in range(n):
+        vi = v[i]
+        if vi != vi:
+            return np.argsort(v, kind="mergesort")
+        j = i
+        while j > 0 and v[order[j - 1]] > vi:
+            order[j] = order[j - 1]
+            j -= 1
+        order[j] = i
+        budget -= i - j
+        if budget < 0:
+            return np.argsort(v, kind="mergesort")
+    return order
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -1143,7 +1189,7 @@ def _order_along(x, y, nx, ny, px, py, band_px, sin_max, link_px, cos_max, min_p
             cand[nc] = i
             nc += 1
     cand = cand[:nc]
-    cand = cand[np.argsort(proj[0, cand], kind="mergesort")]
+    cand = cand[_stable_argsort(proj[0, cand])]
     if nc >= 9:
         d = proj[1, cand]
         keep = np.empty(nc, dtype=np.bool_)
@@ -1252,7 +1298,7 @@ def _predict_along(ox, oy, cx, cy, qx, qy, extend_px):  # pragma: no cover - jit
     nx, ny = np.empty(m + 2 * e), np.empty(m + 2 * e)
     nx[e:m + e], ny[e:m + e] = cx, cy
     if sel.size:
-        order = np.argsort(u[sel], kind="mergesort")
+        order = _stable_argsort(u[sel])
         us, ds = u[sel][order], d[sel][order]
         for j in range(m):
             a, b = max(j - 1, 0), min(j + 1, m - 1)

@@ -277,3 +277,19 @@ def test_chain_knots_equal_the_numpy_rules_about_the_bend_threshold():
             tx, ty = _smoothed_tangent(s, x, y, 5)
             skipped.append(_turns_below(s, tx, ty, int(np.ceil(s[-1] - s[0] - 8.0)), 0.32))
     assert 3 <= sum(skipped) <= len(skipped) - 3  # both branches taken
+
+
+def test_stable_argsort_equals_numpys_on_near_ordered_reversed_and_tied_keys():
+    """`_stable_argsort` (insertion sort, merge sort past a budget) is numpy's stable argsort."""
+    from tracking._kernels import _stable_argsort
+
+    rng = np.random.default_rng(50)
+    base = np.cumsum(rng.uniform(0.0, 1.0, 500))
+    near = base.copy()
+    swap = rng.choice(499, 6, replace=False)
+    near[swap], near[swap + 1] = base[swap + 1], base[swap]  # a few neighbours swapped
+    ties = np.round(base / 20.0)  # runs of equal keys
+    for v in (near, ties, base[::-1].copy(), ties[::-1].copy(), rng.normal(size=500),
+              rng.integers(0, 5, 500).astype(float), np.array([2.0, np.nan, 1.0, 1.0]),
+              np.empty(0), np.array([3.0])):
+        np.testing.assert_array_equal(_stable_argsort(v), np.argsort(v, kind="stable"))
