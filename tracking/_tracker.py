@@ -119,11 +119,10 @@ class _FrameTracker:
                 g_out, g_in = 0.5, wide
             else:
                 g_out, g_in = wide, 0.5
-            outline = blade._corner_points(theta, g_out)
-            xs, ys = zip(*outline)
-            lo, hi = (min(xs), min(ys)), (max(xs), max(ys))
-            if hi[0] < 0 or lo[0] > w or hi[1] < 0 or lo[1] > h:
+            got = blade._frame_outline(theta, g_out, w, h)
+            if got is None:
                 continue  # wholly outside the frame: in no region
+            outline, lo, hi = got
             # the outlines once per frame (x 16, as _outline_mask draws them); each region draws
             # them (as Blade.mask would)
             polys = ([outline, blade._corner_points(theta, -g_in)]

@@ -148,9 +148,8 @@ def _median(a):  # pragma: no cover - jitted
     up to 1024 buckets (about one per four values) by a monotone map of its
     values first, so that only the middle ranks' bucket is searched (without
     the data-dependent branches of a quickselect over all of it, which
-    mispredict on every new frame); the extremes (:func:`_extremes`), the
-    bucket of each value and the gathering of the middle buckets' values are
-    branch-free loops (they vectorise). NaN gives NaN.
+    mispredict on every new frame: :func:`_bucket_select`); the extremes
+    come from :func:`_extremes`. NaN gives NaN.
     """
     n = a.shape[0]
     k1, k2 = (n - 1) // 2, n // 2  # the middle ranks (equal for odd n)
@@ -160,32 +159,51 @@ def _median(a):  # pragma: no cover - jitted
     if n <= 64 or not math.isfinite(fhi - flo) or flo == fhi:
         x1, x2 = _middle_pair(a.copy(), k1, k2)
     else:
-        nb = min(1024, n // 4)
-        scale = (nb - 1) / (fhi - flo)
-        bucket = np.empty(n, dtype=np.int32)
-        for i in range(n):
-            bucket[i] = int((np.float64(a[i]) - flo) * scale)
-        counts = np.zeros(4 * nb, dtype=np.int32)  # four interleaved histograms: fewer stalls
-        for i in range(n):
-            counts[(i & 3) * nb + bucket[i]] += 1
-        below, b1, b2, base = 0, -1, -1, 0
-        for b in range(nb):
-            c = counts[b] + counts[nb + b] + counts[2 * nb + b] + counts[3 * nb + b]
-            if b1 < 0 and below + c > k1:
-                b1, base = b, below
-            if below + c > k2:
-                b2 = b
-                break
-            below += c
-        cand = np.empty_like(a)
-        m = 0
-        for i in range(n):
-            cand[m] = a[i]
-            m += (bucket[i] >= b1) & (bucket[i] <= b2)
-        x1, x2 = _middle_pair(cand[:m], k1 - base, k2 - base)
+        x1, x2 = _bucket_select(a, flo, fhi, k1, k2)
     if k1 == k2:
         return np.float64(x1)
     return np.float64(x1 + x2) / 2.0  # the sum in the array's dtype, halved exactly
+
+
+@numba.njit(cache=True)
+def _bucket_select(a, flo, fhi, k1, k2):  # pragma: no cover - jitted
+    """The `k1`-th and `k2`-th smallest values of `a` (n > 64 finite values in ``[flo, fhi]``,
+    ``flo < fhi``; ``k2`` is ``k1`` or ``k1 + 1``).
+
+    The values are spread over ``nb = min(1024, n // 4)`` buckets by ``int((a
+    - flo) (nb - 1) / (fhi - flo))`` (monotone), counted in four interleaved
+    histograms (fewer store-to-load stalls), which are then added; the
+    buckets of the two ranks are found on the running count, and their
+    values (a few dozen) gathered and selected by :func:`_middle_pair`. The
+    bucket of each value, the sum of the histograms and the gathering are
+    branch-free loops.
+    """
+    n = a.shape[0]
+    nb = min(1024, n // 4)
+    scale = (nb - 1) / (fhi - flo)
+    bucket = np.empty(n, dtype=np.int32)
+    for i in range(n):
+        bucket[i] = int((np.float64(a[i]) - flo) * scale)
+    counts = np.zeros(4 * nb, dtype=np.int32)
+    for i in range(n):
+        counts[(i & 3) * nb + bucket[i]] += 1
+    for b in range(nb):
+        counts[b] += counts[nb + b] + counts[2 * nb + b] + counts[3 * nb + b]
+    below, b1, b2, base = 0, -1, -1, 0
+    for b in range(nb):
+        c = counts[b]
+        if b1 < 0 and below + c > k1:
+            b1, base = b, below
+        if below + c > k2:
+            b2 = b
+            break
+        below += c
+    cand = np.empty_like(a)
+    m = 0
+    for i in range(n):
+        cand[m] = a[i]
+        m += (bucket[i] >= b1) & (bucket[i] <= b2)
+    return _middle_pair(cand[:m], k1 - base, k2 - base)
 
 
 @numba.njit(cache=True)

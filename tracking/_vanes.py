@@ -125,16 +125,51 @@ class Blade:
 
     def _corner_points(self, theta: float, grow_px: float = 0.0) -> list[tuple[float, float]]:
         """:meth:`corners` as four ``(x, y)`` tuples, px (what the per-frame masks need)."""
-        grow = float(grow_px)
-        # the outline at theta = 0, pivot at 0 (kept on the instance, not a field: looking it up
-        # in _local_outline's cache would hash all ten fields), rotated (four points: Python
-        # floats are quickest)
-        local = self.__dict__.setdefault("_outlines", {}).get(grow)
-        if local is None:
-            local = self.__dict__["_outlines"][grow] = _local_outline(self, grow)
         c, s = math.cos(theta), math.sin(theta)
         px, py = self.pivot_x_px, self.pivot_y_px
-        return [(px + c * x - s * y, py + s * x + c * y) for x, y in local]
+        # the outline at theta = 0 about the pivot, rotated (four points: Python floats are quickest)
+        return [(px + c * x - s * y, py + s * x + c * y) for x, y in self._local(grow_px)[0]]
+
+    def _frame_outline(self, theta: float, grow_px: float, w: int, h: int
+                       ) -> tuple[list[tuple[float, float]], tuple[float, float],
+                                  tuple[float, float]] | None:
+        """:meth:`_corner_points` and their bounding box ``(x, y)`` low and high corners, px,
+        or None when the box lies wholly beyond one side of ``[0, w] x [0, h]``.
+
+        Most blades of a frame are far out of view: their axis (hub to tip),
+        padded by the largest distance of the outline's corners from it, is
+        already beyond one side (the box is then too, whatever the
+        rounding), and their corners are not computed.
+        """
+        local, pad = self._local(grow_px)
+        c, s = math.cos(theta), math.sin(theta)
+        px, py = self.pivot_x_px, self.pivot_y_px
+        xa, xb = px + self.hub_px * c, px + self.tip_px * c
+        ya, yb = py + self.hub_px * s, py + self.tip_px * s
+        if (max(xa, xb) + pad < 0 or min(xa, xb) - pad > w or max(ya, yb) + pad < 0
+                or min(ya, yb) - pad > h):
+            return None
+        outline = [(px + c * x - s * y, py + s * x + c * y) for x, y in local]
+        xs, ys = zip(*outline)
+        lo, hi = (min(xs), min(ys)), (max(xs), max(ys))
+        if hi[0] < 0 or lo[0] > w or hi[1] < 0 or lo[1] > h:
+            return None
+        return outline, lo, hi
+
+    def _local(self, grow_px: float) -> tuple[tuple[tuple[float, float], ...], float]:
+        """:func:`_local_outline` of this blade and the largest distance of its corners from
+        the axis segment ``[hub, tip] x {0}`` (plus 1e-6 px for rounding), px.
+
+        Kept on the instance, not a field (looking it up in :func:`_local_outline`'s cache
+        would hash all ten fields).
+        """
+        grow = float(grow_px)
+        got = self.__dict__.setdefault("_local_outlines", {}).get(grow)
+        if got is None:
+            local = _local_outline(self, grow)
+            pad = max(math.hypot(max(self.hub_px - x, 0.0, x - self.tip_px), y) for x, y in local)
+            got = self.__dict__["_local_outlines"][grow] = (local, pad + 1e-6)
+        return got
 
     def signed_distance(self, theta: float, x: np.ndarray, y: np.ndarray
                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -1,6 +1,7 @@
 """Vane angle, gap and sub-frame contact times."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -170,3 +171,38 @@ def test_gap_spline_is_scipys_cubic_spline_bit_for_bit():
                                               ref.solve(0.0, extrapolate=False))
     with pytest.raises(ValueError, match="increasing"):
         _cubic_spline(np.array([0.0, 1.0, 1.0, 2.0]), np.zeros(4))
+
+
+def test_frame_outline_is_none_exactly_when_the_outline_box_is_beyond_a_side():
+    """Blade._frame_outline (which skips the corners when the padded axis is beyond a side)
+    gives the corners and their box, and None exactly when that box lies beyond one side
+    of [0, w] x [0, h], also for boxes just beyond or just inside a side."""
+    rng = np.random.default_rng(74)
+    w, h = 256, 200
+    blades = (BLADE, Blade(vane=6, pivot_x_px=128.0, pivot_y_px=330.0, hub_px=60.0,
+                           tip_px=200.0, half_width_px=6.0, tip_bevel_px=20.0,
+                           omega_rad_s=-2.0))
+    outcomes = []
+    for blade in blades:
+        for grow in (-4.0, 0.0, 0.5, 3.1):
+            for theta in rng.uniform(-math.pi, math.pi, 300):
+                pts = blade.corners(theta, grow_px=grow)
+                lo, hi = pts.min(axis=0), pts.max(axis=0)
+                # shift the pivot so that the box just touches a side (+-1e-9 px) now and then
+                moved = blade
+                if rng.uniform() < 0.3:
+                    edge = rng.integers(4)
+                    gap = [hi[0], lo[0] - w, hi[1], lo[1] - h][edge] + rng.choice([-1e-9, 1e-9])
+                    dx, dy = [(-gap, 0), (-gap, 0), (0, -gap), (0, -gap)][edge]
+                    moved = replace(blade, pivot_x_px=blade.pivot_x_px + dx,
+                                    pivot_y_px=blade.pivot_y_px + dy)
+                    pts = moved.corners(theta, grow_px=grow)
+                    lo, hi = pts.min(axis=0), pts.max(axis=0)
+                beyond = hi[0] < 0 or lo[0] > w or hi[1] < 0 or lo[1] > h
+                got = moved._frame_outline(theta, grow, w, h)
+                assert (got is None) == beyond
+                if got is not None:
+                    np.testing.assert_array_equal(np.array(got[0]), pts)
+                    assert got[1] == tuple(lo) and got[2] == tuple(hi)
+                outcomes.append(beyond)
+    assert 0.2 < np.mean(outcomes) < 0.8
