@@ -610,9 +610,9 @@ def _smooth(points: RidgePoints, idx: np.ndarray, *, options: LinkOptions, psf_p
         f(points.x), f(points.y), f(points.width), f(points.strength),
         np.ascontiguousarray(idx, dtype=np.int64), options.min_points, float(options.outlier_sd),
         float(options.knot_px), float(options.station_px), float(c))
-    kept = points.subset(sel)
-    kept = RidgePoints(kx, ky, kept.nx, kept.ny, kept.width, kept.strength, kept.response,
-                       kept.polarity, kept.sigma, kept.threshold)
+    kept = RidgePoints(kx, ky, points.nx[sel], points.ny[sel], points.width[sel],
+                       points.strength[sel], points.response[sel], points.polarity, points.sigma,
+                       points.threshold)  # the kept points, moved by the curvature correction
     return Centreline(points=kept, fit_x=fx, fit_y=fy, s=st, x=sx, y=sy, width=sw, strength=ss,
                       residual_sd=float(sd), n_rejected=len(points) - sel.size)
 
