@@ -13,7 +13,7 @@ import math
 import numba
 import numpy as np
 
-from ._kernels import _arc_edge_centroids, _polygon_signed_distance
+from ._kernels import _polygon_signed_distance
 
 __all__: list[str] = []
 
@@ -127,15 +127,15 @@ def _avoid_test(r, ar, wr, reach, avoid_px, clean_pos, clean_neg):  # pragma: no
 
 
 @numba.njit(cache=True)
-def _column_median(prof, cols):  # pragma: no cover - jitted
-    """Median of ``prof[:, cols]`` (float32 (k, m), `cols` bool (m,)), float32, as NumPy's."""
-    k, m = prof.shape
-    idx = np.flatnonzero(cols)
-    nc = idx.shape[0]
-    buf = np.empty(k * nc, dtype=np.float32)
-    for i in range(k):  # row by row through the chosen columns (no branch per value)
-        for q in range(nc):
-            buf[i * nc + q] = prof[i, idx[q]]
+def _rows_median(prof, r0, r1, r2, r3):  # pragma: no cover - jitted
+    """Median of the rows ``r0:r1`` and ``r2:r3`` of `prof` (float32 (m, k), C order), float32,
+    as NumPy's (the blocks copied side by side, then :func:`_median`)."""
+    k = prof.shape[1]
+    flat = prof.ravel()
+    n1 = (r1 - r0) * k
+    buf = np.empty(n1 + (r3 - r2) * k, dtype=np.float32)
+    buf[:n1] = flat[r0 * k:r1 * k]
+    buf[n1:] = flat[r2 * k:r3 * k]
     return np.float32(_median(buf))
 
 
@@ -281,17 +281,27 @@ def _edge_scan(prof, u, r, ar, wr, half_width, search_px, reach, avoid_px, up, u
     """Contrast, clean edge windows, edge crossings and half width of one pass.
 
     Compiled twin of :func:`tracking._vanes._edge_scan_numpy` (the
-    reference; parameters and returns there): :func:`_avoid_test`, the two
-    medians (selections of the same values, their float32 difference), the
-    edge centroids by :func:`tracking._kernels._arc_edge_centroids` (its twin
-    is the reference's) and the median half width.
+    reference; parameters and returns there) on the transposed samples:
+    `prof` (m, k), row j the samples of all arcs at ``u[j]`` (`u`
+    increasing). :func:`_avoid_test`, the two medians (selections of the
+    same values: the centre positions are a block of rows, the outer ones
+    two; their float32 difference), the edge centroids by
+    :func:`_edge_centroids_t` and the median half width.
     """
     _avoid_test(r, ar, wr, reach, avoid_px, clean_pos, clean_neg)
-    contrast = np.float64(_column_median(prof, np.abs(u) <= 0.5 * half_width)
-                          - _column_median(prof, np.abs(u) >= half_width + 0.5 * search_px + 2.0))
+    m = u.shape[0]
+    centre, outer = 0.5 * half_width, half_width + 0.5 * search_px + 2.0
+    c0, c1, o1, o2 = m, 0, 0, m  # rows |u| <= centre: c0:c1; |u| >= outer: 0:o1 and o2:m
+    for j in range(m):
+        if abs(u[j]) <= centre:
+            c0, c1 = min(c0, j), j + 1
+        o1 += u[j] <= -outer
+        o2 -= u[j] >= outer
+    contrast = np.float64(_rows_median(prof, c0, max(c0, c1), 0, 0)
+                          - _rows_median(prof, 0, o1, o2, m))
     if contrast == 0:
         return contrast, half_width
-    _arc_edge_centroids(prof, u, -math.copysign(1.0, contrast), 2.0, up, un)
+    _edge_centroids_t(prof, u, -math.copysign(1.0, contrast), 2.0, up, un)
     k = r.shape[0]
     both = np.empty(k)
     nb = 0
@@ -306,12 +316,105 @@ def _edge_scan(prof, u, r, ar, wr, half_width, search_px, reach, avoid_px, up, u
 
 
 @numba.njit(cache=True)
+def _edge_centroids_t(prof, u, sign, half_px, up, un):  # pragma: no cover - jitted
+    """Both long-edge crossings of a blade on each arc, from the transposed profiles.
+
+    Compiled twin of :func:`tracking._vanes._edge_centroids_numpy` (the
+    reference) for ``prof.T``: `prof` (m, n) float32, column i the
+    intensity of arc i at the arc positions `u` (m,) (increasing, px; m >=
+    3), counts. Per arc the gradient along `u` (``numpy.gradient``'s
+    second-order formula, rounded to float32 like it), times `sign` (-1 for
+    a blade brighter than the background); on the ``u > 0`` side the
+    centroid of the gradient, on the ``u < 0`` side of its negative, over
+    ``+-half_px`` about the maximum (its first occurrence), the window's
+    floor subtracted; NaN when the window carries no gradient. Sums are
+    accumulated in float64 (the twin sums float32), so the centroids agree
+    to ~1e-6 px. Each step runs over all arcs at once (a row of `prof`): the
+    gradient (a multiplication by ``1 / (2 du)`` when ``2 du`` is a power of
+    two, where it equals the division), the running maximum and its first
+    index, the window (gathered once) and its sums (they vectorise). `up`,
+    `un` (n,) float64, output.
+    """
+    m, n = prof.shape
+    du = u[1] - u[0]
+    uniform = True
+    for j in range(1, m - 1):
+        if u[j + 1] - u[j] != du:
+            uniform = False
+    nwin = int(math.ceil(half_px / du))
+    # u increases: the u > 0 side is the rows [jp, m), the u < 0 side [0, jn)
+    jp, jn = m, 0
+    for j in range(m):
+        jn += u[j] < 0
+        jp -= u[j] > 0
+    g = np.empty((m, n), dtype=np.float32)
+    d0, d1 = u[1] - u[0], u[m - 1] - u[m - 2]
+    for i in range(n):
+        g[0, i] = np.float32((prof[1, i] - prof[0, i]) / d0) * sign
+        g[m - 1, i] = np.float32((prof[m - 1, i] - prof[m - 2, i]) / d1) * sign
+    two = 2.0 * du
+    exact = uniform and math.frexp(two)[0] == 0.5
+    inv = 1.0 / two
+    for j in range(1, m - 1):
+        a, b, out = prof[j + 1], prof[j - 1], g[j]
+        if exact:
+            for i in range(n):
+                out[i] = np.float32((a[i] - b[i]) * inv) * sign
+        elif uniform:
+            for i in range(n):
+                out[i] = np.float32((a[i] - b[i]) / two) * sign
+        else:
+            h1, h2 = u[j] - u[j - 1], u[j + 1] - u[j]
+            wa, wb, wc = -h2 / (h1 * (h1 + h2)), (h2 - h1) / (h1 * h2), h1 / (h2 * (h1 + h2))
+            c = prof[j]
+            for i in range(n):
+                out[i] = np.float32(wa * b[i] + wb * c[i] + wc * a[i]) * sign
+    nw = 2 * nwin + 1
+    best, at = np.empty(n), np.empty(n, dtype=np.int64)
+    win, win_u = np.empty((nw, n)), np.empty((nw, n))
+    lo, tot, mom = np.empty(n), np.empty(n), np.empty(n)
+    for side, lo_j, hi_j, res in ((1.0, jp, m, up), (-1.0, 0, jn, un)):
+        best[:] = -np.inf
+        at[:] = -1
+        for j in range(lo_j, hi_j):  # the first maximum: replaced only by a larger value
+            row = g[j]
+            for i in range(n):
+                v = side * row[i]
+                more = v > best[i]
+                best[i] = v if more else best[i]
+                at[i] = j if more else at[i]
+        # the window +-nwin about it (clamped to the rows, this side's rows only) and its u
+        for o in range(nw):
+            wo, uo = win[o], win_u[o]
+            for i in range(n):
+                j = min(max(at[i] + o - nwin, 0), m - 1)
+                wo[i] = side * g[j, i] if lo_j <= j < hi_j else 0.0
+                uo[i] = u[j]
+        lo[:] = win[0]
+        for o in range(1, nw):
+            wo = win[o]
+            for i in range(n):
+                lo[i] = wo[i] if wo[i] < lo[i] else lo[i]
+        tot[:] = 0.0
+        mom[:] = 0.0
+        for o in range(nw):
+            wo, uo = win[o], win_u[o]
+            for i in range(n):
+                w = max(wo[i] - lo[i], 0.0)
+                tot[i] += w
+                mom[i] += w * uo[i]
+        for i in range(n):
+            res[i] = mom[i] / tot[i] if tot[i] > 0 else np.nan
+
+
+@numba.njit(cache=True)
 def _scan_pool(prof, u, r, ar, aphi, theta, half_width, search_px, reach, avoid_px, arc_step_px,
                out):  # pragma: no cover - jitted
     """The edges and the angle of one pass from its samples, in one call.
 
     Compiled twin of :func:`tracking._vanes._scan_pool_numpy` (the
-    reference; parameters and status there): the avoid points' angles from
+    reference; parameters and status there) on the transposed samples,
+    `prof` (m, k) as :func:`_edge_scan`: the avoid points' angles from
     the axis (wrapped by :func:`_wrapped`), :func:`_edge_scan`, the edge
     offsets ``asin(h / r)`` and :func:`_pool_edges`. Angles agree with the
     twin's to a few ulp (libm against NumPy's vectorised ``arctan2`` and

@@ -380,7 +380,7 @@ def _arc_grid(hub_px: float, end_px: float, half_px: float, reach_px: float, ste
 
 def _edge_centroids_numpy(prof: np.ndarray, u: np.ndarray, sign: float, half_px: float
                           ) -> tuple[np.ndarray, np.ndarray]:
-    """NumPy twin of :func:`tracking._kernels._arc_edge_centroids` (the reference).
+    """NumPy twin of :func:`tracking._vane_kernels._edge_centroids_t` (the reference).
 
     Edge positions on the ``u > 0`` and ``u < 0`` sides of every arc, px:
     `prof` (n, m) float32 profiles at arc positions `u` (m,), `sign` -1 for a
@@ -430,10 +430,11 @@ class _PassSteps(NamedTuple):
     """The steps of one measurement pass: compiled (:data:`_COMPILED`) or NumPy (:data:`_NUMPY`).
 
     ``samples(image, px, py, theta, radii, rc, rs) -> (prof, r) | None``:
-    bilinear samples (float32 (k, m)) of the arcs wholly inside the frame
-    and their radii (k,), None for fewer than 8 such arcs;
-    ``measure(...) -> status`` as :func:`_scan_pool_numpy`: the edges and
-    the angle from the samples.
+    bilinear samples (float32 (k, m); the compiled step's transposed, (m,
+    k)) of the arcs wholly inside the frame and their radii (k,), None for
+    fewer than 8 such arcs; ``measure(...) -> status`` as
+    :func:`_scan_pool_numpy`: the edges and the angle from the samples (in
+    the layout of its set's ``samples``).
     """
 
     samples: Callable
@@ -528,8 +529,9 @@ def _scan_pool_numpy(prof: np.ndarray, u: np.ndarray, r: np.ndarray, ar: np.ndar
                      reach: float, avoid_px: float, arc_step_px: float, out: np.ndarray) -> int:
     """NumPy ``measure`` step of a pass: :func:`_edge_scan_numpy`, then :func:`_pool_edges_numpy`.
 
-    Twin of :func:`tracking._vane_kernels._scan_pool`. `prof` (k, m),
-    `u` (m,), `r` (k,) as :func:`_edge_scan_numpy`; `ar`, `aphi` (p,) the
+    Twin of :func:`tracking._vane_kernels._scan_pool` (which takes `prof`
+    transposed). `prof` (k, m), `u` (m,), `r` (k,) as
+    :func:`_edge_scan_numpy`; `ar`, `aphi` (p,) the
     avoid points' radius (px) and polar angle (rad) about the pivot;
     `theta` the pass's axis angle, rad; writes `out` and returns the status
     as :func:`_blade_pass`.
@@ -550,11 +552,13 @@ def _scan_pool_numpy(prof: np.ndarray, u: np.ndarray, r: np.ndarray, ar: np.ndar
 
 def _arc_samples(image: np.ndarray, px: float, py: float, theta: float, radii: np.ndarray,
                  rc: np.ndarray, rs: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
-    """Compiled ``samples`` step: twin of :func:`_arc_samples_numpy`.
+    """Compiled ``samples`` step: twin of :func:`_arc_samples_numpy`, transposed.
 
     The positions from :func:`tracking._vane_kernels._arc_maps`; the same
     ``cv2.remap`` samples, read from the pixels the arcs cover only
-    (converted to float32; the integer shift of the positions is exact).
+    (converted to float32; the integer shift of the positions is exact),
+    transposed to (m, k) by ``cv2.transpose``: row j the samples of every
+    arc at arc position j (what the compiled pass reads a row at a time).
     """
     mx, my, rows, box = _map_buffers(*rc.shape, threading.get_ident())
     k = _arc_maps(px, py, theta, rc, rs, image.shape[1], image.shape[0], mx, my, rows, box)
@@ -562,7 +566,7 @@ def _arc_samples(image: np.ndarray, px: float, py: float, theta: float, radii: n
         return None
     x0, y0, x1, y1 = box
     sub = np.ascontiguousarray(image[y0:y1 + 1, x0:x1 + 1], dtype=np.float32)
-    return cv2.remap(sub, mx[:k], my[:k], cv2.INTER_LINEAR), radii[rows[:k]]
+    return cv2.transpose(cv2.remap(sub, mx[:k], my[:k], cv2.INTER_LINEAR)), radii[rows[:k]]
 
 
 @lru_cache(maxsize=16)

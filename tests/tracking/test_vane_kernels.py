@@ -11,11 +11,13 @@ from _track_scenes import render, renderer, straight_line
 from tracking._ridge import _TABLE_D, _TABLE_Q, _edge_bias_table, detect_ridges, sigma_for_width
 from tracking._tracker import _edge_correction_numpy
 from tracking._vane_kernels import (PASS_LOST, PASS_OK, _arc_maps, _avoid_test, _axis_in_view,
-                                    _edge_correction, _edge_scan, _extremes, _median,
-                                    _pairwise_sum, _pool_edges, _wrapped)
+                                    _edge_centroids_t, _edge_correction, _edge_scan,
+                                    _extremes, _median, _pairwise_sum, _pool_edges,
+                                    _wrapped)
 from tracking._vanes import (_COMPILED, _NUMPY, Blade, _arc_grid, _arc_maps_numpy, _arc_samples,
                              _arc_samples_numpy, _avoid_numpy, _axis_in_view_numpy,
-                             _edge_scan_numpy, _measure_blade, _pool_edges_numpy, measure_blade)
+                             _edge_centroids_numpy, _edge_scan_numpy, _measure_blade,
+                             _pool_edges_numpy, measure_blade)
 
 BLADE = Blade(vane=1, pivot_x_px=20.0, pivot_y_px=240.0, hub_px=40.0, tip_px=230.0,
               half_width_px=6.0, tip_bevel_px=12.0, omega_rad_s=30.0)
@@ -79,8 +81,8 @@ def test_arc_samples_equal_cv2_remap_of_the_whole_frame(dtype):
         got = _arc_samples(img, BLADE.pivot_x_px, BLADE.pivot_y_px, theta, radii, rc, rs)
         ref = _arc_samples_numpy(img, BLADE.pivot_x_px, BLADE.pivot_y_px, theta, radii, rc, rs)
         assert (got is None) == (ref is None)
-        if ref is not None:
-            np.testing.assert_array_equal(got[0], ref[0])
+        if ref is not None:  # the compiled samples transposed: a row per arc position
+            np.testing.assert_array_equal(got[0], ref[0].T)
             np.testing.assert_array_equal(got[1], ref[1])
 
 
@@ -95,10 +97,10 @@ def test_edge_scan_and_pooling_match_numpy_twins():
         ar, wr = _polar(avoid, theta)
         k = r.size
         res = []
-        for scan in (_edge_scan, _edge_scan_numpy):
+        for scan, p in ((_edge_scan, prof), (_edge_scan_numpy, prof.T)):  # (m, k) and (k, m)
             up, un = np.empty(k), np.empty(k)
             cp, cn = np.empty(k, bool), np.empty(k, bool)
-            contrast, hh = scan(prof, u, r, ar, wr, BLADE.half_width_px, 6.0, REACH, 7.0, up, un,
+            contrast, hh = scan(p, u, r, ar, wr, BLADE.half_width_px, 6.0, REACH, 7.0, up, un,
                                 cp, cn)
             res.append((contrast, hh, up, un, cp, cn))
         (c1, h1, up1, un1, cp1, cn1), (c0, h0, up0, un0, cp0, cn0) = res
@@ -119,6 +121,31 @@ def test_edge_scan_and_pooling_match_numpy_twins():
         assert codes == [PASS_OK, PASS_OK]
         np.testing.assert_array_equal(outs[0], outs[1])
         assert outs[0][0] == pytest.approx(theta, abs=math.radians(0.05))
+
+
+def test_edge_centroids_of_the_transposed_profiles_match_numpy_twin():
+    """Edges of blurred bars on 150 arcs: the twin's to 1e-5 px (float64 against float32
+    sums), for a spacing of 0.25 px (2 du a power of two: multiplied), 0.375 (divided) and a
+    non-uniform one (by rounding); a flat arc gives NaN."""
+    rng = np.random.default_rng(75)
+    for u in (np.arange(-16.0, 16.0 + 1e-9, 0.25), (np.arange(87) - 43) * 0.375,
+              np.arange(-16.3, 16.3 + 1e-9, 0.25)):
+        n = 150
+        lo, hi = rng.uniform(-8, -4, n), rng.uniform(4, 8, n)
+        blade = 1.0 / (1 + np.exp(-(u[None, :] - lo[:, None]) / 0.6)) \
+            - 1.0 / (1 + np.exp(-(u[None, :] - hi[:, None]) / 0.6))
+        for contrast in (60.0, -60.0):
+            prof = (40 + contrast * blade + rng.normal(0, 0.5, blade.shape)).astype(np.float32)
+            prof[0] = 40.0  # a flat arc: no gradient, NaN
+            sign = -math.copysign(1.0, contrast)
+            up, un = np.empty(n), np.empty(n)
+            _edge_centroids_t(np.ascontiguousarray(prof.T), u, sign, 2.0, up, un)
+            up0, un0 = _edge_centroids_numpy(prof, u, sign, 2.0)
+            np.testing.assert_allclose(up, up0, rtol=0, atol=1e-5, equal_nan=True)
+            np.testing.assert_allclose(un, un0, rtol=0, atol=1e-5, equal_nan=True)
+            assert np.isnan(up[0]) and np.isfinite(up[1:]).all()
+            np.testing.assert_allclose(up[1:], hi[1:], atol=0.3)  # near the true edges
+            np.testing.assert_allclose(un[1:], lo[1:], atol=0.3)
 
 
 def test_pooling_too_few_edges_is_lost_in_both():
