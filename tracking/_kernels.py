@@ -532,32 +532,14 @@ def _segment_projection(ax, ay, bx, by, ln, x, y):  # pragma: no cover - jitted
 
 # -- smoothing spline of an ordered chain (twin: tracking._link._smooth_numpy) --------------
 
-@numba.njit(cache=True, error_model="numpy")
-def _interp(xq, xp, fp):  # pragma: no cover - jitted
-    """``numpy.interp(xq, xp, fp)`` for one abscissa (`xp` increasing, clamped ends)."""
-    n = xp.shape[0]
-    if xq <= xp[0]:
-        return fp[0]
-    if xq >= xp[n - 1]:
-        return fp[n - 1]
-    lo, hi = 0, n - 1
-    while hi - lo > 1:
-        mid = (lo + hi) // 2
-        if xp[mid] <= xq:
-            lo = mid
-        else:
-            hi = mid
-    return fp[lo] + (xq - xp[lo]) * ((fp[lo + 1] - fp[lo]) / (xp[lo + 1] - xp[lo]))
-
-
 @numba.njit(cache=True, inline="always", error_model="numpy")
 def _interp_from(xq, xp, fp, lo):  # pragma: no cover - jitted
-    """:func:`_interp` walking from interval `lo` (with ``xp[lo] <= xq`` or ``lo = 0``).
+    """``numpy.interp(xq, xp, fp)`` for one abscissa, walking from interval `lo`.
 
-    For non-decreasing abscissae: returns the value and the interval to
-    start the next one from. The interval found is the one the binary
-    search finds (the last ``lo`` with ``xp[lo] <= xq``), so the values are
-    the same.
+    `xp` non-decreasing, ``xp[lo] <= xq`` or ``lo = 0``; clamped ends.
+    Returns the value and the interval to start the next (larger) one
+    from: the one interval with ``xp[lo] <= xq < xp[lo + 1]``, the one a
+    binary search finds.
     """
     n = xp.shape[0]
     if xq <= xp[0]:
@@ -1300,13 +1282,15 @@ def _predict_along(ox, oy, cx, cy, qx, qy, extend_px):  # pragma: no cover - jit
     if sel.size:
         order = _stable_argsort(u[sel])
         us, ds = u[sel][order], d[sel][order]
+        lo = 0
         for j in range(m):
             a, b = max(j - 1, 0), min(j + 1, m - 1)
             tx, ty = cx[b] - cx[a], cy[b] - cy[a]
             tn = _hypot(tx, ty)
             if tn == 0:
                 continue
-            shift = _interp(arc[j], us, ds)  # the previous curve lies at +shift along the normal
+            # the previous curve lies at +shift along the normal (arc increases: walked)
+            shift, lo = _interp_from(arc[j], us, ds, lo)
             nx[j + e] = cx[j] + shift * ty / tn  # normal (-ty, tx) / tn, moved by -shift
             ny[j + e] = cy[j] - shift * tx / tn
     for end, inner, step in ((e, e + 1, -1), (m + e - 1, m + e - 2, 1)):
