@@ -21,7 +21,7 @@ from ._kernels import _largest_step
 from ._link import Centreline, link_along, link_centreline, predict_next
 from ._ridge import (_TABLE_D, _TABLE_Q, DETECTORS, RidgePoints, _edge_bias_table,
                      correct_edge_bias, noise_sigma)
-from ._vane_kernels import _edge_correction
+from ._vane_kernels import _edge_correction, _finite_row_medians
 from ._vanes import (_POSE_NOT_VISIBLE, Blade, _outline_mask,
                      _signed_distance_numpy, measure_blade)
 
@@ -419,27 +419,38 @@ def _edge_correction_numpy(pts: RidgePoints, outlines: np.ndarray, contrasts: np
 
 
 def _coarse_angle(image: np.ndarray, blade: Blade, guess: float, span: float) -> float:
-    """Angle within ``guess +- span`` whose blade axis differs most from its sides."""
+    """Angle within ``guess +- span`` whose blade axis differs most from its sides.
+
+    Per candidate angle (every half a half width at the tip), 24 bilinear
+    samples along the axis and along both lines ``2 h + 3`` px beside it;
+    the score is the median over the samples in view of ``|axis - mean of
+    the sides|``. All samples in one ``cv2.remap`` of the frame pixels they
+    cover (converted to float32; the integer shift of the positions is
+    exact); the medians of the rows' finite values by
+    :func:`tracking._vane_kernels._finite_row_medians` (``numpy.nanmedian``).
+    """
     r = np.linspace(blade.hub_px + 2, blade.tip_px - blade.tip_bevel_px - 2, 24)
     step = 0.5 * blade.half_width_px / blade.tip_px
     cand = guess + np.arange(-span, span + 1e-12, step)
-    img = np.ascontiguousarray(image, dtype=np.float32)
-    h, w = img.shape
-
-    def sample(angles, offset):
-        x = blade.pivot_x_px + r[None, :] * np.cos(angles[:, None]) - offset * np.sin(angles[:, None])
-        y = blade.pivot_y_px + r[None, :] * np.sin(angles[:, None]) + offset * np.cos(angles[:, None])
-        ok = (x >= 0) & (x <= w - 1) & (y >= 0) & (y <= h - 1)
-        v = cv2.remap(img, x.astype(np.float32), y.astype(np.float32), cv2.INTER_LINEAR)
-        return np.where(ok, v, np.nan)
-
+    h, w = image.shape
+    c, s = np.cos(cand)[:, None], np.sin(cand)[:, None]
     off = 2.0 * blade.half_width_px + 3.0
-    on = sample(cand, 0.0)
-    side = 0.5 * (sample(cand, off) + sample(cand, -off))
-    diff = np.abs(on - side)
-    seen = np.isfinite(diff).any(axis=1)  # candidates with some of the axis in view
-    if not seen.any():
+    offsets = (0.0, off, -off)  # the axis, then its two sides
+    x = np.concatenate([blade.pivot_x_px + r * c - o * s for o in offsets])
+    y = np.concatenate([blade.pivot_y_px + r * s + o * c for o in offsets])
+    ok = (x >= 0) & (x <= w - 1) & (y >= 0) & (y <= h - 1)
+    if not ok.any():
         return guess
-    score = np.full(cand.size, -np.inf)
-    score[seen] = np.nanmedian(diff[seen], axis=1)
-    return float(cand[int(np.argmax(score))])
+    x, y = x.astype(np.float32), y.astype(np.float32)
+    x0, y0 = int(x[ok].min()), int(y[ok].min())
+    x1, y1 = min(int(x[ok].max()) + 1, w - 1), min(int(y[ok].max()) + 1, h - 1)
+    sub = np.ascontiguousarray(image[y0:y1 + 1, x0:x1 + 1], dtype=np.float32)
+    v = np.where(ok, cv2.remap(sub, x - np.float32(x0), y - np.float32(y0), cv2.INTER_LINEAR),
+                 np.nan)
+    on, left, right = np.split(v, 3)
+    diff = np.abs(on - 0.5 * (left + right))
+    score = np.empty(cand.size)
+    _finite_row_medians(diff, score)
+    if np.isnan(score).all():  # no candidate with some of the axis in view
+        return guess
+    return float(cand[int(np.argmax(np.where(np.isnan(score), -np.inf, score)))])

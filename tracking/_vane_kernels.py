@@ -140,6 +140,24 @@ def _rows_median(prof, r0, r1, r2, r3):  # pragma: no cover - jitted
 
 
 @numba.njit(cache=True)
+def _finite_row_medians(a, out):  # pragma: no cover - jitted
+    """Per row of `a` (float (n, m)) the median of its finite values as NumPy's (NaN if none).
+
+    Compiled twin of ``numpy.nanmedian(a, axis=1)`` (the reference) for
+    arrays holding NaN but no infinities: :func:`_median` of each row's
+    non-NaN values. `out` (n,) float64, output.
+    """
+    n, m = a.shape
+    buf = np.empty(m, dtype=a.dtype)
+    for i in range(n):
+        k = 0
+        for j in range(m):
+            buf[k] = a[i, j]
+            k += a[i, j] == a[i, j]
+        out[i] = _median(buf[:k]) if k else np.nan
+
+
+@numba.njit(cache=True)
 def _median(a):  # pragma: no cover - jitted
     """``numpy.median`` of a 1-d contiguous float32 or float64 array (n >= 1), as float64.
 

@@ -101,3 +101,52 @@ def test_a_chain_step_counts_as_a_gap_only_where_the_band_has_no_points():
     assert not _steps_covered(kept, off, 3.8)
     sparse = _points_at(np.r_[0.3 * y, 3.3], np.r_[y, 11.0])  # leaves 15 - 11 = 5 px empty
     assert not _steps_covered(kept, sparse, 3.8)
+
+
+def _coarse_angle_reference(image, blade, guess, span):
+    """_coarse_angle's definition: three remaps of the whole float32 frame, numpy.nanmedian."""
+    import cv2
+
+    r = np.linspace(blade.hub_px + 2, blade.tip_px - blade.tip_bevel_px - 2, 24)
+    cand = guess + np.arange(-span, span + 1e-12, 0.5 * blade.half_width_px / blade.tip_px)
+    img = image.astype(np.float32)
+    h, w = img.shape
+
+    def sample(offset):
+        x = blade.pivot_x_px + r * np.cos(cand)[:, None] - offset * np.sin(cand)[:, None]
+        y = blade.pivot_y_px + r * np.sin(cand)[:, None] + offset * np.cos(cand)[:, None]
+        ok = (x >= 0) & (x <= w - 1) & (y >= 0) & (y <= h - 1)
+        v = cv2.remap(img, x.astype(np.float32), y.astype(np.float32), cv2.INTER_LINEAR)
+        return np.where(ok, v, np.nan)
+
+    off = 2.0 * blade.half_width_px + 3.0
+    diff = np.abs(sample(0.0) - 0.5 * (sample(off) + sample(-off)))
+    seen = np.isfinite(diff).any(axis=1)
+    if not seen.any():
+        return guess
+    score = np.full(cand.size, -np.inf)
+    score[seen] = np.nanmedian(diff[seen], axis=1)
+    return float(cand[int(np.argmax(score))])
+
+
+def test_coarse_angle_is_its_definition_and_finds_the_blade():
+    """The blade's angle from a guess 8 deg off (within two search steps, 1.3 deg: 6 px at
+    the tip, the blade pass's search range), and the same angle as the definition (one remap
+    of the pixels covered instead of three of the frame), also for blades partly or wholly
+    out of view."""
+    from tracking._tracker import _coarse_angle
+    from tracking._vanes import Blade
+
+    blade = Blade(vane=1, pivot_x_px=128.0, pivot_y_px=330.0, hub_px=60.0, tip_px=260.0,
+                  half_width_px=6.0, tip_bevel_px=20.0, omega_rad_s=30.0)
+    rend = renderer(snr=10)
+    rng = np.random.default_rng(76)
+    span = np.radians(20.0)
+    for theta in np.radians([-90.0, -60.0, -130.0, -20.0, 10.0, 100.0]):  # the last two: out
+        img = render(rend, straight_line(y0=60.0, slope=0.05), rng=rng,
+                     vanes=(blade.corners(theta),))
+        for guess in (theta + np.radians(8.0), theta - np.radians(8.0)):
+            got = _coarse_angle(img, blade, guess, span)
+            assert got == _coarse_angle_reference(img, blade, guess, span)
+            if np.sin(theta) < -0.5:  # mostly in view
+                assert abs(got - theta) <= 2 * 0.5 * blade.half_width_px / blade.tip_px

@@ -12,8 +12,8 @@ from tracking._ridge import _TABLE_D, _TABLE_Q, _edge_bias_table, detect_ridges,
 from tracking._tracker import _edge_correction_numpy
 from tracking._vane_kernels import (PASS_LOST, PASS_OK, _arc_maps, _avoid_test, _axis_in_view,
                                     _edge_centroids_t, _edge_correction, _edge_scan,
-                                    _extremes, _median, _pairwise_sum, _pool_edges,
-                                    _wrapped)
+                                    _extremes, _finite_row_medians, _median, _pairwise_sum,
+                                    _pool_edges, _wrapped)
 from tracking._vanes import (_COMPILED, _NUMPY, Blade, _arc_grid, _arc_maps_numpy, _arc_samples,
                              _arc_samples_numpy, _avoid_numpy, _axis_in_view_numpy,
                              _edge_centroids_numpy, _edge_scan_numpy, _measure_blade,
@@ -232,6 +232,22 @@ def test_median_is_numpys_median(dtype):
             assert _extremes(a) == (a.min(), a.max(), 0)
     assert math.isnan(_median(np.array([1.0, np.nan, 3.0], dtype)))
     assert _extremes(np.array([1.0, np.nan, 3.0, np.nan], dtype))[2] == 2
+
+
+def test_finite_row_medians_are_numpys_nanmedian():
+    rng = np.random.default_rng(77)
+    for dtype in (np.float32, np.float64):
+        a = rng.normal(10.0, 3.0, (40, 97)).astype(dtype)
+        a[rng.uniform(size=a.shape) < 0.4] = np.nan
+        a[3] = np.nan  # a row without values
+        a[5, :90] = np.nan  # few values
+        a[7, ::2] = 2.5  # ties
+        out = np.empty(40)
+        _finite_row_medians(a, out)
+        with np.errstate(invalid="ignore"), pytest.warns(RuntimeWarning):  # the empty row
+            ref = np.nanmedian(a, axis=1)
+        np.testing.assert_array_equal(out, ref)
+        assert np.isnan(out[3]) and np.isfinite(np.delete(out, 3)).all()
 
 
 def test_pairwise_sum_is_numpys_sum():
