@@ -613,6 +613,7 @@ class RidgeDetector:
         return pts.shifted(x0, y0)
 
 
+@lru_cache(maxsize=8)  # numpy.iinfo costs microseconds, once per frame
 def _dtype_bound(dtype: np.dtype) -> float:
     """Largest ``|value|`` an image of `dtype` holds: its integer range, else ``inf``."""
     if np.issubdtype(dtype, np.integer):

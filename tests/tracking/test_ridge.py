@@ -333,3 +333,34 @@ def test_band_search_widens_next_to_a_masked_pixel():
         np.testing.assert_array_equal(got.x, ref.x)
         np.testing.assert_array_equal(got.y, ref.y)
         assert (len(got) > 200) == (expect > 3)  # the line is 3 px off: only the wide band has it
+
+
+def test_band_threshold_floor_still_applies_where_it_exceeds_the_noise_threshold():
+    """The band kernel skips the image maximum only where its floor cannot matter.
+
+    For 8- and 16-bit frames the floor (``1e-4 / sigma^2`` times the largest
+    pixel) is below any noise threshold of a real noise level, so the
+    threshold is the noise one; with a noise level of 1e-4 counts it is not,
+    and the band's threshold must be the floor of its own pixels: above the
+    noise threshold and at most the floor of the dtype's largest value.
+    """
+    from tracking._ridge import StegerDetector, _dtype_bound, _noise_threshold
+
+    assert (_dtype_bound(np.dtype(np.uint8)), _dtype_bound(np.dtype(np.uint16)),
+            _dtype_bound(np.dtype(np.int16)), _dtype_bound(np.dtype(np.float32))) == (
+        255.0, 65535.0, 32768.0, np.inf)
+    poly = straight_line(y0=60.3, slope=0.05)
+    img = render(renderer(snr=10, bit_depth=8, background=40.0, contrast=120.0), poly,
+                 rng=np.random.default_rng(7))
+    det = StegerDetector(sigma=SIGMA, polarity="bright", threshold=None, psf_px=0.0,
+                         width_px=3.0)
+    px = np.linspace(0.0, SHAPE[1] - 1.0, 60)
+    py = np.interp(px, poly[:, 0], poly[:, 1])
+    for noise, floor_rules in ((12.0, False), (1e-4, True)):
+        band = det.band(img, px, py, band_px=3.0, mask_of=lambda box: None, noise_sigma=noise)
+        thr = _noise_threshold(noise, SIGMA)
+        if floor_rules:
+            assert thr < band.threshold <= 1e-4 / SIGMA**2 * 255.0
+            assert band.threshold >= 1e-4 / SIGMA**2 * 40.0  # at least the background level
+        else:
+            assert band.threshold == thr
