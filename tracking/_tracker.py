@@ -351,15 +351,26 @@ class _FrameTracker:
         """The points with the pull of the nearest blade edge removed (one compiled call)."""
         outlines = np.array([blade._corner_points(pose.theta_rad) for blade, pose in active])
         contrasts = np.array([pose.contrast for _, pose in active])
-        width, psf = float(self.o.filament_width_px), float(self.o.psf_px)
         x, y = np.empty(len(pts)), np.empty(len(pts))
         _edge_correction(np.ascontiguousarray(pts.x, float), np.ascontiguousarray(pts.y, float),
                          np.ascontiguousarray(pts.strength, float), outlines, contrasts,
-                         1.0 if pts.polarity == "bright" else -1.0, self._edge_reach(),
-                         _edge_bias_table(float(pts.sigma), width, psf), _TABLE_D[1] - _TABLE_D[0],
-                         _TABLE_Q[0], _TABLE_Q[1] - _TABLE_Q[0], width, x, y)
+                         1.0 if pts.polarity == "bright" else -1.0,
+                         *self._edge_table(float(pts.sigma)), x, y)
         return RidgePoints(x, y, pts.nx, pts.ny, pts.width, pts.strength, pts.response,
                            pts.polarity, pts.sigma, pts.threshold)
+
+    def _edge_table(self, sigma: float) -> tuple:
+        """``reach, table, d_step, q_lo, q_step, width_px`` of the edge correction kernel
+        for line points of scale `sigma` (px; computed once per tracker and scale)."""
+        tables = self.__dict__.setdefault("_edge_tables", {})
+        got = tables.get(sigma)
+        if got is None:
+            width = float(self.o.filament_width_px)
+            got = tables[sigma] = (
+                self._edge_reach(), _edge_bias_table(sigma, width, float(self.o.psf_px)),
+                float(_TABLE_D[1] - _TABLE_D[0]), float(_TABLE_Q[0]),
+                float(_TABLE_Q[1] - _TABLE_Q[0]), width)
+        return got
 
     def _edge_reach(self) -> float:
         """Largest point-to-blade-edge distance whose pull is corrected, px."""

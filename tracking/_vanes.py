@@ -461,8 +461,8 @@ def _measure_blade(steps: _PassSteps, image: np.ndarray, blade: Blade, theta_gue
     pose = _POSE_LOST
     out = np.empty(4)
     for _ in range(2 if refine else 1):
-        code = _blade_pass(steps, image, blade, theta, grid, ar, aphi, search_px=search_px,
-                           reach=reach, avoid_px=avoid_px, arc_step_px=arc_step_px, out=out)
+        code = _blade_pass(steps, image, blade, theta, grid, ar, aphi, search_px, reach,
+                           avoid_px, arc_step_px, out)
         if code == PASS_NOT_VISIBLE:
             return _POSE_NOT_VISIBLE
         if code == PASS_FLAT:  # no contrast: the previous pass stands
@@ -482,7 +482,7 @@ _POSE_LOST = BladePose(math.nan, math.nan, math.nan, 0, "lost")
 
 
 def _blade_pass(steps: _PassSteps, image: np.ndarray, blade: Blade, theta: float,
-                grid: tuple[np.ndarray, ...], ar: np.ndarray, aphi: np.ndarray, *,
+                grid: tuple[np.ndarray, ...], ar: np.ndarray, aphi: np.ndarray,
                 search_px: float, reach: float, avoid_px: float, arc_step_px: float,
                 out: np.ndarray) -> int:
     """One pass of :func:`measure_blade` about `theta`.
@@ -564,7 +564,7 @@ def _arc_samples(image: np.ndarray, px: float, py: float, theta: float, radii: n
     k = _arc_maps(px, py, theta, rc, rs, image.shape[1], image.shape[0], mx, my, rows, box)
     if k < 8:
         return None
-    x0, y0, x1, y1 = box
+    x0, y0, x1, y1 = box.tolist()
     sub = np.ascontiguousarray(image[y0:y1 + 1, x0:x1 + 1], dtype=np.float32)
     return cv2.transpose(cv2.remap(sub, mx[:k], my[:k], cv2.INTER_LINEAR)), radii[rows[:k]]
 
