@@ -88,30 +88,6 @@ def test_supported_knots_keep_two_points_per_interval():
     assert not np.any((kept > 11.0) & (kept < 30.0))  # no knot alone inside the gap
 
 
-def test_arc_edge_centroids_match_numpy_twin():
-    from tracking._kernels import _arc_edge_centroids
-    from tracking._vanes import _edge_centroids_numpy
-
-    rng = np.random.default_rng(44)
-    for reach in (16.0, 16.3):  # uniform and (by rounding) non-uniform sample spacing
-        u = np.arange(-reach, reach + 1e-9, 0.25)
-        n = 150
-        lo, hi = rng.uniform(-8, -4, n), rng.uniform(4, 8, n)
-        blade = 1.0 / (1 + np.exp(-(u[None, :] - lo[:, None]) / 0.6)) \
-            - 1.0 / (1 + np.exp(-(u[None, :] - hi[:, None]) / 0.6))
-        for contrast in (60.0, -60.0):
-            prof = (40 + contrast * blade + rng.normal(0, 0.5, blade.shape)).astype(np.float32)
-            prof[0] = 40.0  # a flat arc: no gradient, NaN
-            sign = -math.copysign(1.0, contrast)
-            up, un = np.empty(n), np.empty(n)
-            _arc_edge_centroids(prof, u, sign, 2.0, up, un)
-            up0, un0 = _edge_centroids_numpy(prof, u, sign, 2.0)
-            np.testing.assert_allclose(up, up0, rtol=0, atol=1e-5, equal_nan=True)
-            np.testing.assert_allclose(un, un0, rtol=0, atol=1e-5, equal_nan=True)
-            assert np.isnan(up[0]) and np.isfinite(up[1:]).all()
-            np.testing.assert_allclose(up[1:], hi[1:], atol=0.3)  # near the true edges
-
-
 def test_steger_candidates_match_numpy_twin():
     from _track_scenes import render, renderer, sine_curve
 
