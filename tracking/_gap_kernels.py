@@ -545,7 +545,7 @@ def _frame_splines(s, x, y, rail):  # pragma: no cover - jitted
     return _spline(s, v, c), c
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)  # run on parts of the requests in threads
 def _gaps(s, x, y, lo, hi, blade, theta, outlines, pivots, radius, rail, extend,
           out, status):  # pragma: no cover - jitted
     """Gap and blade point for every (blade, frame) request, as :func:`tracking._vanes.blade_gap`.

@@ -4,13 +4,15 @@ After all chunks, per blade a local fit of its angle over time
 (:func:`tracking._vanes.fit_angle`), per frame the gap between the blade at
 the fitted angle and the frame's centreline stations, and per blade the
 contact state and sub-frame transition times. Pass 1 evaluates every
-blade's fit at all its frames at once, pass 2 computes all gaps in one
-compiled call (:mod:`tracking._gap_kernels`), pass 3 works on whole arrays.
+blade's fit at all its frames at once, pass 2 computes all gaps in
+compiled calls on parts of them in threads (:mod:`tracking._gap_kernels`),
+pass 3 works on whole arrays.
 """
 
 from __future__ import annotations
 
 import math
+from concurrent.futures import ThreadPoolExecutor
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -157,10 +159,11 @@ def _blade_gaps(blades: tuple[Blade, ...], per_blade: list, stations: dict[str, 
                 options: TrackOptions) -> list[np.ndarray]:
     """Pass 2: ``gap_px, x_px, y_px`` (m, 3) of every blade in each of its frames.
 
-    All (blade, frame) requests in one compiled call, sorted by frame so that
-    each frame's splines are fitted once (:func:`tracking._gap_kernels._gaps`,
-    the same values as :func:`tracking._vanes.blade_gap`, which computes the
-    few requests the kernel leaves to it).
+    All (blade, frame) requests sorted by frame, so that each frame's
+    splines are fitted once (:func:`tracking._gap_kernels._gaps`, the same
+    values as :func:`tracking._vanes.blade_gap`, which computes the few
+    requests the kernel leaves to it), in one compiled call per part of
+    them, in up to ``options.workers`` threads.
     """
     blade_of = np.concatenate([np.full(len(f), k, np.int64) for k, (f, _, _) in enumerate(per_blade)]
                               or [np.zeros(0, np.int64)])
@@ -174,10 +177,22 @@ def _blade_gaps(blades: tuple[Blade, ...], per_blade: list, stations: dict[str, 
     status = np.empty(frame.size, np.int8)
     rail = math.nan if options.rail_y_px is None else float(options.rail_y_px)
     s, x, y = (np.ascontiguousarray(stations[c], dtype=float) for c in ("s_px", "x_px", "y_px"))
-    _gaps(s, x, y, lo, hi, blade_of, theta,
-          np.array([_local_outline(b, 0.0) for b in blades]).reshape(len(blades), 4, 2),
-          np.array([(b.pivot_x_px, b.pivot_y_px) for b in blades]).reshape(len(blades), 2),
-          0.5 * options.filament_width_px, rail, 6.0, out, status)
+    outlines = np.array([_local_outline(b, 0.0) for b in blades]).reshape(len(blades), 4, 2)
+    pivots = np.array([(b.pivot_x_px, b.pivot_y_px) for b in blades]).reshape(len(blades), 2)
+
+    def run(part: slice) -> None:
+        _gaps(s, x, y, lo[part], hi[part], blade_of[part], theta[part], outlines, pivots,
+              0.5 * options.filament_width_px, rail, 6.0, out[part], status[part])
+
+    # parts in threads (the kernel releases the GIL; the chunk workers have finished): a
+    # part fits its first frame's splines again, to the same values
+    n = max(1, min(options.workers, frame.size // MIN_THREADED_GAPS))
+    parts = [slice(k * frame.size // n, (k + 1) * frame.size // n) for k in range(n)]
+    if n == 1:
+        run(parts[0])
+    else:
+        with ThreadPoolExecutor(n) as pool:
+            list(pool.map(run, parts))
     for r in np.flatnonzero(status == GAP_FALLBACK).tolist():
         a, b = lo[r], hi[r]
         out[r] = blade_gap(blades[blade_of[r]], theta[r], s[a:b], x[a:b], y[a:b],
@@ -187,6 +202,10 @@ def _blade_gaps(blades: tuple[Blade, ...], per_blade: list, stations: dict[str, 
         mine = blade_of == k
         gaps[k][row[mine]] = out[mine]
     return gaps
+
+
+#: (blade, frame) gap requests per thread of pass 2, at least
+MIN_THREADED_GAPS = 2048
 
 
 def _vane_tables(poses: pd.DataFrame, stations: dict[str, np.ndarray], options: TrackOptions,

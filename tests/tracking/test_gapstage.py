@@ -112,3 +112,35 @@ def test_slide_is_the_rail_points_distance_short_of_the_tip():
     # the edge normal is along the rail here (n_x = 1): the ride offset does not move it
     assert sl[3] == pytest.approx(50.0, abs=1e-9) and se[3] == pytest.approx(0.0, abs=1e-12)
     assert np.isnan(_slide(blade, theta, bx, by, gap, se, None)[0]).all()
+
+
+def test_gaps_in_threads_equal_one_call():
+    """Pass 2 in ``workers`` threaded parts gives one call's values, bit for bit.
+
+    The parts cut through frames too (a part fits its first frame's splines
+    again); `_blade_gaps` with three threads must return the same arrays as
+    with one.
+    """
+    from tracking._gapstage import MIN_THREADED_GAPS, _blade_gaps
+    from tracking._pipeline import TrackOptions
+
+    rng = np.random.default_rng(63)
+    n_frames = 6 * MIN_THREADED_GAPS // 5
+    f, s, x, y = _curves(rng, n_frames)
+    first = np.searchsorted(f, np.arange(n_frames))
+    last = np.searchsorted(f, np.arange(n_frames), "right")
+    stations = {"s_px": s, "x_px": x, "y_px": y, "frame": np.arange(n_frames), "first": first,
+                "last": last, "residual_px": np.full(n_frames, 0.05)}
+    per_blade = []
+    for _ in BLADES:
+        fb = np.sort(rng.choice(n_frames, n_frames * 9 // 10, replace=False))
+        fit = np.column_stack([-math.pi / 2 + rng.uniform(-0.8, 0.8, fb.size),
+                               np.zeros((fb.size, 2))])
+        per_blade.append((fb, fb / 4000.0, fit))
+    assert sum(len(p[0]) for p in per_blade) >= 2 * MIN_THREADED_GAPS  # two threads at least
+    one, three = (_blade_gaps(BLADES, per_blade, stations,
+                              TrackOptions(blades=BLADES, workers=w, filament_width_px=3.0))
+                  for w in (1, 3))
+    assert np.isfinite(one[0][:, 0]).mean() > 0.2  # enough computed gaps
+    for a, b in zip(one, three):
+        np.testing.assert_array_equal(a, b)
