@@ -84,9 +84,10 @@ def _hypot(x, y):  # pragma: no cover - jitted
     one Newton step with the rounding error of the squares, the inputs
     scaled by a power of two where their squares would over- or underflow,
     ``ax + ay`` where ``ay`` is negligible; infinite if either part is.
-    The result is the correctly rounded ``sqrt(x^2 + y^2)`` (tested against
-    exact rational arithmetic), hence the same double as glibc's. The
-    selects replace the library's branches.
+    The result is within one ulp of the exact ``sqrt(x^2 + y^2)`` (tested
+    against 80-digit decimals) and, being glibc's operations in glibc's
+    order, the same double as glibc's (tested where the C library is glibc
+    >= 2.35); the selects replace the library's branches.
     """
     x, y = abs(x), abs(y)
     ax = y if x < y else x
