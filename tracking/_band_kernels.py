@@ -17,6 +17,10 @@ from ._kernels import _interp_from
 
 __all__: list[str] = []
 
+#: px beyond the background sampling distance that the smoothed image must cover
+#: (the samples' bilinear corners and rounding)
+_SAMPLE_SLACK = 2.5
+
 
 # -- ridge points in the band around a predicted curve (twin: whole-frame _ridge._points) ---
 
@@ -135,25 +139,40 @@ def _window_extremes(lo0, hi0, g, empty_lo, empty_hi):  # pragma: no cover - jit
 
 
 @numba.njit(cache=True)
-def _copy_spans(img, flip, lo, hi, rad, out):  # pragma: no cover - jitted
-    """``out = float32(img)`` (of ``img.T`` with `flip`) on the rows' intervals grown by `rad` columns.
+def _copy_spans(src, row0, lo, hi, rad, out):  # pragma: no cover - jitted
+    """``out = float32(src)`` on the rows' intervals grown by `rad` columns.
 
-    Row slices with plain indices (without `flip` the copy vectorises; with
-    it the pixels are gathered down a column of `img`).
+    `src` holds rows ``row0 .. row0 + len(src) - 1`` of the image in the
+    kernel's orientation (with ``flip``, a transposed strip of image
+    columns). Row slices with plain indices, so the copy vectorises.
+    Raises ValueError when a row with pixels lies outside `src` (a caller
+    that cut the strip too narrow).
     """
     w = out.shape[1]
     for y in range(out.shape[0]):
         a, b = max(lo[y] - rad, 0), min(hi[y] + rad, w - 1)
         if a > b:
             continue
-        o = out[y, a:b + 1]
-        if flip:
-            for x in range(b - a + 1):
-                o[x] = img[a + x, y]
-        else:
-            src = img[y, a:b + 1]
-            for x in range(b - a + 1):
-                o[x] = src[x]
+        if not 0 <= y - row0 < src.shape[0]:
+            raise ValueError("band row outside the strip of image rows passed")
+        o, s = out[y, a:b + 1], src[y - row0, a:b + 1]
+        for x in range(b - a + 1):
+            o[x] = s[x]
+
+
+def band_rows(lo: float, hi: float, *, band_px: float, reach: float, rad: int, n: int
+              ) -> tuple[int, int]:
+    """Rows ``r0, r1`` (end exclusive, within ``0..n``) that :func:`_band_ridges` may read.
+
+    For a polyline whose vertices' row coordinates span ``lo .. hi`` (px),
+    examined to `band_px`, with background samples at `reach` px and
+    kernels of radius `rad`: the band's discs, grown by the filters'
+    and samples' reach (rows beyond the image fold back inside, so the
+    range only needs clipping), one row of slack each side.
+    """
+    grow = int(math.ceil(reach + _SAMPLE_SLACK)) + rad  # as _band_ridges' widest band
+    r = math.hypot(band_px, 2.25) + grow + 1.0
+    return max(int(math.floor(lo - r)), 0), min(int(math.ceil(hi + r)) + 1, n)
 
 
 @numba.njit(cache=True)
@@ -297,7 +316,7 @@ def _line_normal(hd, b, neg_root):  # pragma: no cover - jitted
 
 
 @numba.njit(cache=True)
-def _band_ridges(img, flip, vx, vy, band_px, wide_px, reach, k0, k1, k2, sign, thr_noise,
+def _band_ridges(src, row0, flip, vx, vy, band_px, wide_px, reach, k0, k1, k2, sign, thr_noise,
                  thr_floor, img_bound, mask, mx0, my0, edge, s2, ftab, ztab, fidx, scratch,
                  owner):  # pragma: no cover - jitted
     """Steger line points of the pixels within `band_px` of a polyline, in one pass.
@@ -322,11 +341,17 @@ def _band_ridges(img, flip, vx, vy, band_px, wide_px, reach, k0, k1, k2, sign, t
 
     Parameters
     ----------
-    img : 2-D array (H, W), any real dtype
-        The image, counts.
+    src : 2-D array (r, W), or (r, H) with `flip`; any real dtype, C-contiguous
+        Rows ``row0 .. row0 + r - 1`` of the image (counts), or of the
+        transposed image with `flip`, covering :func:`band_rows` (a
+        transposed strip of image columns costs ``cv2.transpose``, a few
+        us, where gathering the band's pixels down the image's columns
+        cost ~30 us).
+    row0 : int
+        The first row held by `src`.
     flip : bool
-        Work on ``img.T``: then `vx, vy` are the vertices' image rows and
-        columns, and `scratch`, `owner` have the transposed shape.
+        Work on the transposed image: then `vx, vy` are the vertices' image
+        rows and columns, and `scratch`, `owner` have the transposed shape.
     vx, vy : float64 arrays of shape (m,)
         Polyline vertices, px (of the transposed image with `flip`).
     band_px : float
@@ -381,7 +406,7 @@ def _band_ridges(img, flip, vx, vy, band_px, wide_px, reach, k0, k1, k2, sign, t
     h, w = owner.shape
     imf, h0, h1, h2, r = scratch[0], scratch[1], scratch[2], scratch[3], scratch[4]
     rad = k0.shape[0] // 2
-    grow = int(math.ceil(reach + 2.5))  # background samples and their bilinear corners
+    grow = int(math.ceil(reach + _SAMPLE_SLACK))  # background samples and their bilinear corners
     # bands: examined pixels; row passes of k1, k2 (their column reach); r (the
     # background samples and their bilinear corners); the row pass of k0 (r's reach)
     if wide_px > band_px and mask.shape[0] > 0 and _masked_within(
@@ -392,7 +417,7 @@ def _band_ridges(img, flip, vx, vy, band_px, wide_px, reach, k0, k1, k2, sign, t
     lo, hi = _band_spans(vx, vy, 4.5, math.hypot(band_px, 2.25), np.array([rad, grow, grow + rad]),
                          h, w)
     buf = np.empty(w + 2 * rad + 2, dtype=np.float32)
-    _copy_spans(img, flip, lo[3], hi[3], rad, imf)
+    _copy_spans(src, row0, lo[3], hi[3], rad, imf)
     _row_pass(imf, lo[3], hi[3], k0, h0, buf, k0[:0], h0)
     _row_pass(imf, lo[1], hi[1], k2, h2, buf, k1, h1)
     for y in range(h):

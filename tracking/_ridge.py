@@ -42,7 +42,7 @@ from scipy.special import ndtr
 
 from filwind import UserError
 
-from ._band_kernels import _band_ridges
+from ._band_kernels import _band_ridges, band_rows
 from ._kernels import _extent, _steger_candidates
 
 __all__ = [
@@ -622,6 +622,18 @@ def _dtype_bound(dtype: np.dtype) -> float:
     return math.inf
 
 
+#: dtypes whose transpose OpenCV computes (others: NumPy's, ~5x slower)
+_CV_DTYPES = frozenset(np.dtype(t) for t in (np.uint8, np.int8, np.uint16, np.int16, np.int32,
+                                             np.float32, np.float64))
+
+
+def _transposed(a: np.ndarray) -> np.ndarray:
+    """C-contiguous ``a.T`` (the same values)."""
+    if a.dtype in _CV_DTYPES:
+        return cv2.transpose(a)
+    return np.ascontiguousarray(a.T)
+
+
 def _band_box(lo: tuple[float, float], hi: tuple[float, float], margin_px: float,
               shape: tuple[int, int]) -> tuple[int, int, int, int]:
     """Pixel box ``(x0, y0, x1, y1)`` (end exclusive) of ``lo..hi`` (x, y) grown by `margin_px`, in `shape`."""
@@ -679,10 +691,17 @@ class StegerDetector(RidgeDetector):
         flip = bool(hi[1] - lo[1] > hi[0] - lo[0])
         h, w = image.shape
         scratch, owner = self._scratch((w, h) if flip else (h, w))
+        reach = 0.5 * self.width_px + 2.5 * math.sqrt(s2)
+        kernels = integrated_kernels(float(sigma))
+        if flip:  # the strip of image columns the kernel reads, transposed (contiguous rows)
+            r0, r1 = band_rows(lo[0], hi[0], band_px=wide_px, reach=reach,
+                               rad=kernels[0].shape[0] // 2, n=w)
+            src = _transposed(image[:, r0:r1])
+        else:
+            r0, src = 0, image
         out, thr, self.band_used = _band_ridges(
-            image, flip, *((vy, vx) if flip else (vx, vy)), float(band_px), float(wide_px),
-            0.5 * self.width_px + 2.5 * math.sqrt(s2),
-            *integrated_kernels(float(sigma)), -1.0 if self.polarity == "dark" else 1.0, thr,
+            src, r0, flip, *((vy, vx) if flip else (vx, vy)), float(band_px), float(wide_px),
+            reach, *kernels, -1.0 if self.polarity == "dark" else 1.0, thr,
             floor, _dtype_bound(image.dtype), _NO_MASK if mask is None else np.ascontiguousarray(mask, dtype=bool), box[0],
             box[1], max(int(math.ceil(3.0 * sigma)), 1), s2, ftab, ztab, _width_index(), scratch,
             owner)

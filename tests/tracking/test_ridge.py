@@ -226,8 +226,10 @@ def test_band_search_finds_the_whole_image_points_near_the_prior():
 
     The points within the band of a prior 1.5 px off the true curve are the
     same, in the same order, to float32 filter rounding (positions 1e-4 px), for a
-    bright and a dark line, with a masked region, and for a line 6 px from
-    the top border (rows folded back by the reflected border).
+    bright and a dark line, with a masked region, and for lines 6 px from
+    the top and the left border (rows and columns folded back by the
+    reflected border; the tall ones are searched in a transposed strip of
+    image columns).
     """
     from tracking._link import _project_numpy
     from tracking._ridge import StegerDetector
@@ -238,7 +240,8 @@ def test_band_search_finds_the_whole_image_points_near_the_prior():
     tall_mask[200:260, 280:340] = True  # across the tall curve
     cases = [("bright", sine_curve(), None), ("dark", sine_curve(), mask),
              ("bright", straight_line(y0=6.3, slope=0.02), None),
-             ("dark", sine_curve()[:, ::-1], tall_mask)]  # taller than wide: transposed search
+             ("dark", sine_curve()[:, ::-1], tall_mask),  # taller than wide: transposed search
+             ("bright", straight_line(y0=5.7, slope=0.03)[:, ::-1], None)]  # ... 6 px from the left
     for k, (polarity, poly, m) in enumerate(cases):
         eight = dict(bit_depth=8, background=40.0, contrast=120.0) if k == 2 else {}
         img = render(renderer(snr=10, polarity=polarity, **eight), poly,
