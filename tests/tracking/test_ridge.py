@@ -367,3 +367,35 @@ def test_band_threshold_floor_still_applies_where_it_exceeds_the_noise_threshold
             assert band.threshold >= 1e-4 / SIGMA**2 * 40.0  # at least the background level
         else:
             assert band.threshold == thr
+
+
+def test_noise_sigma_is_the_float32_mad_of_the_differences_and_the_noise_level():
+    """`noise_sigma`: for 8- and 16-bit frames counted from histograms, the same value as
+    ``1.4826 median(|d - median(d)|) / sqrt(2)`` of the float32 horizontal differences by
+    ``numpy.median`` (exactly: odd and even counts, flat frames, one column); and for
+    Gaussian noise of sd 12 counts, 12 within 5 % (the MAD of integer differences moves
+    in steps of 1.4826 / sqrt(2) = 1.05 counts, or half that).
+    """
+    from tracking._ridge import noise_sigma
+
+    def reference(image):
+        d = np.diff(image.astype(np.float32), axis=1).ravel()
+        if d.size == 0:
+            return 0.0
+        return float(1.4826 * np.median(np.abs(d - np.median(d))) / math.sqrt(2.0))
+
+    rng = np.random.default_rng(61)
+    for k in range(200):
+        dtype = (np.uint8, np.uint16)[k % 2]
+        top = np.iinfo(dtype).max
+        h, w = rng.integers(1, 30, 2)
+        level = rng.uniform(0, top)
+        img = np.clip(rng.normal(level, rng.choice([0.5, 3.0, 40.0, top]), (h, w)), 0, top)
+        img = img.astype(dtype)
+        if k % 9 == 0:
+            img[:] = img.flat[0]
+        assert noise_sigma(img) == reference(img), (k, dtype, h, w)
+    floats = rng.normal(100.0, 5.0, (40, 33))
+    assert noise_sigma(floats) == reference(floats)
+    noisy = np.clip(rng.normal(2000.0, 12.0, (256, 256)), 0, 65535).round().astype(np.uint16)
+    assert noise_sigma(noisy) == pytest.approx(12.0, rel=0.05)
