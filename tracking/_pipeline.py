@@ -368,8 +368,8 @@ def _centreline_table(fr_rows: list[tuple], lines: list, calibration) -> pa.Tabl
     """
     ok = [r for r in fr_rows if r[2] == "ok"]
     n = np.array([r[3] for r in ok], dtype=np.int64)
-    cat = (lambda name: np.concatenate([getattr(ln, name) for ln in lines]).astype(float)
-           if lines else np.zeros(0))
+    cat = (lambda name: np.concatenate([getattr(ln, name) for ln in lines], dtype=float)
+           if lines else np.zeros(0))  # one new array each, not a copy as well
     x, y = cat("x"), cat("y")
     xm, ym = _to_metres(calibration, x, y)
     starts = np.repeat(np.cumsum(n) - n, n)
