@@ -21,8 +21,8 @@ from ._kernels import _largest_step
 from ._link import Centreline, link_along, link_centreline, predict_next
 from ._ridge import (_TABLE_D, _TABLE_Q, DETECTORS, RidgePoints, _edge_bias_table,
                      correct_edge_bias, noise_sigma)
-from ._vane_kernels import _edge_correction, _finite_row_medians
-from ._vanes import (_POSE_NOT_VISIBLE, Blade, _outline_mask,
+from ._vane_kernels import _axes_in_view, _blade_outlines, _edge_correction, _finite_row_medians
+from ._vanes import (_POSE_NOT_VISIBLE, Blade, _axis_samples, _outline_mask, _outline_tables,
                      _signed_distance_numpy, measure_blade)
 
 if TYPE_CHECKING:
@@ -75,76 +75,115 @@ class _FrameTracker:
         self.n_fast = 0  # frames linked along the previous curve
 
     # vanes ---------------------------------------------------------------------------
-    def _guess(self, image: np.ndarray, blade: Blade, t: float) -> tuple[float, float, bool]:
-        """Predicted angle and contrast, and whether to measure.
+    def _guess(self, image: np.ndarray, t: float) -> list[tuple[Blade, float, float, bool]]:
+        """Per blade (in order): predicted angle and contrast, and whether to measure.
 
         Extrapolated from the last two frames, else searched about the
         kinematic guess if that is in view (else not measured: the blade
         is not visible there, which :func:`measure_blade` would find too).
+        The kinematic guesses' :meth:`Blade.visible` in one compiled call
+        (:func:`tracking._vane_kernels._axes_in_view`: the same count).
         """
-        hist = self.prev_theta[blade.vane]
-        if len(hist) >= 2:
-            (t1, a1, _), (t2, a2, c2) = hist[-2], hist[-1]
-            return a2 + (a2 - a1) / (t2 - t1) * (t - t2), c2, True
-        if hist:
-            return hist[-1][1] + blade.omega_rad_s * (t - hist[-1][0]), hist[-1][2], True
-        kin = blade.predict(t)
-        if not blade.visible(kin, self.shape):  # out of view: no search
-            return kin, math.nan, False
-        return (_coarse_angle(image, blade, kin, math.radians(self.o.vane_search_deg)), math.nan,
-                True)
+        out: list = []
+        kin = []  # (position, blade, kinematic guess) of the blades without a history
+        for blade in self.blades:
+            hist = self.prev_theta[blade.vane]
+            if len(hist) >= 2:
+                (t1, a1, _), (t2, a2, c2) = hist[-2], hist[-1]
+                out.append((blade, a2 + (a2 - a1) / (t2 - t1) * (t - t2), c2, True))
+            elif hist:
+                out.append((blade, hist[-1][1] + blade.omega_rad_s * (t - hist[-1][0]),
+                            hist[-1][2], True))
+            else:
+                kin.append((len(out), blade, blade.predict(t)))
+                out.append(None)
+        if kin:
+            tables = self._blade_tables()
+            pivot, axis = tables[0], tables[5]
+            theta = np.full(len(self.blades), math.nan)
+            for k, _, guess in kin:
+                theta[k] = guess
+            count = np.empty(theta.size, np.int64)
+            _axes_in_view(pivot, axis, theta, self.shape[1], self.shape[0], count)
+            span = math.radians(self.o.vane_search_deg)
+            for k, blade, guess in kin:
+                if count[k] / axis.shape[1] >= 0.3:  # Blade.visible's default fraction
+                    out[k] = (blade, _coarse_angle(image, blade, guess, span), math.nan, True)
+                else:  # out of view: no search
+                    out[k] = (blade, guess, math.nan, False)
+        return out
 
     def _mask(self, angles: list[tuple[Blade, float, float]]
               ) -> Callable[[tuple[int, int, int, int]], np.ndarray | None]:
         """For a region ``(x0, y0, x1, y1)``: pixels whose line points are blade edges.
 
-        A step edge gives a ridge response on its side that is brighter in
-        the detected polarity, within about ``sigma + 1`` px of the edge. The
-        mask is the band from ``0.5`` px on the other side to ``sigma + 1.5``
-        px on that side of every blade edge; the blade interior stays
-        searchable, because a filament that overlaps a blade in the image
-        (light adds) is still a line there. Of unknown contrast (first
-        frame of a chunk), both sides get ``sigma + 1.5`` px.
+        `angles` holds every blade of the tracker, in order: the blade, its
+        angle (NaN: none) and its contrast (NaN: unknown). A step edge gives
+        a ridge response on its side that is brighter in the detected
+        polarity, within about ``sigma + 1`` px of the edge. The mask is the
+        band from ``0.5`` px on the other side to ``sigma + 1.5`` px on that
+        side of every blade edge; the blade interior stays searchable,
+        because a filament that overlaps a blade in the image (light adds)
+        is still a line there. Of unknown contrast (first frame of a chunk),
+        both sides get ``sigma + 1.5`` px. The grown outlines of all blades
+        in one compiled call (:func:`tracking._vane_kernels._blade_outlines`,
+        the bits of :meth:`Blade._frame_outline`).
         """
         sign = 1.0 if self.detector.polarity == "bright" else -1.0
-        wide = self.sigma + 1.5
         h, w = self.shape
-        parts = []
-        for blade, theta, contrast in angles:
-            if not math.isfinite(theta):
-                continue
-            if not math.isfinite(contrast):
-                g_out, g_in = wide, wide
-            elif sign * contrast > 0:  # brighter blade: responses inside its edges
-                g_out, g_in = 0.5, wide
-            else:
-                g_out, g_in = wide, 0.5
-            got = blade._frame_outline(theta, g_out, w, h)
-            if got is None:
-                continue  # wholly outside the frame: in no region
-            outline, lo, hi = got
-            # the outlines once per frame (x 16, as _outline_mask draws them); each region draws
-            # them (as Blade.mask would)
-            polys = ([outline, blade._corner_points(theta, -g_in)]
-                     if g_in < blade.half_width_px - 0.5 else [outline])
-            parts.append((np.array(polys) * 16.0, lo, hi))
+        pivot, ends, local, pad, grow, _ = self._blade_tables()
+        n = len(angles)
+        theta = np.array([a[1] for a in angles], dtype=float)
+        contrast = np.array([a[2] for a in angles], dtype=float)
+        polys16, box, count = np.empty((n, 2, 4, 2)), np.empty((n, 4)), np.empty(n, np.int64)
+        _blade_outlines(pivot, ends, local, pad, grow, theta, contrast, sign, w, h, polys16, box,
+                        count)
+        # the outlines once per frame (x 16, as _outline_mask draws them); each region draws
+        # them (as Blade.mask would)
+        parts = [(polys16[b, :count[b]], *box[b].tolist()) for b in np.flatnonzero(count)]
 
         def region(box: tuple[int, int, int, int]) -> np.ndarray | None:
             x0, y0, x1, y1 = box
             mask = None
-            for polys16, lo, hi in parts:
-                if hi[0] < x0 or lo[0] > x1 or hi[1] < y0 or lo[1] > y1:
+            for polys, lx, ly, hx, hy in parts:
+                if hx < x0 or lx > x1 or hy < y0 or ly > y1:
                     continue
-                m = _outline_mask(polys16, (y1 - y0, x1 - x0), (x0, y0))
+                m = _outline_mask(polys, (y1 - y0, x1 - x0), (x0, y0))
                 mask = m if mask is None else np.bitwise_or(mask, m, out=mask)
             return mask
 
         return region
 
+    def _blade_tables(self) -> tuple[np.ndarray, ...]:
+        """``pivot, ends, local, pad, grow, axis``: the tracker's blade geometry for
+        :meth:`_mask` and :meth:`_guess` (computed once).
+
+        ``pivot, ends, local, pad`` of :func:`tracking._vanes._outline_tables`
+        for the growths ``wide, 0.5, -wide, -0.5`` (``wide = sigma + 1.5``,
+        px); ``grow`` (B, 3, 2): per contrast case of
+        :func:`tracking._vane_kernels._blade_outlines` (unknown, responses
+        inside the edges, outside them) the growth indices of the outline
+        and of the hole (``-g_in``, where ``g_in < half_width - 0.5``; else
+        -1); ``axis`` (B, 32): :meth:`Blade.visible`'s axis radii, px.
+        """
+        got = self.__dict__.get("_tables")
+        if got is None:
+            wide = self.sigma + 1.5
+            tables = _outline_tables(self.blades, (wide, 0.5, -wide, -0.5))
+            # (g_out, g_in) per case: (wide, wide), (0.5, wide), (wide, 0.5)
+            grow = np.array([[(0, 2 if wide < b.half_width_px - 0.5 else -1),
+                              (1, 2 if wide < b.half_width_px - 0.5 else -1),
+                              (0, 3 if 0.5 < b.half_width_px - 0.5 else -1)] for b in self.blades],
+                            dtype=np.int64).reshape(-1, 3, 2)
+            axis = np.array([_axis_samples(b.hub_px, b.tip_px) for b in self.blades],
+                            dtype=float).reshape(-1, 32)
+            got = self.__dict__["_tables"] = (*tables, grow, axis)
+        return got
+
     def step(self, image: np.ndarray, t: float) -> tuple[list, Centreline | None]:
         """Blade poses and filament centreline of one frame."""
         tic = time.perf_counter()
-        guesses = [(b, *self._guess(image, b, t)) for b in self.blades]
+        guesses = self._guess(image, t)
         self.vane_s += time.perf_counter() - tic
         pts = self._points(image, self._mask([g[:3] for g in guesses]))
         tic = time.perf_counter()
@@ -166,7 +205,8 @@ class _FrameTracker:
         moved = any(abs(p.theta_rad - g[1]) * b.tip_px > 0.5 or not math.isfinite(g[2])
                     for (b, p), g in zip(poses, guesses) if p.status == "ok")
         if moved:  # the mask was drawn at a poor guess: detect again at the measured pose
-            pts = self._points(image, self._mask([(b, p.theta_rad, p.contrast) for b, p in active]))
+            pts = self._points(image, self._mask([(b, p.theta_rad if p.status == "ok" else math.nan,
+                                                    p.contrast) for b, p in poses]))
         if active and self.o.edge_correction and len(pts):
             pts = self._correct(pts, active)
         line = None

@@ -686,3 +686,89 @@ def _near_outline(poly, x, y, reach, idx):  # pragma: no cover - jitted
             idx[k] = i
             k += 1
     return k
+
+
+@numba.njit(cache=True)
+def _blade_outlines(pivot, ends, local, pad, grow, theta, contrast, sign, w, h, polys16, box,
+                    count):  # pragma: no cover - jitted
+    """The grown outlines (and holes) of many blades in a frame, x 16, and their boxes.
+
+    Compiled twin of :meth:`tracking._vanes.Blade._frame_outline` (the
+    reference) and :meth:`tracking._vanes.Blade._corner_points` for the
+    hole, the same operations in the same order (so the same bits): blade
+    b's outline at ``theta[b]``, grown by the growth its contrast selects
+    (``grow[b, case, 0]``; the case 0 for a non-finite ``contrast[b]``, 1
+    where ``sign contrast[b] > 0``, else 2); none (``count[b] = 0``) when
+    its padded axis or the outline's box lies beyond one side of ``[0, w] x
+    [0, h]`` or ``theta[b]`` is NaN; and the hole grown by ``grow[b, case,
+    1]`` (none if negative).
+
+    Parameters
+    ----------
+    pivot, ends : float64 arrays of shape (B, 2)
+        Pivots (px) and the hub and tip radii (px) of B blades.
+    local : float64 array of shape (B, G, 4, 2)
+        :meth:`tracking._vanes.Blade._local` outlines of G growths, px.
+    pad : float64 array of shape (B, G)
+        Their corners' largest distance from the axis (plus 1e-6), px.
+    grow : int64 array of shape (B, 3, 2)
+        Per contrast case the growth indices of the outline and of the hole (-1: none).
+    theta, contrast : float64 arrays of shape (B,)
+        Axis angles (rad; NaN: no outline) and contrasts (counts; NaN: unknown).
+    sign : float
+        +1 or -1 (the detected polarity).
+    w, h : int
+        Frame width and height, px.
+    polys16 : float64 array of shape (B, 2, 4, 2), output
+        ``polys16[b, :count[b]]``: the outline and the hole, frame px x 16.
+    box : float64 array of shape (B, 4), output
+        The outline's box ``x_lo, y_lo, x_hi, y_hi``, px (where ``count[b] > 0``).
+    count : int64 array of shape (B,), output
+        0 (none), 1 (outline) or 2 (outline and hole).
+    """
+    for b in range(theta.shape[0]):
+        count[b] = 0
+        t = theta[b]
+        if not math.isfinite(t):
+            continue
+        case = 0 if not math.isfinite(contrast[b]) else (1 if sign * contrast[b] > 0 else 2)
+        g = grow[b, case, 0]
+        p = pad[b, g]
+        c, s = math.cos(t), math.sin(t)
+        px, py = pivot[b, 0], pivot[b, 1]
+        xa, xb = px + ends[b, 0] * c, px + ends[b, 1] * c
+        ya, yb = py + ends[b, 0] * s, py + ends[b, 1] * s
+        if (max(xa, xb) + p < 0 or min(xa, xb) - p > w or max(ya, yb) + p < 0
+                or min(ya, yb) - p > h):
+            continue
+        lx, ly, hx, hy = math.inf, math.inf, -math.inf, -math.inf
+        for i in range(4):
+            x, y = local[b, g, i, 0], local[b, g, i, 1]
+            fx, fy = px + c * x - s * y, py + s * x + c * y
+            lx, hx = min(lx, fx), max(hx, fx)
+            ly, hy = min(ly, fy), max(hy, fy)
+            polys16[b, 0, i, 0], polys16[b, 0, i, 1] = fx * 16.0, fy * 16.0
+        if hx < 0 or lx > w or hy < 0 or ly > h:
+            continue
+        box[b, 0], box[b, 1], box[b, 2], box[b, 3] = lx, ly, hx, hy
+        count[b] = 1
+        g = grow[b, case, 1]
+        if g < 0:
+            continue
+        for i in range(4):
+            x, y = local[b, g, i, 0], local[b, g, i, 1]
+            polys16[b, 1, i, 0] = (px + c * x - s * y) * 16.0
+            polys16[b, 1, i, 1] = (py + s * x + c * y) * 16.0
+        count[b] = 2
+
+
+@numba.njit(cache=True)
+def _axes_in_view(pivot, r, theta, w, h, count):  # pragma: no cover - jitted
+    """:func:`_axis_in_view` of many blades in one call: `count` (B,) int64, output.
+
+    Blade b's axis samples ``r[b]`` ((B, k) radii, px) about ``pivot[b]``
+    ((B, 2), px) at angle ``theta[b]`` (rad; NaN counts none).
+    """
+    for b in range(theta.shape[0]):
+        count[b] = _axis_in_view(pivot[b, 0], pivot[b, 1], math.cos(theta[b]),
+                                 math.sin(theta[b]), r[b], w, h)

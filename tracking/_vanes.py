@@ -223,6 +223,22 @@ class Blade:
         return _axis_in_view(px, py, c, s, r, w, h) / r.size >= min_fraction
 
 
+def _outline_tables(blades: tuple[Blade, ...], grows: tuple[float, ...]
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The tables of :func:`tracking._vane_kernels._blade_outlines` for `blades` (B) and `grows` (G, px).
+
+    Pivots (B, 2) and hub and tip radii (B, 2), px; :meth:`Blade._local`'s
+    outlines (B, G, 4, 2) and pads (B, G), px.
+    """
+    pivot = np.array([(b.pivot_x_px, b.pivot_y_px) for b in blades], dtype=float).reshape(-1, 2)
+    ends = np.array([(b.hub_px, b.tip_px) for b in blades], dtype=float).reshape(-1, 2)
+    local = np.array([[b._local(g)[0] for g in grows] for b in blades],
+                     dtype=float).reshape(-1, len(grows), 4, 2)
+    pad = np.array([[b._local(g)[1] for g in grows] for b in blades],
+                   dtype=float).reshape(-1, len(grows))
+    return pivot, ends, local, pad
+
+
 def _outline_mask(polys16: np.ndarray, shape: tuple[int, int], origin: tuple[int, int]
                   ) -> np.ndarray:
     """Boolean image of a convex outline, less a convex hole.

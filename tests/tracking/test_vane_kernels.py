@@ -10,14 +10,14 @@ import pytest
 from _track_scenes import render, renderer, straight_line
 from tracking._ridge import _TABLE_D, _TABLE_Q, _edge_bias_table, detect_ridges, sigma_for_width
 from tracking._tracker import _edge_correction_numpy
-from tracking._vane_kernels import (PASS_LOST, PASS_OK, _arc_maps, _avoid_test, _axis_in_view,
-                                    _edge_centroids_t, _edge_correction, _edge_scan,
+from tracking._vane_kernels import (PASS_LOST, PASS_OK, _arc_maps, _avoid_test, _axes_in_view,
+                                    _axis_in_view, _blade_outlines, _edge_centroids_t, _edge_correction, _edge_scan,
                                     _extremes, _finite_row_medians, _median, _pairwise_sum,
                                     _pool_edges, _wrapped)
 from tracking._vanes import (_COMPILED, _NUMPY, Blade, _arc_grid, _arc_maps_numpy, _arc_samples,
                              _arc_samples_numpy, _avoid_numpy, _axis_in_view_numpy,
-                             _edge_centroids_numpy, _edge_scan_numpy, _measure_blade,
-                             _pool_edges_numpy, measure_blade)
+                             _axis_samples, _edge_centroids_numpy, _edge_scan_numpy,
+                             _measure_blade, _outline_tables, _pool_edges_numpy, measure_blade)
 
 BLADE = Blade(vane=1, pivot_x_px=20.0, pivot_y_px=240.0, hub_px=40.0, tip_px=230.0,
               half_width_px=6.0, tip_bevel_px=12.0, omega_rad_s=30.0)
@@ -318,3 +318,78 @@ def test_wrapped_angle_is_numpys_angle():
     for a in np.concatenate([rng.uniform(-300.0, 300.0, 200), [0.0, 3.0, -3.1, 7.0]]):
         assert _wrapped(a) == pytest.approx(np.angle(np.exp(1j * a)), abs=1e-12)
         assert -math.pi <= _wrapped(a) < math.pi
+
+
+def test_blade_outlines_are_the_frame_outlines_and_holes_of_each_blade():
+    """_blade_outlines equals Blade._frame_outline (None where it is None) and the hole's
+    Blade._corner_points, x 16, bit for bit, for each contrast case (also NaN angles and
+    boxes just beyond or inside a side)."""
+    rng = np.random.default_rng(75)
+    w, h = 256, 200
+    grows = (3.1, 0.5, -3.1, -0.5)
+    case_grow = np.array([[(0, 2), (1, 2), (0, -1)], [(0, 2), (1, -1), (0, 3)]])
+    contrasts = (math.nan, 30.0, -30.0)
+    n_seen = 0
+    for _ in range(300):
+        blades = []
+        for _ in range(3):  # a pivot now and then moved so that a box just touches a side
+            blade = replace(BLADE, pivot_x_px=rng.uniform(-150, 400),
+                            pivot_y_px=rng.uniform(-150, 350),
+                            omega_rad_s=rng.choice([-30.0, 30.0]))
+            blades.append(blade)
+        theta = rng.uniform(-math.pi, math.pi, 3)
+        theta[rng.uniform(size=3) < 0.1] = math.nan
+        for b in range(3):
+            if rng.uniform() < 0.3 and math.isfinite(theta[b]):
+                pts = blades[b].corners(theta[b], grow_px=grows[0])
+                lo, hi = pts.min(axis=0), pts.max(axis=0)
+                edge = rng.integers(4)
+                gap = [hi[0], lo[0] - w, hi[1], lo[1] - h][edge] + rng.choice([-1e-9, 1e-9])
+                dx, dy = [(-gap, 0), (-gap, 0), (0, -gap), (0, -gap)][edge]
+                blades[b] = replace(blades[b], pivot_x_px=blades[b].pivot_x_px + dx,
+                                    pivot_y_px=blades[b].pivot_y_px + dy)
+        blades = tuple(blades)
+        pivot, ends, local, pad = _outline_tables(blades, grows)
+        grow = case_grow[rng.integers(2, size=3)]
+        contrast = np.array([contrasts[k] for k in rng.integers(3, size=3)])
+        sign = rng.choice([-1.0, 1.0])
+        polys16, box, count = np.empty((3, 2, 4, 2)), np.empty((3, 4)), np.empty(3, np.int64)
+        _blade_outlines(pivot, ends, local, pad, grow, theta, contrast, sign, w, h, polys16, box,
+                        count)
+        for b, blade in enumerate(blades):
+            case = 0 if not math.isfinite(contrast[b]) else (1 if sign * contrast[b] > 0 else 2)
+            g_out, g_hole = grow[b, case]
+            ref = (None if not math.isfinite(theta[b])
+                   else blade._frame_outline(theta[b], grows[g_out], w, h))
+            assert count[b] == (0 if ref is None else 1 if g_hole < 0 else 2)
+            if ref is None:
+                continue
+            n_seen += 1
+            outline, lo, hi = ref
+            np.testing.assert_array_equal(polys16[b, 0], np.array(outline) * 16.0)
+            assert tuple(box[b]) == (*lo, *hi)
+            if g_hole >= 0:
+                hole = blade._corner_points(theta[b], grows[g_hole])
+                np.testing.assert_array_equal(polys16[b, 1], np.array(hole) * 16.0)
+    assert 200 < n_seen < 700  # in view and out of view, often
+
+
+def test_axes_in_view_are_the_counts_of_blade_visible():
+    rng = np.random.default_rng(76)
+    blades = (BLADE, replace(BLADE, pivot_x_px=128.0, pivot_y_px=300.0, tip_px=180.0),
+              replace(BLADE, pivot_x_px=-50.0, pivot_y_px=128.0))
+    pivot = np.array([(b.pivot_x_px, b.pivot_y_px) for b in blades])
+    axis = np.array([_axis_samples(b.hub_px, b.tip_px) for b in blades])
+    counts = []
+    for _ in range(200):
+        theta = rng.uniform(-math.pi, math.pi, 3)
+        theta[rng.uniform(size=3) < 0.1] = math.nan
+        count = np.empty(3, np.int64)
+        _axes_in_view(pivot, axis, theta, 256, 200, count)
+        for b, blade in enumerate(blades):
+            ref = _axis_in_view_numpy(blade.pivot_x_px, blade.pivot_y_px, math.cos(theta[b]),
+                                      math.sin(theta[b]), axis[b], 256, 200)
+            assert count[b] == ref
+            assert (count[b] / 32 >= 0.3) == blade.visible(theta[b], (200, 256))
+            counts.append(count[b])
+    assert 0.2 < np.mean(np.array(counts) > 0) < 0.8
