@@ -348,8 +348,9 @@ def _edge_centroids_t(prof, u, sign, half_px, up, un):  # pragma: no cover - jit
     floor subtracted; NaN when the window carries no gradient. Sums are
     accumulated in float64 (the twin sums float32), so the centroids agree
     to ~1e-6 px. Each step runs over all arcs at once (a row of `prof`): the
-    gradient (a multiplication by ``1 / (2 du)`` when ``2 du`` is a power of
-    two, where it equals the division), the running maximum and its first
+    gradient (a float32 multiplication by ``sign / (2 du)`` when ``2 du`` is
+    a power of two, where it equals the division and the sign), the running
+    maximum (in float32, where the signed values are exact) and its first
     index, the window (gathered once) and its sums (they vectorise). `up`,
     `un` (n,) float64, output.
     """
@@ -371,13 +372,17 @@ def _edge_centroids_t(prof, u, sign, half_px, up, un):  # pragma: no cover - jit
         g[0, i] = np.float32((prof[1, i] - prof[0, i]) / d0) * sign
         g[m - 1, i] = np.float32((prof[m - 1, i] - prof[m - 2, i]) / d1) * sign
     two = 2.0 * du
-    exact = uniform and math.frexp(two)[0] == 0.5
-    inv = 1.0 / two
+    mant, expo = math.frexp(two)
+    exact = uniform and mant == 0.5 and abs(expo) < 100
+    # float32(d / two) sign = d float32(sign / two) when two is a power of two (well inside
+    # float32's range): both scale the float32 difference d exactly (or round the exact
+    # value once), so the product stays in float32 (and vectorises)
+    inv = np.float32(sign / two)
     for j in range(1, m - 1):
         a, b, out = prof[j + 1], prof[j - 1], g[j]
         if exact:
             for i in range(n):
-                out[i] = np.float32((a[i] - b[i]) * inv) * sign
+                out[i] = (a[i] - b[i]) * inv
         elif uniform:
             for i in range(n):
                 out[i] = np.float32((a[i] - b[i]) / two) * sign
@@ -388,16 +393,17 @@ def _edge_centroids_t(prof, u, sign, half_px, up, un):  # pragma: no cover - jit
             for i in range(n):
                 out[i] = np.float32(wa * b[i] + wb * c[i] + wc * a[i]) * sign
     nw = 2 * nwin + 1
-    best, at = np.empty(n), np.empty(n, dtype=np.int64)
+    best, at = np.empty(n, dtype=np.float32), np.empty(n, dtype=np.int64)
     win, win_u = np.empty((nw, n)), np.empty((nw, n))
     lo, tot, mom = np.empty(n), np.empty(n), np.empty(n)
     for side, lo_j, hi_j, res in ((1.0, jp, m, up), (-1.0, 0, jn, un)):
         best[:] = -np.inf
         at[:] = -1
+        fside = np.float32(side)  # (the float32 products are exact: the maximum in float32)
         for j in range(lo_j, hi_j):  # the first maximum: replaced only by a larger value
             row = g[j]
             for i in range(n):
-                v = side * row[i]
+                v = fside * row[i]
                 more = v > best[i]
                 best[i] = v if more else best[i]
                 at[i] = j if more else at[i]
