@@ -76,41 +76,44 @@ class _FrameTracker:
 
     # vanes ---------------------------------------------------------------------------
     def _guess(self, image: np.ndarray, t: float) -> list[tuple[Blade, float, float, bool]]:
-        """Per blade (in order): predicted angle and contrast, and whether to measure.
+        """Per blade (in order): predicted angle and contrast, and whether it is in view there.
 
         Extrapolated from the last two frames, else searched about the
-        kinematic guess if that is in view (else not measured: the blade
-        is not visible there, which :func:`measure_blade` would find too).
-        The kinematic guesses' :meth:`Blade.visible` in one compiled call
-        (:func:`tracking._vane_kernels._axes_in_view`: the same count).
+        kinematic guess if that is in view (else not measured). In view is
+        :meth:`Blade.visible` at the predicted angle (what
+        :func:`measure_blade` checks first), for all blades in one compiled
+        call (:func:`tracking._vane_kernels._axes_in_view`: the same count);
+        a searched guess is checked again at the angle found.
         """
-        out: list = []
-        kin = []  # (position, blade, kinematic guess) of the blades without a history
-        for blade in self.blades:
+        theta = np.empty(len(self.blades))
+        contrast = []
+        for k, blade in enumerate(self.blades):
             hist = self.prev_theta[blade.vane]
             if len(hist) >= 2:
                 (t1, a1, _), (t2, a2, c2) = hist[-2], hist[-1]
-                out.append((blade, a2 + (a2 - a1) / (t2 - t1) * (t - t2), c2, True))
+                theta[k] = a2 + (a2 - a1) / (t2 - t1) * (t - t2)
+                contrast.append(c2)
             elif hist:
-                out.append((blade, hist[-1][1] + blade.omega_rad_s * (t - hist[-1][0]),
-                            hist[-1][2], True))
+                theta[k] = hist[-1][1] + blade.omega_rad_s * (t - hist[-1][0])
+                contrast.append(hist[-1][2])
             else:
-                kin.append((len(out), blade, blade.predict(t)))
-                out.append(None)
-        if kin:
-            tables = self._blade_tables()
-            pivot, axis = tables[0], tables[5]
-            theta = np.full(len(self.blades), math.nan)
-            for k, _, guess in kin:
-                theta[k] = guess
-            count = np.empty(theta.size, np.int64)
-            _axes_in_view(pivot, axis, theta, self.shape[1], self.shape[0], count)
-            span = math.radians(self.o.vane_search_deg)
-            for k, blade, guess in kin:
-                if count[k] / axis.shape[1] >= 0.3:  # Blade.visible's default fraction
-                    out[k] = (blade, _coarse_angle(image, blade, guess, span), math.nan, True)
-                else:  # out of view: no search
-                    out[k] = (blade, guess, math.nan, False)
+                theta[k] = blade.predict(t)
+                contrast.append(None)  # search about the kinematic guess if in view
+        tables = self._blade_tables()
+        pivot, axis = tables[0], tables[5]
+        count = np.empty(theta.size, np.int64)
+        _axes_in_view(pivot, axis, theta, self.shape[1], self.shape[0], count)
+        out = []
+        for k, blade in enumerate(self.blades):
+            # Blade.visible: at least 0.3 of the axis samples in view
+            guess, seen = float(theta[k]), bool(count[k] / axis.shape[1] >= 0.3)
+            if contrast[k] is not None:
+                out.append((blade, guess, contrast[k], seen))
+            elif seen:
+                guess = _coarse_angle(image, blade, guess, math.radians(self.o.vane_search_deg))
+                out.append((blade, guess, math.nan, blade.visible(guess, self.shape)))
+            else:  # out of view: no search
+                out.append((blade, guess, math.nan, False))
         return out
 
     def _mask(self, angles: list[tuple[Blade, float, float]]
@@ -192,7 +195,8 @@ class _FrameTracker:
             pose = _POSE_NOT_VISIBLE if not seen else measure_blade(
                 image, blade, theta_g, avoid=(pts.x[::3], pts.y[::3]),
                 avoid_px=0.5 * self.o.filament_width_px + 3.0 * self.sigma,
-                arc_step_px=self.o.arc_step_px, refine=len(self.prev_theta[blade.vane]) < 2)
+                arc_step_px=self.o.arc_step_px, refine=len(self.prev_theta[blade.vane]) < 2,
+                visible=True)
             hist = self.prev_theta[blade.vane]
             if pose.status == "ok":
                 hist.append((t, pose.theta_rad, pose.contrast))

@@ -409,7 +409,8 @@ def _edge_centroids_numpy(prof: np.ndarray, u: np.ndarray, sign: float, half_px:
 def measure_blade(image: np.ndarray, blade: Blade, theta_guess: float, *,
                   search_px: float = 6.0, arc_step_px: float = 1.0,
                   avoid: tuple[np.ndarray, np.ndarray] | None = None,
-                  avoid_px: float = 6.0, refine: bool = True) -> BladePose:
+                  avoid_px: float = 6.0, refine: bool = True,
+                  visible: bool | None = None) -> BladePose:
     """Blade angle in one frame from the two long edges on arcs about the pivot.
 
     Parameters
@@ -433,13 +434,17 @@ def measure_blade(image: np.ndarray, blade: Blade, theta_guess: float, *,
         Measure twice, the second time about the first result (for a guess
         that may be off by more than a pixel at the tip); a guess
         extrapolated from the last two frames needs one pass.
+    visible : bool, optional
+        ``blade.visible(theta_guess, image.shape)`` when the caller has it
+        (the tracker, for all blades in one call); else computed here.
 
     Returns
     -------
     BladePose
     """
     return _measure_blade(_COMPILED, image, blade, theta_guess, search_px=search_px,
-                          arc_step_px=arc_step_px, avoid=avoid, avoid_px=avoid_px, refine=refine)
+                          arc_step_px=arc_step_px, avoid=avoid, avoid_px=avoid_px, refine=refine,
+                          visible=visible)
 
 
 class _PassSteps(NamedTuple):
@@ -460,9 +465,9 @@ class _PassSteps(NamedTuple):
 def _measure_blade(steps: _PassSteps, image: np.ndarray, blade: Blade, theta_guess: float, *,
                    search_px: float, arc_step_px: float,
                    avoid: tuple[np.ndarray, np.ndarray] | None, avoid_px: float,
-                   refine: bool) -> BladePose:
+                   refine: bool, visible: bool | None = None) -> BladePose:
     """:func:`measure_blade` with its passes computed by `steps` (the tests compare both sets)."""
-    if not blade.visible(theta_guess, image.shape):
+    if not (blade.visible(theta_guess, image.shape) if visible is None else visible):
         return _POSE_NOT_VISIBLE
     h = blade.half_width_px
     reach = h + search_px + 4.0

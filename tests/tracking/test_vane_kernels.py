@@ -196,6 +196,9 @@ def test_measure_blade_matches_the_numpy_passes(refine):
             assert got.theta_rad == pytest.approx(ref.theta_rad, abs=1e-7)
             assert got.theta_err_rad == pytest.approx(ref.theta_err_rad, rel=1e-3)
             assert got.theta_rad == pytest.approx(theta, abs=math.radians(0.1))
+            # the caller's Blade.visible stands for the check
+            assert measure_blade(img, BLADE, guess, visible=True, **opts) == got
+            assert measure_blade(img, BLADE, guess, visible=False, **opts).status == "not_visible"
     assert _measure_blade(_COMPILED, img, BLADE, math.radians(90), **opts).status == "not_visible"
 
 
