@@ -13,7 +13,7 @@ import math
 import numba
 import numpy as np
 
-from ._kernels import _polygon_signed_distance
+from ._kernels import _hypot, _polygon_signed_distance
 
 __all__: list[str] = []
 
@@ -432,21 +432,26 @@ def _edge_centroids_t(prof, u, sign, half_px, up, un):  # pragma: no cover - jit
 
 
 @numba.njit(cache=True)
-def _scan_pool(prof, u, r, ar, aphi, theta, half_width, search_px, reach, avoid_px, arc_step_px,
-               out):  # pragma: no cover - jitted
+def _scan_pool(prof, u, r, dx, dy, aphi, theta, half_width, search_px, reach, avoid_px,
+               arc_step_px, out):  # pragma: no cover - jitted
     """The edges and the angle of one pass from its samples, in one call.
 
     Compiled twin of :func:`tracking._vanes._scan_pool_numpy` (the
     reference; parameters and status there) on the transposed samples,
-    `prof` (m, k) as :func:`_edge_scan`: the avoid points' angles from
-    the axis (wrapped by :func:`_wrapped`), :func:`_edge_scan`, the edge
+    `prof` (m, k) as :func:`_edge_scan`: the avoid points' radii (by
+    :func:`tracking._kernels._hypot`: glibc's ``hypot``, which NumPy's
+    calls) and angles from the axis (wrapped by :func:`_wrapped`),
+    :func:`_edge_scan`, the edge
     offsets ``asin(h / r)`` and :func:`_pool_edges`. Angles agree with the
     twin's to a few ulp (libm against NumPy's vectorised ``arctan2`` and
     ``arcsin``).
     """
     k = r.shape[0]
-    wr = np.empty(ar.shape[0])
-    for i in range(ar.shape[0]):
+    p = dx.shape[0]
+    ar, wr = np.empty(p), np.empty(p)
+    for i in range(p):
+        ar[i] = _hypot(dx[i], dy[i])
+    for i in range(p):
         wr[i] = _wrapped(aphi[i] - theta)
     up, un = np.empty(k), np.empty(k)
     clean_pos, clean_neg = np.empty(k, np.bool_), np.empty(k, np.bool_)

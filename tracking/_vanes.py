@@ -472,17 +472,17 @@ def _measure_blade(steps: _PassSteps, image: np.ndarray, blade: Blade, theta_gue
     h = blade.half_width_px
     reach = h + search_px + 4.0
     grid = _arc_grid(blade.hub_px, blade.tip_px - blade.tip_bevel_px, h, reach, arc_step_px)
-    # the avoid points about the pivot: radius and polar angle
-    ar, aphi = _NO_POINTS, _NO_POINTS
+    # the avoid points about the pivot and their polar angle (their radius: the measure step's)
+    dx, dy, aphi = _NO_POINTS, _NO_POINTS, _NO_POINTS
     if avoid is not None and len(avoid[0]):
         dx = np.asarray(avoid[0], dtype=float) - blade.pivot_x_px
         dy = np.asarray(avoid[1], dtype=float) - blade.pivot_y_px
-        ar, aphi = np.hypot(dx, dy), np.arctan2(dy, dx)
+        aphi = np.arctan2(dy, dx)
     theta = theta_guess
     pose = _POSE_LOST
     out = np.empty(4)
     for _ in range(2 if refine else 1):
-        code = _blade_pass(steps, image, blade, theta, grid, ar, aphi, search_px, reach,
+        code = _blade_pass(steps, image, blade, theta, grid, dx, dy, aphi, search_px, reach,
                            avoid_px, arc_step_px, out)
         if code == PASS_NOT_VISIBLE:
             return _POSE_NOT_VISIBLE
@@ -503,8 +503,8 @@ _POSE_LOST = BladePose(math.nan, math.nan, math.nan, 0, "lost")
 
 
 def _blade_pass(steps: _PassSteps, image: np.ndarray, blade: Blade, theta: float,
-                grid: tuple[np.ndarray, ...], ar: np.ndarray, aphi: np.ndarray,
-                search_px: float, reach: float, avoid_px: float, arc_step_px: float,
+                grid: tuple[np.ndarray, ...], dx: np.ndarray, dy: np.ndarray,
+                aphi: np.ndarray, search_px: float, reach: float, avoid_px: float, arc_step_px: float,
                 out: np.ndarray) -> int:
     """One pass of :func:`measure_blade` about `theta`.
 
@@ -518,9 +518,9 @@ def _blade_pass(steps: _PassSteps, image: np.ndarray, blade: Blade, theta: float
         Axis angle about which the arcs are laid, rad.
     grid : tuple of ndarray
         ``radii, u, rc, rs`` of :func:`_arc_grid`.
-    ar, aphi : ndarray, shape (p,)
-        Radius (px) and polar angle (rad) about the pivot of the points whose
-        neighbourhood spoils an edge window (may be empty).
+    dx, dy, aphi : ndarray, shape (p,)
+        Position (px) and polar angle (rad) about the pivot of the points
+        whose neighbourhood spoils an edge window (may be empty).
     search_px, reach, avoid_px, arc_step_px : float
         Search range beyond the outline, arc half length, avoid radius, arc
         spacing, px.
@@ -541,19 +541,21 @@ def _blade_pass(steps: _PassSteps, image: np.ndarray, blade: Blade, theta: float
     if got is None:
         return PASS_NOT_VISIBLE
     prof, r = got
-    return steps.measure(prof, u, r, ar, aphi, theta, blade.half_width_px, search_px, reach,
-                         avoid_px, arc_step_px, out)
+    return steps.measure(prof, u, r, dx, dy, aphi, theta, blade.half_width_px, search_px,
+                         reach, avoid_px, arc_step_px, out)
 
 
-def _scan_pool_numpy(prof: np.ndarray, u: np.ndarray, r: np.ndarray, ar: np.ndarray,
-                     aphi: np.ndarray, theta: float, half_width: float, search_px: float,
-                     reach: float, avoid_px: float, arc_step_px: float, out: np.ndarray) -> int:
+def _scan_pool_numpy(prof: np.ndarray, u: np.ndarray, r: np.ndarray, dx: np.ndarray,
+                     dy: np.ndarray, aphi: np.ndarray, theta: float, half_width: float,
+                     search_px: float, reach: float, avoid_px: float, arc_step_px: float,
+                     out: np.ndarray) -> int:
     """NumPy ``measure`` step of a pass: :func:`_edge_scan_numpy`, then :func:`_pool_edges_numpy`.
 
     Twin of :func:`tracking._vane_kernels._scan_pool` (which takes `prof`
     transposed). `prof` (k, m), `u` (m,), `r` (k,) as
-    :func:`_edge_scan_numpy`; `ar`, `aphi` (p,) the
-    avoid points' radius (px) and polar angle (rad) about the pivot;
+    :func:`_edge_scan_numpy`; `dx`, `dy`, `aphi` (p,) the avoid points
+    about the pivot (px; their radius ``numpy.hypot(dx, dy)``) and their
+    polar angle (rad);
     `theta` the pass's axis angle, rad; writes `out` and returns the status
     as :func:`_blade_pass`.
     """
@@ -561,8 +563,8 @@ def _scan_pool_numpy(prof: np.ndarray, u: np.ndarray, r: np.ndarray, ar: np.ndar
     wrapped = np.arctan2(z.imag, z.real)  # numpy.angle; times r: arc length from the axis
     up, un = np.empty(r.size), np.empty(r.size)
     clean_pos, clean_neg = np.empty(r.size, dtype=bool), np.empty(r.size, dtype=bool)
-    contrast, hh = _edge_scan_numpy(prof, u, r, ar, wrapped, half_width, search_px, reach,
-                                    avoid_px, up, un, clean_pos, clean_neg)
+    contrast, hh = _edge_scan_numpy(prof, u, r, np.hypot(dx, dy), wrapped, half_width,
+                                    search_px, reach, avoid_px, up, un, clean_pos, clean_neg)
     out[2] = contrast
     if contrast == 0:
         return PASS_FLAT
