@@ -85,30 +85,30 @@ class _FrameTracker:
         call (:func:`tracking._vane_kernels._axes_in_view`: the same count);
         a searched guess is checked again at the angle found.
         """
-        theta = np.empty(len(self.blades))
-        contrast = []
-        for k, blade in enumerate(self.blades):
+        theta, contrast = [], []
+        for blade in self.blades:
             hist = self.prev_theta[blade.vane]
             if len(hist) >= 2:
                 (t1, a1, _), (t2, a2, c2) = hist[-2], hist[-1]
-                theta[k] = a2 + (a2 - a1) / (t2 - t1) * (t - t2)
+                theta.append(a2 + (a2 - a1) / (t2 - t1) * (t - t2))
                 contrast.append(c2)
             elif hist:
-                theta[k] = hist[-1][1] + blade.omega_rad_s * (t - hist[-1][0])
+                theta.append(hist[-1][1] + blade.omega_rad_s * (t - hist[-1][0]))
                 contrast.append(hist[-1][2])
             else:
-                theta[k] = blade.predict(t)
+                theta.append(blade.predict(t))
                 contrast.append(None)  # search about the kinematic guess if in view
         tables = self._blade_tables()
         pivot, axis = tables[0], tables[5]
-        count = np.empty(theta.size, np.int64)
-        _axes_in_view(pivot, axis, theta, self.shape[1], self.shape[0], count)
+        count = np.empty(len(theta), np.int64)
+        _axes_in_view(pivot, axis, np.array(theta, dtype=float), self.shape[1], self.shape[0],
+                      count)
         out = []
-        for k, blade in enumerate(self.blades):
-            # Blade.visible: at least 0.3 of the axis samples in view
-            guess, seen = float(theta[k]), bool(count[k] / axis.shape[1] >= 0.3)
-            if contrast[k] is not None:
-                out.append((blade, guess, contrast[k], seen))
+        n_axis = axis.shape[1]
+        for blade, guess, c, n in zip(self.blades, theta, contrast, count.tolist()):
+            seen = n / n_axis >= 0.3  # Blade.visible: at least 0.3 of the axis samples in view
+            if c is not None:
+                out.append((blade, guess, c, seen))
             elif seen:
                 guess = _coarse_angle(image, blade, guess, math.radians(self.o.vane_search_deg))
                 out.append((blade, guess, math.nan, blade.visible(guess, self.shape)))
@@ -143,7 +143,8 @@ class _FrameTracker:
                         count)
         # the outlines once per frame (x 16, as _outline_mask draws them); each region draws
         # them (as Blade.mask would)
-        parts = [(polys16[b, :count[b]], *box[b].tolist()) for b in np.flatnonzero(count)]
+        boxes = box.tolist()
+        parts = [(polys16[b, :c], *boxes[b]) for b, c in enumerate(count.tolist()) if c]
 
         def region(box: tuple[int, int, int, int]) -> np.ndarray | None:
             x0, y0, x1, y1 = box
