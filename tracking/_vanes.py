@@ -225,7 +225,8 @@ class Blade:
 
 def _outline_tables(blades: tuple[Blade, ...], grows: tuple[float, ...]
                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The tables of :func:`tracking._vane_kernels._blade_outlines` for `blades` (B) and `grows` (G, px).
+    """The tables of :func:`tracking._vane_kernels._blade_outlines` for `blades` (B) and
+    `grows` (G, px).
 
     Pivots (B, 2) and hub and tip radii (B, 2), px; :meth:`Blade._local`'s
     outlines (B, G, 4, 2) and pads (B, G), px.
@@ -504,8 +505,8 @@ _POSE_LOST = BladePose(math.nan, math.nan, math.nan, 0, "lost")
 
 def _blade_pass(steps: _PassSteps, image: np.ndarray, blade: Blade, theta: float,
                 grid: tuple[np.ndarray, ...], dx: np.ndarray, dy: np.ndarray,
-                aphi: np.ndarray, search_px: float, reach: float, avoid_px: float, arc_step_px: float,
-                out: np.ndarray) -> int:
+                aphi: np.ndarray, search_px: float, reach: float, avoid_px: float,
+                arc_step_px: float, out: np.ndarray) -> int:
     """One pass of :func:`measure_blade` about `theta`.
 
     Parameters

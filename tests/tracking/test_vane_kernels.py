@@ -11,9 +11,10 @@ from _track_scenes import render, renderer, straight_line
 from tracking._ridge import _TABLE_D, _TABLE_Q, _edge_bias_table, detect_ridges, sigma_for_width
 from tracking._tracker import _edge_correction_numpy
 from tracking._vane_kernels import (PASS_LOST, PASS_OK, _arc_maps, _avoid_test, _axes_in_view,
-                                    _axis_in_view, _blade_outlines, _edge_centroids_t, _edge_correction, _edge_scan,
-                                    _extremes, _finite_row_medians, _median, _pairwise_sum,
-                                    _pool_edges, _wrapped)
+                                    _axis_in_view, _blade_outlines, _edge_centroids_t,
+                                    _edge_correction, _edge_scan, _extremes,
+                                    _finite_row_medians, _median, _pairwise_sum, _pool_edges,
+                                    _wrapped)
 from tracking._vanes import (_COMPILED, _NUMPY, Blade, _arc_grid, _arc_maps_numpy, _arc_samples,
                              _arc_samples_numpy, _avoid_numpy, _axis_in_view_numpy,
                              _axis_samples, _edge_centroids_numpy, _edge_scan_numpy,
