@@ -351,7 +351,7 @@ def _edge_centroids_t(prof, u, sign, half_px, up, un):  # pragma: no cover - jit
     gradient (a float32 multiplication by ``sign / (2 du)`` when ``2 du`` is
     a power of two, where it equals the division and the sign), the running
     maximum (in float32, where the signed values are exact) and its first
-    index, the window (gathered once) and its sums (they vectorise). `up`,
+    index (they vectorise); then per arc its window, floor and sums. `up`,
     `un` (n,) float64, output.
     """
     m, n = prof.shape
@@ -394,8 +394,7 @@ def _edge_centroids_t(prof, u, sign, half_px, up, un):  # pragma: no cover - jit
                 out[i] = np.float32(wa * b[i] + wb * c[i] + wc * a[i]) * sign
     nw = 2 * nwin + 1
     best, at = np.empty(n, dtype=np.float32), np.empty(n, dtype=np.int64)
-    win, win_u = np.empty((nw, n)), np.empty((nw, n))
-    lo, tot, mom = np.empty(n), np.empty(n), np.empty(n)
+    wv, wu = np.empty(nw), np.empty(nw)  # one arc's window: gradient and u
     for side, lo_j, hi_j, res in ((1.0, jp, m, up), (-1.0, 0, jn, un)):
         best[:] = -np.inf
         at[:] = -1
@@ -407,28 +406,27 @@ def _edge_centroids_t(prof, u, sign, half_px, up, un):  # pragma: no cover - jit
                 more = v > best[i]
                 best[i] = v if more else best[i]
                 at[i] = j if more else at[i]
-        # the window +-nwin about it (clamped to the rows, this side's rows only) and its u
-        for o in range(nw):
-            wo, uo = win[o], win_u[o]
-            for i in range(n):
-                j = min(max(at[i] + o - nwin, 0), m - 1)
-                wo[i] = side * g[j, i] if lo_j <= j < hi_j else 0.0
-                uo[i] = u[j]
-        lo[:] = win[0]
-        for o in range(1, nw):
-            wo = win[o]
-            for i in range(n):
-                lo[i] = wo[i] if wo[i] < lo[i] else lo[i]
-        tot[:] = 0.0
-        mom[:] = 0.0
-        for o in range(nw):
-            wo, uo = win[o], win_u[o]
-            for i in range(n):
-                w = max(wo[i] - lo[i], 0.0)
-                tot[i] += w
-                mom[i] += w * uo[i]
+        # per arc the window +-nwin about it (clamped to the rows, this side's rows only)
         for i in range(n):
-            res[i] = mom[i] / tot[i] if tot[i] > 0 else np.nan
+            j0 = at[i] - nwin
+            if lo_j <= j0 and j0 + nw <= hi_j:  # inside this side's rows: no clamping
+                for o in range(nw):
+                    wv[o] = side * g[j0 + o, i]
+                    wu[o] = u[j0 + o]
+            else:
+                for o in range(nw):
+                    j = min(max(j0 + o, 0), m - 1)
+                    wv[o] = side * g[j, i] if lo_j <= j < hi_j else 0.0
+                    wu[o] = u[j]
+            floor = wv[0]
+            for o in range(1, nw):
+                floor = wv[o] if wv[o] < floor else floor
+            tot, mom = 0.0, 0.0
+            for o in range(nw):
+                w = max(wv[o] - floor, 0.0)
+                tot += w
+                mom += w * wu[o]
+            res[i] = mom / tot if tot > 0 else np.nan
 
 
 @numba.njit(cache=True)
