@@ -129,9 +129,12 @@ def _avoid_test(r, ar, wr, reach, avoid_px, clean_pos, clean_neg):  # pragma: no
 @numba.njit(cache=True)
 def _rows_median(prof, r0, r1, r2, r3):  # pragma: no cover - jitted
     """Median of the rows ``r0:r1`` and ``r2:r3`` of `prof` (float32 (m, k), C order), float32,
-    as NumPy's (the blocks copied side by side, then :func:`_median`)."""
+    as NumPy's (the blocks copied side by side, then :func:`_median`; one block, ``r2 ==
+    r3``, is read in place: :func:`_median` does not write to its input)."""
     k = prof.shape[1]
     flat = prof.ravel()
+    if r2 == r3:
+        return np.float32(_median(flat[r0 * k:r1 * k]))
     n1 = (r1 - r0) * k
     buf = np.empty(n1 + (r3 - r2) * k, dtype=np.float32)
     buf[:n1] = flat[r0 * k:r1 * k]
