@@ -13,7 +13,7 @@ import math
 import numba
 import numpy as np
 
-from ._kernels import _polygon_signed_distance
+from ._kernels import _hypot, _polygon_signed_distance
 
 __all__: list[str] = []
 
@@ -129,9 +129,12 @@ def _avoid_test(r, ar, wr, reach, avoid_px, clean_pos, clean_neg):  # pragma: no
 @numba.njit(cache=True)
 def _rows_median(prof, r0, r1, r2, r3):  # pragma: no cover - jitted
     """Median of the rows ``r0:r1`` and ``r2:r3`` of `prof` (float32 (m, k), C order), float32,
-    as NumPy's (the blocks copied side by side, then :func:`_median`)."""
+    as NumPy's (the blocks copied side by side, then :func:`_median`; one block, ``r2 ==
+    r3``, is read in place: :func:`_median` does not write to its input)."""
     k = prof.shape[1]
     flat = prof.ravel()
+    if r2 == r3:
+        return np.float32(_median(flat[r0 * k:r1 * k]))
     n1 = (r1 - r0) * k
     buf = np.empty(n1 + (r3 - r2) * k, dtype=np.float32)
     buf[:n1] = flat[r0 * k:r1 * k]
@@ -348,9 +351,10 @@ def _edge_centroids_t(prof, u, sign, half_px, up, un):  # pragma: no cover - jit
     floor subtracted; NaN when the window carries no gradient. Sums are
     accumulated in float64 (the twin sums float32), so the centroids agree
     to ~1e-6 px. Each step runs over all arcs at once (a row of `prof`): the
-    gradient (a multiplication by ``1 / (2 du)`` when ``2 du`` is a power of
-    two, where it equals the division), the running maximum and its first
-    index, the window (gathered once) and its sums (they vectorise). `up`,
+    gradient (a float32 multiplication by ``sign / (2 du)`` when ``2 du`` is
+    a power of two, where it equals the division and the sign), the running
+    maximum (in float32, where the signed values are exact) and its first
+    index (they vectorise); then per arc its window, floor and sums. `up`,
     `un` (n,) float64, output.
     """
     m, n = prof.shape
@@ -371,13 +375,17 @@ def _edge_centroids_t(prof, u, sign, half_px, up, un):  # pragma: no cover - jit
         g[0, i] = np.float32((prof[1, i] - prof[0, i]) / d0) * sign
         g[m - 1, i] = np.float32((prof[m - 1, i] - prof[m - 2, i]) / d1) * sign
     two = 2.0 * du
-    exact = uniform and math.frexp(two)[0] == 0.5
-    inv = 1.0 / two
+    mant, expo = math.frexp(two)
+    exact = uniform and mant == 0.5 and abs(expo) < 100
+    # float32(d / two) sign = d float32(sign / two) when two is a power of two (well inside
+    # float32's range): both scale the float32 difference d exactly (or round the exact
+    # value once), so the product stays in float32 (and vectorises)
+    inv = np.float32(sign / two)
     for j in range(1, m - 1):
         a, b, out = prof[j + 1], prof[j - 1], g[j]
         if exact:
             for i in range(n):
-                out[i] = np.float32((a[i] - b[i]) * inv) * sign
+                out[i] = (a[i] - b[i]) * inv
         elif uniform:
             for i in range(n):
                 out[i] = np.float32((a[i] - b[i]) / two) * sign
@@ -388,59 +396,63 @@ def _edge_centroids_t(prof, u, sign, half_px, up, un):  # pragma: no cover - jit
             for i in range(n):
                 out[i] = np.float32(wa * b[i] + wb * c[i] + wc * a[i]) * sign
     nw = 2 * nwin + 1
-    best, at = np.empty(n), np.empty(n, dtype=np.int64)
-    win, win_u = np.empty((nw, n)), np.empty((nw, n))
-    lo, tot, mom = np.empty(n), np.empty(n), np.empty(n)
+    best, at = np.empty(n, dtype=np.float32), np.empty(n, dtype=np.int64)
+    wv, wu = np.empty(nw), np.empty(nw)  # one arc's window: gradient and u
     for side, lo_j, hi_j, res in ((1.0, jp, m, up), (-1.0, 0, jn, un)):
         best[:] = -np.inf
         at[:] = -1
+        fside = np.float32(side)  # (the float32 products are exact: the maximum in float32)
         for j in range(lo_j, hi_j):  # the first maximum: replaced only by a larger value
             row = g[j]
             for i in range(n):
-                v = side * row[i]
+                v = fside * row[i]
                 more = v > best[i]
                 best[i] = v if more else best[i]
                 at[i] = j if more else at[i]
-        # the window +-nwin about it (clamped to the rows, this side's rows only) and its u
-        for o in range(nw):
-            wo, uo = win[o], win_u[o]
-            for i in range(n):
-                j = min(max(at[i] + o - nwin, 0), m - 1)
-                wo[i] = side * g[j, i] if lo_j <= j < hi_j else 0.0
-                uo[i] = u[j]
-        lo[:] = win[0]
-        for o in range(1, nw):
-            wo = win[o]
-            for i in range(n):
-                lo[i] = wo[i] if wo[i] < lo[i] else lo[i]
-        tot[:] = 0.0
-        mom[:] = 0.0
-        for o in range(nw):
-            wo, uo = win[o], win_u[o]
-            for i in range(n):
-                w = max(wo[i] - lo[i], 0.0)
-                tot[i] += w
-                mom[i] += w * uo[i]
+        # per arc the window +-nwin about it (clamped to the rows, this side's rows only)
         for i in range(n):
-            res[i] = mom[i] / tot[i] if tot[i] > 0 else np.nan
+            j0 = at[i] - nwin
+            if lo_j <= j0 and j0 + nw <= hi_j:  # inside this side's rows: no clamping
+                for o in range(nw):
+                    wv[o] = side * g[j0 + o, i]
+                    wu[o] = u[j0 + o]
+            else:
+                for o in range(nw):
+                    j = min(max(j0 + o, 0), m - 1)
+                    wv[o] = side * g[j, i] if lo_j <= j < hi_j else 0.0
+                    wu[o] = u[j]
+            floor = wv[0]
+            for o in range(1, nw):
+                floor = wv[o] if wv[o] < floor else floor
+            tot, mom = 0.0, 0.0
+            for o in range(nw):
+                w = max(wv[o] - floor, 0.0)
+                tot += w
+                mom += w * wu[o]
+            res[i] = mom / tot if tot > 0 else np.nan
 
 
 @numba.njit(cache=True)
-def _scan_pool(prof, u, r, ar, aphi, theta, half_width, search_px, reach, avoid_px, arc_step_px,
-               out):  # pragma: no cover - jitted
+def _scan_pool(prof, u, r, dx, dy, aphi, theta, half_width, search_px, reach, avoid_px,
+               arc_step_px, out):  # pragma: no cover - jitted
     """The edges and the angle of one pass from its samples, in one call.
 
     Compiled twin of :func:`tracking._vanes._scan_pool_numpy` (the
     reference; parameters and status there) on the transposed samples,
-    `prof` (m, k) as :func:`_edge_scan`: the avoid points' angles from
-    the axis (wrapped by :func:`_wrapped`), :func:`_edge_scan`, the edge
+    `prof` (m, k) as :func:`_edge_scan`: the avoid points' radii (by
+    :func:`tracking._kernels._hypot`: glibc's ``hypot``, which NumPy's
+    calls) and angles from the axis (wrapped by :func:`_wrapped`),
+    :func:`_edge_scan`, the edge
     offsets ``asin(h / r)`` and :func:`_pool_edges`. Angles agree with the
     twin's to a few ulp (libm against NumPy's vectorised ``arctan2`` and
     ``arcsin``).
     """
     k = r.shape[0]
-    wr = np.empty(ar.shape[0])
-    for i in range(ar.shape[0]):
+    p = dx.shape[0]
+    ar, wr = np.empty(p), np.empty(p)
+    for i in range(p):
+        ar[i] = _hypot(dx[i], dy[i])
+    for i in range(p):
         wr[i] = _wrapped(aphi[i] - theta)
     up, un = np.empty(k), np.empty(k)
     clean_pos, clean_neg = np.empty(k, np.bool_), np.empty(k, np.bool_)
@@ -686,3 +698,89 @@ def _near_outline(poly, x, y, reach, idx):  # pragma: no cover - jitted
             idx[k] = i
             k += 1
     return k
+
+
+@numba.njit(cache=True)
+def _blade_outlines(pivot, ends, local, pad, grow, theta, contrast, sign, w, h, polys16, box,
+                    count):  # pragma: no cover - jitted
+    """The grown outlines (and holes) of many blades in a frame, x 16, and their boxes.
+
+    Compiled twin of :meth:`tracking._vanes.Blade._frame_outline` (the
+    reference) and :meth:`tracking._vanes.Blade._corner_points` for the
+    hole, the same operations in the same order (so the same bits): blade
+    b's outline at ``theta[b]``, grown by the growth its contrast selects
+    (``grow[b, case, 0]``; the case 0 for a non-finite ``contrast[b]``, 1
+    where ``sign contrast[b] > 0``, else 2); none (``count[b] = 0``) when
+    its padded axis or the outline's box lies beyond one side of ``[0, w] x
+    [0, h]`` or ``theta[b]`` is NaN; and the hole grown by ``grow[b, case,
+    1]`` (none if negative).
+
+    Parameters
+    ----------
+    pivot, ends : float64 arrays of shape (B, 2)
+        Pivots (px) and the hub and tip radii (px) of B blades.
+    local : float64 array of shape (B, G, 4, 2)
+        :meth:`tracking._vanes.Blade._local` outlines of G growths, px.
+    pad : float64 array of shape (B, G)
+        Their corners' largest distance from the axis (plus 1e-6), px.
+    grow : int64 array of shape (B, 3, 2)
+        Per contrast case the growth indices of the outline and of the hole (-1: none).
+    theta, contrast : float64 arrays of shape (B,)
+        Axis angles (rad; NaN: no outline) and contrasts (counts; NaN: unknown).
+    sign : float
+        +1 or -1 (the detected polarity).
+    w, h : int
+        Frame width and height, px.
+    polys16 : float64 array of shape (B, 2, 4, 2), output
+        ``polys16[b, :count[b]]``: the outline and the hole, frame px x 16.
+    box : float64 array of shape (B, 4), output
+        The outline's box ``x_lo, y_lo, x_hi, y_hi``, px (where ``count[b] > 0``).
+    count : int64 array of shape (B,), output
+        0 (none), 1 (outline) or 2 (outline and hole).
+    """
+    for b in range(theta.shape[0]):
+        count[b] = 0
+        t = theta[b]
+        if not math.isfinite(t):
+            continue
+        case = 0 if not math.isfinite(contrast[b]) else (1 if sign * contrast[b] > 0 else 2)
+        g = grow[b, case, 0]
+        p = pad[b, g]
+        c, s = math.cos(t), math.sin(t)
+        px, py = pivot[b, 0], pivot[b, 1]
+        xa, xb = px + ends[b, 0] * c, px + ends[b, 1] * c
+        ya, yb = py + ends[b, 0] * s, py + ends[b, 1] * s
+        if (max(xa, xb) + p < 0 or min(xa, xb) - p > w or max(ya, yb) + p < 0
+                or min(ya, yb) - p > h):
+            continue
+        lx, ly, hx, hy = math.inf, math.inf, -math.inf, -math.inf
+        for i in range(4):
+            x, y = local[b, g, i, 0], local[b, g, i, 1]
+            fx, fy = px + c * x - s * y, py + s * x + c * y
+            lx, hx = min(lx, fx), max(hx, fx)
+            ly, hy = min(ly, fy), max(hy, fy)
+            polys16[b, 0, i, 0], polys16[b, 0, i, 1] = fx * 16.0, fy * 16.0
+        if hx < 0 or lx > w or hy < 0 or ly > h:
+            continue
+        box[b, 0], box[b, 1], box[b, 2], box[b, 3] = lx, ly, hx, hy
+        count[b] = 1
+        g = grow[b, case, 1]
+        if g < 0:
+            continue
+        for i in range(4):
+            x, y = local[b, g, i, 0], local[b, g, i, 1]
+            polys16[b, 1, i, 0] = (px + c * x - s * y) * 16.0
+            polys16[b, 1, i, 1] = (py + s * x + c * y) * 16.0
+        count[b] = 2
+
+
+@numba.njit(cache=True)
+def _axes_in_view(pivot, r, theta, w, h, count):  # pragma: no cover - jitted
+    """:func:`_axis_in_view` of many blades in one call: `count` (B,) int64, output.
+
+    Blade b's axis samples ``r[b]`` ((B, k) radii, px) about ``pivot[b]``
+    ((B, 2), px) at angle ``theta[b]`` (rad; NaN counts none).
+    """
+    for b in range(theta.shape[0]):
+        count[b] = _axis_in_view(pivot[b, 0], pivot[b, 1], math.cos(theta[b]),
+                                 math.sin(theta[b]), r[b], w, h)
