@@ -181,20 +181,28 @@ def _bspline_lsq(t, x, v, coef):  # pragma: no cover - jitted
 
 @numba.njit(cache=True, inline="always", error_model="numpy")
 def _cubic_basis(t, i, x):  # pragma: no cover - jitted
-    """The four cubic B-splines nonzero on knot interval `i` at `x`.
+    """The four cubic B-splines nonzero on knot interval `i` at `x` (:func:`_cubic_basis_of`)."""
+    return _cubic_basis_of(t[i - 2], t[i - 1], t[i], t[i + 1], t[i + 2], t[i + 3], x)
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def _cubic_basis_of(t0, t1, t2, t3, t4, t5, x):  # pragma: no cover - jitted
+    """The four cubic B-splines nonzero on the interval ``t2 <= x < t3`` of the knots ``t0 .. t5``.
 
     :func:`_basis` for ``k = 3`` on locals: the same operations in the same
-    order (Cox-de Boor), so the same values, without scratch arrays.
+    order (Cox-de Boor), so the same values, without scratch arrays; the
+    knots as scalars, so that a loop over the points of one interval
+    vectorises.
     """
-    left1, right1 = x - t[i], t[i + 1] - x
+    left1, right1 = x - t2, t3 - x
     tmp = 1.0 / (right1 + left1)
     b0, b1 = 0.0 + right1 * tmp, left1 * tmp
-    left2, right2 = x - t[i - 1], t[i + 2] - x
+    left2, right2 = x - t1, t4 - x
     tmp = b0 / (right1 + left2)
     b0, saved = 0.0 + right1 * tmp, left2 * tmp
     tmp = b1 / (right2 + left1)
     b1, b2 = saved + right2 * tmp, left1 * tmp
-    left3, right3 = x - t[i - 2], t[i + 3] - x
+    left3, right3 = x - t0, t5 - x
     tmp = b0 / (right1 + left3)
     b0, saved = 0.0 + right1 * tmp, left3 * tmp
     tmp = b1 / (right2 + left2)
@@ -209,7 +217,7 @@ def _lsq_factor(t, x):  # pragma: no cover - jitted
     """The basis values at `x` and the Cholesky factor of :func:`_bspline_lsq`'s normal equations.
 
     Returns ``chol`` (m + 4, 4) with ``chol[j, 0] = L[j, j]``, ``chol[j, d]
-    = L[j + d, j]``; ``basis`` (n, 4), the cubic B-splines nonzero at each
+    = L[j + d, j]``; ``basis`` (4, n), the cubic B-splines nonzero at each
     ``x[p]``, and ``span`` (n,), its knot interval ``i`` (those B-splines are
     ``i - 3 .. i``): what :func:`_lsq_solve` needs for any data at the same `x`.
     The normal equations are summed point by point in the order of `x`.
@@ -217,24 +225,30 @@ def _lsq_factor(t, x):  # pragma: no cover - jitted
     nc = t.shape[0] - 4
     n = x.shape[0]
     band = np.zeros((nc, 4))  # band[j, d] = (B^T B)[j, j + d]
-    basis = np.empty((n, 4))
+    basis = np.empty((4, n))
     span = np.empty(n, dtype=np.int64)
     i = 3
     for p in range(n):
         if not (t[i] <= x[p] < t[i + 1]) or i >= nc:  # increasing x: walk, else search
             i = _span(t, 3, x[p])
         span[p] = i
-    for p in range(n):
-        basis[p, 0], basis[p, 1], basis[p, 2], basis[p, 3] = _cubic_basis(t, span[p], x[p])
     p = 0
-    while p < n:  # each run of points in one interval adds to its ten entries, in registers
-        r = span[p] - 3
+    while p < n:  # each run of points in one interval: its basis, then its ten entries
+        i = span[p]
+        e = p + 1
+        while e < n and span[e] == i:
+            e += 1
+        # views from 0 and the knots in locals: the loop vectorises (no index wraparound)
+        t0, t1, t2, t3, t4, t5 = t[i - 2], t[i - 1], t[i], t[i + 1], t[i + 2], t[i + 3]
+        xs, o0, o1, o2, o3 = x[p:e], basis[0, p:e], basis[1, p:e], basis[2, p:e], basis[3, p:e]
+        for q in range(e - p):
+            o0[q], o1[q], o2[q], o3[q] = _cubic_basis_of(t0, t1, t2, t3, t4, t5, xs[q])
+        r = i - 3  # the sums in registers
         e00, e01, e02, e03 = band[r, 0], band[r, 1], band[r, 2], band[r, 3]
         e11, e12, e13 = band[r + 1, 0], band[r + 1, 1], band[r + 1, 2]
         e22, e23, e33 = band[r + 2, 0], band[r + 2, 1], band[r + 3, 0]
-        q = p
-        while q < n and span[q] == r + 3:
-            b0, b1, b2, b3 = basis[q, 0], basis[q, 1], basis[q, 2], basis[q, 3]
+        for q in range(p, e):
+            b0, b1, b2, b3 = basis[0, q], basis[1, q], basis[2, q], basis[3, q]
             e00 += b0 * b0
             e01 += b0 * b1
             e02 += b0 * b2
@@ -245,11 +259,10 @@ def _lsq_factor(t, x):  # pragma: no cover - jitted
             e22 += b2 * b2
             e23 += b2 * b3
             e33 += b3 * b3
-            q += 1
         band[r, 0], band[r, 1], band[r, 2], band[r, 3] = e00, e01, e02, e03
         band[r + 1, 0], band[r + 1, 1], band[r + 1, 2] = e11, e12, e13
         band[r + 2, 0], band[r + 2, 1], band[r + 3, 0] = e22, e23, e33
-        p = q
+        p = e
     # banded Cholesky: band[j, 0] = L[j, j], band[j, d] = L[j + d, j]
     for j in range(nc):
         s = band[j, 0]
@@ -280,10 +293,10 @@ def _lsq_solve(chol, basis, span, v, coef):  # pragma: no cover - jitted
         e0, e1, e2, e3 = rhs[r], rhs[r + 1], rhs[r + 2], rhs[r + 3]
         q = p
         while q < n and span[q] == r + 3:
-            e0 += basis[q, 0] * v[q]
-            e1 += basis[q, 1] * v[q]
-            e2 += basis[q, 2] * v[q]
-            e3 += basis[q, 3] * v[q]
+            e0 += basis[0, q] * v[q]
+            e1 += basis[1, q] * v[q]
+            e2 += basis[2, q] * v[q]
+            e3 += basis[3, q] * v[q]
             q += 1
         rhs[r], rhs[r + 1], rhs[r + 2], rhs[r + 3] = e0, e1, e2, e3
         p = q
@@ -512,9 +525,12 @@ def _smoothed_tangent(s, x, y, k):  # pragma: no cover - jitted
     w = 1.0 / (2 * k + 1)
     tx, ty = np.zeros(n), np.zeros(n)
     for o in range(-k, k + 1):
-        for i in range(max(-o, 0), min(n - o, n)):
-            tx[i] += gx[i + o] * w
-            ty[i] += gy[i + o] * w
+        lo, hi = max(-o, 0), min(n - o, n)
+        # views indexed from 0: no index wraparound test, so the loop vectorises
+        ax, ay, bx, by = tx[lo:hi], ty[lo:hi], gx[lo + o:hi + o], gy[lo + o:hi + o]
+        for i in range(hi - lo):
+            ax[i] += bx[i] * w
+            ay[i] += by[i] * w
     return tx, ty
 
 
@@ -723,26 +739,35 @@ def _pp_eval(bp, a, u, nu):  # pragma: no cover - jitted
         lo = bp[q] if q > 0 else -np.inf  # the piece's points: the end pieces extrapolate
         hi = bp[q + 1] if q < nint - 1 else np.inf
         e = p + 1
+        while e + 8 <= n:  # eight at a time while all are in the piece (a test that vectorises)
+            w = u[e:e + 8]
+            inside = True
+            for j in range(8):
+                inside &= (lo <= w[j]) & (w[j] < hi)
+            if not inside:
+                break
+            e += 8
         while e < n and lo <= u[e] < hi:
             e += 1
         b = bp[q]
         ax0, ax1, ax2, ax3 = a[q, 0, 0], a[q, 1, 0], a[q, 2, 0], a[q, 3, 0]
         ay0, ay1, ay2, ay3 = a[q, 0, 1], a[q, 1, 1], a[q, 2, 1], a[q, 3, 1]
+        uu, xx, yy = u[p:e], ox[p:e], oy[p:e]  # views from 0: the loops vectorise
         if nu == 0:
-            for r in range(p, e):
-                h = u[r] - b
-                ox[r] = ax0 + h * (ax1 + h * (ax2 + h * ax3))
-                oy[r] = ay0 + h * (ay1 + h * (ay2 + h * ay3))
+            for r in range(e - p):
+                h = uu[r] - b
+                xx[r] = ax0 + h * (ax1 + h * (ax2 + h * ax3))
+                yy[r] = ay0 + h * (ay1 + h * (ay2 + h * ay3))
         elif nu == 1:
-            for r in range(p, e):
-                h = u[r] - b
-                ox[r] = ax1 + h * (2.0 * ax2 + h * 3.0 * ax3)
-                oy[r] = ay1 + h * (2.0 * ay2 + h * 3.0 * ay3)
+            for r in range(e - p):
+                h = uu[r] - b
+                xx[r] = ax1 + h * (2.0 * ax2 + h * 3.0 * ax3)
+                yy[r] = ay1 + h * (2.0 * ay2 + h * 3.0 * ay3)
         else:
-            for r in range(p, e):
-                h = u[r] - b
-                ox[r] = 2.0 * ax2 + h * 6.0 * ax3
-                oy[r] = 2.0 * ay2 + h * 6.0 * ay3
+            for r in range(e - p):
+                h = uu[r] - b
+                xx[r] = 2.0 * ax2 + h * 6.0 * ax3
+                yy[r] = 2.0 * ay2 + h * 6.0 * ay3
         p = e
     return ox, oy
 
