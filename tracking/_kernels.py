@@ -783,12 +783,43 @@ def _extent(x, y):  # pragma: no cover - jitted
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _largest_step(x, y):  # pragma: no cover - jitted
-    """Longest distance between consecutive points, px (0 for fewer than two)."""
-    d = 0.0
-    for i in range(1, x.shape[0]):
-        d = max(d, _hypot(x[i] - x[i - 1], y[i] - y[i - 1]))
-    return d
+def _steps_covered_kernel(kx, ky, px, py, limit):  # pragma: no cover - jitted
+    """Whether the points ``(px, py)`` leave no step of the chain ``(kx, ky)`` > `limit` px empty.
+
+    Compiled twin of ``tracking._tracker._steps_covered_numpy`` (the
+    reference; the rule is :func:`tracking._tracker._steps_covered`'s): each
+    step of the chain longer than `limit` px (:func:`_hypot`) is covered
+    when the points within 1 px of its straight join, projected on it, leave
+    no interval longer than `limit` (the same operations, so the same
+    decisions). Shapes: (n,) and (m,), px.
+    """
+    n = kx.shape[0]
+    steps = np.empty(max(n - 1, 0))
+    for k in range(n - 1):  # all steps first: a loop that vectorises
+        steps[k] = _hypot(kx[k + 1] - kx[k], ky[k + 1] - ky[k])
+    u = np.empty(px.shape[0])
+    for k in range(n - 1):
+        step = steps[k]
+        if not step > limit:
+            continue
+        dx, dy = kx[k + 1] - kx[k], ky[k + 1] - ky[k]
+        ux, uy = dx / step, dy / step
+        m = 0
+        for i in range(px.shape[0]):
+            rx, ry = px[i] - kx[k], py[i] - ky[k]
+            along = rx * ux + ry * uy
+            if abs(rx * uy - ry * ux) <= 1.0 and along > 0.0 and along < step:
+                u[m] = along
+                m += 1
+        cover = np.sort(u[:m])
+        last = 0.0
+        for j in range(m):
+            if cover[j] - last > limit:
+                return False
+            last = cover[j]
+        if step - last > limit:
+            return False
+    return True
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -932,9 +963,13 @@ def _smooth_chain(x, y, width, strength, idx, min_points, outlier_sd, knot_px, s
         u[i], lo = _interp_from(st[i], arc, fine, lo)
     stx, sty = _pp_eval(bp, a, u, 0)
     cnt, sw, ss = np.zeros(n_st), np.zeros(n_st), np.zeros(n_st)
-    lo = 0
     for i in range(n_s):
-        pos_i, lo = _interp_from(s[i], fine, arc, lo)
+        # the fine grid is uniform: the walk starts at the node below s[i] (found by
+        # rounding, then stepped back while above it) rather than at the last one
+        j = min(max(int((s[i] - s[0]) / step), 0), nf - 1)
+        while j > 0 and fine[j] > s[i]:
+            j -= 1
+        pos_i, _ = _interp_from(s[i], fine, arc, j)
         b = int(np.rint(pos_i / station_px))
         b = min(max(b, 0), n_st - 1)
         cnt[b] += 1.0

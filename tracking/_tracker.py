@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 import cv2
 import numpy as np
 
-from ._kernels import _largest_step
+from ._kernels import _steps_covered_kernel
 from ._link import Centreline, link_along, link_centreline, predict_next
 from ._ridge import (_TABLE_D, _TABLE_Q, DETECTORS, RidgePoints, _edge_bias_table,
                      correct_edge_bias, noise_sigma)
@@ -384,10 +384,16 @@ def _steps_covered(kept: RidgePoints, pts: RidgePoints, limit: float) -> bool:
     when the band's points within 1 px of its straight join, projected on
     it, leave no interval longer than `limit`: points the smoothing spline
     rejected as outliers at a sharp bend still show that the filament lay
-    in the band there, while a masked or pushed-out piece has none.
+    in the band there, while a masked or pushed-out piece has none. One
+    compiled call (:func:`tracking._kernels._steps_covered_kernel`, twin
+    :func:`_steps_covered_numpy`).
     """
-    if _largest_step(kept.x, kept.y) <= limit:
-        return True
+    f = lambda v: np.ascontiguousarray(v, dtype=float)  # noqa: E731
+    return _steps_covered_kernel(f(kept.x), f(kept.y), f(pts.x), f(pts.y), float(limit))
+
+
+def _steps_covered_numpy(kept: RidgePoints, pts: RidgePoints, limit: float) -> bool:
+    """NumPy twin of :func:`tracking._kernels._steps_covered_kernel` (reference of :func:`_steps_covered`)."""
     dx, dy = np.diff(kept.x), np.diff(kept.y)
     step = np.hypot(dx, dy)
     for k in np.flatnonzero(step > limit):

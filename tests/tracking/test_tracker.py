@@ -103,6 +103,31 @@ def test_a_chain_step_counts_as_a_gap_only_where_the_band_has_no_points():
     assert not _steps_covered(kept, sparse, 3.8)
 
 
+def test_the_compiled_gap_check_decides_as_its_numpy_twin():
+    """``_steps_covered`` (compiled) equals ``_steps_covered_numpy`` on chains with long steps.
+
+    Random chains along a line with pieces removed, and band points near
+    them (some removed too, some off the line): both cases occur, and the
+    decisions agree on every one.
+    """
+    from tracking._tracker import _steps_covered, _steps_covered_numpy
+    rng = np.random.default_rng(7)
+    got = []
+    for _ in range(300):
+        t = np.sort(rng.uniform(0.0, 60.0, 80))
+        cut = rng.uniform(5.0, 55.0)
+        keep = (t < cut) | (t > cut + rng.uniform(0.0, 10.0))
+        kept = _points_at(0.5 * t[keep] + rng.normal(0, 0.2, keep.sum()), t[keep])
+        band_t = np.r_[t, rng.uniform(0.0, 60.0, 10)]
+        band_t = band_t[rng.uniform(size=band_t.size) > 0.3]
+        band = _points_at(0.5 * band_t + rng.normal(0, 0.6, band_t.size), band_t)
+        limit = rng.uniform(2.0, 5.0)
+        want = _steps_covered_numpy(kept, band, limit)
+        assert _steps_covered(kept, band, limit) == want
+        got.append(want)
+    assert 30 < sum(got) < 270  # both outcomes tested
+
+
 def _coarse_angle_reference(image, blade, guess, span):
     """_coarse_angle's definition: three remaps of the whole float32 frame, numpy.nanmedian."""
     import cv2
