@@ -1052,13 +1052,15 @@ def _stable_argsort(v):  # pragma: no cover - jitted
 
 @numba.njit(cache=True, error_model="numpy")
 def _median9(v, i, n):  # pragma: no cover - jitted
-    """Median of ``v[clip(i - 4 .. i + 4, 0, n - 1)]`` (edge-padded window of 9).
+    """Median of ``v[clip(i - 4 .. i + 4, 0, n - 1)]`` (edge-padded window of 9, :func:`_median9_of`)."""
+    return _median9_of(v[max(i - 4, 0)], v[max(i - 3, 0)], v[max(i - 2, 0)], v[max(i - 1, 0)], v[i],
+                       v[min(i + 1, n - 1)], v[min(i + 2, n - 1)], v[min(i + 3, n - 1)],
+                       v[min(i + 4, n - 1)])
 
-    Paeth's 19-exchange median network on locals (no array per call).
-    """
-    p0, p1, p2 = v[max(i - 4, 0)], v[max(i - 3, 0)], v[max(i - 2, 0)]
-    p3, p4, p5 = v[max(i - 1, 0)], v[i], v[min(i + 1, n - 1)]
-    p6, p7, p8 = v[min(i + 2, n - 1)], v[min(i + 3, n - 1)], v[min(i + 4, n - 1)]
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def _median9_of(p0, p1, p2, p3, p4, p5, p6, p7, p8):  # pragma: no cover - jitted
+    """Median of nine values: Paeth's 19-exchange median network on locals (no array per call)."""
     p1, p2 = min(p1, p2), max(p1, p2)
     p4, p5 = min(p4, p5), max(p4, p5)
     p7, p8 = min(p7, p8), max(p7, p8)
@@ -1142,8 +1144,14 @@ def _order_along(x, y, nx, ny, px, py, band_px, sin_max, link_px, cos_max, min_p
     if nc >= 9:
         d = proj[1, cand]
         keep = np.empty(nc, dtype=np.bool_)
-        for i in range(nc):
+        for i in (0, 1, 2, 3, nc - 4, nc - 3, nc - 2, nc - 1):  # the ends' windows are padded
             keep[i] = abs(d[i] - _median9(d, i, nc)) <= 1.5
+        # inside, the window of point j + 4 is element j of nine shifted views: a loop that vectorises
+        w0, w1, w2, w3, w4 = d[0:nc - 8], d[1:nc - 7], d[2:nc - 6], d[3:nc - 5], d[4:nc - 4]
+        w5, w6, w7, w8, inner = d[5:nc - 3], d[6:nc - 2], d[7:nc - 1], d[8:nc], keep[4:nc - 4]
+        for j in range(nc - 8):
+            med = _median9_of(w0[j], w1[j], w2[j], w3[j], w4[j], w5[j], w6[j], w7[j], w8[j])
+            inner[j] = abs(w4[j] - med) <= 1.5
         cand = cand[keep]
         nc = cand.shape[0]
     if nc < min_points:
@@ -1151,11 +1159,15 @@ def _order_along(x, y, nx, ny, px, py, band_px, sin_max, link_px, cos_max, min_p
     if nc > 1.6 * (proj[0, cand[nc - 1]] - proj[0, cand[0]]) + 4:
         return 2, empty_i, empty_j
     cx, cy = x[cand], y[cand]
+    cut = np.empty(nc + 1, dtype=np.bool_)  # whether a run ends before point i
+    for i in range(1, nc):  # all steps first: a loop that vectorises
+        cut[i] = _hypot(cx[i] - cx[i - 1], cy[i] - cy[i - 1]) > link_px
+    cut[nc] = True
     starts = np.empty(nc + 1, dtype=np.int64)
     nr = 0
     lo = 0
     for i in range(1, nc + 1):
-        if i == nc or _hypot(cx[i] - cx[i - 1], cy[i] - cy[i - 1]) > link_px:
+        if cut[i]:
             if i - lo >= 3:
                 starts[nr] = lo
                 starts[nr + 1] = i  # run nr is lo..i-1; kept as (start, stop) pairs
