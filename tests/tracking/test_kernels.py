@@ -168,6 +168,27 @@ def test_running_median_of_nine_is_the_median_of_the_padded_window():
             assert _median9(v, i, n) == np.median(padded[i:i + 9])
 
 
+def test_median_of_absolute_values_is_numpys():
+    """`_abs_median` (a three-way quickselect) against `numpy.median(numpy.abs(v[pos]))`.
+
+    Random lengths 1-600 (odd and even, above and below the insertion-sort
+    size), subsets in any order, normal values, small integers (many ties),
+    constants, sorted values and values over ten decades: the same value
+    exactly; NaN gives NaN.
+    """
+    from tracking._kernels import _abs_median
+
+    rng = np.random.default_rng(53)
+    for trial in range(3000):
+        n = int(rng.integers(1, 601))
+        kind = trial % 5
+        v = (rng.normal(size=n), rng.integers(-3, 4, n).astype(float), np.full(n, -0.5),
+             np.sort(rng.normal(size=n)), rng.normal(size=n) * 10.0 ** rng.integers(-5, 5, n))[kind]
+        pos = rng.permutation(n)[:int(rng.integers(1, n + 1))].astype(np.int64)
+        assert _abs_median(v, pos) == np.median(np.abs(v[pos]))
+    assert np.isnan(_abs_median(np.array([1.0, np.nan, 2.0]), np.arange(3)))
+
+
 def _hypots(x, y):
     """`_hypot` over arrays, in a compiled loop (the way the kernels use it)."""
     import numba
