@@ -972,6 +972,11 @@ def _smooth_chain(x, y, width, strength, idx, min_points, outlier_sd, knot_px, s
     if along[idx[m - 1]] < along[idx[0]]:
         idx = idx[::-1].copy()
     keep = np.ones(m, dtype=np.bool_)
+    # the robust sd only sets the outlier limit max(outlier_sd sd, 0.5): a median at most
+    # `small` gives 0.5 (float products are monotone), so the median is needed only when
+    # half the residuals or more exceed `small` (0 when the margin does not hold)
+    small = 0.5 / (1.4826 * outlier_sd) * (1.0 - 1e-9)
+    small = small if outlier_sd * (1.4826 * small) <= 0.5 else 0.0
     knots = np.empty(0)
     ix, iy = x[idx], y[idx]
     for attempt in range(3):
@@ -999,8 +1004,15 @@ def _smooth_chain(x, y, width, strength, idx, min_points, outlier_sd, knot_px, s
         fx, fy = _pp_eval(bp, a, s_all, 0)
         tx, ty = _pp_eval(bp, a, s_all, 1)
         res = _across(ix - fx, iy - fy, tx, ty)
-        sd = 1.4826 * _abs_median(res, pos)  # pos: the kept points
-        lim = max(outlier_sd * sd, 0.5)
+        n_small, nan = 0, False
+        for i in range(pos.shape[0]):  # pos: the kept points
+            r = abs(res[pos[i]])
+            n_small += r <= small
+            nan |= r != r
+        if n_small > pos.shape[0] >> 1 and not nan:  # the median (or both middle values) <= small
+            lim = 0.5
+        else:
+            lim = max(outlier_sd * (1.4826 * _abs_median(res, pos)), 0.5)
         new_keep = np.abs(res) <= lim
         if np.array_equal(new_keep, keep) or new_keep.sum() < min_points:
             slope = (tx[pos], ty[pos])  # s_all is s at the kept points (interpolation nodes)

@@ -165,9 +165,11 @@ def test_compiled_smoothing_matches_its_numpy_twin():
     """`_smooth` (one compiled call) against `_smooth_numpy` on chains that exercise every branch.
 
     A sine at SNR 10 and noise-free, a sharp apex (dense knots), a chain with
-    points moved 1.5 px off the curve (the outlier passes), with and without
-    the curvature correction: the same stations, kept points and residual to
-    1e-9 px.
+    points moved 1.5 px off the curve (the outlier passes), one with 0.3 px
+    of noise across it (an outlier limit above 0.5 px: the kernel's robust
+    sd is then its median, else it knows the limit is 0.5 px without it),
+    with and without the curvature correction: the same stations, kept
+    points and residual to 1e-9 px.
     """
     from tracking._link import _bridge, _chord, _knots, _smooth, _smooth_numpy, order_chains
 
@@ -175,10 +177,13 @@ def test_compiled_smoothing_matches_its_numpy_twin():
     bad = np.random.default_rng(14).choice(len(pts), 12, replace=False)
     moved = RidgePoints(pts.x, pts.y + np.isin(np.arange(len(pts)), bad) * 1.5, pts.nx, pts.ny,
                         pts.width, pts.strength, pts.response, "bright", SIGMA, 0.0)
+    noisy = RidgePoints(pts.x, pts.y + np.random.default_rng(15).normal(0.0, 0.3, len(pts)), pts.nx,
+                        pts.ny, pts.width, pts.strength, pts.response, "bright", SIGMA, 0.0)
     cases = [(pts, LinkOptions()), (_points(12, snr=0.0)[0], LinkOptions(curvature_correction=False)),
-             (_apex_points(13)[0], LinkOptions()), (moved, LinkOptions(knot_px=15.0))]
+             (_apex_points(13)[0], LinkOptions()), (moved, LinkOptions(knot_px=15.0)),
+             (noisy, LinkOptions())]
     for k, (p, opts) in enumerate(cases):
-        q = pts if p is moved else p  # the moved points keep the order of the true ones
+        q = pts if p is moved or p is noisy else p  # moved points keep the order of the true ones
         chain = _bridge(np.column_stack([q.x, q.y]), order_chains(q, link_px=1.9, max_turn_deg=30),
                         max_gap_px=24.0, max_turn_deg=30.0)[0]
         a = _smooth(p, chain, options=opts, psf_px=0.7)
@@ -195,6 +200,8 @@ def test_compiled_smoothing_matches_its_numpy_twin():
             assert np.diff(_knots(s, a.points.x, a.points.y, opts.knot_px)).min() < 10.0
         if k == 3:  # the moved points are outliers
             assert a.n_rejected - (len(p) - chain.size) >= 6
+        if k == 4:  # a robust sd above 0.5 / 4 px: the limit is 4 sd
+            assert a.residual_sd > 0.2
 
 
 def test_compiled_ordering_along_a_prior_matches_its_numpy_twin():
