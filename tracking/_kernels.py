@@ -1060,13 +1060,21 @@ def _smooth_chain(x, y, width, strength, idx, min_points, outlier_sd, knot_px, s
         cnt[b] += 1.0
         sw[b] += width[sel[i]]
         ss[b] += strength[sel[i]]
-    filled = np.flatnonzero(cnt)
-    fb = filled.astype(np.float64)
-    mw, ms = sw[filled] / cnt[filled], ss[filled] / cnt[filled]
-    lo = 0
+    every = True
     for i in range(n_st):
-        sw[i], _ = _interp_from(float(i), fb, mw, lo)
-        ss[i], lo = _interp_from(float(i), fb, ms, lo)
+        every &= (cnt[i] > 0) & (abs(sw[i]) < 1e300) & (abs(ss[i]) < 1e300)
+    if every:  # every station has points: the interpolation below would give each its mean
+        for i in range(n_st):  # (at a node, x + 0 * slope = x for a finite slope)
+            sw[i] /= cnt[i]
+            ss[i] /= cnt[i]
+    else:
+        filled = np.flatnonzero(cnt)
+        fb = filled.astype(np.float64)
+        mw, ms = sw[filled] / cnt[filled], ss[filled] / cnt[filled]
+        lo = 0
+        for i in range(n_st):
+            sw[i], _ = _interp_from(float(i), fb, mw, lo)
+            ss[i], lo = _interp_from(float(i), fb, ms, lo)
     fx, fy = _pp_eval(bp, a, s, 0)
     res = _across(kx - fx, ky - fy, *_pp_eval(bp, a, s, 1))
     return sel, kx, ky, fx, fy, st, stx, sty, sw, ss, 1.4826 * _abs_median(res, np.arange(n_s))

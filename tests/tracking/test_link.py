@@ -168,8 +168,9 @@ def test_compiled_smoothing_matches_its_numpy_twin():
     points moved 1.5 px off the curve (the outlier passes), one with 0.3 px
     of noise across it (an outlier limit above 0.5 px: the kernel's robust
     sd is then its median, else it knows the limit is 0.5 px without it),
-    with and without the curvature correction: the same stations, kept
-    points and residual to 1e-9 px.
+    one with a bridged 15 px gap (stations without points), with and
+    without the curvature correction: the same stations, kept points and
+    residual to 1e-9 px.
     """
     from tracking._link import _bridge, _chord, _knots, _smooth, _smooth_numpy, order_chains
 
@@ -181,7 +182,7 @@ def test_compiled_smoothing_matches_its_numpy_twin():
                         pts.ny, pts.width, pts.strength, pts.response, "bright", SIGMA, 0.0)
     cases = [(pts, LinkOptions()), (_points(12, snr=0.0)[0], LinkOptions(curvature_correction=False)),
              (_apex_points(13)[0], LinkOptions()), (moved, LinkOptions(knot_px=15.0)),
-             (noisy, LinkOptions())]
+             (noisy, LinkOptions()), (pts.subset((pts.x < 100) | (pts.x > 115)), LinkOptions())]
     for k, (p, opts) in enumerate(cases):
         q = pts if p is moved or p is noisy else p  # moved points keep the order of the true ones
         chain = _bridge(np.column_stack([q.x, q.y]), order_chains(q, link_px=1.9, max_turn_deg=30),
@@ -202,6 +203,8 @@ def test_compiled_smoothing_matches_its_numpy_twin():
             assert a.n_rejected - (len(p) - chain.size) >= 6
         if k == 4:  # a robust sd above 0.5 / 4 px: the limit is 4 sd
             assert a.residual_sd > 0.2
+        if k == 5:  # the gap: stations without points take their neighbours' width
+            assert np.diff(a.points.x).max() > 12.0
 
 
 def test_compiled_ordering_along_a_prior_matches_its_numpy_twin():
