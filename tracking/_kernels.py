@@ -982,7 +982,8 @@ def _smooth_chain(x, y, width, strength, idx, min_points, outlier_sd, knot_px, s
     for attempt in range(3):
         pos = np.flatnonzero(keep)
         sel = idx[pos]
-        px, py = x[sel], y[sel]
+        every = pos.shape[0] == m  # all kept: the chain itself (read only below)
+        px, py = (ix, iy) if every else (x[sel], y[sel])
         s = _chord_length(px, py)
         # knots placed once; later passes keep those with points either side
         knots = _chain_knots(s, px, py, knot_px) if attempt == 0 else _supported_knots(s, knots)
@@ -993,7 +994,7 @@ def _smooth_chain(x, y, width, strength, idx, min_points, outlier_sd, knot_px, s
         slope = None  # the fit's slope at s, when evaluated below
         if attempt == 2:
             break
-        if pos.shape[0] == m:
+        if every:
             s_all = s  # every point kept: the interpolation below would give s itself
         else:
             s_all = np.empty(m)
@@ -1015,7 +1016,8 @@ def _smooth_chain(x, y, width, strength, idx, min_points, outlier_sd, knot_px, s
             lim = max(outlier_sd * (1.4826 * _abs_median(res, pos)), 0.5)
         new_keep = np.abs(res) <= lim
         if np.array_equal(new_keep, keep) or new_keep.sum() < min_points:
-            slope = (tx[pos], ty[pos])  # s_all is s at the kept points (interpolation nodes)
+            # s_all is s at the kept points (interpolation nodes)
+            slope = (tx, ty) if every else (tx[pos], ty[pos])
             break
         keep = new_keep
     kx, ky = px.copy(), py.copy()
@@ -1060,10 +1062,10 @@ def _smooth_chain(x, y, width, strength, idx, min_points, outlier_sd, knot_px, s
         cnt[b] += 1.0
         sw[b] += width[sel[i]]
         ss[b] += strength[sel[i]]
-    every = True
+    all_filled = True
     for i in range(n_st):
-        every &= (cnt[i] > 0) & (abs(sw[i]) < 1e300) & (abs(ss[i]) < 1e300)
-    if every:  # every station has points: the interpolation below would give each its mean
+        all_filled &= (cnt[i] > 0) & (abs(sw[i]) < 1e300) & (abs(ss[i]) < 1e300)
+    if all_filled:  # every station has points: the interpolation below would give each its mean
         for i in range(n_st):  # (at a node, x + 0 * slope = x for a finite slope)
             sw[i] /= cnt[i]
             ss[i] /= cnt[i]
