@@ -212,43 +212,69 @@ def _bridge(xy: np.ndarray, chains: list[np.ndarray], *, max_gap_px: float,
 
     A gap longer than `max_gap_px` (up to `max_hidden_gap_px`) is admissible
     when ``hidden(p, q)`` says the straight join runs through masked pixels.
+    `hidden` must be a pure function: it is asked only about joins that pass
+    every other test, at most once per pair of ends.
     """
     chains = [c for c in chains if len(c) >= 2]
     cos_max = math.cos(math.radians(max_turn_deg))
+    # (head, tail) states per chain, kept across joins; a reversed chain's tail is its head
+    ends = [(_end_state(xy, c, False), _end_state(xy, c, True)) for c in chains]
+    asked: dict[tuple[int, int], bool] = {}
     while len(chains) > 1:
-        best = None
-        for a in range(len(chains)):
-            for b in range(len(chains)):
-                if a == b:
-                    continue
-                # chain a's tail to chain b's head, allowing either to be reversed
-                for ra in (False, True):
-                    for rb in (False, True):
-                        ca = chains[a][::-1] if ra else chains[a]
-                        cb = chains[b][::-1] if rb else chains[b]
-                        pa, ta = _end_state(xy, ca, True)
-                        pb, tb = _end_state(xy, cb, False)
-                        v = pb - pa
-                        gap = float(np.hypot(*v))
-                        if best is not None and gap >= best[0]:
-                            continue
-                        if gap > max_gap_px and not (hidden is not None
-                                                     and gap <= max_hidden_gap_px
-                                                     and hidden(pa, pb)):
-                            continue
-                        u = v / gap if gap > 0 else ta
-                        if len(ca) >= 3 and np.dot(u, ta) < cos_max:
-                            continue
-                        if len(cb) >= 3 and np.dot(u, -tb) < cos_max:
-                            continue
-                        best = (gap, a, b, ca, cb)
+        best = _best_join(chains, ends, max_gap_px=max_gap_px, cos_max=cos_max, hidden=hidden,
+                          max_hidden_gap_px=max_hidden_gap_px, asked=asked)
         if best is None:
             break
-        _, a, b, ca, cb = best
-        joined = np.concatenate([ca, cb])
-        chains = [c for k, c in enumerate(chains) if k not in (a, b)] + [joined]
+        a, b, ra, rb = best
+        joined = np.concatenate([chains[a][::-1] if ra else chains[a],
+                                 chains[b][::-1] if rb else chains[b]])
+        kept = [k for k in range(len(chains)) if k not in (a, b)]
+        chains = [chains[k] for k in kept] + [joined]
+        ends = [ends[k] for k in kept] + [(_end_state(xy, joined, False),
+                                           _end_state(xy, joined, True))]
     chains.sort(key=len, reverse=True)
     return chains
+
+
+def _best_join(chains: list[np.ndarray], ends: list[tuple], *, max_gap_px: float,
+               cos_max: float, hidden: Callable[[np.ndarray, np.ndarray], bool] | None,
+               max_hidden_gap_px: float, asked: dict[tuple[int, int], bool]
+               ) -> tuple[int, int, int, int] | None:
+    """The join ``(a, b, ra, rb)`` of :func:`_bridge`: chain `a`'s tail (its head if `ra`)
+    to chain `b`'s head (its tail if `rb`), or None.
+
+    It is the admissible join of the shortest gap, ties going to the first in the
+    order of the loops over ``a, b, ra, rb``: the joins are tested in that order
+    (a stable sort of the gaps), the first to pass every test is taken.
+    `asked` keeps `hidden`'s answers by the ends' point indices.
+    """
+    m = len(chains)
+    pos = np.array([[head[0], tail[0]] for head, tail in ends])  # (m, end, xy)
+    v = pos[None, :, None, :, :] - pos[:, None, ::-1, None, :]  # v[a, b, ra, rb]
+    gaps = np.hypot(v[..., 0], v[..., 1]).ravel()
+    ok = ~(gaps > max_gap_px)
+    if hidden is not None:
+        ok |= gaps <= max_hidden_gap_px
+    ok.reshape(m, m, 4)[np.arange(m), np.arange(m)] = False  # a == b
+    cand = np.flatnonzero(ok)
+    for k in cand[np.argsort(gaps[cand], kind="stable")].tolist():
+        a, b, ra, rb = k // (4 * m), k // 4 % m, k >> 1 & 1, k & 1
+        pa, ta = ends[a][1 - ra]
+        pb, tb = ends[b][rb]
+        gap = float(gaps[k])
+        u = (pb - pa) / gap if gap > 0 else ta
+        if len(chains[a]) >= 3 and np.dot(u, ta) < cos_max:
+            continue
+        if len(chains[b]) >= 3 and np.dot(u, -tb) < cos_max:
+            continue
+        if gap > max_gap_px:
+            key = (int(chains[a][0 if ra else -1]), int(chains[b][-1 if rb else 0]))
+            if key not in asked:
+                asked[key] = bool(hidden(pa, pb))
+            if not asked[key]:
+                continue
+        return a, b, ra, rb
+    return None
 
 
 def _knots(s: np.ndarray, x: np.ndarray, y: np.ndarray, knot_px: float) -> np.ndarray:

@@ -257,3 +257,81 @@ def test_prediction_at_constant_velocity_and_its_numpy_twin():
         assert abs(got[0] - ref[0]) <= 1e-12
         np.testing.assert_allclose(got[1], ref[1], rtol=0, atol=1e-12)
         np.testing.assert_allclose(got[2], ref[2], rtol=0, atol=1e-12)
+
+
+def _bridge_by_pairs(xy, chains, *, max_gap_px, max_turn_deg, hidden, max_hidden_gap_px):
+    """Reference of :func:`tracking._link._bridge`: every end pair of every chain pair
+    tested in the loop order ``a, b, ra, rb``, a join kept when its gap is shorter."""
+    from tracking._link import _end_state
+
+    chains = [c for c in chains if len(c) >= 2]
+    cos_max = np.cos(np.radians(max_turn_deg))
+    while len(chains) > 1:
+        best = None
+        for a in range(len(chains)):
+            for b in range(len(chains)):
+                for ra in (False, True):
+                    for rb in (False, True):
+                        ca = chains[a][::-1] if ra else chains[a]
+                        cb = chains[b][::-1] if rb else chains[b]
+                        pa, ta = _end_state(xy, ca, True)
+                        pb, tb = _end_state(xy, cb, False)
+                        gap = float(np.hypot(*(pb - pa)))
+                        u = (pb - pa) / gap if gap > 0 else ta
+                        if (a == b or (best is not None and gap >= best[0])
+                                or (gap > max_gap_px and not (gap <= max_hidden_gap_px
+                                                              and hidden(pa, pb)))
+                                or (len(ca) >= 3 and np.dot(u, ta) < cos_max)
+                                or (len(cb) >= 3 and np.dot(u, -tb) < cos_max)):
+                            continue
+                        best = (gap, a, b, ca, cb)
+        if best is None:
+            break
+        chains = [c for k, c in enumerate(chains) if k not in best[1:3]] + [
+            np.concatenate(best[3:])]
+    chains.sort(key=len, reverse=True)
+    return chains
+
+
+def test_bridging_takes_the_join_of_the_pairwise_greedy_rule():
+    """:func:`_bridge` joins what testing every end pair in loop order joins.
+
+    Random straight chains, half of them on the integer grid in the eight
+    grid directions (many equal gaps: the tie order decides), ends hidden by
+    a rule on their coordinates; `hidden` is asked once per end pair at most
+    (checked off the grid, where no two ends coincide).
+    """
+    from tracking._link import _bridge
+
+    rng = np.random.default_rng(53)
+    joined = hidden_joins = 0
+    for trial in range(400):
+        grid = trial % 2 == 0
+        xy, chains = [], []
+        for _ in range(int(rng.integers(2, 8))):
+            n = int(rng.integers(1, 10))
+            ang = rng.integers(0, 8) * np.pi / 4 if grid else rng.uniform(0, 2 * np.pi)
+            step = np.array([np.cos(ang), np.sin(ang)])
+            start = rng.integers(0, 30, 2) if grid else rng.uniform(0, 50, 2)
+            line = start + np.arange(n)[:, None] * (np.round(step) if grid else step)
+            chains.append(sum(map(len, xy)) + np.arange(n))
+            xy.append(line if grid else line + rng.normal(0, 0.2, line.shape))
+        xy = np.concatenate(xy)
+        order = rng.permutation(len(xy))  # chains of scattered point indices
+        xy, chains = xy[order], [np.argsort(order)[c] for c in chains]
+        asked = []
+
+        def hidden(p, q):
+            asked.append((*p, *q))
+            return bool((p[0] + q[1]) % 5.0 < 2.5)
+
+        kw = dict(max_gap_px=float(rng.choice([2.0, 6.0])), max_turn_deg=float(rng.choice([30, 60])),
+                  max_hidden_gap_px=30.0)
+        got = _bridge(xy, chains, hidden=hidden, **kw)
+        assert grid or len(set(asked)) == len(asked)  # (grid chains share positions)
+        ref = _bridge_by_pairs(xy, chains, hidden=hidden, **kw)
+        assert len(got) == len(ref) and all(np.array_equal(g, r) for g, r in zip(got, ref))
+        joined += len(chains) - len(got)
+        hidden_joins += any(np.hypot(*np.diff(xy[g], axis=0).T).max() > kw["max_gap_px"]
+                            for g in got)
+    assert joined > 400 and hidden_joins > 50  # the rules were exercised
