@@ -37,7 +37,7 @@ from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
-from scipy.sparse import coo_matrix
+from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components, dijkstra, minimum_spanning_tree
 from scipy.spatial import cKDTree
 
@@ -162,18 +162,20 @@ def order_chains(points: RidgePoints, *, link_px: float, max_turn_deg: float) ->
     else:
         i = j = np.empty(0, dtype=np.intp)
         dist = np.empty(0)
-    graph = coo_matrix((dist, (i, j)), shape=(n, n)).tocsr()
-    mst = minimum_spanning_tree(graph)
-    mst = (mst + mst.T).tocsr()
-    ncomp, labels = connected_components(mst, directed=False)
+    # the tree of scipy's Kruskal, whose ties follow the entry order of this (canonical) matrix
+    mst = minimum_spanning_tree(_csr(i, j, dist, n), overwrite=True)
+    rows = np.repeat(np.arange(n), np.diff(mst.indptr))
+    # both directions of each tree edge, so that dijkstra need not transpose the graph
+    forest = _csr(np.concatenate([rows, mst.indices]), np.concatenate([mst.indices, rows]),
+                  np.concatenate([mst.data, mst.data]), n)
+    ncomp, labels = connected_components(forest, directed=False)
     sizes = np.bincount(labels, minlength=ncomp)
     comps = np.flatnonzero(sizes >= 3)  # pairs and single points are noise
     if comps.size == 0:
         return []
     _, first = np.unique(labels, return_index=True)  # labels run 0..ncomp-1
-    starts = first[comps]
-    far = _farthest(mst, starts, labels, comps)[0]
-    ends, pred = _farthest(mst, far, labels, comps)
+    far = _farthest(forest, first[comps])[0]
+    ends, pred = _farthest(forest, far)
     chains = []
     for k in range(comps.size):
         pk = pred[k].tolist()  # plain ints: the walk below is a Python loop
@@ -187,10 +189,19 @@ def order_chains(points: RidgePoints, *, link_px: float, max_turn_deg: float) ->
     return chains
 
 
-def _farthest(tree, starts: np.ndarray, labels: np.ndarray, comps: np.ndarray
-              ) -> tuple[np.ndarray, np.ndarray]:
-    """Per component, the node farthest along the tree from its start node."""
-    dist, pred = dijkstra(tree, directed=False, indices=starts, return_predecessors=True)
+def _csr(i: np.ndarray, j: np.ndarray, w: np.ndarray, n: int) -> csr_matrix:
+    """The (n, n) matrix of entries ``w`` at distinct ``(i, j)`` in canonical CSR form (the
+    rows' columns increasing), as ``coo_matrix(...).tocsr()`` gives it but with less checking."""
+    order = np.lexsort((j, i))
+    indptr = np.zeros(n + 1, dtype=np.int32)
+    np.cumsum(np.bincount(i, minlength=n), out=indptr[1:])
+    return csr_matrix((w[order], j[order].astype(np.int32), indptr), shape=(n, n))
+
+
+def _farthest(forest: csr_matrix, starts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per start node, the node farthest along `forest` (symmetric) and the predecessors
+    of the paths from the start (one row per start)."""
+    dist, pred = dijkstra(forest, directed=True, indices=starts, return_predecessors=True)
     dist[~np.isfinite(dist)] = -1.0
     return np.argmax(dist, axis=1), pred
 

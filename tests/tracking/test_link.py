@@ -335,3 +335,61 @@ def test_bridging_takes_the_join_of_the_pairwise_greedy_rule():
         hidden_joins += any(np.hypot(*np.diff(xy[g], axis=0).T).max() > kw["max_gap_px"]
                             for g in got)
     assert joined > 400 and hidden_joins > 50  # the rules were exercised
+
+
+def _chains_by_scipy_defaults(points, *, link_px, max_turn_deg):
+    """Reference of :func:`tracking._link.order_chains` built with scipy's own conversions
+    (``coo_matrix.tocsr``, ``mst + mst.T``, undirected dijkstra)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components, dijkstra, minimum_spanning_tree
+    from scipy.spatial import cKDTree
+
+    n, xy = len(points), np.column_stack([points.x, points.y])
+    i, j = cKDTree(xy).query_pairs(link_px, output_type="ndarray").reshape(-1, 2).T
+    ok = (np.abs(points.nx[i] * points.nx[j] + points.ny[i] * points.ny[j])
+          >= np.cos(np.radians(max_turn_deg)))
+    i, j = i[ok], j[ok]
+    w = np.hypot(xy[i, 0] - xy[j, 0], xy[i, 1] - xy[j, 1]) + 1e-9
+    mst = minimum_spanning_tree(coo_matrix((w, (i, j)), shape=(n, n)).tocsr())
+    mst = (mst + mst.T).tocsr()
+    _, labels = connected_components(mst, directed=False)
+    comps = np.flatnonzero(np.bincount(labels) >= 3)
+    if comps.size == 0:
+        return []
+
+    def farthest(starts):
+        dist, pred = dijkstra(mst, directed=False, indices=starts, return_predecessors=True)
+        return np.argmax(np.where(np.isfinite(dist), dist, -1.0), axis=1), pred
+
+    far = farthest(np.unique(labels, return_index=True)[1][comps])[0]
+    ends, pred = farthest(far)
+    chains = []
+    for k in range(comps.size):
+        path = [ends[k]]
+        while path[-1] != far[k]:
+            path.append(pred[k, path[-1]])
+        chains.append(np.array(path[::-1], dtype=np.intp))
+    return sorted(chains, key=len, reverse=True)
+
+
+def test_chains_equal_those_of_scipys_own_conversions():
+    """:func:`order_chains` (its own CSR matrices, directed dijkstra over both edge
+    directions) gives the chains of scipy's conversions, tied weights included:
+    points on a 12 px integer grid (many equal distances, coincident points) and
+    scattered points, normals of three directions."""
+    from tracking._link import order_chains
+
+    rng = np.random.default_rng(59)
+    for trial in range(150):
+        n = int(rng.integers(0, 300))
+        grid = trial % 2 == 0
+        x, y = (rng.integers(0, 12, (2, n)).astype(float) if grid
+                else rng.uniform(0, 25, (2, n)))
+        ang = rng.choice([0.0, 0.4, np.pi / 2], n)
+        pts = RidgePoints(x, y, np.cos(ang), np.sin(ang), np.ones(n), np.ones(n), np.ones(n),
+                          "bright", SIGMA, 0.0)
+        for link_px, turn in ((1.9, 30.0), (1.5, 60.0)):
+            got = order_chains(pts, link_px=link_px, max_turn_deg=turn)
+            ref = _chains_by_scipy_defaults(pts, link_px=link_px, max_turn_deg=turn)
+            assert len(got) == len(ref)
+            assert all(np.array_equal(g, r) for g, r in zip(got, ref))
