@@ -391,7 +391,9 @@ def link_centreline(points: RidgePoints, *, options: LinkOptions = LinkOptions()
     hidden : callable ``(p, q) -> bool``, optional
         Whether the straight line between points `p` and `q` (each (2,), px)
         runs through pixels where points were masked (a blade edge); such
-        gaps are bridged up to ``options.max_hidden_gap_px``.
+        gaps are bridged up to ``options.max_hidden_gap_px``. It must be a pure
+        function: it is asked only about the joins that pass the other tests,
+        at most once each.
 
     Returns
     -------
