@@ -168,16 +168,17 @@ def order_chains(points: RidgePoints, *, link_px: float, max_turn_deg: float) ->
     # both directions of each tree edge, so that dijkstra need not transpose the graph
     forest = _csr(np.concatenate([rows, mst.indices]), np.concatenate([mst.indices, rows]),
                   np.concatenate([mst.data, mst.data]), n)
-    ncomp, labels = connected_components(forest, directed=False)
-    sizes = np.bincount(labels, minlength=ncomp)
-    comps = np.flatnonzero(sizes >= 3)  # pairs and single points are noise
-    if comps.size == 0:
-        return []
+    # a symmetric graph's strong components are its components, found without a transpose
+    ncomp, labels = connected_components(forest, directed=True, connection="strong")
     _, first = np.unique(labels, return_index=True)  # labels run 0..ncomp-1
-    far = _farthest(forest, first[comps])[0]
+    # pairs and single points are noise; the rest in the order of their lowest nodes
+    starts = np.sort(first[np.bincount(labels, minlength=ncomp) >= 3])
+    if starts.size == 0:
+        return []
+    far = _farthest(forest, starts)[0]
     ends, pred = _farthest(forest, far)
     chains = []
-    for k in range(comps.size):
+    for k in range(starts.size):
         pk = pred[k].tolist()  # plain ints: the walk below is a Python loop
         node, stop = int(ends[k]), int(far[k])
         path = [node]
