@@ -190,15 +190,6 @@ def order_chains(points: RidgePoints, *, link_px: float, max_turn_deg: float) ->
     return chains
 
 
-def _csr(i: np.ndarray, j: np.ndarray, w: np.ndarray, n: int) -> csr_matrix:
-    """The (n, n) matrix of entries ``w`` at distinct ``(i, j)`` in canonical CSR form (the
-    rows' columns increasing), as ``coo_matrix(...).tocsr()`` gives it but with less checking."""
-    order = np.lexsort((j, i))
-    indptr = np.zeros(n + 1, dtype=np.int32)
-    np.cumsum(np.bincount(i, minlength=n), out=indptr[1:])
-    return csr_matrix((w[order], j[order].astype(np.int32), indptr), shape=(n, n))
-
-
 def _farthest(forest: csr_matrix, starts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per start node, the node farthest along `forest` (symmetric) and the predecessors
     of the paths from the start (one row per start)."""
@@ -287,6 +278,15 @@ def _best_join(chains: list[np.ndarray], ends: list[tuple], *, max_gap_px: float
                 continue
         return a, b, ra, rb
     return None
+
+
+def _csr(i: np.ndarray, j: np.ndarray, w: np.ndarray, n: int) -> csr_matrix:
+    """The (n, n) matrix of entries ``w`` at distinct ``(i, j)`` in canonical CSR form (the
+    rows' columns increasing), as ``coo_matrix(...).tocsr()`` gives it but with less checking."""
+    order = np.lexsort((j, i))
+    indptr = np.zeros(n + 1, dtype=np.int32)
+    np.cumsum(np.bincount(i, minlength=n), out=indptr[1:])
+    return csr_matrix((w[order], j[order].astype(np.int32), indptr), shape=(n, n))
 
 
 def _knots(s: np.ndarray, x: np.ndarray, y: np.ndarray, knot_px: float) -> np.ndarray:
