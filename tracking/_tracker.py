@@ -22,8 +22,8 @@ from ._link import Centreline, link_along, link_centreline, predict_next
 from ._ridge import (_TABLE_D, _TABLE_Q, DETECTORS, RidgePoints, _edge_bias_table,
                      correct_edge_bias, noise_sigma)
 from ._vane_kernels import _axes_in_view, _blade_outlines, _edge_correction, _finite_row_medians
-from ._vanes import (_POSE_NOT_VISIBLE, Blade, _axis_samples, _outline_mask, _outline_tables,
-                     _signed_distance_numpy, measure_blade)
+from ._vanes import (_POSE_NOT_VISIBLE, VISIBLE_FRACTION, Blade, _axis_samples, _outline_mask,
+                     _outline_tables, _signed_distance_numpy, measure_blade)
 
 if TYPE_CHECKING:
     from ._pipeline import TrackOptions
@@ -106,7 +106,7 @@ class _FrameTracker:
         out = []
         n_axis = axis.shape[1]
         for blade, guess, c, n in zip(self.blades, theta, contrast, count.tolist()):
-            seen = n / n_axis >= 0.3  # Blade.visible: at least 0.3 of the axis samples in view
+            seen = n / n_axis >= VISIBLE_FRACTION  # as Blade.visible's default
             if c is not None:
                 out.append((blade, guess, c, seen))
             elif seen:

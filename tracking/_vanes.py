@@ -60,6 +60,10 @@ __all__ = ["Blade", "BladePose", "measure_blade", "fit_angle", "AngleFit", "blad
 EVENT_KINDS = ("contact_start", "contact_end")
 
 
+#: share of a blade's axis samples that must lie in the image for it to count as in view
+VISIBLE_FRACTION = 0.3
+
+
 @dataclass(frozen=True)
 class Blade:
     """Geometry and first-guess kinematics of one vane blade (px, rad, s).
@@ -203,7 +207,8 @@ class Blade:
             polys.append(self._corner_points(theta, hole_px))
         return _outline_mask(np.array(polys) * 16.0, shape, origin)
 
-    def visible(self, theta: float, shape: tuple[int, int], *, min_fraction: float = 0.3) -> bool:
+    def visible(self, theta: float, shape: tuple[int, int], *,
+                min_fraction: float = VISIBLE_FRACTION) -> bool:
         """Whether at least `min_fraction` of the blade axis lies in the image.
 
         The axis is sampled at 32 radii from hub to tip; ``min_fraction <=
