@@ -753,13 +753,7 @@ def _blade_outlines(pivot, ends, local, pad, grow, theta, contrast, sign, w, h, 
         if (max(xa, xb) + p < 0 or min(xa, xb) - p > w or max(ya, yb) + p < 0
                 or min(ya, yb) - p > h):
             continue
-        lx, ly, hx, hy = math.inf, math.inf, -math.inf, -math.inf
-        for i in range(4):
-            x, y = local[b, g, i, 0], local[b, g, i, 1]
-            fx, fy = px + c * x - s * y, py + s * x + c * y
-            lx, hx = min(lx, fx), max(hx, fx)
-            ly, hy = min(ly, fy), max(hy, fy)
-            polys16[b, 0, i, 0], polys16[b, 0, i, 1] = fx * 16.0, fy * 16.0
+        lx, ly, hx, hy = _placed16(local[b, g], px, py, c, s, polys16[b, 0])
         if hx < 0 or lx > w or hy < 0 or ly > h:
             continue
         box[b, 0], box[b, 1], box[b, 2], box[b, 3] = lx, ly, hx, hy
@@ -767,11 +761,22 @@ def _blade_outlines(pivot, ends, local, pad, grow, theta, contrast, sign, w, h, 
         g = grow[b, case, 1]
         if g < 0:
             continue
-        for i in range(4):
-            x, y = local[b, g, i, 0], local[b, g, i, 1]
-            polys16[b, 1, i, 0] = (px + c * x - s * y) * 16.0
-            polys16[b, 1, i, 1] = (py + s * x + c * y) * 16.0
+        _placed16(local[b, g], px, py, c, s, polys16[b, 1])
         count[b] = 2
+
+
+@numba.njit(cache=True, inline="always")
+def _placed16(corners, px, py, c, s, out):  # pragma: no cover - jitted
+    """`corners` (4, 2) rotated by ``(c, s)`` about ``(px, py)``, x 16 into `out` (4, 2);
+    returns their box ``x_lo, y_lo, x_hi, y_hi`` (px, not x 16)."""
+    lx, ly, hx, hy = math.inf, math.inf, -math.inf, -math.inf
+    for i in range(4):
+        x, y = corners[i, 0], corners[i, 1]
+        fx, fy = px + c * x - s * y, py + s * x + c * y
+        lx, hx = min(lx, fx), max(hx, fx)
+        ly, hy = min(ly, fy), max(hy, fy)
+        out[i, 0], out[i, 1] = fx * 16.0, fy * 16.0
+    return lx, ly, hx, hy
 
 
 @numba.njit(cache=True)
