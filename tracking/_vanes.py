@@ -380,6 +380,14 @@ def _edge_centroids(grad: np.ndarray, u: np.ndarray, side: np.ndarray, half_px: 
         return np.where(tot > 0, (w * u[idx]).sum(axis=1) / tot, np.nan)
 
 
+#: spacing of the bilinear samples along an arc, px. At the pixel pitch: closer samples
+#: repeat the interpolant, whose gradient is constant inside a pixel and jumps at its
+#: borders, so that the edge's gradient centroid leans to pixel borders (0.25 px gave
+#: 0.0083 deg of angle RMS on 16 blade crossings where 1 px gives 0.0054 deg, at a
+#: quarter of the samples; contact times the same, BENCHMARKS "Eighth round")
+ARC_SAMPLE_PX = 1.0
+
+
 @lru_cache(maxsize=16)
 def _arc_grid(hub_px: float, end_px: float, half_px: float, reach_px: float, step_px: float
               ) -> tuple[np.ndarray, ...]:
@@ -387,12 +395,12 @@ def _arc_grid(hub_px: float, end_px: float, half_px: float, reach_px: float, ste
 
     Radii (n,) every `step_px` from ``hub + 3`` to ``end - 3`` px (and beyond
     twice the half width: near the pivot the edges are not on one arc), arc
-    positions u (m,) every 0.25 px over ``+-reach_px``, and ``r cos(u / r)``,
+    positions u (m,) every :data:`ARC_SAMPLE_PX` over ``+-reach_px``, and ``r cos(u / r)``,
     ``r sin(u / r)`` (n, m), px. Read-only arrays (cached).
     """
     radii = np.arange(hub_px + 3.0, end_px - 3.0 + 1e-9, step_px)
     radii = radii[radii > 2.0 * half_px]
-    u = np.arange(-reach_px, reach_px + 1e-9, 0.25)
+    u = np.arange(-reach_px, reach_px + 1e-9, ARC_SAMPLE_PX)
     a = u[None, :] / radii[:, None]
     out = (radii, u, radii[:, None] * np.cos(a), radii[:, None] * np.sin(a))
     for arr in out:
