@@ -1012,6 +1012,32 @@ def contact_state(gap_px: np.ndarray, *, band_px: float) -> np.ndarray:
     return out
 
 
+def _keeps_falling(t: np.ndarray, g: np.ndarray, ge: np.ndarray, free: np.ndarray,
+                   cidx: np.ndarray) -> bool:
+    """Whether the gap keeps falling through a crossing (the blade overlaps the filament).
+
+    `free` and `cidx` index the free-side and the contact-side frames, each
+    from the crossing outwards; `t`, `g`, `ge` are times, gaps and their
+    standard errors. The contact-side gap must fall by more than 3 standard
+    errors over `cidx` and, per unit time, at least half as fast as it
+    approached over the two free frames next to the crossing: a blade that
+    overlaps the filament in the image keeps the approach rate, while a
+    caught filament that rides the blade (or a vane that pushes it) sits near
+    the contact level, where its scatter can exceed the stated errors (seen:
+    a catch at 14.7 px/frame whose two riding frames fell by 0.14 px, 4 stated
+    standard errors, interpolated 0.4 frame late).
+    """
+    if cidx.size < 2:
+        return False
+    fall = g[cidx[0]] - g[cidx[-1]]
+    if not fall > 3.0 * math.hypot(ge[cidx[0]], ge[cidx[-1]]):
+        return False
+    if free.size < 2:
+        return True
+    approach = (g[free[1]] - g[free[0]]) / abs(t[free[1]] - t[free[0]])
+    return bool(fall / abs(t[cidx[-1]] - t[cidx[0]]) >= 0.5 * approach)
+
+
 def contact_events(vane: int, t_s: np.ndarray, gap_px: np.ndarray, gap_err_px: np.ndarray,
                    *, n_fit: int = 4, band_px: float = 0.5, slide_px: np.ndarray | None = None,
                    slide_err_px: np.ndarray | None = None) -> list[ContactEvent]:
@@ -1020,9 +1046,10 @@ def contact_events(vane: int, t_s: np.ndarray, gap_px: np.ndarray, gap_err_px: n
     For every change of :func:`contact_state` (bracketed by the frames where
     the gap itself changes sign) the time is found in one of three ways:
 
-    * *Overlap* (the gap on the contact side keeps falling by more than 3
-      standard errors over the frames used: the blade overlaps the filament in
-      the image): a quadratic through ``max(2, n_fit // 2)`` frames on each
+    * *Overlap* (the gap on the contact side keeps falling, by more than 3
+      standard errors over the frames used and at least half as fast as it
+      approached: the blade overlaps the filament in the image,
+      :func:`_keeps_falling`): a quadratic through ``max(2, n_fit // 2)`` frames on each
       side interpolates the zero crossing (measured on rendered crossings:
       0.032 frame RMS, against 0.04-0.10 for one line per side or free-side
       lines).
@@ -1124,11 +1151,7 @@ def contact_events(vane: int, t_s: np.ndarray, gap_px: np.ndarray, gap_err_px: n
             hi_i = lo_i + 1
             free, cidx = run(hi_i, 1, True, n_fit), run(lo_i, -1, False, side)
             free_far, level_idx = run_free(hi_i, 1), run_contact(lo_i, -1, side)
-        # contact side: usable when the gap keeps falling away from the crossing
-        # (the blade overlaps the filament) rather than sitting at zero on a
-        # vane that pushes the filament
-        two_sided = bool(cidx.size >= 2 and g[cidx[-1]] - g[cidx[0]] < -3.0 * math.hypot(
-            ge[cidx[0]], ge[cidx[-1]]))
+        two_sided = _keeps_falling(t, g, ge, free, cidx)
         lo, hi = t[lo_i], t[hi_i]
         dt = hi - lo
         t_mid, t_half = 0.5 * (lo + hi), 0.5 * dt

@@ -206,3 +206,30 @@ def test_frame_outline_is_none_exactly_when_the_outline_box_is_beyond_a_side():
                     assert got[1] == tuple(lo) and got[2] == tuple(hi)
                 outcomes.append(beyond)
     assert 0.2 < np.mean(outcomes) < 0.8
+
+
+def test_fast_catch_with_riding_scatter_is_extrapolated_not_interpolated():
+    """A caught filament's riding gaps scatter more than stated: no overlap is read into them.
+
+    The blade approaches at 14.7 px/frame and catches the filament, which
+    then rides it with a scatter of 0.15 px against stated errors of 0.03 px;
+    the first two riding frames fall by 0.13-0.3 px (more than 3 stated
+    errors), which an overlap interpolation would take for the blade moving
+    on over the filament, putting the catch up to a frame late. The
+    free-side extrapolation stays within 0.1 frame (the catch of
+    `filwind synth --example` is 0.03 frame late).
+    """
+    rng = np.random.default_rng(11)
+    fps, v = 4000.0, 14.7 * 4000.0
+    t = np.arange(30) / fps
+    errs = []
+    for _ in range(20):
+        t1 = rng.uniform(12, 13) / fps
+        g = np.where(t <= t1, v * (t1 - t), rng.normal(0.1, 0.15, t.size))
+        k = int(np.flatnonzero(t > t1)[0])  # the first riding frame
+        g[k] = -rng.uniform(0.0, 0.05)
+        g[k + 1] = g[k] - rng.uniform(0.13, 0.3)
+        ev = [e for e in contact_events(1, t, g, np.full(t.size, 0.03), n_fit=4, band_px=1.0)
+              if e.kind == "contact_start"]
+        errs.append((ev[0].t_s - t1) * fps)
+    assert np.max(np.abs(errs)) <= 0.1
