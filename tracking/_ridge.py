@@ -84,12 +84,19 @@ def sigma_for_width(width_px: float, *, blur_px: float = 0.0) -> float:
     return (width_px + blur_px) / (2.0 * math.sqrt(3.0)) + 0.5
 
 
+def _kernel_radius(sigma: float) -> int:
+    """Radius ``R`` of :func:`integrated_kernels`: the taps integrate over ``[-R - 1/2, R + 1/2]``, the least covering +-4 sigma."""
+    return int(math.ceil(4.0 * sigma - 0.5))
+
+
 @lru_cache(maxsize=32)
 def integrated_kernels(sigma: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Pixel-integrated Gaussian kernels of order 0, 1, 2 for ``cv2.sepFilter2D``.
 
     ``k_n[m] = integral over [m - 1/2, m + 1/2] of G^(n)(-u) du`` for offsets
-    ``m = -R..R``, ``R = ceil(4 sigma)``, i.e. ready for correlation (OpenCV
+    ``m = -R..R``, ``R = ceil(4 sigma - 1/2)`` (the taps reach 4 sigma; a tap
+    more changed no accuracy figure of ``filwind bench tracking`` in its fourth
+    digit and cost 4-6 % of a band search), i.e. ready for correlation (OpenCV
     filters correlate). ``k0`` sums to 1 (up to the 4-sigma tail, renormalised),
     ``k2`` sums to exactly 0.
 
@@ -102,7 +109,7 @@ def integrated_kernels(sigma: float) -> tuple[np.ndarray, np.ndarray, np.ndarray
     -------
     k0, k1, k2 : ndarray, shape (2R+1,), float32
     """
-    radius = int(math.ceil(4.0 * sigma))
+    radius = _kernel_radius(sigma)
     m = np.arange(-radius, radius + 1, dtype=float)
     hi, lo = (m + 0.5) / sigma, (m - 0.5) / sigma
     gauss = lambda z: np.exp(-0.5 * z * z) * _INV_SQRT_2PI / sigma  # noqa: E731
@@ -482,7 +489,7 @@ def _edge_bias_table(sigma: float, width_px: float, psf_px: float) -> np.ndarray
     points there as one whole image per profile (tested).
     """
     rows = 2 * int(math.ceil(10.0 + 6.0 * sigma)) + 16
-    reach = int(math.ceil(4.0 * sigma)) + 1  # beyond the kernels' radius (integrated_kernels)
+    reach = _kernel_radius(sigma) + 1  # beyond the kernels' radius
     cols = 2 * reach + 1
     yc = np.arange(rows, dtype=float)
     centres = rows / 2.0 - 8.0 + np.tile(_PHASES, _TABLE_Q.size)  # block b: q[b // 4], phase b % 4
@@ -639,7 +646,7 @@ class RidgeDetector:
         self.band_used = max(band_px, wide_px or 0.0)
         lo = (float(np.min(prior_x)), float(np.min(prior_y)))
         hi = (float(np.max(prior_x)), float(np.max(prior_y)))
-        box = _band_box(lo, hi, self.band_used + math.ceil(4.0 * self.sigma) + 2, image.shape)
+        box = _band_box(lo, hi, self.band_used + _kernel_radius(self.sigma) + 2, image.shape)
         x0, y0, x1, y1 = box
         pts = self(image[y0:y1, x0:x1], mask=mask_of(box), noise_sigma=noise_sigma)
         return pts.shifted(x0, y0)

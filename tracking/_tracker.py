@@ -20,7 +20,7 @@ import numpy as np
 from ._kernels import _steps_covered_kernel
 from ._link import Centreline, link_along, link_centreline, predict_next
 from ._ridge import (_TABLE_D, _TABLE_Q, DETECTORS, RidgePoints, _edge_bias_table,
-                     correct_edge_bias, noise_sigma)
+                     _kernel_radius, correct_edge_bias, noise_sigma)
 from ._vane_kernels import _axes_in_view, _blade_outlines, _edge_correction, _finite_row_medians
 from ._vanes import (_POSE_NOT_VISIBLE, VISIBLE_FRACTION, Blade, _axis_samples, _outline_mask,
                      _outline_tables, _signed_distance_numpy, measure_blade)
@@ -66,7 +66,7 @@ class _FrameTracker:
         self.blades = blades
         self.prev: Centreline | None = None
         self.prev_theta: dict[int, list[tuple[float, float]]] = {b.vane: [] for b in blades}
-        self.pad = int(math.ceil(4.0 * self.sigma)) + 2
+        self.pad = _kernel_radius(self.sigma) + 2
         self.vane_s = 0.0  # time spent on blade guesses and measurements
         self.noise_sigma: float | None = None
         self.full_len = 0.0  # filament length found by the last whole-ROI search
