@@ -1012,30 +1012,26 @@ def contact_state(gap_px: np.ndarray, *, band_px: float) -> np.ndarray:
     return out
 
 
-def _keeps_falling(t: np.ndarray, g: np.ndarray, ge: np.ndarray, free: np.ndarray,
-                   cidx: np.ndarray) -> bool:
+def _keeps_falling(g: np.ndarray, ge: np.ndarray, cidx: np.ndarray, deep: np.ndarray,
+                   band_px: float) -> bool:
     """Whether the gap keeps falling through a crossing (the blade overlaps the filament).
 
-    `free` and `cidx` index the free-side and the contact-side frames, each
-    from the crossing outwards; `t`, `g`, `ge` are times, gaps and their
-    standard errors. The contact-side gap must fall by more than 3 standard
-    errors over `cidx` and, per unit time, at least half as fast as it
-    approached over the two free frames next to the crossing: a blade that
-    overlaps the filament in the image keeps the approach rate, while a
-    caught filament that rides the blade (or a vane that pushes it) sits near
-    the contact level, where its scatter can exceed the stated errors (seen:
-    a catch at 14.7 px/frame whose two riding frames fell by 0.14 px, 4 stated
-    standard errors, interpolated 0.4 frame late).
+    `cidx` indexes the contact-side frames used by the fit and `deep` up to
+    ``n_fit`` of them, each from the crossing outwards; `g`, `ge` are gaps
+    and their standard errors. The gap must fall by more than 3 standard
+    errors over `cidx` and go deeper than the hysteresis band (``g <
+    -band_px`` in one of `deep`): a blade that overlaps the filament in the
+    image drives the gap towards minus its half width, while a caught
+    filament riding the blade (or a vane pushing it) keeps it pinned near
+    zero, where its scatter can exceed the stated errors (seen: two riding
+    frames of the handover's catch fell by 0.14 px, 4 stated standard
+    errors, and an interpolation put the catch 0.4 frame late).
     """
     if cidx.size < 2:
         return False
     fall = g[cidx[0]] - g[cidx[-1]]
-    if not fall > 3.0 * math.hypot(ge[cidx[0]], ge[cidx[-1]]):
-        return False
-    if free.size < 2:
-        return True
-    approach = (g[free[1]] - g[free[0]]) / abs(t[free[1]] - t[free[0]])
-    return bool(fall / abs(t[cidx[-1]] - t[cidx[0]]) >= 0.5 * approach)
+    return bool(fall > 3.0 * math.hypot(ge[cidx[0]], ge[cidx[-1]])
+                and np.min(g[deep]) < -band_px)
 
 
 def contact_events(vane: int, t_s: np.ndarray, gap_px: np.ndarray, gap_err_px: np.ndarray,
@@ -1047,8 +1043,8 @@ def contact_events(vane: int, t_s: np.ndarray, gap_px: np.ndarray, gap_err_px: n
     the gap itself changes sign) the time is found in one of three ways:
 
     * *Overlap* (the gap on the contact side keeps falling, by more than 3
-      standard errors over the frames used and at least half as fast as it
-      approached: the blade overlaps the filament in the image,
+      standard errors over the frames used, and goes below ``-band_px``
+      within `n_fit` frames: the blade overlaps the filament in the image,
       :func:`_keeps_falling`): a quadratic through ``max(2, n_fit // 2)`` frames on each
       side interpolates the zero crossing (measured on rendered crossings:
       0.032 frame RMS, against 0.04-0.10 for one line per side or free-side
@@ -1144,14 +1140,16 @@ def contact_events(vane: int, t_s: np.ndarray, gap_px: np.ndarray, gap_err_px: n
         if start:  # entered at k + 1 with gap <= 0 from a free frame k
             lo_i, hi_i = k, k + 1
             free, cidx = run(lo_i, -1, True, n_fit), run(hi_i, 1, False, side)
+            deep = run(hi_i, 1, False, n_fit)
             free_far, level_idx = run_free(lo_i, -1), run_contact(hi_i, 1, side)
         else:  # left at k + 1; the crossing follows the last frame with gap <= 0
             below = np.flatnonzero(g[:k + 1] <= 0)
             lo_i = int(below[-1]) if below.size else k
             hi_i = lo_i + 1
             free, cidx = run(hi_i, 1, True, n_fit), run(lo_i, -1, False, side)
+            deep = run(lo_i, -1, False, n_fit)
             free_far, level_idx = run_free(hi_i, 1), run_contact(lo_i, -1, side)
-        two_sided = _keeps_falling(t, g, ge, free, cidx)
+        two_sided = _keeps_falling(g, ge, cidx, deep, band_px)
         lo, hi = t[lo_i], t[hi_i]
         dt = hi - lo
         t_mid, t_half = 0.5 * (lo + hi), 0.5 * dt

@@ -233,3 +233,25 @@ def test_fast_catch_with_riding_scatter_is_extrapolated_not_interpolated():
               if e.kind == "contact_start"]
         errs.append((ev[0].t_s - t1) * fps)
     assert np.max(np.abs(errs)) <= 0.1
+
+
+def test_overlap_saturating_at_the_blade_width_is_interpolated():
+    """A blade overlapping the filament drives the gap to minus its half width and stays there.
+
+    Approach at 5.4 px/frame, the gap saturating at -7.5 px (the throughput
+    footage's blades): the contact side falls slower than the approach, yet
+    deeper than the hysteresis band, so the crossing is interpolated; a
+    riding-filament extrapolation to the contact level (-4 px there) would
+    put it 0.8 frame late.
+    """
+    rng = np.random.default_rng(12)
+    fps, v = 4000.0, 5.4 * 4000.0
+    t = np.arange(30) / fps
+    errs = []
+    for _ in range(20):
+        t1 = rng.uniform(12, 13) / fps
+        g = np.maximum(v * (t1 - t), -7.5) + rng.normal(0.0, 0.03, t.size)
+        ev = [e for e in contact_events(1, t, g, np.full(t.size, 0.03), n_fit=4, band_px=1.0)
+              if e.kind == "contact_start"]
+        errs.append((ev[0].t_s - t1) * fps)
+    assert np.max(np.abs(errs)) <= 0.1
