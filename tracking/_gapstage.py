@@ -6,14 +6,15 @@ the fitted angle and the frame's centreline stations, and per blade the
 contact state and sub-frame transition times. Pass 1 evaluates every
 blade's fit at all its frames at once, pass 2 computes all gaps in
 compiled calls on parts of them in threads (:mod:`tracking._gap_kernels`),
-pass 3 works on whole arrays.
+pass 3 works on whole arrays. Pass 1 (:func:`_angle_fits`) is independent
+per blade and needs only the poses: the caller may map it over processes.
 """
 
 from __future__ import annotations
 
 import math
 from concurrent.futures import ThreadPoolExecutor
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 import pandas as pd
@@ -139,20 +140,37 @@ def _local_fit(tau: np.ndarray, th: np.ndarray, er: np.ndarray, sel: np.ndarray,
     return out
 
 
-def _fit_blade(blade: Blade, poses: pd.DataFrame, options: TrackOptions, fps_hz: float
-               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Pass 1 of the gap stage for one blade: its frames, times and fitted angles.
+def _angle_fits(poses: pd.DataFrame, options: TrackOptions, fps_hz: float, *,
+                map_: Callable = map) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Pass 1 for every blade of ``options.blades``: its frames, times and fitted angles.
+
+    `poses`: every blade pose of the run (the chunks' poses tables). `map_`
+    (``map(function, tasks)``, results in order) runs the blades' fits, e.g.
+    a process pool's ``map`` (the same function on the same arrays: the same
+    values).
+    """
+    poses = poses[poses["status"] != "not_visible"]
+    window_s = options.angle_window_frames / fps_hz
+    return list(map_(_fit_blade, [_blade_poses(blade, poses, window_s)
+                                  for blade in options.blades]))
+
+
+def _blade_poses(blade: Blade, poses: pd.DataFrame, window_s: float) -> tuple:
+    """The task of :func:`_fit_blade` for one blade: its poses in frame order, the window."""
+    p = poses[poses["vane"] == blade.vane].sort_values("frame")
+    return (p["frame"].to_numpy(np.int64), p["t_s"].to_numpy(float), p["theta_rad"].to_numpy(),
+            p["theta_err_rad"].to_numpy(), (p["status"] == "ok").to_numpy(), window_s)
+
+
+def _fit_blade(task: tuple) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Pass 1 of the gap stage for one blade (`task` from :func:`_blade_poses`).
 
     Returns ``frames (m,), t_s (m,), fitted (m, 3)`` (theta, dtheta/dt,
     theta error per frame, :func:`_fitted`), frames in order.
     """
-    p = poses[poses["vane"] == blade.vane].sort_values("frame")
-    ok = (p["status"] == "ok").to_numpy()
-    fit = fit_angle(p["t_s"].to_numpy()[ok], p["theta_rad"].to_numpy()[ok],
-                    p["theta_err_rad"].to_numpy()[ok],
-                    window_s=options.angle_window_frames / fps_hz)
-    t_b = p["t_s"].to_numpy(float)
-    return p["frame"].to_numpy(np.int64), t_b, _fitted(fit, t_b)
+    frames, t_b, theta, theta_err, ok, window_s = task
+    fit = fit_angle(t_b[ok], theta[ok], theta_err[ok], window_s=window_s)
+    return frames, t_b, _fitted(fit, t_b)
 
 
 def _blade_gaps(blades: tuple[Blade, ...], per_blade: list, stations: dict[str, np.ndarray],
@@ -208,23 +226,21 @@ def _blade_gaps(blades: tuple[Blade, ...], per_blade: list, stations: dict[str, 
 MIN_THREADED_GAPS = 2048
 
 
-def _vane_tables(poses: pd.DataFrame, stations: dict[str, np.ndarray], options: TrackOptions,
-                 fps_hz: float, calibration) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """Fitted angles, gaps and contact events for every blade (rows: frames it is in view).
+def _vane_tables(per_blade: list, gaps: list[np.ndarray], stations: dict[str, np.ndarray],
+                 options: TrackOptions, calibration) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Pass 3: fitted angles, gaps and contact events for every blade (rows: frames it is in view).
 
-    `stations`: the centreline columns ``s_px, x_px, y_px`` of all stations,
-    sorted by frame then point, and per frame with stations its ``frame``
-    number, its rows ``first:last`` and its ``residual_px``
-    (:class:`tracking._pipeline._Gather`).
+    `per_blade`: pass 1 (:func:`_angle_fits`); `gaps`: pass 2
+    (:func:`_blade_gaps`). `stations`: the centreline columns ``s_px, x_px,
+    y_px`` of all stations, sorted by frame then point, and per frame with
+    stations its ``frame`` number, its rows ``first:last`` and its
+    ``residual_px`` (:class:`tracking._pipeline._Gather`).
     """
-    poses = poses[poses["status"] != "not_visible"]
     blades = options.blades
-    per_blade = [_fit_blade(blade, poses, options, fps_hz) for blade in blades]  # pass 1
-    gaps = _blade_gaps(blades, per_blade, stations, options)  # pass 2
     cols: dict[str, list] = {c: [] for c in ("frame", "t_s", "vane", "theta_rad", "x_px", "y_px",
                                              "gap_px", "contact")}
     events = []
-    for blade, (frames_b, t_b, fitted), g in zip(blades, per_blade, gaps):  # pass 3
+    for blade, (frames_b, t_b, fitted), g in zip(blades, per_blade, gaps):
         gap, bx, by = g[:, 0], g[:, 1], g[:, 2]
         gerr = _gap_errors(blade, frames_b, fitted[:, 2], gap, bx, by, stations)
         sl, se = _slide(blade, fitted[:, 0], bx, by, gap, gerr, options.rail_y_px)

@@ -54,7 +54,7 @@ from filwind._io import atomic_path, read_table, write_json, write_table
 
 from . import schema
 from ._footage import FrameSequence, open_footage
-from ._gapstage import _vane_tables
+from ._gapstage import _angle_fits, _blade_gaps, _vane_tables
 from ._link import LinkOptions
 from ._ridge import DETECTORS, POLARITIES, choose_polarity, edge_bias, sigma_for_width
 from ._tracker import _FrameTracker
@@ -513,36 +513,31 @@ def _track(footage: FrameSequence, options: TrackOptions, out_dir, progress, wal
         _SHARED_FOOTAGE[key] = footage
     try:
         with contextlib.ExitStack() as stack:
-            # the centreline file is written while the chunks run, in chunk order
-            gather = _Gather(out, specs, footage.calibration,
-                             stack.enter_context(atomic_path(chunk_root / "centreline.parquet")))
-            gather.advance()  # the resumed chunks at the start
+            pool = None
             if options.workers > 1 and len(todo) > 1:
                 _warm_up(footage, specs[0])
                 pool = stack.enter_context(
                     mp.get_context("fork").Pool(min(options.workers, len(todo))))
-                results = pool.imap_unordered(_safe_chunk, todo)
-            else:
-                results = map(_safe_chunk, todo)
-            start_s = time.perf_counter() - wall0
-            for res in results:
-                done += 1
-                if "error" in res:
-                    failures.append(res["error"])
-                gather.advance(res["index"])
-                if progress:
-                    progress(done, len(specs))
-            tail0 = time.perf_counter()
-            frames, poses, (dec, det, van), stations = gather.finish()
+            results = pool.imap_unordered(_safe_chunk, todo) if pool else map(_safe_chunk, todo)
+            # the centreline file is written while the chunks run, in chunk order
+            with atomic_path(chunk_root / "centreline.parquet") as cl_tmp:
+                gather = _Gather(out, specs, footage.calibration, cl_tmp)
+                gather.advance()  # the resumed chunks at the start
+                start_s = time.perf_counter() - wall0
+                for res in results:
+                    done += 1
+                    if "error" in res:
+                        failures.append(res["error"])
+                    gather.advance(res["index"])
+                    if progress:
+                        progress(done, len(specs))
+                tail0 = time.perf_counter()
+                frames, poses, (dec, det, van), stations = gather.finish()
+            vanes, events = _gap_stage(poses, stations, replace(options, blades=blades), footage,
+                                       pool)
     finally:
         _SHARED_FOOTAGE.pop(key, None)
     cl_file = chunk_root / "centreline.parquet"
-    if blades:
-        vanes, events = _vane_tables(poses, stations, replace(options, blades=blades),
-                                     footage.fps_hz, footage.calibration)
-    else:
-        vanes = pd.DataFrame({c: pd.Series(dtype=float) for c in schema.VANES})
-        events = pd.DataFrame({c: pd.Series(dtype=float) for c in schema.EVENTS})
     del stations
     counts = frames["status"].value_counts().to_dict() if len(frames) else {}
     notes = []
@@ -569,6 +564,28 @@ def _track(footage: FrameSequence, options: TrackOptions, out_dir, progress, wal
         counters={"vanes_detected": bool(blades), "n_events": int(len(events)),
                   "start_s": start_s, "tail_s": time.perf_counter() - tail0},
         centreline_file=cl_file, centreline_table=cl_table)
+
+
+def _gap_stage(poses: pd.DataFrame, stations: dict[str, np.ndarray], options: TrackOptions,
+               footage: FrameSequence, pool) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """The vanes and events tables of the gathered chunks (empty without ``options.blades``).
+
+    The workers of `pool` (None: no pool), idle after the chunks, fit the
+    blades' angles (pass 1, :func:`tracking._gapstage._angle_fits`). The
+    pool is closed before pass 3, which runs on one core: its workers exit
+    (freeing their memory takes CPU) beside it, not during the threaded
+    pass 2 nor at the pool's exit, which waits for them.
+    """
+    if not options.blades:
+        if pool is not None:
+            pool.close()
+        return (pd.DataFrame({c: pd.Series(dtype=float) for c in schema.VANES}),
+                pd.DataFrame({c: pd.Series(dtype=float) for c in schema.EVENTS}))
+    per_blade = _angle_fits(poses, options, footage.fps_hz, map_=pool.map if pool else map)
+    gaps = _blade_gaps(options.blades, per_blade, stations, options)
+    if pool is not None:
+        pool.close()
+    return _vane_tables(per_blade, gaps, stations, options, footage.calibration)
 
 
 #: Parquet dictionary encoding for the centreline columns that repeat by construction (frame
