@@ -116,12 +116,13 @@ class _FrameTracker:
                 out.append((blade, guess, math.nan, False))
         return out
 
-    def _mask(self, angles: list[tuple[Blade, float, float]]
+    def _mask(self, angles: list[tuple]
               ) -> Callable[[tuple[int, int, int, int]], np.ndarray | None]:
         """For a region ``(x0, y0, x1, y1)``: pixels whose line points are blade edges.
 
         `angles` holds every blade of the tracker, in order: the blade, its
-        angle (NaN: none) and its contrast (NaN: unknown). A step edge gives
+        angle (NaN: none) and its contrast (NaN: unknown), first in tuples
+        that may hold more (:meth:`_guess`'s). A step edge gives
         a ridge response on its side that is brighter in the detected
         polarity, within about ``sigma + 1`` px of the edge. The mask is the
         band from ``0.5`` px on the other side to ``sigma + 1.5`` px on that
@@ -189,26 +190,26 @@ class _FrameTracker:
         tic = time.perf_counter()
         guesses = self._guess(image, t)
         self.vane_s += time.perf_counter() - tic
-        pts = self._points(image, self._mask([g[:3] for g in guesses]))
+        pts = self._points(image, self._mask(guesses))
         tic = time.perf_counter()
-        poses = []
-        for blade, theta_g, _, seen in guesses:
-            pose = _POSE_NOT_VISIBLE if not seen else measure_blade(
-                image, blade, theta_g, avoid=(pts.x[::3], pts.y[::3]),
-                avoid_px=0.5 * self.o.filament_width_px + 3.0 * self.sigma,
-                arc_step_px=self.o.arc_step_px, refine=len(self.prev_theta[blade.vane]) < 2,
-                visible=True)
+        poses, active, moved = [], [], False
+        avoid = (pts.x[::3], pts.y[::3])
+        avoid_px = 0.5 * self.o.filament_width_px + 3.0 * self.sigma
+        for blade, theta_g, contrast_g, seen in guesses:
             hist = self.prev_theta[blade.vane]
+            pose = _POSE_NOT_VISIBLE if not seen else measure_blade(
+                image, blade, theta_g, avoid=avoid, avoid_px=avoid_px,
+                arc_step_px=self.o.arc_step_px, refine=len(hist) < 2, visible=True)
             if pose.status == "ok":
                 hist.append((t, pose.theta_rad, pose.contrast))
                 del hist[:-2]
+                active.append((blade, pose))
+                moved = (moved or abs(pose.theta_rad - theta_g) * blade.tip_px > 0.5
+                         or not math.isfinite(contrast_g))
             else:
                 hist.clear()
             poses.append((blade, pose))
         self.vane_s += time.perf_counter() - tic
-        active = [(b, p) for b, p in poses if p.status == "ok"]
-        moved = any(abs(p.theta_rad - g[1]) * b.tip_px > 0.5 or not math.isfinite(g[2])
-                    for (b, p), g in zip(poses, guesses) if p.status == "ok")
         if moved:  # the mask was drawn at a poor guess: detect again at the measured pose
             pts = self._points(image, self._mask([(b, p.theta_rad if p.status == "ok" else math.nan,
                                                     p.contrast) for b, p in poses]))
