@@ -21,7 +21,7 @@ from ._kernels import _steps_covered_kernel
 from ._link import Centreline, link_along, link_centreline, predict_next
 from ._ridge import (_TABLE_D, _TABLE_Q, DETECTORS, RidgePoints, _edge_bias_table,
                      _kernel_radius, correct_edge_bias, noise_sigma)
-from ._vane_kernels import _axes_in_view, _blade_outlines, _edge_correction, _finite_row_medians
+from ._vane_kernels import _axes_in_view, _blade_outlines, _edge_correction_at, _finite_row_medians
 from ._vanes import (_POSE_NOT_VISIBLE, VISIBLE_FRACTION, Blade, _axis_samples, _outline_mask,
                      _outline_tables, _signed_distance_numpy, measure_blade)
 
@@ -66,6 +66,7 @@ class _FrameTracker:
         self.blades = blades
         self.prev: Centreline | None = None
         self.prev_theta: dict[int, list[tuple[float, float]]] = {b.vane: [] for b in blades}
+        self._blade_index = {b.vane: k for k, b in enumerate(blades)}  # vane -> its tables' row
         self.pad = _kernel_radius(self.sigma) + 2
         self.vane_s = 0.0  # time spent on blade guesses and measurements
         self.noise_sigma: float | None = None
@@ -135,7 +136,7 @@ class _FrameTracker:
         """
         sign = 1.0 if self.detector.polarity == "bright" else -1.0
         h, w = self.shape
-        pivot, ends, local, pad, grow, _ = self._blade_tables()
+        pivot, ends, local, pad, grow, _, _ = self._blade_tables()
         n = len(angles)
         theta = np.array([a[1] for a in angles], dtype=float)
         contrast = np.array([a[2] for a in angles], dtype=float)
@@ -160,8 +161,8 @@ class _FrameTracker:
         return region
 
     def _blade_tables(self) -> tuple[np.ndarray, ...]:
-        """``pivot, ends, local, pad, grow, axis``: the tracker's blade geometry for
-        :meth:`_mask` and :meth:`_guess` (computed once).
+        """``pivot, ends, local, pad, grow, axis, corners``: the tracker's blade geometry
+        for :meth:`_mask`, :meth:`_guess` and :meth:`_correct` (computed once).
 
         ``pivot, ends, local, pad`` of :func:`tracking._vanes._outline_tables`
         for the growths ``wide, 0.5, -wide, -0.5`` (``wide = sigma + 1.5``,
@@ -169,7 +170,9 @@ class _FrameTracker:
         :func:`tracking._vane_kernels._blade_outlines` (unknown, responses
         inside the edges, outside them) the growth indices of the outline
         and of the hole (``-g_in``, where ``g_in < half_width - 0.5``; else
-        -1); ``axis`` (B, 32): :meth:`Blade.visible`'s axis radii, px.
+        -1); ``axis`` (B, 32): :meth:`Blade.visible`'s axis radii, px;
+        ``corners`` (B, 4, 2): the outlines of :meth:`Blade._corner_points`
+        at angle 0 about the origin, px.
         """
         got = self.__dict__.get("_tables")
         if got is None:
@@ -182,7 +185,8 @@ class _FrameTracker:
                             dtype=np.int64).reshape(-1, 3, 2)
             axis = np.array([_axis_samples(b.hub_px, b.tip_px) for b in self.blades],
                             dtype=float).reshape(-1, 32)
-            got = self.__dict__["_tables"] = (*tables, grow, axis)
+            corners = _outline_tables(self.blades, (0.0,))[2].reshape(-1, 4, 2)
+            got = self.__dict__["_tables"] = (*tables, grow, axis, corners)
         return got
 
     def step(self, image: np.ndarray, t: float) -> tuple[list, Centreline | None]:
@@ -394,14 +398,18 @@ class _FrameTracker:
         return hidden
 
     def _correct(self, pts: RidgePoints, active: list) -> RidgePoints:
-        """The points with the pull of the nearest blade edge removed (one compiled call)."""
-        outlines = np.array([blade._corner_points(pose.theta_rad) for blade, pose in active])
-        contrasts = np.array([pose.contrast for _, pose in active])
+        """The points with the pull of the nearest blade edge removed (one compiled call,
+        :func:`tracking._vane_kernels._edge_correction_at`: the outlines of the
+        :meth:`Blade._corner_points` at the measured angles placed in it)."""
+        tables, index = self._blade_tables(), self._blade_index
         x, y = np.empty(len(pts)), np.empty(len(pts))
-        _edge_correction(np.ascontiguousarray(pts.x, float), np.ascontiguousarray(pts.y, float),
-                         np.ascontiguousarray(pts.strength, float), outlines, contrasts,
-                         1.0 if pts.polarity == "bright" else -1.0,
-                         *self._edge_table(float(pts.sigma)), x, y)
+        _edge_correction_at(
+            np.ascontiguousarray(pts.x, float), np.ascontiguousarray(pts.y, float),
+            np.ascontiguousarray(pts.strength, float), tables[0], tables[6],
+            np.array([index[blade.vane] for blade, _ in active], dtype=np.int64),
+            np.array([pose.theta_rad for _, pose in active], dtype=float),
+            np.array([pose.contrast for _, pose in active], dtype=float),
+            1.0 if pts.polarity == "bright" else -1.0, *self._edge_table(float(pts.sigma)), x, y)
         return RidgePoints(x, y, pts.nx, pts.ny, pts.width, pts.strength, pts.response,
                            pts.polarity, pts.sigma, pts.threshold)
 

@@ -671,6 +671,26 @@ def _edge_correction(x, y, strength, outlines, contrasts, sign, reach, table, d_
 
 
 @numba.njit(cache=True)
+def _edge_correction_at(x, y, strength, pivot, local, which, theta, contrasts, sign, reach, table,
+                        d_step, q_lo, q_step, width_px, out_x, out_y):  # pragma: no cover - jitted
+    """:func:`_edge_correction` of blades ``which`` (k,) at angles ``theta`` (k,), rad.
+
+    Blade ``which[j]``'s outline is its ``local`` (B, 4, 2) corners, px (at
+    angle 0 about a pivot at the origin), rotated by ``theta[j]`` about its
+    ``pivot`` (B, 2), px: the operations of
+    :meth:`tracking._vanes.Blade._corner_points` (so the same bits), without
+    a per-frame array of Python tuples.
+    """
+    outlines = np.empty((which.shape[0], 4, 2))
+    for j in range(which.shape[0]):
+        b = which[j]
+        _placed(local[b], pivot[b, 0], pivot[b, 1], math.cos(theta[j]), math.sin(theta[j]), 1.0,
+                outlines[j])
+    _edge_correction(x, y, strength, outlines, contrasts, sign, reach, table, d_step, q_lo,
+                     q_step, width_px, out_x, out_y)
+
+
+@numba.njit(cache=True)
 def _near_outline(poly, x, y, reach, idx):  # pragma: no cover - jitted
     """Indices (into `idx`) of the points less than `reach` outside every edge line of `poly`.
 
@@ -753,7 +773,7 @@ def _blade_outlines(pivot, ends, local, pad, grow, theta, contrast, sign, w, h, 
         if (max(xa, xb) + p < 0 or min(xa, xb) - p > w or max(ya, yb) + p < 0
                 or min(ya, yb) - p > h):
             continue
-        lx, ly, hx, hy = _placed16(local[b, g], px, py, c, s, polys16[b, 0])
+        lx, ly, hx, hy = _placed(local[b, g], px, py, c, s, 16.0, polys16[b, 0])
         if hx < 0 or lx > w or hy < 0 or ly > h:
             continue
         box[b, 0], box[b, 1], box[b, 2], box[b, 3] = lx, ly, hx, hy
@@ -761,21 +781,21 @@ def _blade_outlines(pivot, ends, local, pad, grow, theta, contrast, sign, w, h, 
         g = grow[b, case, 1]
         if g < 0:
             continue
-        _placed16(local[b, g], px, py, c, s, polys16[b, 1])
+        _placed(local[b, g], px, py, c, s, 16.0, polys16[b, 1])
         count[b] = 2
 
 
 @numba.njit(cache=True, inline="always")
-def _placed16(corners, px, py, c, s, out):  # pragma: no cover - jitted
-    """`corners` (4, 2) rotated by ``(c, s)`` about ``(px, py)``, x 16 into `out` (4, 2);
-    returns their box ``x_lo, y_lo, x_hi, y_hi`` (px, not x 16)."""
+def _placed(corners, px, py, c, s, scale, out):  # pragma: no cover - jitted
+    """`corners` (4, 2) rotated by ``(c, s)`` about ``(px, py)``, x `scale` into `out` (4, 2)
+    (x 1 leaves the bits); returns their box ``x_lo, y_lo, x_hi, y_hi`` (px, not scaled)."""
     lx, ly, hx, hy = math.inf, math.inf, -math.inf, -math.inf
     for i in range(4):
         x, y = corners[i, 0], corners[i, 1]
         fx, fy = px + c * x - s * y, py + s * x + c * y
         lx, hx = min(lx, fx), max(hx, fx)
         ly, hy = min(ly, fy), max(hy, fy)
-        out[i, 0], out[i, 1] = fx * 16.0, fy * 16.0
+        out[i, 0], out[i, 1] = fx * scale, fy * scale
     return lx, ly, hx, hy
 
 
