@@ -258,10 +258,11 @@ def _outline_mask(polys16: np.ndarray, shape: tuple[int, int], origin: tuple[int
     with 0.
     """
     m = np.zeros(shape, dtype=np.uint8)
-    v = np.rint(polys16 - (16.0 * origin[0], 16.0 * origin[1])).astype(np.int32)
-    cv2.fillConvexPoly(m, v[0], 1, lineType=cv2.LINE_8, shift=4)
+    v = np.rint(polys16 - np.array((16.0 * origin[0], 16.0 * origin[1]))).astype(np.int32)
+    # positional lineType and shift: OpenCV parses keywords by name per call (~0.2 us each)
+    cv2.fillConvexPoly(m, v[0], 1, cv2.LINE_8, 4)
     if len(v) > 1:
-        cv2.fillConvexPoly(m, v[1], 0, lineType=cv2.LINE_8, shift=4)
+        cv2.fillConvexPoly(m, v[1], 0, cv2.LINE_8, 4)
     return m.view(bool)
 
 
