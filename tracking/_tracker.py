@@ -21,7 +21,8 @@ from ._kernels import _steps_covered_kernel
 from ._link import Centreline, link_along, link_centreline, predict_next
 from ._ridge import (_TABLE_D, _TABLE_Q, DETECTORS, RidgePoints, _edge_bias_table,
                      _kernel_radius, correct_edge_bias, noise_sigma)
-from ._vane_kernels import _axes_in_view, _blade_outlines, _edge_correction_at, _finite_row_medians
+from ._vane_kernels import (_axes_in_view, _blade_outlines, _coarse_maps, _edge_correction_at,
+                            _finite_row_medians)
 from ._vanes import (_POSE_NOT_VISIBLE, VISIBLE_FRACTION, Blade, _axis_samples, _outline_mask,
                      _outline_tables, _signed_distance_numpy, measure_blade)
 
@@ -495,7 +496,9 @@ def _coarse_angle(image: np.ndarray, blade: Blade, guess: float, span: float) ->
     Per candidate angle (every half a half width at the tip), 24 bilinear
     samples along the axis and along both lines ``2 h + 3`` px beside it;
     the score is the median over the samples in view of ``|axis - mean of
-    the sides|``. All samples in one ``cv2.remap`` of the frame pixels they
+    the sides|``. The positions and the box of those in view in one
+    compiled call (:func:`tracking._vane_kernels._coarse_maps`, NumPy's
+    arithmetic); all samples in one ``cv2.remap`` of the frame pixels they
     cover (converted to float32; the integer shift of the positions is
     exact); the medians of the rows' finite values by
     :func:`tracking._vane_kernels._finite_row_medians` (``numpy.nanmedian``).
@@ -504,20 +507,16 @@ def _coarse_angle(image: np.ndarray, blade: Blade, guess: float, span: float) ->
     step = 0.5 * blade.half_width_px / blade.tip_px
     cand = guess + np.arange(-span, span + 1e-12, step)
     h, w = image.shape
-    c, s = np.cos(cand)[:, None], np.sin(cand)[:, None]
     off = 2.0 * blade.half_width_px + 3.0
-    offsets = (0.0, off, -off)  # the axis, then its two sides
-    x = np.concatenate([blade.pivot_x_px + r * c - o * s for o in offsets])
-    y = np.concatenate([blade.pivot_y_px + r * s + o * c for o in offsets])
-    ok = (x >= 0) & (x <= w - 1) & (y >= 0) & (y <= h - 1)
-    if not ok.any():
+    shape = (3 * cand.size, r.size)  # the axis, then its two sides
+    mx, my, ok = np.empty(shape, np.float32), np.empty(shape, np.float32), np.empty(shape, bool)
+    box = np.empty(4, np.int64)
+    if not _coarse_maps(blade.pivot_x_px, blade.pivot_y_px, r, np.cos(cand), np.sin(cand),
+                        np.array((0.0, off, -off)), w, h, mx, my, ok, box):
         return guess
-    x, y = x.astype(np.float32), y.astype(np.float32)
-    x0, y0 = int(x[ok].min()), int(y[ok].min())
-    x1, y1 = min(int(x[ok].max()) + 1, w - 1), min(int(y[ok].max()) + 1, h - 1)
+    x0, y0, x1, y1 = box.tolist()
     sub = np.ascontiguousarray(image[y0:y1 + 1, x0:x1 + 1], dtype=np.float32)
-    v = np.where(ok, cv2.remap(sub, x - np.float32(x0), y - np.float32(y0), cv2.INTER_LINEAR),
-                 np.nan)
+    v = np.where(ok, cv2.remap(sub, mx, my, cv2.INTER_LINEAR), np.nan)
     on, left, right = np.split(v, 3)
     diff = np.abs(on - 0.5 * (left + right))
     score = np.empty(cand.size)

@@ -143,6 +143,50 @@ def _rows_median(prof, r0, r1, r2, r3):  # pragma: no cover - jitted
 
 
 @numba.njit(cache=True)
+def _coarse_maps(px, py, r, c, s, offsets, w, h, mx, my, ok, box):  # pragma: no cover - jitted
+    """Sample positions of :func:`tracking._tracker._coarse_angle` and the box of those in view.
+
+    Row ``k n + i`` holds offset ``offsets[k]`` (K,) beside the axis of
+    candidate i (`c`, `s`: its cosine and sine, (n,)), column j radius
+    ``r[j]`` (m,): ``x = px + r c - o s``, ``y = py + r s + o c`` in
+    float64, in the NumPy expression's order (so the same bits). `ok` (K
+    n, m) bool, output: the positions in ``[0, w - 1] x [0, h - 1]``;
+    `box` (4,) int64, output: ``x0, y0`` the truncated lowest float32
+    positions in view, ``x1, y1`` the highest plus one (at most ``w - 1,
+    h - 1``); `mx`, `my` (K n, m) float32, output: the float32 positions
+    less ``x0, y0`` (float32 arithmetic). Returns how many lie in view (0:
+    `box`, `mx`, `my` not written).
+    """
+    n, m = c.shape[0], r.shape[0]
+    seen = 0
+    lx, ly, hx, hy = np.inf, np.inf, -np.inf, -np.inf
+    for k in range(offsets.shape[0]):
+        o = offsets[k]
+        for i in range(n):
+            row = k * n + i
+            for j in range(m):
+                x = px + r[j] * c[i] - o * s[i]
+                y = py + r[j] * s[i] + o * c[i]
+                inside = x >= 0 and x <= w - 1 and y >= 0 and y <= h - 1
+                ok[row, j] = inside
+                mx[row, j], my[row, j] = np.float32(x), np.float32(y)
+                if inside:
+                    seen += 1
+                    lx, hx = min(lx, mx[row, j]), max(hx, mx[row, j])
+                    ly, hy = min(ly, my[row, j]), max(hy, my[row, j])
+    if seen == 0:
+        return 0
+    x0, y0 = int(lx), int(ly)
+    box[0], box[1], box[2], box[3] = x0, y0, min(int(hx) + 1, w - 1), min(int(hy) + 1, h - 1)
+    fx, fy = np.float32(x0), np.float32(y0)
+    for row in range(mx.shape[0]):
+        for j in range(m):
+            mx[row, j] = mx[row, j] - fx
+            my[row, j] = my[row, j] - fy
+    return seen
+
+
+@numba.njit(cache=True)
 def _finite_row_medians(a, out):  # pragma: no cover - jitted
     """Per row of `a` (float (n, m)) the median of its finite values as NumPy's (NaN if none).
 
