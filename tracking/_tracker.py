@@ -21,7 +21,8 @@ from ._kernels import _steps_covered_kernel
 from ._link import Centreline, link_along, link_centreline, predict_next
 from ._ridge import (_TABLE_D, _TABLE_Q, DETECTORS, RidgePoints, _edge_bias_table,
                      _kernel_radius, correct_edge_bias, noise_sigma)
-from ._vane_kernels import _axes_in_view, _blade_outlines, _edge_correction, _finite_row_medians
+from ._vane_kernels import (_axes_in_view, _blade_outlines, _coarse_maps, _edge_correction_at,
+                            _finite_row_medians)
 from ._vanes import (_POSE_NOT_VISIBLE, VISIBLE_FRACTION, Blade, _axis_samples, _outline_mask,
                      _outline_tables, _signed_distance_numpy, measure_blade)
 
@@ -66,6 +67,7 @@ class _FrameTracker:
         self.blades = blades
         self.prev: Centreline | None = None
         self.prev_theta: dict[int, list[tuple[float, float]]] = {b.vane: [] for b in blades}
+        self._blade_index = {b.vane: k for k, b in enumerate(blades)}  # vane -> its tables' row
         self.pad = _kernel_radius(self.sigma) + 2
         self.vane_s = 0.0  # time spent on blade guesses and measurements
         self.noise_sigma: float | None = None
@@ -116,12 +118,13 @@ class _FrameTracker:
                 out.append((blade, guess, math.nan, False))
         return out
 
-    def _mask(self, angles: list[tuple[Blade, float, float]]
+    def _mask(self, angles: list[tuple]
               ) -> Callable[[tuple[int, int, int, int]], np.ndarray | None]:
         """For a region ``(x0, y0, x1, y1)``: pixels whose line points are blade edges.
 
         `angles` holds every blade of the tracker, in order: the blade, its
-        angle (NaN: none) and its contrast (NaN: unknown). A step edge gives
+        angle (NaN: none) and its contrast (NaN: unknown), first in tuples
+        that may hold more (:meth:`_guess`'s). A step edge gives
         a ridge response on its side that is brighter in the detected
         polarity, within about ``sigma + 1`` px of the edge. The mask is the
         band from ``0.5`` px on the other side to ``sigma + 1.5`` px on that
@@ -134,7 +137,7 @@ class _FrameTracker:
         """
         sign = 1.0 if self.detector.polarity == "bright" else -1.0
         h, w = self.shape
-        pivot, ends, local, pad, grow, _ = self._blade_tables()
+        pivot, ends, local, pad, grow, _, _ = self._blade_tables()
         n = len(angles)
         theta = np.array([a[1] for a in angles], dtype=float)
         contrast = np.array([a[2] for a in angles], dtype=float)
@@ -159,8 +162,8 @@ class _FrameTracker:
         return region
 
     def _blade_tables(self) -> tuple[np.ndarray, ...]:
-        """``pivot, ends, local, pad, grow, axis``: the tracker's blade geometry for
-        :meth:`_mask` and :meth:`_guess` (computed once).
+        """``pivot, ends, local, pad, grow, axis, corners``: the tracker's blade geometry
+        for :meth:`_mask`, :meth:`_guess` and :meth:`_correct` (computed once).
 
         ``pivot, ends, local, pad`` of :func:`tracking._vanes._outline_tables`
         for the growths ``wide, 0.5, -wide, -0.5`` (``wide = sigma + 1.5``,
@@ -168,7 +171,9 @@ class _FrameTracker:
         :func:`tracking._vane_kernels._blade_outlines` (unknown, responses
         inside the edges, outside them) the growth indices of the outline
         and of the hole (``-g_in``, where ``g_in < half_width - 0.5``; else
-        -1); ``axis`` (B, 32): :meth:`Blade.visible`'s axis radii, px.
+        -1); ``axis`` (B, 32): :meth:`Blade.visible`'s axis radii, px;
+        ``corners`` (B, 4, 2): the outlines of :meth:`Blade._corner_points`
+        at angle 0 about the origin, px.
         """
         got = self.__dict__.get("_tables")
         if got is None:
@@ -181,7 +186,8 @@ class _FrameTracker:
                             dtype=np.int64).reshape(-1, 3, 2)
             axis = np.array([_axis_samples(b.hub_px, b.tip_px) for b in self.blades],
                             dtype=float).reshape(-1, 32)
-            got = self.__dict__["_tables"] = (*tables, grow, axis)
+            corners = _outline_tables(self.blades, (0.0,))[2].reshape(-1, 4, 2)
+            got = self.__dict__["_tables"] = (*tables, grow, axis, corners)
         return got
 
     def step(self, image: np.ndarray, t: float) -> tuple[list, Centreline | None]:
@@ -189,26 +195,26 @@ class _FrameTracker:
         tic = time.perf_counter()
         guesses = self._guess(image, t)
         self.vane_s += time.perf_counter() - tic
-        pts = self._points(image, self._mask([g[:3] for g in guesses]))
+        pts = self._points(image, self._mask(guesses))
         tic = time.perf_counter()
-        poses = []
-        for blade, theta_g, _, seen in guesses:
-            pose = _POSE_NOT_VISIBLE if not seen else measure_blade(
-                image, blade, theta_g, avoid=(pts.x[::3], pts.y[::3]),
-                avoid_px=0.5 * self.o.filament_width_px + 3.0 * self.sigma,
-                arc_step_px=self.o.arc_step_px, refine=len(self.prev_theta[blade.vane]) < 2,
-                visible=True)
+        poses, active, moved = [], [], False
+        avoid = (pts.x[::3], pts.y[::3])
+        avoid_px = 0.5 * self.o.filament_width_px + 3.0 * self.sigma
+        for blade, theta_g, contrast_g, seen in guesses:
             hist = self.prev_theta[blade.vane]
+            pose = _POSE_NOT_VISIBLE if not seen else measure_blade(
+                image, blade, theta_g, avoid=avoid, avoid_px=avoid_px,
+                arc_step_px=self.o.arc_step_px, refine=len(hist) < 2, visible=True)
             if pose.status == "ok":
                 hist.append((t, pose.theta_rad, pose.contrast))
                 del hist[:-2]
+                active.append((blade, pose))
+                moved = (moved or abs(pose.theta_rad - theta_g) * blade.tip_px > 0.5
+                         or not math.isfinite(contrast_g))
             else:
                 hist.clear()
             poses.append((blade, pose))
         self.vane_s += time.perf_counter() - tic
-        active = [(b, p) for b, p in poses if p.status == "ok"]
-        moved = any(abs(p.theta_rad - g[1]) * b.tip_px > 0.5 or not math.isfinite(g[2])
-                    for (b, p), g in zip(poses, guesses) if p.status == "ok")
         if moved:  # the mask was drawn at a poor guess: detect again at the measured pose
             pts = self._points(image, self._mask([(b, p.theta_rad if p.status == "ok" else math.nan,
                                                     p.contrast) for b, p in poses]))
@@ -393,14 +399,18 @@ class _FrameTracker:
         return hidden
 
     def _correct(self, pts: RidgePoints, active: list) -> RidgePoints:
-        """The points with the pull of the nearest blade edge removed (one compiled call)."""
-        outlines = np.array([blade._corner_points(pose.theta_rad) for blade, pose in active])
-        contrasts = np.array([pose.contrast for _, pose in active])
+        """The points with the pull of the nearest blade edge removed (one compiled call,
+        :func:`tracking._vane_kernels._edge_correction_at`: the outlines of the
+        :meth:`Blade._corner_points` at the measured angles placed in it)."""
+        tables, index = self._blade_tables(), self._blade_index
         x, y = np.empty(len(pts)), np.empty(len(pts))
-        _edge_correction(np.ascontiguousarray(pts.x, float), np.ascontiguousarray(pts.y, float),
-                         np.ascontiguousarray(pts.strength, float), outlines, contrasts,
-                         1.0 if pts.polarity == "bright" else -1.0,
-                         *self._edge_table(float(pts.sigma)), x, y)
+        _edge_correction_at(
+            np.ascontiguousarray(pts.x, float), np.ascontiguousarray(pts.y, float),
+            np.ascontiguousarray(pts.strength, float), tables[0], tables[6],
+            np.array([index[blade.vane] for blade, _ in active], dtype=np.int64),
+            np.array([pose.theta_rad for _, pose in active], dtype=float),
+            np.array([pose.contrast for _, pose in active], dtype=float),
+            1.0 if pts.polarity == "bright" else -1.0, *self._edge_table(float(pts.sigma)), x, y)
         return RidgePoints(x, y, pts.nx, pts.ny, pts.width, pts.strength, pts.response,
                            pts.polarity, pts.sigma, pts.threshold)
 
@@ -486,7 +496,9 @@ def _coarse_angle(image: np.ndarray, blade: Blade, guess: float, span: float) ->
     Per candidate angle (every half a half width at the tip), 24 bilinear
     samples along the axis and along both lines ``2 h + 3`` px beside it;
     the score is the median over the samples in view of ``|axis - mean of
-    the sides|``. All samples in one ``cv2.remap`` of the frame pixels they
+    the sides|``. The positions and the box of those in view in one
+    compiled call (:func:`tracking._vane_kernels._coarse_maps`, NumPy's
+    arithmetic); all samples in one ``cv2.remap`` of the frame pixels they
     cover (converted to float32; the integer shift of the positions is
     exact); the medians of the rows' finite values by
     :func:`tracking._vane_kernels._finite_row_medians` (``numpy.nanmedian``).
@@ -495,20 +507,16 @@ def _coarse_angle(image: np.ndarray, blade: Blade, guess: float, span: float) ->
     step = 0.5 * blade.half_width_px / blade.tip_px
     cand = guess + np.arange(-span, span + 1e-12, step)
     h, w = image.shape
-    c, s = np.cos(cand)[:, None], np.sin(cand)[:, None]
     off = 2.0 * blade.half_width_px + 3.0
-    offsets = (0.0, off, -off)  # the axis, then its two sides
-    x = np.concatenate([blade.pivot_x_px + r * c - o * s for o in offsets])
-    y = np.concatenate([blade.pivot_y_px + r * s + o * c for o in offsets])
-    ok = (x >= 0) & (x <= w - 1) & (y >= 0) & (y <= h - 1)
-    if not ok.any():
+    shape = (3 * cand.size, r.size)  # the axis, then its two sides
+    mx, my, ok = np.empty(shape, np.float32), np.empty(shape, np.float32), np.empty(shape, bool)
+    box = np.empty(4, np.int64)
+    if not _coarse_maps(blade.pivot_x_px, blade.pivot_y_px, r, np.cos(cand), np.sin(cand),
+                        np.array((0.0, off, -off)), w, h, mx, my, ok, box):
         return guess
-    x, y = x.astype(np.float32), y.astype(np.float32)
-    x0, y0 = int(x[ok].min()), int(y[ok].min())
-    x1, y1 = min(int(x[ok].max()) + 1, w - 1), min(int(y[ok].max()) + 1, h - 1)
+    x0, y0, x1, y1 = box.tolist()
     sub = np.ascontiguousarray(image[y0:y1 + 1, x0:x1 + 1], dtype=np.float32)
-    v = np.where(ok, cv2.remap(sub, x - np.float32(x0), y - np.float32(y0), cv2.INTER_LINEAR),
-                 np.nan)
+    v = np.where(ok, cv2.remap(sub, mx, my, cv2.INTER_LINEAR), np.nan)
     on, left, right = np.split(v, 3)
     diff = np.abs(on - 0.5 * (left + right))
     score = np.empty(cand.size)

@@ -143,6 +143,50 @@ def _rows_median(prof, r0, r1, r2, r3):  # pragma: no cover - jitted
 
 
 @numba.njit(cache=True)
+def _coarse_maps(px, py, r, c, s, offsets, w, h, mx, my, ok, box):  # pragma: no cover - jitted
+    """Sample positions of :func:`tracking._tracker._coarse_angle` and the box of those in view.
+
+    Row ``k n + i`` holds offset ``offsets[k]`` (K,) beside the axis of
+    candidate i (`c`, `s`: its cosine and sine, (n,)), column j radius
+    ``r[j]`` (m,): ``x = px + r c - o s``, ``y = py + r s + o c`` in
+    float64, in the NumPy expression's order (so the same bits). `ok` (K
+    n, m) bool, output: the positions in ``[0, w - 1] x [0, h - 1]``;
+    `box` (4,) int64, output: ``x0, y0`` the truncated lowest float32
+    positions in view, ``x1, y1`` the highest plus one (at most ``w - 1,
+    h - 1``); `mx`, `my` (K n, m) float32, output: the float32 positions
+    less ``x0, y0`` (float32 arithmetic). Returns how many lie in view (0:
+    `box`, `mx`, `my` not written).
+    """
+    n, m = c.shape[0], r.shape[0]
+    seen = 0
+    lx, ly, hx, hy = np.inf, np.inf, -np.inf, -np.inf
+    for k in range(offsets.shape[0]):
+        o = offsets[k]
+        for i in range(n):
+            row = k * n + i
+            for j in range(m):
+                x = px + r[j] * c[i] - o * s[i]
+                y = py + r[j] * s[i] + o * c[i]
+                inside = x >= 0 and x <= w - 1 and y >= 0 and y <= h - 1
+                ok[row, j] = inside
+                mx[row, j], my[row, j] = np.float32(x), np.float32(y)
+                if inside:
+                    seen += 1
+                    lx, hx = min(lx, mx[row, j]), max(hx, mx[row, j])
+                    ly, hy = min(ly, my[row, j]), max(hy, my[row, j])
+    if seen == 0:
+        return 0
+    x0, y0 = int(lx), int(ly)
+    box[0], box[1], box[2], box[3] = x0, y0, min(int(hx) + 1, w - 1), min(int(hy) + 1, h - 1)
+    fx, fy = np.float32(x0), np.float32(y0)
+    for row in range(mx.shape[0]):
+        for j in range(m):
+            mx[row, j] = mx[row, j] - fx
+            my[row, j] = my[row, j] - fy
+    return seen
+
+
+@numba.njit(cache=True)
 def _finite_row_medians(a, out):  # pragma: no cover - jitted
     """Per row of `a` (float (n, m)) the median of its finite values as NumPy's (NaN if none).
 
@@ -671,6 +715,26 @@ def _edge_correction(x, y, strength, outlines, contrasts, sign, reach, table, d_
 
 
 @numba.njit(cache=True)
+def _edge_correction_at(x, y, strength, pivot, local, which, theta, contrasts, sign, reach, table,
+                        d_step, q_lo, q_step, width_px, out_x, out_y):  # pragma: no cover - jitted
+    """:func:`_edge_correction` of blades ``which`` (k,) at angles ``theta`` (k,), rad.
+
+    Blade ``which[j]``'s outline is its ``local`` (B, 4, 2) corners, px (at
+    angle 0 about a pivot at the origin), rotated by ``theta[j]`` about its
+    ``pivot`` (B, 2), px: the operations of
+    :meth:`tracking._vanes.Blade._corner_points` (so the same bits), without
+    a per-frame array of Python tuples.
+    """
+    outlines = np.empty((which.shape[0], 4, 2))
+    for j in range(which.shape[0]):
+        b = which[j]
+        _placed(local[b], pivot[b, 0], pivot[b, 1], math.cos(theta[j]), math.sin(theta[j]), 1.0,
+                outlines[j])
+    _edge_correction(x, y, strength, outlines, contrasts, sign, reach, table, d_step, q_lo,
+                     q_step, width_px, out_x, out_y)
+
+
+@numba.njit(cache=True)
 def _near_outline(poly, x, y, reach, idx):  # pragma: no cover - jitted
     """Indices (into `idx`) of the points less than `reach` outside every edge line of `poly`.
 
@@ -753,7 +817,7 @@ def _blade_outlines(pivot, ends, local, pad, grow, theta, contrast, sign, w, h, 
         if (max(xa, xb) + p < 0 or min(xa, xb) - p > w or max(ya, yb) + p < 0
                 or min(ya, yb) - p > h):
             continue
-        lx, ly, hx, hy = _placed16(local[b, g], px, py, c, s, polys16[b, 0])
+        lx, ly, hx, hy = _placed(local[b, g], px, py, c, s, 16.0, polys16[b, 0])
         if hx < 0 or lx > w or hy < 0 or ly > h:
             continue
         box[b, 0], box[b, 1], box[b, 2], box[b, 3] = lx, ly, hx, hy
@@ -761,21 +825,21 @@ def _blade_outlines(pivot, ends, local, pad, grow, theta, contrast, sign, w, h, 
         g = grow[b, case, 1]
         if g < 0:
             continue
-        _placed16(local[b, g], px, py, c, s, polys16[b, 1])
+        _placed(local[b, g], px, py, c, s, 16.0, polys16[b, 1])
         count[b] = 2
 
 
 @numba.njit(cache=True, inline="always")
-def _placed16(corners, px, py, c, s, out):  # pragma: no cover - jitted
-    """`corners` (4, 2) rotated by ``(c, s)`` about ``(px, py)``, x 16 into `out` (4, 2);
-    returns their box ``x_lo, y_lo, x_hi, y_hi`` (px, not x 16)."""
+def _placed(corners, px, py, c, s, scale, out):  # pragma: no cover - jitted
+    """`corners` (4, 2) rotated by ``(c, s)`` about ``(px, py)``, x `scale` into `out` (4, 2)
+    (x 1 leaves the bits); returns their box ``x_lo, y_lo, x_hi, y_hi`` (px, not scaled)."""
     lx, ly, hx, hy = math.inf, math.inf, -math.inf, -math.inf
     for i in range(4):
         x, y = corners[i, 0], corners[i, 1]
         fx, fy = px + c * x - s * y, py + s * x + c * y
         lx, hx = min(lx, fx), max(hx, fx)
         ly, hy = min(ly, fy), max(hy, fy)
-        out[i, 0], out[i, 1] = fx * 16.0, fy * 16.0
+        out[i, 0], out[i, 1] = fx * scale, fy * scale
     return lx, ly, hx, hy
 
 
