@@ -208,6 +208,23 @@ def test_frame_outline_is_none_exactly_when_the_outline_box_is_beyond_a_side():
     assert 0.2 < np.mean(outcomes) < 0.8
 
 
+def _catch_errors(gaps, seed: int) -> np.ndarray:
+    """`contact_start` errors (frames) of 20 catches at random phases, gaps from ``gaps(t, t1, rng)``.
+
+    Stated gap errors 0.03 px, 4000 frames/s, the catch between frames 12 and 13.
+    """
+    rng = np.random.default_rng(seed)
+    fps = 4000.0
+    t = np.arange(30) / fps
+    errs = []
+    for _ in range(20):
+        t1 = rng.uniform(12, 13) / fps
+        ev = [e for e in contact_events(1, t, gaps(t, t1, rng), np.full(t.size, 0.03), n_fit=4,
+                                        band_px=1.0) if e.kind == "contact_start"]
+        errs.append((ev[0].t_s - t1) * fps)
+    return np.array(errs)
+
+
 def test_fast_catch_with_riding_scatter_is_extrapolated_not_interpolated():
     """A caught filament's riding gaps scatter more than stated: no overlap is read into them.
 
@@ -219,20 +236,14 @@ def test_fast_catch_with_riding_scatter_is_extrapolated_not_interpolated():
     free-side extrapolation stays within 0.1 frame (the catch of
     `filwind synth --example` is 0.03 frame late).
     """
-    rng = np.random.default_rng(11)
-    fps, v = 4000.0, 14.7 * 4000.0
-    t = np.arange(30) / fps
-    errs = []
-    for _ in range(20):
-        t1 = rng.uniform(12, 13) / fps
-        g = np.where(t <= t1, v * (t1 - t), rng.normal(0.1, 0.15, t.size))
+    def gaps(t, t1, rng):
+        g = np.where(t <= t1, 14.7 * 4000.0 * (t1 - t), rng.normal(0.1, 0.15, t.size))
         k = int(np.flatnonzero(t > t1)[0])  # the first riding frame
         g[k] = -rng.uniform(0.0, 0.05)
         g[k + 1] = g[k] - rng.uniform(0.13, 0.3)
-        ev = [e for e in contact_events(1, t, g, np.full(t.size, 0.03), n_fit=4, band_px=1.0)
-              if e.kind == "contact_start"]
-        errs.append((ev[0].t_s - t1) * fps)
-    assert np.max(np.abs(errs)) <= 0.1
+        return g
+
+    assert np.max(np.abs(_catch_errors(gaps, 11))) <= 0.1
 
 
 def test_overlap_saturating_at_the_blade_width_is_interpolated():
@@ -244,14 +255,7 @@ def test_overlap_saturating_at_the_blade_width_is_interpolated():
     riding-filament extrapolation to the contact level (-4 px there) would
     put it 0.8 frame late.
     """
-    rng = np.random.default_rng(12)
-    fps, v = 4000.0, 5.4 * 4000.0
-    t = np.arange(30) / fps
-    errs = []
-    for _ in range(20):
-        t1 = rng.uniform(12, 13) / fps
-        g = np.maximum(v * (t1 - t), -7.5) + rng.normal(0.0, 0.03, t.size)
-        ev = [e for e in contact_events(1, t, g, np.full(t.size, 0.03), n_fit=4, band_px=1.0)
-              if e.kind == "contact_start"]
-        errs.append((ev[0].t_s - t1) * fps)
-    assert np.max(np.abs(errs)) <= 0.1
+    def gaps(t, t1, rng):
+        return np.maximum(5.4 * 4000.0 * (t1 - t), -7.5) + rng.normal(0.0, 0.03, t.size)
+
+    assert np.max(np.abs(_catch_errors(gaps, 12))) <= 0.1
