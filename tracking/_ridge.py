@@ -85,7 +85,8 @@ def sigma_for_width(width_px: float, *, blur_px: float = 0.0) -> float:
 
 
 def _kernel_radius(sigma: float) -> int:
-    """Radius ``R`` of :func:`integrated_kernels`: the taps integrate over ``[-R - 1/2, R + 1/2]``, the least covering +-4 sigma."""
+    """Radius ``R`` of :func:`integrated_kernels`: the least whose taps, integrating over
+    ``[-R - 1/2, R + 1/2]``, cover +-4 sigma."""
     return int(math.ceil(4.0 * sigma - 0.5))
 
 

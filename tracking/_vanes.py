@@ -1140,16 +1140,15 @@ def contact_events(vane: int, t_s: np.ndarray, gap_px: np.ndarray, gap_err_px: n
         kind = "contact_start" if start else "contact_end"
         if start:  # entered at k + 1 with gap <= 0 from a free frame k
             lo_i, hi_i = k, k + 1
-            free, cidx = run(lo_i, -1, True, n_fit), run(hi_i, 1, False, side)
-            deep = run(hi_i, 1, False, n_fit)
+            free, deep = run(lo_i, -1, True, n_fit), run(hi_i, 1, False, n_fit)
             free_far, level_idx = run_free(lo_i, -1), run_contact(hi_i, 1, side)
         else:  # left at k + 1; the crossing follows the last frame with gap <= 0
             below = np.flatnonzero(g[:k + 1] <= 0)
             lo_i = int(below[-1]) if below.size else k
             hi_i = lo_i + 1
-            free, cidx = run(hi_i, 1, True, n_fit), run(lo_i, -1, False, side)
-            deep = run(lo_i, -1, False, n_fit)
+            free, deep = run(hi_i, 1, True, n_fit), run(lo_i, -1, False, n_fit)
             free_far, level_idx = run_free(hi_i, 1), run_contact(lo_i, -1, side)
+        cidx = deep[:side]  # the contact-side frames of the fit (side <= n_fit)
         two_sided = _keeps_falling(g, ge, cidx, deep, band_px)
         lo, hi = t[lo_i], t[hi_i]
         dt = hi - lo

@@ -209,9 +209,10 @@ def test_frame_outline_is_none_exactly_when_the_outline_box_is_beyond_a_side():
 
 
 def _catch_errors(gaps, seed: int) -> np.ndarray:
-    """`contact_start` errors (frames) of 20 catches at random phases, gaps from ``gaps(t, t1, rng)``.
+    """`contact_start` errors (frames) of 20 catches at random phases.
 
-    Stated gap errors 0.03 px, 4000 frames/s, the catch between frames 12 and 13.
+    Gaps from ``gaps(t, t1, rng)`` (t: frame times, t1: the catch, s); stated gap
+    errors 0.03 px, 4000 frames/s, the catch between frames 12 and 13.
     """
     rng = np.random.default_rng(seed)
     fps = 4000.0
