@@ -1003,14 +1003,22 @@ def contact_state(gap_px: np.ndarray, *, band_px: float) -> np.ndarray:
     A filament riding on a vane measures ``0 +- noise``; the band keeps that
     noise from toggling the state. NaN gaps keep the previous state (False
     at the start).
+
+    On whole arrays: each finite gap maps the previous state to the next
+    one (``gap <= band_px`` from contact, ``gap <= 0`` from free). Where
+    both agree the state is set whatever it was; elsewhere it is kept
+    (between 0 and ``band_px``) or, only for ``band_px < 0`` or NaN,
+    swapped. So a frame's state is the last setting gap's, swapped once per
+    swapping gap since then.
     """
-    out = np.zeros(len(gap_px), dtype=bool)
-    state = False
-    for k, g in enumerate(np.asarray(gap_px, float)):
-        if math.isfinite(g):
-            state = g <= band_px if state else g <= 0.0
-        out[k] = state
-    return out
+    g = np.asarray(gap_px, float)
+    fin = np.isfinite(g)
+    from_contact, from_free = g <= band_px, g <= 0.0
+    swaps = np.cumsum(fin & from_free & ~from_contact)
+    last = np.maximum.accumulate(np.where(fin & (from_contact == from_free), np.arange(g.size), -1))
+    have = last >= 0  # a setting gap so far (else: False at the start)
+    at = np.where(have, last, 0)
+    return (have & from_free[at]) ^ ((swaps - np.where(have, swaps[at], 0)) % 2 == 1)
 
 
 def _keeps_falling(g: np.ndarray, ge: np.ndarray, cidx: np.ndarray, deep: np.ndarray,

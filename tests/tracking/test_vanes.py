@@ -9,7 +9,7 @@ import pytest
 from _track_scenes import render, renderer, straight_line
 from filwind import UserError
 from tracking._vanes import (Blade, _signed_distance_numpy, blade_gap, contact_events,
-                             fit_angle, measure_blade)
+                             contact_state, fit_angle, measure_blade)
 
 BLADE = Blade(vane=1, pivot_x_px=20.0, pivot_y_px=240.0, hub_px=40.0, tip_px=230.0,
               half_width_px=6.0)
@@ -97,6 +97,34 @@ def test_angle_fit_recovers_constant_rotation():
     assert val == pytest.approx(0.3 + omega * 0.00501, abs=4 * err)
     assert err < 4e-4  # pooling over the window beats one frame
     assert slope == pytest.approx(omega, rel=0.02)
+
+
+def _contact_state_loop(gap_px, band_px):
+    """:func:`contact_state` frame by frame: the reference of the array version."""
+    out = np.zeros(len(gap_px), dtype=bool)
+    state = False
+    for k, g in enumerate(np.asarray(gap_px, float)):
+        if math.isfinite(g):
+            state = g <= band_px if state else g <= 0.0
+        out[k] = state
+    return out
+
+
+def test_contact_state_on_arrays_is_the_frame_by_frame_state():
+    rng = np.random.default_rng(11)
+    cases = [np.zeros(0), np.array([np.nan]), np.array([-0.5]), np.array([0.5]),
+             np.array([0.0, np.nan, 0.7, np.inf, 1.5, -np.inf, 0.3])]
+    for n in (2, 7, 50, 3000):
+        g = np.cumsum(rng.normal(0, 0.6, n)) + rng.normal(0, 0.2, n)
+        g[rng.random(n) < 0.1] = np.nan
+        g[rng.random(n) < 0.05] = rng.choice([0.0, 1.0, -1.0, np.inf, -np.inf])
+        cases.append(g)
+    for g in cases:
+        # the documented band, none, and the bands where a gap swaps the state
+        for band in (1.0, 0.0, 0.3, -0.4, np.nan, np.inf):
+            got = contact_state(g, band_px=band)
+            assert got.dtype == bool and got.shape == g.shape
+            np.testing.assert_array_equal(got, _contact_state_loop(g, band))
 
 
 def _events(gap, t, noise, rng):
