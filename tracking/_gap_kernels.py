@@ -623,3 +623,15 @@ def _gaps(s, x, y, lo, hi, blade, theta, outlines, pivots, radius, rail, extend,
             _fine_min(ss, cxy, k, poly, planes, res, wk, lb, fx, fy)
         status[r] = GAP_OK
         out[r, 0], out[r, 1], out[r, 2] = res[0] - radius, res[1], res[2]
+
+
+def _load_gaps() -> None:
+    """Load :func:`_gaps` from numba's cache (or compile it) for the gap stage's argument types.
+
+    A call without requests. The first call of a process otherwise pays it
+    (~9 ms) inside pass 2, after the last chunk; the gap stage calls this
+    while the pool fits the angles instead.
+    """
+    f, i = np.zeros(0), np.zeros(0, np.int64)
+    _gaps(f, f, f, i, i, i, f, np.zeros((0, 4, 2)), np.zeros((0, 2)), 0.0, math.nan, 0.0,
+          np.zeros((0, 3)), np.zeros(0, np.int8))

@@ -6,18 +6,21 @@ the fitted angle and the frame's centreline stations, and per blade the
 contact state and sub-frame transition times. Pass 1 evaluates every
 blade's fit at all its frames at once, pass 2 computes all gaps in
 compiled calls on parts of them in threads (:mod:`tracking._gap_kernels`),
-pass 3 works on whole arrays. Pass 1 (:func:`_angle_fits`) is independent
-per blade and needs only the poses: the caller may map it over processes.
+pass 3 works on whole arrays. Pass 1 (:func:`_fit_blade` of each of
+:func:`_angle_tasks`) is independent per blade and needs only the poses: the
+caller may map it over processes.
 """
 
 from __future__ import annotations
 
 import math
 from concurrent.futures import ThreadPoolExecutor
-from typing import TYPE_CHECKING, Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
+import pyarrow as pa
+import pyarrow.compute as pc
 
 from . import schema
 from ._gap_kernels import GAP_FALLBACK, _gaps
@@ -140,30 +143,32 @@ def _local_fit(tau: np.ndarray, th: np.ndarray, er: np.ndarray, sel: np.ndarray,
     return out
 
 
-def _angle_fits(poses: pd.DataFrame, options: TrackOptions, fps_hz: float, *,
-                map_: Callable = map) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
-    """Pass 1 for every blade of ``options.blades``: its frames, times and fitted angles.
+def _angle_tasks(poses: pa.Table, options: TrackOptions, fps_hz: float) -> list[tuple]:
+    """The tasks of pass 1, one per blade of ``options.blades``: its poses in frame order.
 
-    `poses`: every blade pose of the run (the chunks' poses tables). `map_`
-    (``map(function, tasks)``, results in order) runs the blades' fits, e.g.
-    a process pool's ``map`` (the same function on the same arrays: the same
-    values).
+    `poses`: every blade pose of the run (the chunks' poses tables, read as
+    NumPy arrays without a DataFrame). A task is ``frames, t_s, theta_rad,
+    theta_err_rad, ok, window_s`` of the blade's visible poses; its
+    :func:`_fit_blade` may run anywhere, e.g. in a process pool (the same
+    function on the same arrays: the same values).
     """
-    poses = poses[poses["status"] != "not_visible"]
+    col = {c: poses.column(c).to_numpy() for c in ("frame", "t_s", "vane", "theta_rad",
+                                                    "theta_err_rad")}
+    status = poses.column("status")
+    visible = pc.not_equal(status, "not_visible").to_numpy(zero_copy_only=False)
+    ok = pc.equal(status, "ok").to_numpy(zero_copy_only=False)
     window_s = options.angle_window_frames / fps_hz
-    return list(map_(_fit_blade, [_blade_poses(blade, poses, window_s)
-                                  for blade in options.blades]))
-
-
-def _blade_poses(blade: Blade, poses: pd.DataFrame, window_s: float) -> tuple:
-    """The task of :func:`_fit_blade` for one blade: its poses in frame order, the window."""
-    p = poses[poses["vane"] == blade.vane].sort_values("frame")
-    return (p["frame"].to_numpy(np.int64), p["t_s"].to_numpy(float), p["theta_rad"].to_numpy(),
-            p["theta_err_rad"].to_numpy(), (p["status"] == "ok").to_numpy(), window_s)
+    tasks = []
+    for blade in options.blades:
+        rows = np.flatnonzero(visible & (col["vane"] == blade.vane))
+        rows = rows[np.argsort(col["frame"][rows])]  # DataFrame.sort_values' (quick)sort
+        tasks.append(tuple(col[c][rows] for c in ("frame", "t_s", "theta_rad", "theta_err_rad"))
+                     + (ok[rows], window_s))
+    return tasks
 
 
 def _fit_blade(task: tuple) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Pass 1 of the gap stage for one blade (`task` from :func:`_blade_poses`).
+    """Pass 1 of the gap stage for one blade (`task` from :func:`_angle_tasks`).
 
     Returns ``frames (m,), t_s (m,), fitted (m, 3)`` (theta, dtheta/dt,
     theta error per frame, :func:`_fitted`), frames in order.
@@ -230,7 +235,7 @@ def _vane_tables(per_blade: list, gaps: list[np.ndarray], stations: dict[str, np
                  options: TrackOptions, calibration) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Pass 3: fitted angles, gaps and contact events for every blade (rows: frames it is in view).
 
-    `per_blade`: pass 1 (:func:`_angle_fits`); `gaps`: pass 2
+    `per_blade`: pass 1 (:func:`_fit_blade` per blade); `gaps`: pass 2
     (:func:`_blade_gaps`). `stations`: the centreline columns ``s_px, x_px,
     y_px`` of all stations, sorted by frame then point, and per frame with
     stations its ``frame`` number, its rows ``first:last`` and its

@@ -54,7 +54,8 @@ from filwind._io import atomic_path, read_table, write_json, write_table
 
 from . import schema
 from ._footage import FrameSequence, open_footage
-from ._gapstage import _angle_fits, _blade_gaps, _vane_tables
+from ._gap_kernels import _load_gaps
+from ._gapstage import _angle_tasks, _blade_gaps, _fit_blade, _vane_tables
 from ._link import LinkOptions
 from ._ridge import DETECTORS, POLARITIES, choose_polarity, edge_bias, sigma_for_width
 from ._tracker import _FrameTracker
@@ -532,9 +533,11 @@ def _track(footage: FrameSequence, options: TrackOptions, out_dir, progress, wal
                     if progress:
                         progress(done, len(specs))
                 tail0 = time.perf_counter()
-                frames, poses, (dec, det, van), stations = gather.finish()
-            vanes, events = _gap_stage(poses, stations, replace(options, blades=blades), footage,
-                                       pool)
+                # pass 1 of the gap stage runs in the idle pool while the gather finishes
+                gap_stage = _GapStage(gather.poses(), replace(options, blades=blades), footage,
+                                      pool)
+                frames, (dec, det, van), stations = gather.finish()
+            vanes, events = gap_stage.tables(stations)
     finally:
         _SHARED_FOOTAGE.pop(key, None)
     cl_file = chunk_root / "centreline.parquet"
@@ -566,26 +569,40 @@ def _track(footage: FrameSequence, options: TrackOptions, out_dir, progress, wal
         centreline_file=cl_file, centreline_table=cl_table)
 
 
-def _gap_stage(poses: pd.DataFrame, stations: dict[str, np.ndarray], options: TrackOptions,
-               footage: FrameSequence, pool) -> tuple[pd.DataFrame, pd.DataFrame]:
+class _GapStage:
     """The vanes and events tables of the gathered chunks (empty without ``options.blades``).
 
-    The workers of `pool` (None: no pool), idle after the chunks, fit the
-    blades' angles (pass 1, :func:`tracking._gapstage._angle_fits`). The
-    pool is closed before pass 3, which runs on one core: its workers exit
-    (freeing their memory takes CPU) beside it, not during the threaded
-    pass 2 nor at the pool's exit, which waits for them.
+    Started with every blade pose of the run (:meth:`_Gather.poses`): the
+    workers of `pool` (None: no pool), idle after the chunks, fit the blades'
+    angles (pass 1, :func:`tracking._gapstage._fit_blade`) while the caller
+    finishes the gather and the gap kernel is loaded (the main process has
+    nothing else to do then). :meth:`tables` does the rest. The pool is
+    closed before pass 3, which runs on one core: its workers exit (freeing
+    their memory takes CPU) beside it, not during the threaded pass 2 nor at
+    the pool's exit, which waits for them.
     """
-    if not options.blades:
+
+    def __init__(self, poses: pa.Table, options: TrackOptions, footage: FrameSequence,
+                 pool) -> None:
+        self._options, self._calibration, self._pool = options, footage.calibration, pool
+        self._tasks = _angle_tasks(poses, options, footage.fps_hz) if options.blades else []
+        self._fits = pool.map_async(_fit_blade, self._tasks) if pool and self._tasks else None
+        if self._tasks:
+            _load_gaps()
+
+    def tables(self, stations: dict[str, np.ndarray]) -> tuple[pd.DataFrame, pd.DataFrame]:
+        """Passes 2 and 3 on the stations of :meth:`_Gather.finish`: the vanes and events tables."""
+        options, pool = self._options, self._pool
+        if not options.blades:
+            if pool is not None:
+                pool.close()
+            return (pd.DataFrame({c: pd.Series(dtype=float) for c in schema.VANES}),
+                    pd.DataFrame({c: pd.Series(dtype=float) for c in schema.EVENTS}))
+        per_blade = self._fits.get() if self._fits else [_fit_blade(t) for t in self._tasks]
+        gaps = _blade_gaps(options.blades, per_blade, stations, options)
         if pool is not None:
             pool.close()
-        return (pd.DataFrame({c: pd.Series(dtype=float) for c in schema.VANES}),
-                pd.DataFrame({c: pd.Series(dtype=float) for c in schema.EVENTS}))
-    per_blade = _angle_fits(poses, options, footage.fps_hz, map_=pool.map if pool else map)
-    gaps = _blade_gaps(options.blades, per_blade, stations, options)
-    if pool is not None:
-        pool.close()
-    return _vane_tables(per_blade, gaps, stations, options, footage.calibration)
+        return _vane_tables(per_blade, gaps, stations, options, self._calibration)
 
 
 #: Parquet dictionary encoding for the centreline columns that repeat by construction (frame
@@ -647,13 +664,19 @@ class _Gather:
             self._writer = pq.ParquetWriter(self._dest, cl.schema, use_dictionary=dictionary)
         self._writer.write_table(cl)
 
-    def finish(self) -> tuple[pd.DataFrame, pd.DataFrame, tuple[float, float, float], dict]:
-        """Close the centreline file; the rest of what was gathered.
+    def poses(self) -> pa.Table:
+        """Every gathered chunk's blade poses (all chunks, once the pool's results are in)."""
+        self.advance()
+        poses = self._tables["poses"]
+        return pa.concat_tables(poses) if poses else _rows_table([], _POSE_COLS)
+
+    def finish(self) -> tuple[pd.DataFrame, tuple[float, float, float], dict]:
+        """Close the centreline file; the rest of what was gathered (the poses: :meth:`poses`).
 
         Returns
         -------
-        frames, poses : DataFrame
-            All gathered chunks' frame rows (``residual_px`` dropped) and blade poses.
+        frames : DataFrame
+            All gathered chunks' frame rows (``residual_px`` dropped).
         timings : tuple of float
             Decode, detect and vane seconds summed over the chunks.
         stations : dict
@@ -668,14 +691,11 @@ class _Gather:
             empty.to_parquet(self._dest, index=False)
         else:
             self._writer.close()
-        tables = self._tables
-        frames = (pa.concat_tables(tables["frames"]) if tables["frames"]
-                  else _rows_table([], _FRAME_COLS))
-        poses = (pa.concat_tables(tables["poses"]) if tables["poses"]
-                 else _rows_table([], _POSE_COLS))
+        frames = self._tables["frames"]
+        frames = pa.concat_tables(frames) if frames else _rows_table([], _FRAME_COLS)
         stations = _stations(frames, self._columns[:, :self._n_stations])
         frames = frames.drop_columns(["residual_px"]).to_pandas()
-        return frames, poses.to_pandas(), tuple(self._timing), stations
+        return frames, tuple(self._timing), stations
 
 
 def _stations(frames: pa.Table, columns: np.ndarray) -> dict[str, np.ndarray]:

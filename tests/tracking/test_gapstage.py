@@ -95,6 +95,51 @@ def test_vectorised_angle_fit_equals_the_scalar_fit():
     assert np.isnan(got[:, 0]).sum() > 20  # the empty windows stay NaN
 
 
+def _pandas_angle_task(poses, vane, window_s):
+    """Pass 1's task of one blade through a DataFrame: the reference of `_angle_tasks`."""
+    p = poses[poses["status"] != "not_visible"]
+    p = p[p["vane"] == vane].sort_values("frame")
+    return (p["frame"].to_numpy(np.int64), p["t_s"].to_numpy(float), p["theta_rad"].to_numpy(),
+            p["theta_err_rad"].to_numpy(), (p["status"] == "ok").to_numpy(), window_s)
+
+
+def test_angle_tasks_from_arrow_equal_the_dataframe_selection():
+    """Per blade: its visible poses in frame order, as filtering and sorting a DataFrame gives.
+
+    Chunks in any order, poses of other vanes and not visible ones between,
+    a vane without poses, repeated frames (the sort's order of ties), no
+    poses at all.
+    """
+    import pyarrow as pa
+
+    from tracking._gapstage import _angle_tasks
+    from tracking._pipeline import _POSE_COLS, TrackOptions, _rows_table
+
+    rng = np.random.default_rng(67)
+    blades = BLADES + (Blade(vane=7, pivot_x_px=0.0, pivot_y_px=0.0, hub_px=10.0, tip_px=50.0,
+                             half_width_px=4.0),)
+    options = TrackOptions(blades=blades, angle_window_frames=5)
+    chunks = []
+    for start in rng.permutation(np.arange(0, 600, 100)):
+        n = int(rng.integers(0, 300))
+        rows = [(int(rng.integers(start, start + 100)), float(rng.uniform()), int(rng.integers(0, 3)),
+                 float(rng.normal()), float(rng.uniform()), 1.0,
+                 str(rng.choice(["ok", "not_visible", "lost", "flat"]))) for _ in range(n)]
+        chunks.append(_rows_table(rows, _POSE_COLS))
+    sizes = []
+    for table in (pa.concat_tables(chunks), _rows_table([], _POSE_COLS)):
+        tasks = _angle_tasks(table, options, 4000.0)
+        assert len(tasks) == len(blades)
+        for blade, task in zip(blades, tasks):
+            ref = _pandas_angle_task(table.to_pandas(), blade.vane, 5 / 4000.0)
+            assert task[5] == ref[5]
+            for got, want in zip(task[:5], ref[:5]):
+                assert got.dtype == want.dtype
+                np.testing.assert_array_equal(got, want)
+        sizes.append([len(task[0]) for task in tasks])
+    assert min(sizes[0][:2]) > 100 and sizes[0][2] == 0 and sizes[1] == [0, 0, 0]
+
+
 def test_slide_is_the_rail_points_distance_short_of_the_tip():
     """Blade pointing up (theta = -pi/2), leading edge on the +x side (omega < 0)."""
     blade = Blade(vane=0, pivot_x_px=100.0, pivot_y_px=300.0, hub_px=20.0, tip_px=200.0,
