@@ -7,7 +7,8 @@ the tested reference: the not-a-knot cubic spline of the frame's stations
 elimination, so the coefficients agree bit for bit), the rail crossings or the
 station nearest the blade refined on the 0.05 px grid of ``numpy.arange``,
 and the signed distance to the blade outline
-(:func:`tracking._kernels._polygon_signed_distance`). The rail crossings are
+(:func:`tracking._kernels._polygon_signed_distance`, inlined point by point:
+:func:`_distance`). The rail crossings are
 the one place where the arithmetic differs: SciPy takes each piece's roots
 from the eigenvalues of its companion matrix (LAPACK ``dgeev``), this kernel
 brackets them between the piece's turning points and bisects; both then take
@@ -22,8 +23,6 @@ import math
 
 import numba
 import numpy as np
-
-from ._kernels import _polygon_signed_distance
 
 __all__: list[str] = []
 
@@ -134,6 +133,15 @@ def _piece(s, u):  # pragma: no cover - jitted
     if u < s[0]:
         return 0
     return min(np.searchsorted(s, u, "right") - 1, n - 2)
+
+
+@numba.njit(cache=True)
+def _piece_from(s, i, u):  # pragma: no cover - jitted
+    """:func:`_piece` of ``u >= s[i]``, by a walk up from piece `i` (few steps on a short grid)."""
+    n = s.shape[0]
+    while i + 1 <= n - 2 and s[i + 1] <= u:
+        i += 1
+    return i
 
 
 @numba.njit(cache=True)
@@ -342,35 +350,73 @@ def _lower(planes, qx, qy):  # pragma: no cover - jitted
     return out
 
 
+@numba.njit(cache=True, inline="always")
+def _distance(poly, orient, qx, qy):  # pragma: no cover - jitted
+    """:func:`tracking._kernels._polygon_signed_distance` of one point: ``(d, bx, by)``.
+
+    Its operations in its order (`orient`: the sign of the outline's
+    orientation there), inlined: no arrays per call.
+    """
+    m = poly.shape[0]
+    best = np.inf
+    nx = 0.0
+    ny = 0.0
+    inside = True
+    for k in range(m):
+        ax, ay = poly[k, 0], poly[k, 1]
+        k2 = k + 1 if k + 1 < m else 0
+        ex, ey = poly[k2, 0] - ax, poly[k2, 1] - ay
+        wx, wy = qx - ax, qy - ay
+        u = (wx * ex + wy * ey) / (ex * ex + ey * ey)
+        if u < 0.0:
+            u = 0.0
+        elif u > 1.0:
+            u = 1.0
+        fx, fy = ax + u * ex, ay + u * ey
+        dist = math.hypot(qx - fx, qy - fy)
+        if dist < best:
+            best = dist
+            nx, ny = fx, fy
+        if not orient * (ex * wy - ey * wx) > 0:
+            inside = False
+    return (-best if inside else best), nx, ny
+
+
 @numba.njit(cache=True)
-def _pick(poly, x, y, lb, m, res, wk):  # pragma: no cover - jitted
+def _orientation(poly):  # pragma: no cover - jitted
+    """The sign of the outline's orientation (:func:`_distance`), as the batch kernel takes it."""
+    c = ((poly[1, 0] - poly[0, 0]) * (poly[2, 1] - poly[1, 1])
+         - (poly[1, 1] - poly[0, 1]) * (poly[2, 0] - poly[1, 0]))
+    return 1.0 if c > 0 else (-1.0 if c < 0 else 0.0)
+
+
+@numba.njit(cache=True)
+def _pick(poly, x, y, lb, m, res):  # pragma: no cover - jitted
     """First smallest signed distance of points ``(x, y)[:m]`` with lower bounds `lb`.
 
     The same index, value and outline point as ``numpy.argmin`` over
-    :func:`tracking._kernels._polygon_signed_distance` of all `m` points;
-    that kernel runs only on the point of the smallest bound and then on
-    the points whose bound does not exceed the best distance found (+
-    `_SLACK`). Writes ``(d, bx, by)`` into `res`; `wk` (5, >= m) is work space.
+    :func:`tracking._kernels._polygon_signed_distance` of all `m` points
+    (finite, as the stations and the splines are). The distance is taken at
+    the point of the smallest bound first, then at the points whose bound
+    does not exceed the best distance found so far (+ `_SLACK`): a point
+    whose bound exceeds it cannot be closer or as close (each bound is its
+    point's distance or less, to rounding). Writes ``(d, bx, by)`` into
+    `res` and returns the index.
     """
+    orient = _orientation(poly)
     j0 = 0
     for j in range(1, m):
         if lb[j] < lb[j0]:
             j0 = j
-    wk[0, 0], wk[1, 0] = x[j0], y[j0]
-    _polygon_signed_distance(poly, wk[0, :1], wk[1, :1], wk[2, :1], wk[3, :1], wk[4, :1])
-    bound = wk[2, 0] + _SLACK
-    q = 0
+    best = j0
+    res[0], res[1], res[2] = _distance(poly, orient, x[j0], y[j0])
     for j in range(m):
-        if lb[j] <= bound:
-            wk[0, q], wk[1, q], lb[q] = x[j], y[j], j
-            q += 1
-    _polygon_signed_distance(poly, wk[0, :q], wk[1, :q], wk[2, :q], wk[3, :q], wk[4, :q])
-    best = 0
-    for j in range(1, q):
-        if wk[2, j] < wk[2, best]:
-            best = j
-    res[0], res[1], res[2] = wk[2, best], wk[3, best], wk[4, best]
-    return int(lb[best])
+        if lb[j] <= res[0] + _SLACK and j != j0:
+            d, bx, by = _distance(poly, orient, x[j], y[j])
+            if d < res[0] or (d == res[0] and j < best):
+                best = j
+                res[0], res[1], res[2] = d, bx, by
+    return best
 
 
 @numba.njit(cache=True)
@@ -391,13 +437,12 @@ def _paths(x, y, paths):  # pragma: no cover - jitted
 
 
 @numba.njit(cache=True)
-def _ends_bound(poly, planes, x, y, n, nb, lb, wk):  # pragma: no cover - jitted
+def _ends_bound(poly, planes, x, y, n, nb, lb):  # pragma: no cover - jitted
     """Lower bounds at the block ends, and an upper bound of the smallest distance.
 
     Fills ``lb[j]`` (:func:`_lower`) for the ends ``j = min(b * _STRIDE, n - 1)``,
     ``b = 0 .. nb``, of the points ``(x, y)``; returns the exact signed
-    distance to `poly` of the end with the smallest bound, plus `_SLACK`
-    (`wk`: work space, as :func:`_pick`'s).
+    distance to `poly` of the end with the smallest bound, plus `_SLACK`.
     """
     top = 0
     for b in range(nb + 1):
@@ -405,13 +450,11 @@ def _ends_bound(poly, planes, x, y, n, nb, lb, wk):  # pragma: no cover - jitted
         lb[j] = _lower(planes, x[j], y[j])
         if lb[j] < lb[top]:
             top = j
-    wk[0, 0], wk[1, 0] = x[top], y[top]
-    _polygon_signed_distance(poly, wk[0, :1], wk[1, :1], wk[2, :1], wk[3, :1], wk[4, :1])
-    return wk[2, 0] + _SLACK
+    return _distance(poly, _orientation(poly), x[top], y[top])[0] + _SLACK
 
 
 @numba.njit(cache=True)
-def _first_min(poly, planes, x, y, paths, res, wk, lb):  # pragma: no cover - jitted
+def _first_min(poly, planes, x, y, paths, res, lb):  # pragma: no cover - jitted
     """Index of the first smallest signed distance of the points ``(x, y)`` to `poly`.
 
     As ``numpy.argmin`` over :func:`tracking._kernels._polygon_signed_distance`
@@ -427,14 +470,14 @@ def _first_min(poly, planes, x, y, paths, res, wk, lb):  # pragma: no cover - ji
     if nb == 0:
         for j in range(n):
             lb[j] = _lower(planes, x[j], y[j])
-        return _pick(poly, x, y, lb, n, res, wk)
-    bound = _ends_bound(poly, planes, x, y, n, nb, lb, wk)
+        return _pick(poly, x, y, lb, n, res)
+    bound = _ends_bound(poly, planes, x, y, n, nb, lb)
     for b in range(nb):
         p0, p1 = b * _STRIDE, min((b + 1) * _STRIDE, n - 1)
         skip = 0.5 * (lb[p0] + lb[p1] - paths[b]) > bound
         for j in range(p0 + 1, p1):
             lb[j] = np.inf if skip else _lower(planes, x[j], y[j])
-    return _pick(poly, x, y, lb, n, res, wk)
+    return _pick(poly, x, y, lb, n, res)
 
 
 @numba.njit(cache=True)
@@ -455,7 +498,7 @@ def _speed(c, i, h):  # pragma: no cover - jitted
 
 
 @numba.njit(cache=True)
-def _fine_min(s, cxy, k, poly, planes, res, wk, lb, fx, fy):  # pragma: no cover - jitted
+def _fine_min(s, cxy, k, poly, planes, res, lb, fx, fy):  # pragma: no cover - jitted
     """Nearest point on the grid ``numpy.arange(s[k-1], s[k+1] + 1e-9, 0.05)`` of the spline.
 
     As :func:`_first_min` over all grid points. The spline is evaluated
@@ -476,9 +519,9 @@ def _fine_min(s, cxy, k, poly, planes, res, wk, lb, fx, fy):  # pragma: no cover
     for blk in range(nb + 1):
         j = min(blk * _STRIDE, m - 1)
         u = _grid(start, delta, j)
-        i = _piece(s, u)
+        i = _piece_from(s, i0, u)
         fx[j], fy[j] = _value(cxy[0], i, u - s[i]), _value(cxy[1], i, u - s[i])
-    bound = _ends_bound(poly, planes, fx, fy, m, nb, lb, wk)
+    bound = _ends_bound(poly, planes, fx, fy, m, nb, lb)
     for blk in range(nb):
         p0, p1 = blk * _STRIDE, min((blk + 1) * _STRIDE, m - 1)
         span = speed * (_grid(start, delta, p1) - _grid(start, delta, p0))
@@ -488,10 +531,10 @@ def _fine_min(s, cxy, k, poly, planes, res, wk, lb, fx, fy):  # pragma: no cover
                 lb[j] = np.inf
                 continue
             u = _grid(start, delta, j)
-            i = _piece(s, u)
+            i = _piece_from(s, i0, u)
             fx[j], fy[j] = _value(cxy[0], i, u - s[i]), _value(cxy[1], i, u - s[i])
             lb[j] = _lower(planes, fx[j], fy[j])
-    _pick(poly, fx, fy, lb, m, res, wk)
+    _pick(poly, fx, fy, lb, m, res)
 
 
 @numba.njit(cache=True)
@@ -585,7 +628,7 @@ def _gaps(s, x, y, lo, hi, blade, theta, outlines, pivots, radius, rail, extend,
     frame_lo, frame_hi, ok, m_rail = -1, -1, False, 0
     cxy = np.empty((3, 4, 1))
     fx, fy = np.empty(16), np.empty(16)
-    wk, lb = np.empty((5, 16)), np.empty(16)
+    lb = np.empty(16)
     planes = np.empty((4, 3))
     paths, no_blocks = np.empty(16), np.empty(0)
     nb = 0
@@ -603,7 +646,7 @@ def _gaps(s, x, y, lo, hi, blade, theta, outlines, pivots, radius, rail, extend,
             need = max(4 * (b - a) + 2, int((ss[-1] - ss[0]) / FINE_PX) + 4)
             if fx.shape[0] < need:
                 fx, fy = np.empty(need), np.empty(need)
-                wk, lb, paths = np.empty((5, need)), np.empty(need), np.empty(need)
+                lb, paths = np.empty(need), np.empty(need)
             nb = _paths(xs, ys, paths)
             if ok and rail == rail:
                 m_rail = _rail_points(ss, xs, ys, cxy, rail, extend, fx, fy)
@@ -617,10 +660,10 @@ def _gaps(s, x, y, lo, hi, blade, theta, outlines, pivots, radius, rail, extend,
             if m_rail == 0:
                 status[r] = GAP_NAN
                 continue
-            _first_min(poly, planes, fx[:m_rail], fy[:m_rail], no_blocks, res, wk, lb)
+            _first_min(poly, planes, fx[:m_rail], fy[:m_rail], no_blocks, res, lb)
         else:
-            k = _first_min(poly, planes, xs, ys, paths[:nb], res, wk, lb)
-            _fine_min(ss, cxy, k, poly, planes, res, wk, lb, fx, fy)
+            k = _first_min(poly, planes, xs, ys, paths[:nb], res, lb)
+            _fine_min(ss, cxy, k, poly, planes, res, lb, fx, fy)
         status[r] = GAP_OK
         out[r, 0], out[r, 1], out[r, 2] = res[0] - radius, res[1], res[2]
 

@@ -75,6 +75,64 @@ def test_gap_kernel_leaves_unsorted_stations_to_numpy():
     assert status[0] != GAP_FALLBACK and status[2] != GAP_FALLBACK
 
 
+def test_nearest_point_of_the_bounds_is_the_argmin_of_all_distances():
+    """`_distance` is the batch kernel's distance point by point, bit for bit, and `_pick`
+    (distances only where the bound allows) gives ``numpy.argmin`` over all the points'
+    distances: the first of equal ones, with the kernel's bounds or looser ones.
+
+    Points scattered about a corner (inside, outside, on the outline and its
+    corners, repeated) or along an edge at a nearly constant gap (many
+    distances within the bounds' slack of each other); one point.
+    """
+    from tracking._gap_kernels import _distance, _lower, _orientation, _pick, _planes
+    from tracking._kernels import _polygon_signed_distance
+
+    rng = np.random.default_rng(71)
+    for trial in range(300):
+        blade = BLADES[trial % 2]
+        poly = np.ascontiguousarray(blade.corners(rng.uniform(-math.pi, math.pi)))
+        n = int(rng.integers(1, 60))
+        a = int(rng.integers(0, 4))
+        if trial % 2:  # along the edge from corner a, ~2 px outside it
+            edge = poly[(a + 1) % 4] - poly[a]
+            out = np.array([edge[1], -edge[0]]) / np.hypot(*edge) * rng.choice([-1.0, 1.0])
+            u, gap = rng.uniform(-0.2, 1.2, n), 2.0 + rng.normal(0, 0.02, n)
+            x, y = (poly[a, c] + u * edge[c] + gap * out[c] for c in (0, 1))
+        else:
+            centre = poly[a] + rng.normal(0, 5, 2)
+            x, y = centre[0] + rng.normal(0, 8, n), centre[1] + rng.normal(0, 8, n)
+        on = rng.random(n) < 0.1  # on a corner or halfway along an edge
+        k = rng.integers(0, 4, n)
+        x[on] = 0.5 * (poly[k[on], 0] + poly[(k[on] + rng.integers(0, 2, on.sum())) % 4, 0])
+        y[on] = 0.5 * (poly[k[on], 1] + poly[(k[on] + rng.integers(0, 2, on.sum())) % 4, 1])
+        rep = rng.integers(0, n, n // 4 + 1)  # repeated points: equal distances
+        x[rep], y[rep] = x[rep[0]], y[rep[0]]
+        d, bx, by = np.empty(n), np.empty(n), np.empty(n)
+        _polygon_signed_distance(poly, x, y, d, bx, by)
+        orient = _orientation(poly)
+        for i in range(n):
+            assert _distance(poly, orient, x[i], y[i]) == (d[i], bx[i], by[i])
+        planes = np.empty((4, 3))
+        _planes(poly, planes)
+        lb = np.array([_lower(planes, xi, yi) for xi, yi in zip(x, y)])
+        lb -= rng.uniform(0, (0.0, 0.05, 3.0)[trial % 3], n)  # looser bounds: more candidates
+        res = np.empty(3)
+        j = int(np.argmin(d))
+        assert _pick(poly, x, y, lb, n, res) == j
+        assert tuple(res) == (d[j], bx[j], by[j])
+
+
+def test_piece_walked_up_is_the_searched_piece():
+    from tracking._gap_kernels import _piece, _piece_from
+
+    rng = np.random.default_rng(72)
+    for _ in range(200):
+        s = np.cumsum(rng.uniform(0.5, 4.0, int(rng.integers(2, 12))))
+        i = int(rng.integers(0, s.size - 1))
+        for u in np.concatenate([s[i:], s[i:] + 1e-9, rng.uniform(s[i], s[-1] + 5, 5)]):
+            assert _piece_from(s, i, u) == _piece(s, u)
+
+
 def test_vectorised_angle_fit_equals_the_scalar_fit():
     """_fitted against AngleFit.__call__ at every frame: windows with 0..17 frames, gaps, ends."""
     rng = np.random.default_rng(63)
@@ -122,8 +180,8 @@ def test_angle_tasks_from_arrow_equal_the_dataframe_selection():
     chunks = []
     for start in rng.permutation(np.arange(0, 600, 100)):
         n = int(rng.integers(0, 300))
-        rows = [(int(rng.integers(start, start + 100)), float(rng.uniform()), int(rng.integers(0, 3)),
-                 float(rng.normal()), float(rng.uniform()), 1.0,
+        rows = [(int(rng.integers(start, start + 100)), float(rng.uniform()),
+                 int(rng.integers(0, 3)), float(rng.normal()), float(rng.uniform()), 1.0,
                  str(rng.choice(["ok", "not_visible", "lost", "flat"]))) for _ in range(n)]
         chunks.append(_rows_table(rows, _POSE_COLS))
     sizes = []
