@@ -672,8 +672,9 @@ def _load_gaps() -> None:
     """Load :func:`_gaps` from numba's cache (or compile it) for the gap stage's argument types.
 
     A call without requests. The first call of a process otherwise pays it
-    (~9 ms) inside pass 2, after the last chunk; the gap stage calls this
-    while the pool fits the angles instead.
+    (~9 ms) inside pass 2, after the last chunk; the pipeline calls this
+    when a chunk worker has no chunk left (its core is free until the last
+    chunk is done).
     """
     f, i = np.zeros(0), np.zeros(0, np.int64)
     _gaps(f, f, f, i, i, i, f, np.zeros((0, 4, 2)), np.zeros((0, 2)), 0.0, math.nan, 0.0,

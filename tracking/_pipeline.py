@@ -530,6 +530,8 @@ def _track(footage: FrameSequence, options: TrackOptions, out_dir, progress, wal
                     if "error" in res:
                         failures.append(res["error"])
                     gather.advance(res["index"])
+                    if blades and len(specs) - done < options.workers:
+                        _load_gaps()  # a worker is idle from now on: the tail's kernel, on its core
                     if progress:
                         progress(done, len(specs))
                 tail0 = time.perf_counter()
@@ -575,8 +577,12 @@ class _GapStage:
     Started with every blade pose of the run (:meth:`_Gather.poses`): the
     workers of `pool` (None: no pool), idle after the chunks, fit the blades'
     angles (pass 1, :func:`tracking._gapstage._fit_blade`) while the caller
-    finishes the gather and the gap kernel is loaded (the main process has
-    nothing else to do then). :meth:`tables` does the rest. The pool is
+    finishes the gather (the main process has nothing else to do then). Each
+    worker gets its share of the blades in one message: the pool's threads
+    that send tasks and receive results wait for the interpreter lock, which
+    the main process's work holds for up to its switch interval (5 ms) at a
+    time. :meth:`tables` loads the gap kernel unless the chunk loop has (on
+    the core of the first worker left without a chunk). The pool is
     closed before pass 3, which runs on one core: its workers exit (freeing
     their memory takes CPU) beside it, not during the threaded pass 2 nor at
     the pool's exit, which waits for them.
@@ -586,9 +592,10 @@ class _GapStage:
                  pool) -> None:
         self._options, self._calibration, self._pool = options, footage.calibration, pool
         self._tasks = _angle_tasks(poses, options, footage.fps_hz) if options.blades else []
-        self._fits = pool.map_async(_fit_blade, self._tasks) if pool and self._tasks else None
-        if self._tasks:
-            _load_gaps()
+        self._fits = None
+        if pool is not None and self._tasks:
+            share = -(-len(self._tasks) // options.workers)
+            self._fits = pool.map_async(_fit_blade, self._tasks, chunksize=share)
 
     def tables(self, stations: dict[str, np.ndarray]) -> tuple[pd.DataFrame, pd.DataFrame]:
         """Passes 2 and 3 on the stations of :meth:`_Gather.finish`: the vanes and events tables."""
@@ -598,6 +605,7 @@ class _GapStage:
                 pool.close()
             return (pd.DataFrame({c: pd.Series(dtype=float) for c in schema.VANES}),
                     pd.DataFrame({c: pd.Series(dtype=float) for c in schema.EVENTS}))
+        _load_gaps()
         per_blade = self._fits.get() if self._fits else [_fit_blade(t) for t in self._tasks]
         gaps = _blade_gaps(options.blades, per_blade, stations, options)
         if pool is not None:
