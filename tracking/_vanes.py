@@ -1112,12 +1112,15 @@ def contact_events(vane: int, t_s: np.ndarray, gap_px: np.ndarray, gap_err_px: n
     contact = contact_state(g, band_px=band_px)
     events = []
     side = max(2, n_fit // 2)
+    # the walks below step through lists: a NumPy scalar costs ~10x more per step
+    g_at, in_contact = g.tolist(), contact.tolist()
+    sl_at = sl.tolist() if slide_px is not None else []
 
     def run(begin: int, step: int, want_free: bool, limit: int) -> np.ndarray:
         """Up to `limit` consecutive frames from `begin` whose gap is > 0 (or <= 0)."""
         out = []
         j = begin
-        while 0 <= j < t.size and len(out) < limit and (g[j] > 0) == want_free:
+        while 0 <= j < t.size and len(out) < limit and (g_at[j] > 0) == want_free:
             out.append(j)
             j += step
         return np.array(out, dtype=int)
@@ -1125,10 +1128,10 @@ def contact_events(vane: int, t_s: np.ndarray, gap_px: np.ndarray, gap_err_px: n
     def run_free(begin: int, step: int) -> np.ndarray:
         """Up to `n_fit` consecutive frames with gap > band_px, after those in (0, band_px]."""
         j = begin
-        while 0 <= j < t.size and 0 < g[j] <= band_px:
+        while 0 <= j < t.size and 0 < g_at[j] <= band_px:
             j += step
         out = []
-        while 0 <= j < t.size and len(out) < n_fit and g[j] > band_px:
+        while 0 <= j < t.size and len(out) < n_fit and g_at[j] > band_px:
             out.append(j)
             j += step
         return np.array(out, dtype=int)
@@ -1137,14 +1140,14 @@ def contact_events(vane: int, t_s: np.ndarray, gap_px: np.ndarray, gap_err_px: n
         """Up to `limit` consecutive frames in contact from `begin` (where `need` holds)."""
         out = []
         j = begin
-        while (0 <= j < t.size and len(out) < limit and contact[j]
+        while (0 <= j < t.size and len(out) < limit and in_contact[j]
                and (need is None or need(j))):
             out.append(j)
             j += step
         return np.array(out, dtype=int)
 
-    for k in np.flatnonzero(contact[1:] != contact[:-1]):
-        start = bool(contact[k + 1])
+    for k in np.flatnonzero(contact[1:] != contact[:-1]).tolist():
+        start = in_contact[k + 1]
         kind = "contact_start" if start else "contact_end"
         if start:  # entered at k + 1 with gap <= 0 from a free frame k
             lo_i, hi_i = k, k + 1
@@ -1164,11 +1167,11 @@ def contact_events(vane: int, t_s: np.ndarray, gap_px: np.ndarray, gap_err_px: n
         fit = None
         if not start and slide_px is not None:
             # frames still in contact but already past the tip, then the riding ones
-            j, past = k, bool(k + 1 < t.size and sl[k + 1] == 0.0)
-            while j >= 0 and contact[j] and sl[j] == 0.0:
+            j, past = k, k + 1 < t.size and sl_at[k + 1] == 0.0
+            while j >= 0 and in_contact[j] and sl_at[j] == 0.0:
                 past, j = True, j - 1
             sidx = run_contact(j, -1, max(n_fit, 6),
-                               need=lambda i: bool(np.isfinite(sl[i]) and sl[i] > 0))
+                               need=lambda i: math.isfinite(sl_at[i]) and sl_at[i] > 0)
             if past and sidx.size >= 2:
                 s_lo, s_hi = t[sidx[0]], t[min(sidx[0] + 1, t.size - 1)]
                 t_mid, dt = 0.5 * (s_lo + s_hi), s_hi - s_lo
