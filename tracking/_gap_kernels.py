@@ -391,25 +391,20 @@ def _orientation(poly):  # pragma: no cover - jitted
 
 
 @numba.njit(cache=True)
-def _pick(poly, x, y, lb, m, res):  # pragma: no cover - jitted
+def _pick(poly, x, y, lb, m, j0, res):  # pragma: no cover - jitted
     """First smallest signed distance of points ``(x, y)[:m]`` with lower bounds `lb`.
 
     The same index, value and outline point as ``numpy.argmin`` over
     :func:`tracking._kernels._polygon_signed_distance` of all `m` points
-    (finite, as the stations and the splines are). The distance is taken at
-    the point of the smallest bound first, then at the points whose bound
-    does not exceed the best distance found so far (+ `_SLACK`): a point
-    whose bound exceeds it cannot be closer or as close (each bound is its
-    point's distance or less, to rounding). Writes ``(d, bx, by)`` into
-    `res` and returns the index.
+    (finite, as the stations and the splines are). `res` holds ``(d, bx,
+    by)`` of point `j0` (one of small bound) on entry; the distance is then
+    taken at the points whose bound does not exceed the best distance found
+    so far (+ `_SLACK`): a point whose bound exceeds it cannot be closer or
+    as close (each bound is its point's distance or less, to rounding).
+    Leaves the winner's ``(d, bx, by)`` in `res` and returns its index.
     """
     orient = _orientation(poly)
-    j0 = 0
-    for j in range(1, m):
-        if lb[j] < lb[j0]:
-            j0 = j
     best = j0
-    res[0], res[1], res[2] = _distance(poly, orient, x[j0], y[j0])
     for j in range(m):
         if lb[j] <= res[0] + _SLACK and j != j0:
             d, bx, by = _distance(poly, orient, x[j], y[j])
@@ -437,12 +432,13 @@ def _paths(x, y, paths):  # pragma: no cover - jitted
 
 
 @numba.njit(cache=True)
-def _ends_bound(poly, planes, x, y, n, nb, lb):  # pragma: no cover - jitted
-    """Lower bounds at the block ends, and an upper bound of the smallest distance.
+def _ends_bound(poly, planes, x, y, n, nb, lb, res):  # pragma: no cover - jitted
+    """Lower bounds at the block ends, and the distance of the end with the smallest.
 
     Fills ``lb[j]`` (:func:`_lower`) for the ends ``j = min(b * _STRIDE, n - 1)``,
-    ``b = 0 .. nb``, of the points ``(x, y)``; returns the exact signed
-    distance to `poly` of the end with the smallest bound, plus `_SLACK`.
+    ``b = 0 .. nb``, of the points ``(x, y)``; writes the exact ``(d, bx,
+    by)`` of the end with the smallest bound into `res` (its ``d`` bounds
+    the smallest distance from above) and returns that end.
     """
     top = 0
     for b in range(nb + 1):
@@ -450,7 +446,8 @@ def _ends_bound(poly, planes, x, y, n, nb, lb):  # pragma: no cover - jitted
         lb[j] = _lower(planes, x[j], y[j])
         if lb[j] < lb[top]:
             top = j
-    return _distance(poly, _orientation(poly), x[top], y[top])[0] + _SLACK
+    res[0], res[1], res[2] = _distance(poly, _orientation(poly), x[top], y[top])
+    return top
 
 
 @numba.njit(cache=True)
@@ -470,14 +467,18 @@ def _first_min(poly, planes, x, y, paths, res, lb):  # pragma: no cover - jitted
     if nb == 0:
         for j in range(n):
             lb[j] = _lower(planes, x[j], y[j])
-        return _pick(poly, x, y, lb, n, res)
-    bound = _ends_bound(poly, planes, x, y, n, nb, lb)
+        res[0], res[1], res[2] = _distance(poly, _orientation(poly), x[0], y[0])
+        return _pick(poly, x, y, lb, n, 0, res)
+    top = _ends_bound(poly, planes, x, y, n, nb, lb, res)
+    bound = res[0] + _SLACK
     for b in range(nb):
         p0, p1 = b * _STRIDE, min((b + 1) * _STRIDE, n - 1)
-        skip = 0.5 * (lb[p0] + lb[p1] - paths[b]) > bound
+        if 0.5 * (lb[p0] + lb[p1] - paths[b]) > bound:
+            lb[p0 + 1:p1] = np.inf
+            continue
         for j in range(p0 + 1, p1):
-            lb[j] = np.inf if skip else _lower(planes, x[j], y[j])
-    return _pick(poly, x, y, lb, n, res)
+            lb[j] = _lower(planes, x[j], y[j])
+    return _pick(poly, x, y, lb, n, top, res)
 
 
 @numba.njit(cache=True)
@@ -521,20 +522,20 @@ def _fine_min(s, cxy, k, poly, planes, res, lb, fx, fy):  # pragma: no cover - j
         u = _grid(start, delta, j)
         i = _piece_from(s, i0, u)
         fx[j], fy[j] = _value(cxy[0], i, u - s[i]), _value(cxy[1], i, u - s[i])
-    bound = _ends_bound(poly, planes, fx, fy, m, nb, lb)
+    top = _ends_bound(poly, planes, fx, fy, m, nb, lb, res)
+    bound = res[0] + _SLACK
     for blk in range(nb):
         p0, p1 = blk * _STRIDE, min((blk + 1) * _STRIDE, m - 1)
         span = speed * (_grid(start, delta, p1) - _grid(start, delta, p0))
-        skip = 0.5 * (lb[p0] + lb[p1] - span) > bound
+        if 0.5 * (lb[p0] + lb[p1] - span) > bound:
+            lb[p0 + 1:p1] = np.inf
+            continue
         for j in range(p0 + 1, p1):
-            if skip:
-                lb[j] = np.inf
-                continue
             u = _grid(start, delta, j)
             i = _piece_from(s, i0, u)
             fx[j], fy[j] = _value(cxy[0], i, u - s[i]), _value(cxy[1], i, u - s[i])
             lb[j] = _lower(planes, fx[j], fy[j])
-    _pick(poly, fx, fy, lb, m, res)
+    _pick(poly, fx, fy, lb, m, top, res)
 
 
 @numba.njit(cache=True)

@@ -76,15 +76,17 @@ def test_gap_kernel_leaves_unsorted_stations_to_numpy():
 
 
 def test_nearest_point_of_the_bounds_is_the_argmin_of_all_distances():
-    """`_distance` is the batch kernel's distance point by point, bit for bit, and `_pick`
-    (distances only where the bound allows) gives ``numpy.argmin`` over all the points'
-    distances: the first of equal ones, with the kernel's bounds or looser ones.
+    """`_distance` is the batch kernel's distance point by point, bit for bit; `_pick`
+    (distances only where the bound allows) and `_first_min` (bounds only where the blocks
+    allow) give ``numpy.argmin`` over all the points' distances: the first of equal ones,
+    with the kernel's bounds or looser ones.
 
     Points scattered about a corner (inside, outside, on the outline and its
     corners, repeated) or along an edge at a nearly constant gap (many
     distances within the bounds' slack of each other); one point.
     """
-    from tracking._gap_kernels import _distance, _lower, _orientation, _pick, _planes
+    from tracking._gap_kernels import (_distance, _first_min, _lower, _orientation, _paths,
+                                       _pick, _planes)
     from tracking._kernels import _polygon_signed_distance
 
     rng = np.random.default_rng(71)
@@ -93,10 +95,10 @@ def test_nearest_point_of_the_bounds_is_the_argmin_of_all_distances():
         poly = np.ascontiguousarray(blade.corners(rng.uniform(-math.pi, math.pi)))
         n = int(rng.integers(1, 60))
         a = int(rng.integers(0, 4))
-        if trial % 2:  # along the edge from corner a, ~2 px outside it
+        if trial % 2:  # a line along the edge from corner a, ~2 px off it
             edge = poly[(a + 1) % 4] - poly[a]
             out = np.array([edge[1], -edge[0]]) / np.hypot(*edge) * rng.choice([-1.0, 1.0])
-            u, gap = rng.uniform(-0.2, 1.2, n), 2.0 + rng.normal(0, 0.02, n)
+            u, gap = np.sort(rng.uniform(-0.2, 1.2, n)), 2.0 + rng.normal(0, 0.02, n)
             x, y = (poly[a, c] + u * edge[c] + gap * out[c] for c in (0, 1))
         else:
             centre = poly[a] + rng.normal(0, 5, 2)
@@ -116,10 +118,16 @@ def test_nearest_point_of_the_bounds_is_the_argmin_of_all_distances():
         _planes(poly, planes)
         lb = np.array([_lower(planes, xi, yi) for xi, yi in zip(x, y)])
         lb -= rng.uniform(0, (0.0, 0.05, 3.0)[trial % 3], n)  # looser bounds: more candidates
-        res = np.empty(3)
         j = int(np.argmin(d))
-        assert _pick(poly, x, y, lb, n, res) == j
-        assert tuple(res) == (d[j], bx[j], by[j])
+        for start in (int(np.argmin(lb)), int(rng.integers(0, n))):  # any start: the same
+            res = np.array([d[start], bx[start], by[start]])
+            assert _pick(poly, x, y, lb, n, start, res) == j
+            assert tuple(res) == (d[j], bx[j], by[j])
+        paths = np.empty(n)
+        for blocks in (paths[:_paths(x, y, paths)], paths[:0]):
+            res[:] = np.nan
+            assert _first_min(poly, planes, x, y, blocks, res, np.empty(n)) == j
+            assert tuple(res) == (d[j], bx[j], by[j])
 
 
 def test_piece_walked_up_is_the_searched_piece():
