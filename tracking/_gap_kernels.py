@@ -564,29 +564,81 @@ def _rail_points(s, x, y, cxy, rail, extend, fx, fy):  # pragma: no cover - jitt
     return m
 
 
-@numba.njit(cache=True)
-def _frame_splines(s, x, y, rail):  # pragma: no cover - jitted
-    """The splines of one frame's stations: ``(ok, c (3, 4, n-1))``.
+#: frames fitted in one call of :func:`_frame_splines`, at most
+_GROUP = 8
 
-    ``c[0], c[1]`` are ``x(s), y(s)``, ``c[2]`` is ``y(s) - rail`` (with a
-    rail; its own spline, as :func:`tracking._vanes._gap_splines` fits it).
-    ``ok`` is False when the stations are not finite and strictly
+
+@numba.njit(cache=True)
+def _next_frames(s, x, y, lo, hi, r, first):  # pragma: no cover - jitted
+    """The frames of the requests from `r` on whose splines one call can fit: their count.
+
+    Request `r`'s frame and, if its positions are finite, the frames after it
+    (up to ``first.size``) with the same arc lengths ``s`` and finite
+    positions (a frame that fails :func:`_frame_splines`' tests fails
+    alone); their first stations into `first`. Requests ``lo, hi`` as in
+    :func:`_gaps`.
+    """
+    a, n = lo[r], hi[r] - lo[r]
+    first[0] = a
+    g = 1
+    if not _finite(x, y, a, n):
+        return g
+    for r2 in range(r + 1, lo.shape[0]):
+        a2 = lo[r2]
+        if a2 == first[g - 1]:
+            continue  # another request of the same frame
+        if g == first.shape[0] or hi[r2] - a2 != n:
+            break
+        for j in range(n):
+            if s[a2 + j] != s[a + j]:
+                return g
+        if not _finite(x, y, a2, n):
+            break
+        first[g] = a2
+        g += 1
+    return g
+
+
+@numba.njit(cache=True)
+def _finite(x, y, a, n):  # pragma: no cover - jitted
+    """Whether the positions ``x, y`` of stations ``a:a + n`` are all finite."""
+    for j in range(a, a + n):
+        if not (math.isfinite(x[j]) and math.isfinite(y[j])):
+            return False
+    return True
+
+
+@numba.njit(cache=True)
+def _frame_splines(s, x, y, first, n, rail):  # pragma: no cover - jitted
+    """The splines of the frames with stations ``first[q]:first[q] + n``: ``(ok, c (k g, 4, n-1))``.
+
+    The frames share the arc lengths ``s`` (:func:`_next_frames`), so one
+    elimination of the spline system serves them all and their columns'
+    substitutions interleave (20,000 frames of ~127 stations: 67 -> 34 ms
+    in groups of eight against one frame a call; each column's arithmetic
+    is its own: the same values). Frame `q`'s ``x(s), y(s)`` are ``c[k q],
+    c[k q + 1]``, with a rail ``c[k q + 2]`` is ``y(s) - rail`` (its own
+    spline, as :func:`tracking._vanes._gap_splines` fits it; ``k = 3``,
+    else 2). ``ok`` is False when the stations are not finite and strictly
     increasing in `s` or the spline system is singular (SciPy's own code
     then decides).
     """
-    n = s.shape[0]
     k = 3 if rail == rail else 2
-    v = np.empty((n, k))
-    c = np.empty((k, 4, n - 1))
+    g = first.shape[0]
+    v = np.empty((n, k * g))
+    c = np.empty((k * g, 4, n - 1))
+    a = first[0]
     for j in range(n):
-        if not (math.isfinite(s[j]) and math.isfinite(x[j]) and math.isfinite(y[j])):
+        if not math.isfinite(s[a + j]) or (j and not s[a + j] > s[a + j - 1]):
             return False, c
-        if j and not s[j] > s[j - 1]:
-            return False, c
-        v[j, 0], v[j, 1] = x[j], y[j]
-        if k == 3:
-            v[j, 2] = y[j] - rail
-    return _spline(s, v, c), c
+        for q in range(g):
+            xq, yq = x[first[q] + j], y[first[q] + j]
+            if not (math.isfinite(xq) and math.isfinite(yq)):
+                return False, c
+            v[j, k * q], v[j, k * q + 1] = xq, yq
+            if k == 3:
+                v[j, k * q + 2] = yq - rail
+    return _spline(s[a:a + n], v, c), c
 
 
 @numba.njit(cache=True, nogil=True)  # run on parts of the requests in threads
@@ -601,7 +653,8 @@ def _gaps(s, x, y, lo, hi, blade, theta, outlines, pivots, radius, rail, extend,
         position, px.
     lo, hi : int64 arrays of shape (r,)
         Stations ``lo:hi`` of each request's frame; requests of one frame are
-        consecutive (the frame's splines are computed once).
+        consecutive (the frame's splines are computed once, with those of
+        the next frames on the same arc lengths: :func:`_next_frames`).
     blade : int64 array of shape (r,)
         Row of `outlines` / `pivots` of each request.
     theta : float64 array of shape (r,)
@@ -627,7 +680,9 @@ def _gaps(s, x, y, lo, hi, blade, theta, outlines, pivots, radius, rail, extend,
     poly = np.empty((4, 2))
     res = np.empty(3)
     frame_lo, frame_hi, ok, m_rail = -1, -1, False, 0
-    cxy = np.empty((3, 4, 1))
+    kc = 3 if rail == rail else 2  # spline columns per frame
+    first, g, q = np.empty(_GROUP, np.int64), 0, 0  # the frames of the splines `c`
+    c = np.empty((3, 4, 1))
     fx, fy = np.empty(16), np.empty(16)
     lb = np.empty(16)
     planes = np.empty((4, 3))
@@ -642,7 +697,12 @@ def _gaps(s, x, y, lo, hi, blade, theta, outlines, pivots, radius, rail, extend,
         ss, xs, ys = s[a:b], x[a:b], y[a:b]
         if a != frame_lo or b != frame_hi:  # a new frame: its splines and rail points
             frame_lo, frame_hi = a, b
-            ok, cxy = _frame_splines(ss, xs, ys, rail)
+            while q < g and first[q] != a:
+                q += 1
+            if q == g:  # fitted with the next frames of the same arc lengths
+                g, q = _next_frames(s, x, y, lo, hi, r, first), 0
+                ok, c = _frame_splines(s, x, y, first[:g], b - a, rail)
+            cxy = c[kc * q:kc * q + kc]
             # the refinement grid spans two station intervals
             need = max(4 * (b - a) + 2, int((ss[-1] - ss[0]) / FINE_PX) + 4)
             if fx.shape[0] < need:

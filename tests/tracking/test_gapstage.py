@@ -65,6 +65,44 @@ def test_gap_kernel_matches_blade_gap(rail):
     assert (status == GAP_OK).sum() > 0.2 * f.size  # enough compared cases
 
 
+@pytest.mark.parametrize("rail", [None, 160.0])
+def test_frames_of_one_arc_length_grid_fitted_together_give_one_frames_values(rail):
+    """Frames with the same arc lengths share one spline call (up to `_GROUP` of them): the
+    same gaps, blade points and statuses, bit for bit, as one call per frame.
+
+    Runs of frames on one grid longer than a group, other station counts and
+    grids between them, a frame with a non-finite position (left to NumPy),
+    frames whose requests have no angle, frames with one or two requests.
+    """
+    from tracking._gap_kernels import _GROUP
+
+    rng = np.random.default_rng(64)
+    frames, s, x, y = [], [], [], []
+    n_frames = 5 * _GROUP
+    for f in range(n_frames):
+        m = 120 if f % 11 else 97  # every 11th frame another station count
+        ss = 4.0 * np.arange(m) + (0.5 if f % 13 == 5 else 0.0)  # and another grid
+        amp, ph = rng.uniform(0, 60), rng.uniform(0, 2 * math.pi)
+        frames.append(np.full(m, f))
+        s.append(ss)
+        x.append(150 + rng.uniform(-40, 40) + amp * np.sin(ss / 90 + ph))
+        y.append(ss * rng.uniform(0.6, 1.0) + rng.normal(0, 0.3, m))
+    x[9][40] = np.nan
+    stations = tuple(np.concatenate(v) for v in (frames, s, x, y))
+    f = np.sort(np.concatenate([np.arange(n_frames), rng.choice(n_frames, n_frames // 2)]))
+    k = rng.integers(0, 2, f.size)
+    theta = -math.pi / 2 + rng.uniform(-0.8, 0.8, f.size)
+    theta[np.isin(f, [3, 4, 17])] = np.nan
+    out, status, _ = _kernel(stations, (f, k, theta), rail)
+    assert (status == GAP_FALLBACK).sum() == (f == 9).sum() > 0
+    assert (status == GAP_OK).sum() > 0.8 * f.size
+    for frame in range(n_frames):
+        mine = f == frame
+        one, one_status, _ = _kernel(stations, (f[mine], k[mine], theta[mine]), rail)
+        np.testing.assert_array_equal(status[mine], one_status)
+        np.testing.assert_array_equal(out[mine], one)
+
+
 def test_gap_kernel_leaves_unsorted_stations_to_numpy():
     rng = np.random.default_rng(62)
     frame, s, x, y = _curves(rng, 3)
