@@ -96,14 +96,16 @@ def _fitted(fit: AngleFit, t: np.ndarray) -> np.ndarray:
         return out
     col = np.arange(width)
     idx = np.minimum(lo[:, None] + col, ts.size - 1)
-    tau = (ts[idx] - t[live, None]) / w
-    sel = (col < (hi - lo)[:, None]) & (np.abs(ts[idx] - t[live, None]) <= w)
+    diff = ts[idx] - t[live, None]
+    tau = diff / w
+    sel = (col < (hi - lo)[:, None]) & (np.abs(diff) <= w)
     n = sel.sum(axis=1)
     rows = np.flatnonzero(live)
     for deg in (0, 1, 2):
         g = np.flatnonzero((np.minimum(n - 1, 2) == deg) & (n > 0))
         if g.size:
-            out[rows[g]] = _local_fit(tau[g], th[idx[g]], er[idx[g]], sel[g], deg, w)
+            part = slice(None) if g.size == n.size else g  # usually all rows: no copies
+            out[rows[g]] = _local_fit(tau[part], th[idx[part]], er[idx[part]], sel[part], deg, w)
     return out
 
 
@@ -116,14 +118,19 @@ def _local_fit(tau: np.ndarray, th: np.ndarray, er: np.ndarray, sel: np.ndarray,
     the stated errors, as :meth:`tracking._vanes.AngleFit.__call__`). The
     normal equations are built from the weighted moments of `tau` and the
     angles centred on each row's first one (no digits lost to a large
-    angle); their inverse is the covariance.
+    angle); their inverse is the covariance. (The (k, width) arrays are
+    updated in place where they can be: fewer of them to allocate and fill.)
     """
-    w2 = np.where(sel, 1.0 / np.maximum(er, 1e-9), 0.0) ** 2
+    w2 = np.maximum(er, 1e-9)
+    np.divide(1.0, w2, out=w2)
+    w2 = np.where(sel, w2, 0.0)
+    w2 *= w2
     ref = th[:, :1]
     b = th - ref
-    powers = np.ones(tau.shape + (2 * deg + 1,))
+    powers = np.empty(tau.shape + (2 * deg + 1,))
+    powers[:, :, 0] = 1.0
     for p in range(1, 2 * deg + 1):
-        powers[:, :, p] = powers[:, :, p - 1] * tau
+        np.multiply(powers[:, :, p - 1], tau, out=powers[:, :, p])
     moments = np.einsum("kn,knp->kp", w2, powers)
     rhs = np.einsum("kn,knp->kp", w2 * b, powers[:, :, :deg + 1])
     normal = moments[:, np.add.outer(np.arange(deg + 1), np.arange(deg + 1))]
@@ -133,8 +140,11 @@ def _local_fit(tau: np.ndarray, th: np.ndarray, er: np.ndarray, sel: np.ndarray,
         cov = np.linalg.pinv(normal)
     coef = np.einsum("kij,kj->ki", cov, rhs)
     dof = sel.sum(axis=1) - deg - 1
-    resid = np.einsum("knp,kp->kn", powers[:, :, :deg + 1], coef) - b
-    chi2 = np.sum(w2 * resid ** 2, axis=1) / np.maximum(dof, 1)
+    resid = np.einsum("knp,kp->kn", powers[:, :, :deg + 1], coef)
+    resid -= b
+    resid *= resid
+    resid *= w2
+    chi2 = np.sum(resid, axis=1) / np.maximum(dof, 1)
     scale = np.where(dof > 0, np.maximum(chi2, 1.0), 1.0)
     out = np.empty((tau.shape[0], 3))
     out[:, 0] = coef[:, 0] + ref[:, 0]
