@@ -612,6 +612,8 @@ class _Gather:
         self._tables: dict[str, list[pa.Table]] = {"frames": [], "poses": []}
         self._columns = np.empty((3, 0))  # s_px, x_px, y_px of the stations gathered so far
         self._n_stations = 0
+        self._frames_taken = 0  # frames of the chunks gathered so far
+        self._n_frames = sum(s.stop - s.start for s in specs)
         self._writer: pq.ParquetWriter | None = None
 
     def advance(self, finished: int | None = None) -> None:
@@ -635,8 +637,12 @@ class _Gather:
             self._tables[k].append(feather.read_table(files[k], memory_map=True))
         cl = feather.read_table(files["centreline"], memory_map=True)
         end = self._n_stations + cl.num_rows
-        if end > self._columns.shape[1]:  # grown by doubling, while the other chunks run
-            grown = np.empty((3, max(end, 2 * self._columns.shape[1])))
+        self._frames_taken += stats["stop"] - stats["start"]
+        if end > self._columns.shape[1]:  # grown while the other chunks run
+            # to the stations expected for the whole run at this rate (and a tenth more), so
+            # that a run of like frames copies its columns once, not once per doubling
+            expect = math.ceil(1.1 * end * self._n_frames / max(self._frames_taken, 1))
+            grown = np.empty((3, max(end, expect, 2 * self._columns.shape[1])))
             grown[:, :self._n_stations] = self._columns[:, :self._n_stations]
             self._columns = grown
         for i, c in enumerate(("s_px", "x_px", "y_px")):
