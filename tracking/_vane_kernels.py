@@ -96,6 +96,43 @@ def _arc_maps(px, py, theta, rc, rs, w, h, mx, my, rows, box):  # pragma: no cov
     return k
 
 
+@numba.njit(cache=True, fastmath={"contract"})
+def _bilinear(image, x, y):  # pragma: no cover - jitted
+    """Bilinear sample of `image` at ``(x, y)``, float32.
+
+    Compiled twin of :func:`tracking._vanes._bilinear_numpy` (the
+    reference): with ``x0 = floor(x)``, ``fx = x - x0`` (exact) and the
+    four pixels converted to float32, ``v0 = p00 + fx (p01 - p00)``, ``v1 =
+    p10 + fx (p11 - p10)``, ``v0 + fy (v1 - v0)``, each product and sum as
+    one fused multiply-add (``contract``): a rounding fewer than the twin's.
+    That is OpenCV 5's float ``remap`` (unquantised fractions) of the frame
+    converted to float32: on the passes captured from the throughput footage
+    the samples equal its bit for bit.
+
+    Parameters
+    ----------
+    image : 2-D array, shape (h, w)
+        Frame, any real dtype (counts).
+    x, y : float32
+        Position, px, with ``0 <= x <= w - 2`` and ``0 <= y <= h - 2``
+        (not checked: the pixel indices are unsigned, which spares numba's
+        negative-index wraparound on each of the four reads).
+
+    Returns
+    -------
+    float32
+    """
+    x0, y0 = np.floor(x), np.floor(y)
+    fx, fy = x - x0, y - y0
+    ix, iy = np.uint64(x0), np.uint64(y0)
+    one = np.uint64(1)
+    p00, p01 = np.float32(image[iy, ix]), np.float32(image[iy, ix + one])
+    p10, p11 = np.float32(image[iy + one, ix]), np.float32(image[iy + one, ix + one])
+    v0 = p00 + fx * (p01 - p00)
+    v1 = p10 + fx * (p11 - p10)
+    return v0 + fy * (v1 - v0)
+
+
 @numba.njit(cache=True)
 def _avoid_test(r, ar, wr, reach, avoid_px, clean_pos, clean_neg):  # pragma: no cover - jitted
     """Which edge windows (``u > 0``, ``u < 0``) of the arcs of radii `r` pass near a point.

@@ -631,6 +631,25 @@ def _arc_samples_numpy(image: np.ndarray, px: float, py: float, theta: float, ra
     return cv2.remap(img, mx[inside], my[inside], cv2.INTER_LINEAR), radii[inside]
 
 
+def _bilinear_numpy(image: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Bilinear samples (float32, the shape of `x`) of `image` (h, w) at ``(x, y)`` (float32, px).
+
+    NumPy twin of :func:`tracking._vane_kernels._bilinear`, which fuses each
+    product and sum below into one rounding: the pixels converted to
+    float32, ``v0 = p00 + fx (p01 - p00)``, ``v1 = p10 + fx (p11 - p10)``,
+    ``v0 + fy (v1 - v0)`` in float32 with ``fx = x - floor(x)`` (exact).
+    Positions in ``[0, w - 2] x [0, h - 2]``.
+    """
+    x0, y0 = np.floor(x), np.floor(y)
+    fx, fy = x - x0, y - y0
+    ix, iy = x0.astype(np.intp), y0.astype(np.intp)
+    p00, p01 = image[iy, ix].astype(np.float32), image[iy, ix + 1].astype(np.float32)
+    p10, p11 = image[iy + 1, ix].astype(np.float32), image[iy + 1, ix + 1].astype(np.float32)
+    v0 = p00 + fx * (p01 - p00)
+    v1 = p10 + fx * (p11 - p10)
+    return v0 + fy * (v1 - v0)
+
+
 def _arc_maps_numpy(px: float, py: float, theta: float, rc: np.ndarray, rs: np.ndarray, w: int,
                     h: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Sample positions (float32 (n, m), px) of the arcs at `theta` and which arcs lie inside.

@@ -11,14 +11,15 @@ from _track_scenes import render, renderer, straight_line
 from tracking._ridge import _TABLE_D, _TABLE_Q, _edge_bias_table, detect_ridges, sigma_for_width
 from tracking._tracker import _edge_correction_numpy
 from tracking._vane_kernels import (PASS_LOST, PASS_OK, _arc_maps, _avoid_test, _axes_in_view,
-                                    _axis_in_view, _blade_outlines, _edge_centroids_t,
+                                    _axis_in_view, _bilinear, _blade_outlines, _edge_centroids_t,
                                     _edge_correction, _edge_scan, _extremes,
                                     _finite_row_medians, _median, _pairwise_sum, _pool_edges,
                                     _wrapped)
 from tracking._vanes import (_COMPILED, _NUMPY, Blade, _arc_grid, _arc_maps_numpy, _arc_samples,
                              _arc_samples_numpy, _avoid_numpy, _axis_in_view_numpy,
-                             _axis_samples, _edge_centroids_numpy, _edge_scan_numpy,
-                             _measure_blade, _outline_tables, _pool_edges_numpy, measure_blade)
+                             _axis_samples, _bilinear_numpy, _edge_centroids_numpy,
+                             _edge_scan_numpy, _measure_blade, _outline_tables, _pool_edges_numpy,
+                             measure_blade)
 
 BLADE = Blade(vane=1, pivot_x_px=20.0, pivot_y_px=240.0, hub_px=40.0, tip_px=230.0,
               half_width_px=6.0, tip_bevel_px=12.0, omega_rad_s=30.0)
@@ -85,6 +86,43 @@ def test_arc_samples_equal_cv2_remap_of_the_whole_frame(dtype):
         if ref is not None:  # the compiled samples transposed: a row per arc position
             np.testing.assert_array_equal(got[0], ref[0].T)
             np.testing.assert_array_equal(got[1], ref[1])
+
+
+def _ulp(top):
+    """float32 spacing at the largest value `top`: the rounding unit of the bilinear samples.
+
+    Interpolating values in ``[0, top]`` as ``v0 = p00 + fx (p01 - p00)``,
+    ``v1`` alike, ``v0 + fy (v1 - v0)``, each rounding (at most half a unit)
+    adds to what it inherits: at most 4.5 units from the exact interpolation
+    of the float32 pixels with a rounding per product and per sum
+    (:func:`_bilinear_numpy`), 2.5 with one per fused multiply-add
+    (:func:`_bilinear`).
+    """
+    return float(np.spacing(np.float32(top)))
+
+
+@pytest.mark.parametrize("dtype", [np.uint8, np.uint16, np.float32, np.float64])
+def test_bilinear_samples_are_exact_on_a_plane(dtype):
+    """Bilinear interpolation reproduces a plane: both samplers at random positions (and
+    pixels, the domain's corners) to 4.5 float32 units of the largest value (see _ulp)."""
+    rng = np.random.default_rng(74)
+    h, w = 40, 50
+    # coefficients that make every pixel exact in its dtype (integers; dyadic for floats)
+    a, b, c = {np.uint8: (3.0, 2.0, 3.0), np.uint16: (100.0, 37.0, 51.0)}.get(
+        dtype, (1000.25, -3.75, 2.5))
+    yy, xx = np.mgrid[0:h, 0:w]
+    img = (a + b * xx + c * yy).astype(dtype)
+    assert np.array_equal(img, a + b * xx + c * yy)
+    x = np.concatenate([rng.uniform(0, w - 2, 2000), [0, w - 2, 0, w - 2, 7, 12.5]])
+    y = np.concatenate([rng.uniform(0, h - 2, 2000), [0, 0, h - 2, h - 2, 9, 30]])
+    x, y = x.astype(np.float32), y.astype(np.float32)
+    plane = a + b * x.astype(float) + c * y.astype(float)
+    tol = 4.5 * _ulp(img.max())
+    got = np.array([_bilinear(img, xi, yi) for xi, yi in zip(x, y)])  # (float32 values)
+    ref = _bilinear_numpy(img, x, y)
+    assert ref.dtype == np.float32
+    np.testing.assert_allclose(got, plane, rtol=0, atol=tol)
+    np.testing.assert_allclose(ref, plane, rtol=0, atol=tol)
 
 
 def test_edge_scan_and_pooling_match_numpy_twins():
