@@ -22,7 +22,7 @@ PASS_OK, PASS_NOT_VISIBLE, PASS_FLAT, PASS_LOST = 0, 1, 2, 3
 
 
 @numba.njit(cache=True)
-def _arc_maps(px, py, theta, rc, rs, w, h, mx, my, rows, box):  # pragma: no cover - jitted
+def _arc_maps(px, py, theta, rc, rs, w, h, mx, my, rows):  # pragma: no cover - jitted
     """Sample positions of the arcs at angle `theta`, for the arcs wholly inside the frame.
 
     Compiled twin of :func:`tracking._vanes._arc_maps_numpy` (the
@@ -41,13 +41,9 @@ def _arc_maps(px, py, theta, rc, rs, w, h, mx, my, rows, box):  # pragma: no cov
     w, h : int
         Frame width and height, px.
     mx, my : float32 arrays of shape (n, m), output
-        Rows ``0..k-1``: the kept arcs' samples, relative to the corner
-        ``(x0, y0)`` of `box` (integer shifts, exact in float32).
+        Rows ``0..k-1``: the kept arcs' sample positions in the frame, px.
     rows : int64 array of shape (n,), output
         ``rows[:k]``: indices of the kept arcs.
-    box : int64 array of shape (4,), output
-        ``x0, y0, x1, y1``: the frame pixels ``[x0, x1] x [y0, y1]`` hold
-        every sample's 2 x 2 bilinear neighbourhood (written when k > 0).
 
     Returns
     -------
@@ -58,7 +54,6 @@ def _arc_maps(px, py, theta, rc, rs, w, h, mx, my, rows, box):  # pragma: no cov
     n, m = rc.shape
     one, w2, h2 = np.float32(1.0), np.float32(w - 2), np.float32(h - 2)
     k = 0
-    x0, y0, x1, y1 = w, h, 0, 0
     for i in range(n):
         # an end sample outside: not wholly inside, whatever the others (most arcs out of view)
         ok = True
@@ -69,30 +64,16 @@ def _arc_maps(px, py, theta, rc, rs, w, h, mx, my, rows, box):  # pragma: no cov
         if not ok:
             continue
         good = 0  # (counts rather than early exits: the loop vectorises)
-        lx, ly, hx, hy = w, h, 0, 0
         for j in range(m):
             x = np.float32(px + (ct * rc[i, j] - st * rs[i, j]))
             y = np.float32(py + (st * rc[i, j] + ct * rs[i, j]))
             mx[k, j] = x
             my[k, j] = y
             good += (x >= one) & (x <= w2) & (y >= one) & (y <= h2)
-            ix, iy = np.int32(x), np.int32(y)  # the floor where it counts (>= 1)
-            lx, hx = min(lx, ix), max(hx, ix)
-            ly, hy = min(ly, iy), max(hy, iy)
         if good < m:
             continue
         rows[k] = i
-        x0, x1 = min(x0, lx), max(x1, hx)
-        y0, y1 = min(y0, ly), max(y1, hy)
         k += 1
-    if k == 0:
-        return 0
-    box[0], box[1], box[2], box[3] = x0, y0, x1 + 1, y1 + 1
-    fx0, fy0 = np.float32(x0), np.float32(y0)
-    for q in range(k):
-        for j in range(m):
-            mx[q, j] -= fx0
-            my[q, j] -= fy0
     return k
 
 
@@ -131,6 +112,41 @@ def _bilinear(image, x, y):  # pragma: no cover - jitted
     v0 = p00 + fx * (p01 - p00)
     v1 = p10 + fx * (p11 - p10)
     return v0 + fy * (v1 - v0)
+
+
+@numba.njit(cache=True)
+def _arc_samples_t(image, px, py, theta, rc, rs, mx, my, rows):  # pragma: no cover - jitted
+    """Bilinear samples of the arcs wholly inside the frame, a row per arc position.
+
+    Compiled twin of :func:`tracking._vanes._arc_samples_numpy`, transposed:
+    the positions and kept arcs of :func:`_arc_maps`, each sampled by
+    :func:`_bilinear` straight from the frame (no float32 copy of it).
+
+    Parameters
+    ----------
+    image : 2-D array, shape (h, w)
+        Frame, any real dtype (counts).
+    px, py, theta, rc, rs
+        As :func:`_arc_maps`.
+    mx, my : float32 arrays of shape (n, m), output
+        Scratch: :func:`_arc_maps`' positions.
+    rows : int64 array of shape (n,), output
+        ``rows[:k]``: indices of the kept arcs.
+
+    Returns
+    -------
+    prof : float32 array, shape (m, k)
+        ``prof[j, q]``: the sample of kept arc q (arc ``rows[q]``) at its
+        position j, counts (what :func:`_scan_pool` reads a row at a time).
+    """
+    h, w = image.shape
+    k = _arc_maps(px, py, theta, rc, rs, w, h, mx, my, rows)
+    m = rc.shape[1]
+    prof = np.empty((m, k), np.float32)
+    for j in range(m):  # row by row: the output written in order
+        for q in range(k):
+            prof[j, q] = _bilinear(image, mx[q, j], my[q, j])
+    return prof
 
 
 @numba.njit(cache=True)

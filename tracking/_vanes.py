@@ -51,7 +51,7 @@ from scipy.linalg.lapack import dgtsv
 from filwind import UserError
 
 from ._kernels import _polygon_signed_distance
-from ._vane_kernels import (PASS_FLAT, PASS_LOST, PASS_NOT_VISIBLE, PASS_OK, _arc_maps,
+from ._vane_kernels import (PASS_FLAT, PASS_LOST, PASS_NOT_VISIBLE, PASS_OK, _arc_samples_t,
                             _axis_in_view, _scan_pool)
 
 __all__ = ["Blade", "BladePose", "measure_blade", "fit_angle", "AngleFit", "blade_gap",
@@ -592,43 +592,40 @@ def _arc_samples(image: np.ndarray, px: float, py: float, theta: float, radii: n
                  rc: np.ndarray, rs: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     """Compiled ``samples`` step: twin of :func:`_arc_samples_numpy`, transposed.
 
-    The positions from :func:`tracking._vane_kernels._arc_maps`; the same
-    ``cv2.remap`` samples, read from the pixels the arcs cover only
-    (converted to float32; the integer shift of the positions is exact),
-    transposed to (m, k) by ``cv2.transpose``: row j the samples of every
-    arc at arc position j (what the compiled pass reads a row at a time).
+    One call of :func:`tracking._vane_kernels._arc_samples_t`: the positions,
+    the arcs wholly inside and their bilinear samples read from the frame
+    as it is, a row per arc position (m, k): row j the samples of every arc
+    at arc position j (what the compiled pass reads a row at a time).
     """
-    mx, my, rows, box = _map_buffers(*rc.shape, threading.get_ident())
-    k = _arc_maps(px, py, theta, rc, rs, image.shape[1], image.shape[0], mx, my, rows, box)
+    mx, my, rows = _map_buffers(*rc.shape, threading.get_ident())
+    prof = _arc_samples_t(image, px, py, theta, rc, rs, mx, my, rows)
+    k = prof.shape[1]
     if k < 8:
         return None
-    x0, y0, x1, y1 = box.tolist()
-    sub = np.ascontiguousarray(image[y0:y1 + 1, x0:x1 + 1], dtype=np.float32)
-    return cv2.transpose(cv2.remap(sub, mx[:k], my[:k], cv2.INTER_LINEAR)), radii[rows[:k]]
+    return prof, radii[rows[:k]]
 
 
 @lru_cache(maxsize=16)
 def _map_buffers(n: int, m: int, thread: int) -> tuple[np.ndarray, ...]:
     """Scratch space of :func:`_arc_samples` for n arcs of m samples, reused by every pass.
 
-    The positions (float32 (n, m) each), kept rows (int64 (n,)) and box
-    (int64 (4,)) that :func:`tracking._vane_kernels._arc_maps` writes; what
-    a pass returns is computed from them (new arrays), never a view. One set
-    per `thread` (``threading.get_ident()``), so that threads measuring
-    blades at once do not share it.
+    The positions (float32 (n, m) each) and kept rows (int64 (n,)) that
+    :func:`tracking._vane_kernels._arc_samples_t` writes; what a pass
+    returns is computed from them (new arrays), never a view. One set per
+    `thread` (``threading.get_ident()``), so that threads measuring blades
+    at once do not share it.
     """
     return (np.empty((n, m), dtype=np.float32), np.empty((n, m), dtype=np.float32),
-            np.empty(n, dtype=np.int64), np.empty(4, dtype=np.int64))
+            np.empty(n, dtype=np.int64))
 
 
 def _arc_samples_numpy(image: np.ndarray, px: float, py: float, theta: float, radii: np.ndarray,
                        rc: np.ndarray, rs: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
-    """NumPy ``samples`` step (see :class:`_PassSteps`): ``cv2.remap`` of the float32 frame."""
-    img = np.ascontiguousarray(image, dtype=np.float32)
-    mx, my, inside = _arc_maps_numpy(px, py, theta, rc, rs, img.shape[1], img.shape[0])
+    """NumPy ``samples`` step (see :class:`_PassSteps`): :func:`_bilinear_numpy` of the arcs."""
+    mx, my, inside = _arc_maps_numpy(px, py, theta, rc, rs, image.shape[1], image.shape[0])
     if inside.sum() < 8:
         return None
-    return cv2.remap(img, mx[inside], my[inside], cv2.INTER_LINEAR), radii[inside]
+    return _bilinear_numpy(image, mx[inside], my[inside]), radii[inside]
 
 
 def _bilinear_numpy(image: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:

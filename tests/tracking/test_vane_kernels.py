@@ -10,9 +10,9 @@ import pytest
 from _track_scenes import render, renderer, straight_line
 from tracking._ridge import _TABLE_D, _TABLE_Q, _edge_bias_table, detect_ridges, sigma_for_width
 from tracking._tracker import _edge_correction_numpy
-from tracking._vane_kernels import (PASS_LOST, PASS_OK, _arc_maps, _avoid_test, _axes_in_view,
-                                    _axis_in_view, _bilinear, _blade_outlines, _edge_centroids_t,
-                                    _edge_correction, _edge_scan, _extremes,
+from tracking._vane_kernels import (PASS_LOST, PASS_OK, _arc_maps, _arc_samples_t, _avoid_test,
+                                    _axes_in_view, _axis_in_view, _bilinear, _blade_outlines,
+                                    _edge_centroids_t, _edge_correction, _edge_scan, _extremes,
                                     _finite_row_medians, _median, _pairwise_sum, _pool_edges,
                                     _wrapped)
 from tracking._vanes import (_COMPILED, _NUMPY, Blade, _arc_grid, _arc_maps_numpy, _arc_samples,
@@ -57,35 +57,21 @@ def test_arc_maps_match_numpy_twin():
         mx0, my0, inside = _arc_maps_numpy(BLADE.pivot_x_px, BLADE.pivot_y_px, theta, rc, rs,
                                            256, 256)
         mx, my = np.empty((n, m), np.float32), np.empty((n, m), np.float32)
-        rows, box = np.empty(n, np.int64), np.empty(4, np.int64)
-        k = _arc_maps(BLADE.pivot_x_px, BLADE.pivot_y_px, theta, rc, rs, 256, 256, mx, my, rows,
-                      box)
+        rows = np.empty(n, np.int64)
+        k = _arc_maps(BLADE.pivot_x_px, BLADE.pivot_y_px, theta, rc, rs, 256, 256, mx, my, rows)
         assert k == inside.sum()
         np.testing.assert_array_equal(rows[:k], np.flatnonzero(inside))
-        if not k:
-            continue
-        x0, y0, x1, y1 = box
-        # positions relative to the box corner, exactly (integer shifts in float32)
-        np.testing.assert_array_equal(mx[:k] + np.float32(x0), mx0[inside])
-        np.testing.assert_array_equal(my[:k] + np.float32(y0), my0[inside])
-        # the box is the bilinear neighbourhood of the samples, inside the frame
-        assert x0 == int(mx0[inside].min()) and x1 == int(mx0[inside].max()) + 1 <= 255
-        assert y0 == int(my0[inside].min()) and y1 == int(my0[inside].max()) + 1 <= 255
-
-
-@pytest.mark.parametrize("dtype", [np.uint8, np.uint16, np.float32, np.float64])
-def test_arc_samples_equal_cv2_remap_of_the_whole_frame(dtype):
-    rng = np.random.default_rng(62)
-    radii, u, rc, rs = _grid()
-    top = 255 if dtype == np.uint8 else 4095
-    img = rng.integers(0, top + 1, (256, 256)).astype(dtype)
-    for theta in rng.uniform(-1.6, 0.2, 6):
-        got = _arc_samples(img, BLADE.pivot_x_px, BLADE.pivot_y_px, theta, radii, rc, rs)
-        ref = _arc_samples_numpy(img, BLADE.pivot_x_px, BLADE.pivot_y_px, theta, radii, rc, rs)
-        assert (got is None) == (ref is None)
-        if ref is not None:  # the compiled samples transposed: a row per arc position
-            np.testing.assert_array_equal(got[0], ref[0].T)
-            np.testing.assert_array_equal(got[1], ref[1])
+        np.testing.assert_array_equal(mx[:k], mx0[inside])
+        np.testing.assert_array_equal(my[:k], my0[inside])
+        # the sampling kernel's positions are these, bit for bit (fused multiply-adds in its
+        # sampler only)
+        mx[:], my[:], rows[:] = 0, 0, -1
+        prof = _arc_samples_t(np.zeros((256, 256), np.uint8), BLADE.pivot_x_px, BLADE.pivot_y_px,
+                              theta, rc, rs, mx, my, rows)
+        assert prof.shape == (m, k)
+        np.testing.assert_array_equal(rows[:k], np.flatnonzero(inside))
+        np.testing.assert_array_equal(mx[:k], mx0[inside])
+        np.testing.assert_array_equal(my[:k], my0[inside])
 
 
 def _ulp(top):
@@ -99,6 +85,25 @@ def _ulp(top):
     (:func:`_bilinear`).
     """
     return float(np.spacing(np.float32(top)))
+
+
+@pytest.mark.parametrize("dtype", [np.uint8, np.uint16, np.float32, np.float64])
+def test_arc_samples_match_numpy_twin(dtype):
+    """The compiled samples, transposed, are the twin's to 7 float32 units of the largest count
+    (4.5 + 2.5, see _ulp: the kernel rounds a product and its sum once); the same arcs."""
+    rng = np.random.default_rng(62)
+    radii, u, rc, rs = _grid()
+    top = 255 if dtype == np.uint8 else 4095
+    img = rng.integers(0, top + 1, (256, 256)).astype(dtype)
+    for theta in np.concatenate([rng.uniform(-1.6, 0.2, 6), [-3.0]]):  # -3: too few inside
+        got = _arc_samples(img, BLADE.pivot_x_px, BLADE.pivot_y_px, theta, radii, rc, rs)
+        ref = _arc_samples_numpy(img, BLADE.pivot_x_px, BLADE.pivot_y_px, theta, radii, rc, rs)
+        assert (got is None) == (ref is None)
+        if ref is not None:  # the compiled samples transposed: a row per arc position
+            assert got[0].dtype == ref[0].dtype == np.float32
+            np.testing.assert_allclose(got[0], ref[0].T, rtol=0, atol=7 * _ulp(top))
+            np.testing.assert_array_equal(got[1], ref[1])
+    assert ref is None
 
 
 @pytest.mark.parametrize("dtype", [np.uint8, np.uint16, np.float32, np.float64])
@@ -242,7 +247,8 @@ def test_measure_blade_matches_the_numpy_passes(refine):
 
 
 def test_measure_blade_from_threads_equals_one_thread():
-    """Threads measuring at once (cv2.remap runs without the GIL) keep their own scratch maps."""
+    """Threads measuring at once keep their own scratch maps (another thread's pass may run
+    between a pass's compiled sampling and its read of the kept rows)."""
     rng = np.random.default_rng(73)
     jobs = []
     for _ in range(6):
