@@ -70,10 +70,17 @@ def _band_spans(vx, vy, step, radius, grow, h, w):  # pragma: no cover - jitted
     lo = np.full((nb, h), w, dtype=np.int64)
     hi = np.full((nb, h), -1, dtype=np.int64)
     big = w + 1  # unclamped band-0 columns, "empty" sentinels beyond any growth
-    lo0 = np.full(h, big + w, dtype=np.int64)
-    hi0 = np.full(h, -big, dtype=np.int64)
-    r2 = radius * radius
+    # the rows the discs can reach; their chords in floats there (min and max vectorise;
+    # ceil and floor, monotone, once a row)
     m = vx.shape[0]
+    y_lo, y_hi = h, -1
+    for k in range(m):
+        y_lo = min(y_lo, max(int(math.ceil(vy[k] - radius)), 0))
+        y_hi = max(y_hi, min(int(math.floor(vy[k] + radius)), h - 1))
+    n_rows = max(y_hi - y_lo + 1, 0)
+    lof = np.full(n_rows, np.inf)
+    hif = np.full(n_rows, -np.inf)
+    r2 = radius * radius
     for k in range(m):
         parts = 1
         if k + 1 < m:
@@ -82,19 +89,30 @@ def _band_spans(vx, vy, step, radius, grow, h, w):  # pragma: no cover - jitted
             f = p / parts
             cx = vx[k] + f * (vx[k + 1] - vx[k]) if p else vx[k]
             cy = vy[k] + f * (vy[k + 1] - vy[k]) if p else vy[k]
-            for y in range(max(int(math.ceil(cy - radius)), 0),
-                           min(int(math.floor(cy + radius)), h - 1) + 1):
-                half = math.sqrt(max(r2 - (y - cy) * (y - cy), 0.0))
-                lo0[y] = min(lo0[y], int(math.ceil(cx - half)))
-                hi0[y] = max(hi0[y], int(math.floor(cx + half)))
+            top = max(int(math.ceil(cy - radius)), 0)
+            bottom = min(int(math.floor(cy + radius)), h - 1)
+            lo_s, hi_s = lof[top - y_lo:bottom - y_lo + 1], hif[top - y_lo:bottom - y_lo + 1]
+            for j in range(bottom - top + 1):
+                d = top + j - cy
+                half = math.sqrt(max(r2 - d * d, 0.0))
+                lo_s[j] = min(lo_s[j], cx - half)
+                hi_s[j] = max(hi_s[j], cx + half)
+    lo0 = np.full(n_rows, big + w, dtype=np.int64)
+    hi0 = np.full(n_rows, -big, dtype=np.int64)
     ya, yb = h, -1  # the rows band 0 reaches: the growth works on those alone
-    for y in range(h):
-        if lo0[y] <= hi0[y]:
-            lo[0, y], hi[0, y] = max(lo0[y], 0), min(hi0[y], w - 1)
+    for j in range(n_rows):
+        if lof[j] < big + w:
+            lo0[j] = int(math.ceil(lof[j]))
+        if hif[j] > -big:
+            hi0[j] = int(math.floor(hif[j]))
+        if lo0[j] <= hi0[j]:
+            y = y_lo + j
+            lo[0, y], hi[0, y] = max(lo0[j], 0), min(hi0[j], w - 1)
             ya, yb = min(ya, y), y
     for q in range(1, nb):
         g = grow[q - 1]
-        wlo, whi = _window_extremes(lo0[ya:yb + 1], hi0[ya:yb + 1], g, big + w, -big)
+        wlo, whi = _window_extremes(lo0[ya - y_lo:yb - y_lo + 1], hi0[ya - y_lo:yb - y_lo + 1], g,
+                                    big + w, -big)
         for y in range(ya - g, yb + g + 1):  # grown row y from band-0 rows y-g..y+g
             a, b = wlo[y - ya + g], whi[y - ya + g]
             if a > b:
@@ -520,11 +538,17 @@ def _masked_within(mask, flip, mx0, my0, lo, hi):  # pragma: no cover - jitted
     """Whether `mask` (image axes, origin ``(mx0, my0)``) rejects a pixel of band ``lo[0], hi[0]``.
 
     The band's rows and columns are those of the transposed image with `flip`.
+    Each band row is clipped to the mask first, so the scan has no test per pixel
+    but the mask's.
     """
-    for i in range(lo.shape[1]):
-        for x in range(lo[0, i], hi[0, i] + 1):
-            my, mx = (x - my0, i - mx0) if flip else (i - my0, x - mx0)
-            if 0 <= my < mask.shape[0] and 0 <= mx < mask.shape[1] and mask[my, mx]:
+    mh, mw = mask.shape
+    # band row i is mask row i - my0 (flip: mask column i - mx0); its columns x, mask
+    # columns x - mx0 (flip: mask rows x - my0)
+    r0, n_r, c0, n_c = (mx0, mw, my0, mh) if flip else (my0, mh, mx0, mw)
+    for i in range(max(r0, 0), min(r0 + n_r, lo.shape[1])):
+        a, b = max(lo[0, i], c0), min(hi[0, i], c0 + n_c - 1)
+        for x in range(a, b + 1):
+            if mask[x - my0, i - mx0] if flip else mask[i - my0, x - mx0]:
                 return True
     return False
 

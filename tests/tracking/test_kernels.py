@@ -290,3 +290,84 @@ def test_stable_argsort_equals_numpys_on_near_ordered_reversed_and_tied_keys():
               rng.integers(0, 5, 500).astype(float), np.array([2.0, np.nan, 1.0, 1.0]),
               np.empty(0), np.array([3.0])):
         np.testing.assert_array_equal(_stable_argsort(v), np.argsort(v, kind="stable"))
+
+
+def _band_spans_reference(vx, vy, step, radius, grow, h, w):
+    """Pixel sets of `tracking._band_kernels._band_spans`' docstring, built pixel by pixel.
+
+    Band 0: the pixels within `radius` of the vertices and of the points
+    dividing each segment into parts of at most `step`, on image rows,
+    filled from each row's first to its last column (unclamped; a row's
+    chord may hold no pixel); band q: per row, the extreme columns of the
+    chords of band 0's rows within ``grow[q - 1]`` (between its first and
+    last row with a pixel), when they hold a column, grown by ``grow[q -
+    1]``, rows beyond the image folded back (BORDER_REFLECT), columns
+    clipped.
+    """
+    centres = []
+    for k in range(len(vx)):
+        parts = max(math.ceil(math.hypot(vx[k + 1] - vx[k], vy[k + 1] - vy[k]) / step), 1
+                    ) if k + 1 < len(vx) else 1
+        centres += [(vx[k] + p / parts * (vx[k + 1] - vx[k]) if p else vx[k],
+                     vy[k] + p / parts * (vy[k + 1] - vy[k]) if p else vy[k]) for p in range(parts)]
+    big = w + 1
+    lo0, hi0 = np.full(h, big + w), np.full(h, -big)
+    for cx, cy in centres:
+        for y in range(max(math.ceil(cy - radius), 0), min(math.floor(cy + radius), h - 1) + 1):
+            half = math.sqrt(max(radius ** 2 - (y - cy) ** 2, 0.0))
+            lo0[y], hi0[y] = min(lo0[y], math.ceil(cx - half)), max(hi0[y], math.floor(cx + half))
+    lo, hi = np.full((len(grow) + 1, h), w), np.full((len(grow) + 1, h), -1)
+    rows = np.flatnonzero(lo0 <= hi0)
+    lo[0, rows], hi[0, rows] = np.maximum(lo0[rows], 0), np.minimum(hi0[rows], w - 1)
+    if not rows.size:
+        return lo, hi
+    ya, yb = rows[0], rows[-1]
+    for q, g in enumerate(grow, start=1):
+        for y in range(ya - g, yb + g + 1):  # the extremes of the rows ya..yb within g
+            near = slice(max(y - g, ya), min(y + g, yb) + 1)
+            a, b = lo0[near].min(), hi0[near].max()
+            if a <= b:
+                r = -y - 1 if y < 0 else (2 * h - y - 1 if y >= h else y)
+                lo[q, r], hi[q, r] = min(lo[q, r], max(a - g, 0)), max(hi[q, r], min(b + g, w - 1))
+    return lo, hi
+
+
+def test_band_spans_equal_the_pixel_by_pixel_discs_and_growth():
+    """Random polylines (vertices beyond the image, short and long segments, small and large
+    radii, rows folded at both borders): the compiled spans are the reference's exactly."""
+    from tracking._band_kernels import _band_spans
+
+    rng = np.random.default_rng(43)
+    for k in range(300):
+        m, h, w = int(rng.integers(1, 10)), int(rng.integers(8, 70)), int(rng.integers(8, 70))
+        vx, vy = rng.uniform(-20, w + 20, m), rng.uniform(-20, h + 20, m)
+        if k % 3 == 0:  # a curve along the rows, as the band search's
+            vx, vy = np.sort(vx), rng.uniform(0.3 * h, 0.7 * h) + rng.normal(0, 2, m)
+        radius = float(rng.choice([0.4, rng.uniform(1, 4), rng.uniform(8, 14)]))
+        grow = np.sort(rng.integers(1, h // 2, int(rng.integers(0, 4))))
+        got = _band_spans(vx, vy, 4.5, radius, grow, h, w)
+        ref = _band_spans_reference(vx, vy, 4.5, radius, grow.tolist(), h, w)
+        np.testing.assert_array_equal(got[0], ref[0])
+        np.testing.assert_array_equal(got[1], ref[1])
+
+
+def test_masked_within_finds_exactly_the_masked_band_pixels():
+    """`_masked_within` against the pixel test, for masks anywhere about the band (both axes)."""
+    from tracking._band_kernels import _masked_within
+
+    rng = np.random.default_rng(44)
+    found = 0
+    for k in range(400):
+        h = w = 60
+        lo = rng.integers(-5, 65, (1, h)).clip(0, w - 1)
+        hi = (lo + rng.integers(-3, 25, (1, h))).clip(-1, w - 1)
+        mask = rng.random((int(rng.integers(1, 40)), int(rng.integers(1, 40)))) < 0.01
+        flip, mx0, my0 = bool(k % 2), int(rng.integers(-30, 60)), int(rng.integers(-30, 60))
+        want = False
+        for i in range(h):
+            for x in range(lo[0, i], hi[0, i] + 1):
+                my, mx = (x - my0, i - mx0) if flip else (i - my0, x - mx0)
+                want |= bool(0 <= my < mask.shape[0] and 0 <= mx < mask.shape[1] and mask[my, mx])
+        assert _masked_within(mask, flip, mx0, my0, lo, hi) == want
+        found += want
+    assert 40 < found < 360  # both answers are exercised
