@@ -10,15 +10,16 @@ import pytest
 from _track_scenes import render, renderer, straight_line
 from tracking._ridge import _TABLE_D, _TABLE_Q, _edge_bias_table, detect_ridges, sigma_for_width
 from tracking._tracker import _edge_correction_numpy
-from tracking._vane_kernels import (PASS_LOST, PASS_OK, _arc_maps, _avoid_test, _axes_in_view,
-                                    _axis_in_view, _blade_outlines, _edge_centroids_t,
-                                    _edge_correction, _edge_scan, _extremes,
+from tracking._vane_kernels import (PASS_LOST, PASS_OK, _arc_maps, _arc_samples_t, _avoid_test,
+                                    _axes_in_view, _axis_in_view, _bilinear, _blade_outlines,
+                                    _edge_centroids_t, _edge_correction, _edge_scan, _extremes,
                                     _finite_row_medians, _median, _pairwise_sum, _pool_edges,
                                     _wrapped)
 from tracking._vanes import (_COMPILED, _NUMPY, Blade, _arc_grid, _arc_maps_numpy, _arc_samples,
                              _arc_samples_numpy, _avoid_numpy, _axis_in_view_numpy,
-                             _axis_samples, _edge_centroids_numpy, _edge_scan_numpy,
-                             _measure_blade, _outline_tables, _pool_edges_numpy, measure_blade)
+                             _axis_samples, _bilinear_numpy, _edge_centroids_numpy,
+                             _edge_scan_numpy, _measure_blade, _outline_tables, _pool_edges_numpy,
+                             measure_blade)
 
 BLADE = Blade(vane=1, pivot_x_px=20.0, pivot_y_px=240.0, hub_px=40.0, tip_px=230.0,
               half_width_px=6.0, tip_bevel_px=12.0, omega_rad_s=30.0)
@@ -56,35 +57,77 @@ def test_arc_maps_match_numpy_twin():
         mx0, my0, inside = _arc_maps_numpy(BLADE.pivot_x_px, BLADE.pivot_y_px, theta, rc, rs,
                                            256, 256)
         mx, my = np.empty((n, m), np.float32), np.empty((n, m), np.float32)
-        rows, box = np.empty(n, np.int64), np.empty(4, np.int64)
-        k = _arc_maps(BLADE.pivot_x_px, BLADE.pivot_y_px, theta, rc, rs, 256, 256, mx, my, rows,
-                      box)
+        rows = np.empty(n, np.int64)
+        k = _arc_maps(BLADE.pivot_x_px, BLADE.pivot_y_px, theta, rc, rs, 256, 256, mx, my, rows)
         assert k == inside.sum()
         np.testing.assert_array_equal(rows[:k], np.flatnonzero(inside))
-        if not k:
-            continue
-        x0, y0, x1, y1 = box
-        # positions relative to the box corner, exactly (integer shifts in float32)
-        np.testing.assert_array_equal(mx[:k] + np.float32(x0), mx0[inside])
-        np.testing.assert_array_equal(my[:k] + np.float32(y0), my0[inside])
-        # the box is the bilinear neighbourhood of the samples, inside the frame
-        assert x0 == int(mx0[inside].min()) and x1 == int(mx0[inside].max()) + 1 <= 255
-        assert y0 == int(my0[inside].min()) and y1 == int(my0[inside].max()) + 1 <= 255
+        np.testing.assert_array_equal(mx[:k], mx0[inside])
+        np.testing.assert_array_equal(my[:k], my0[inside])
+        # the sampling kernel's positions are these, bit for bit (fused multiply-adds in its
+        # sampler only)
+        mx[:], my[:], rows[:] = 0, 0, -1
+        prof = _arc_samples_t(np.zeros((256, 256), np.uint8), BLADE.pivot_x_px, BLADE.pivot_y_px,
+                              theta, rc, rs, mx, my, rows)
+        assert prof.shape == (m, k)
+        np.testing.assert_array_equal(rows[:k], np.flatnonzero(inside))
+        np.testing.assert_array_equal(mx[:k], mx0[inside])
+        np.testing.assert_array_equal(my[:k], my0[inside])
+
+
+def _ulp(top):
+    """float32 spacing at the largest value `top`: the rounding unit of the bilinear samples.
+
+    Interpolating values in ``[0, top]`` as ``v0 = p00 + fx (p01 - p00)``,
+    ``v1`` alike, ``v0 + fy (v1 - v0)``, each rounding (at most half a unit)
+    adds to what it inherits: at most 4.5 units from the exact interpolation
+    of the float32 pixels with a rounding per product and per sum
+    (:func:`_bilinear_numpy`), 2.5 with one per fused multiply-add
+    (:func:`_bilinear`).
+    """
+    return float(np.spacing(np.float32(top)))
 
 
 @pytest.mark.parametrize("dtype", [np.uint8, np.uint16, np.float32, np.float64])
-def test_arc_samples_equal_cv2_remap_of_the_whole_frame(dtype):
+def test_arc_samples_match_numpy_twin(dtype):
+    """The compiled samples, transposed, are the twin's to 7 float32 units of the largest count
+    (4.5 + 2.5, see _ulp: the kernel rounds a product and its sum once); the same arcs."""
     rng = np.random.default_rng(62)
     radii, u, rc, rs = _grid()
     top = 255 if dtype == np.uint8 else 4095
     img = rng.integers(0, top + 1, (256, 256)).astype(dtype)
-    for theta in rng.uniform(-1.6, 0.2, 6):
+    for theta in np.concatenate([rng.uniform(-1.6, 0.2, 6), [-3.0]]):  # -3: too few inside
         got = _arc_samples(img, BLADE.pivot_x_px, BLADE.pivot_y_px, theta, radii, rc, rs)
         ref = _arc_samples_numpy(img, BLADE.pivot_x_px, BLADE.pivot_y_px, theta, radii, rc, rs)
         assert (got is None) == (ref is None)
         if ref is not None:  # the compiled samples transposed: a row per arc position
-            np.testing.assert_array_equal(got[0], ref[0].T)
+            assert got[0].dtype == ref[0].dtype == np.float32
+            np.testing.assert_allclose(got[0], ref[0].T, rtol=0, atol=7 * _ulp(top))
             np.testing.assert_array_equal(got[1], ref[1])
+    assert ref is None
+
+
+@pytest.mark.parametrize("dtype", [np.uint8, np.uint16, np.float32, np.float64])
+def test_bilinear_samples_are_exact_on_a_plane(dtype):
+    """Bilinear interpolation reproduces a plane: both samplers at random positions (and
+    pixels, the domain's corners) to 4.5 float32 units of the largest value (see _ulp)."""
+    rng = np.random.default_rng(74)
+    h, w = 40, 50
+    # coefficients that make every pixel exact in its dtype (integers; dyadic for floats)
+    a, b, c = {np.uint8: (3.0, 2.0, 3.0), np.uint16: (100.0, 37.0, 51.0)}.get(
+        dtype, (1000.25, -3.75, 2.5))
+    yy, xx = np.mgrid[0:h, 0:w]
+    img = (a + b * xx + c * yy).astype(dtype)
+    assert np.array_equal(img, a + b * xx + c * yy)
+    x = np.concatenate([rng.uniform(0, w - 2, 2000), [0, w - 2, 0, w - 2, 7, 12.5]])
+    y = np.concatenate([rng.uniform(0, h - 2, 2000), [0, 0, h - 2, h - 2, 9, 30]])
+    x, y = x.astype(np.float32), y.astype(np.float32)
+    plane = a + b * x.astype(float) + c * y.astype(float)
+    tol = 4.5 * _ulp(img.max())
+    got = np.array([_bilinear(img, xi, yi) for xi, yi in zip(x, y)])  # (float32 values)
+    ref = _bilinear_numpy(img, x, y)
+    assert ref.dtype == np.float32
+    np.testing.assert_allclose(got, plane, rtol=0, atol=tol)
+    np.testing.assert_allclose(ref, plane, rtol=0, atol=tol)
 
 
 def test_edge_scan_and_pooling_match_numpy_twins():
@@ -204,7 +247,8 @@ def test_measure_blade_matches_the_numpy_passes(refine):
 
 
 def test_measure_blade_from_threads_equals_one_thread():
-    """Threads measuring at once (cv2.remap runs without the GIL) keep their own scratch maps."""
+    """Threads measuring at once keep their own scratch maps (another thread's pass may run
+    between a pass's compiled sampling and its read of the kept rows)."""
     rng = np.random.default_rng(73)
     jobs = []
     for _ in range(6):
