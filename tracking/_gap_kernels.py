@@ -397,11 +397,12 @@ def _pick(poly, x, y, lb, m, j0, res):  # pragma: no cover - jitted
     The same index, value and outline point as ``numpy.argmin`` over
     :func:`tracking._kernels._polygon_signed_distance` of all `m` points
     (finite, as the stations and the splines are). `res` holds ``(d, bx,
-    by)`` of point `j0` (one of small bound) on entry; the distance is then
-    taken at the points whose bound does not exceed the best distance found
-    so far (+ `_SLACK`): a point whose bound exceeds it cannot be closer or
-    as close (each bound is its point's distance or less, to rounding).
-    Leaves the winner's ``(d, bx, by)`` in `res` and returns its index.
+    by)`` of point `j0` on entry (any point; one of small bound leaves the
+    fewest distances to take); the distance is then taken at the points
+    whose bound does not exceed the best distance found so far (+
+    `_SLACK`): a point whose bound exceeds it cannot be closer or as close
+    (each bound is its point's distance or less, to rounding). Leaves the
+    winner's ``(d, bx, by)`` in `res` and returns its index.
     """
     orient = _orientation(poly)
     best = j0
