@@ -7,7 +7,8 @@ the tested reference: the not-a-knot cubic spline of the frame's stations
 elimination, so the coefficients agree bit for bit), the rail crossings or the
 station nearest the blade refined on the 0.05 px grid of ``numpy.arange``,
 and the signed distance to the blade outline
-(:func:`tracking._kernels._polygon_signed_distance`). The rail crossings are
+(:func:`tracking._kernels._polygon_signed_distance`, inlined point by point:
+:func:`_distance`). The rail crossings are
 the one place where the arithmetic differs: SciPy takes each piece's roots
 from the eigenvalues of its companion matrix (LAPACK ``dgeev``), this kernel
 brackets them between the piece's turning points and bisects; both then take
@@ -22,8 +23,6 @@ import math
 
 import numba
 import numpy as np
-
-from ._kernels import _polygon_signed_distance
 
 __all__: list[str] = []
 
@@ -134,6 +133,15 @@ def _piece(s, u):  # pragma: no cover - jitted
     if u < s[0]:
         return 0
     return min(np.searchsorted(s, u, "right") - 1, n - 2)
+
+
+@numba.njit(cache=True)
+def _piece_from(s, i, u):  # pragma: no cover - jitted
+    """:func:`_piece` of ``u >= s[i]``, by a walk up from piece `i` (few steps on a short grid)."""
+    n = s.shape[0]
+    while i + 1 <= n - 2 and s[i + 1] <= u:
+        i += 1
+    return i
 
 
 @numba.njit(cache=True)
@@ -342,35 +350,69 @@ def _lower(planes, qx, qy):  # pragma: no cover - jitted
     return out
 
 
+@numba.njit(cache=True, inline="always")
+def _distance(poly, orient, qx, qy):  # pragma: no cover - jitted
+    """:func:`tracking._kernels._polygon_signed_distance` of one point: ``(d, bx, by)``.
+
+    Its operations in its order (`orient`: the sign of the outline's
+    orientation there), inlined: no arrays per call.
+    """
+    m = poly.shape[0]
+    best = np.inf
+    nx = 0.0
+    ny = 0.0
+    inside = True
+    for k in range(m):
+        ax, ay = poly[k, 0], poly[k, 1]
+        k2 = k + 1 if k + 1 < m else 0
+        ex, ey = poly[k2, 0] - ax, poly[k2, 1] - ay
+        wx, wy = qx - ax, qy - ay
+        u = (wx * ex + wy * ey) / (ex * ex + ey * ey)
+        if u < 0.0:
+            u = 0.0
+        elif u > 1.0:
+            u = 1.0
+        fx, fy = ax + u * ex, ay + u * ey
+        dist = math.hypot(qx - fx, qy - fy)
+        if dist < best:
+            best = dist
+            nx, ny = fx, fy
+        if not orient * (ex * wy - ey * wx) > 0:
+            inside = False
+    return (-best if inside else best), nx, ny
+
+
 @numba.njit(cache=True)
-def _pick(poly, x, y, lb, m, res, wk):  # pragma: no cover - jitted
+def _orientation(poly):  # pragma: no cover - jitted
+    """The sign of the outline's orientation (:func:`_distance`), as the batch kernel takes it."""
+    c = ((poly[1, 0] - poly[0, 0]) * (poly[2, 1] - poly[1, 1])
+         - (poly[1, 1] - poly[0, 1]) * (poly[2, 0] - poly[1, 0]))
+    return 1.0 if c > 0 else (-1.0 if c < 0 else 0.0)
+
+
+@numba.njit(cache=True)
+def _pick(poly, x, y, lb, m, j0, res):  # pragma: no cover - jitted
     """First smallest signed distance of points ``(x, y)[:m]`` with lower bounds `lb`.
 
     The same index, value and outline point as ``numpy.argmin`` over
-    :func:`tracking._kernels._polygon_signed_distance` of all `m` points;
-    that kernel runs only on the point of the smallest bound and then on
-    the points whose bound does not exceed the best distance found (+
-    `_SLACK`). Writes ``(d, bx, by)`` into `res`; `wk` (5, >= m) is work space.
+    :func:`tracking._kernels._polygon_signed_distance` of all `m` points
+    (finite, as the stations and the splines are). `res` holds ``(d, bx,
+    by)`` of point `j0` on entry (any point; one of small bound leaves the
+    fewest distances to take); the distance is then taken at the points
+    whose bound does not exceed the best distance found so far (+
+    `_SLACK`): a point whose bound exceeds it cannot be closer or as close
+    (each bound is its point's distance or less, to rounding). Leaves the
+    winner's ``(d, bx, by)`` in `res` and returns its index.
     """
-    j0 = 0
-    for j in range(1, m):
-        if lb[j] < lb[j0]:
-            j0 = j
-    wk[0, 0], wk[1, 0] = x[j0], y[j0]
-    _polygon_signed_distance(poly, wk[0, :1], wk[1, :1], wk[2, :1], wk[3, :1], wk[4, :1])
-    bound = wk[2, 0] + _SLACK
-    q = 0
+    orient = _orientation(poly)
+    best = j0
     for j in range(m):
-        if lb[j] <= bound:
-            wk[0, q], wk[1, q], lb[q] = x[j], y[j], j
-            q += 1
-    _polygon_signed_distance(poly, wk[0, :q], wk[1, :q], wk[2, :q], wk[3, :q], wk[4, :q])
-    best = 0
-    for j in range(1, q):
-        if wk[2, j] < wk[2, best]:
-            best = j
-    res[0], res[1], res[2] = wk[2, best], wk[3, best], wk[4, best]
-    return int(lb[best])
+        if lb[j] <= res[0] + _SLACK and j != j0:
+            d, bx, by = _distance(poly, orient, x[j], y[j])
+            if d < res[0] or (d == res[0] and j < best):
+                best = j
+                res[0], res[1], res[2] = d, bx, by
+    return best
 
 
 @numba.njit(cache=True)
@@ -391,13 +433,13 @@ def _paths(x, y, paths):  # pragma: no cover - jitted
 
 
 @numba.njit(cache=True)
-def _ends_bound(poly, planes, x, y, n, nb, lb, wk):  # pragma: no cover - jitted
-    """Lower bounds at the block ends, and an upper bound of the smallest distance.
+def _ends_bound(poly, planes, x, y, n, nb, lb, res):  # pragma: no cover - jitted
+    """Lower bounds at the block ends, and the distance of the end with the smallest.
 
     Fills ``lb[j]`` (:func:`_lower`) for the ends ``j = min(b * _STRIDE, n - 1)``,
-    ``b = 0 .. nb``, of the points ``(x, y)``; returns the exact signed
-    distance to `poly` of the end with the smallest bound, plus `_SLACK`
-    (`wk`: work space, as :func:`_pick`'s).
+    ``b = 0 .. nb``, of the points ``(x, y)``; writes the exact ``(d, bx,
+    by)`` of the end with the smallest bound into `res` (its ``d`` bounds
+    the smallest distance from above) and returns that end.
     """
     top = 0
     for b in range(nb + 1):
@@ -405,13 +447,12 @@ def _ends_bound(poly, planes, x, y, n, nb, lb, wk):  # pragma: no cover - jitted
         lb[j] = _lower(planes, x[j], y[j])
         if lb[j] < lb[top]:
             top = j
-    wk[0, 0], wk[1, 0] = x[top], y[top]
-    _polygon_signed_distance(poly, wk[0, :1], wk[1, :1], wk[2, :1], wk[3, :1], wk[4, :1])
-    return wk[2, 0] + _SLACK
+    res[0], res[1], res[2] = _distance(poly, _orientation(poly), x[top], y[top])
+    return top
 
 
 @numba.njit(cache=True)
-def _first_min(poly, planes, x, y, paths, res, wk, lb):  # pragma: no cover - jitted
+def _first_min(poly, planes, x, y, paths, res, lb):  # pragma: no cover - jitted
     """Index of the first smallest signed distance of the points ``(x, y)`` to `poly`.
 
     As ``numpy.argmin`` over :func:`tracking._kernels._polygon_signed_distance`
@@ -427,14 +468,18 @@ def _first_min(poly, planes, x, y, paths, res, wk, lb):  # pragma: no cover - ji
     if nb == 0:
         for j in range(n):
             lb[j] = _lower(planes, x[j], y[j])
-        return _pick(poly, x, y, lb, n, res, wk)
-    bound = _ends_bound(poly, planes, x, y, n, nb, lb, wk)
+        res[0], res[1], res[2] = _distance(poly, _orientation(poly), x[0], y[0])
+        return _pick(poly, x, y, lb, n, 0, res)
+    top = _ends_bound(poly, planes, x, y, n, nb, lb, res)
+    bound = res[0] + _SLACK
     for b in range(nb):
         p0, p1 = b * _STRIDE, min((b + 1) * _STRIDE, n - 1)
-        skip = 0.5 * (lb[p0] + lb[p1] - paths[b]) > bound
+        if 0.5 * (lb[p0] + lb[p1] - paths[b]) > bound:
+            lb[p0 + 1:p1] = np.inf
+            continue
         for j in range(p0 + 1, p1):
-            lb[j] = np.inf if skip else _lower(planes, x[j], y[j])
-    return _pick(poly, x, y, lb, n, res, wk)
+            lb[j] = _lower(planes, x[j], y[j])
+    return _pick(poly, x, y, lb, n, top, res)
 
 
 @numba.njit(cache=True)
@@ -455,7 +500,7 @@ def _speed(c, i, h):  # pragma: no cover - jitted
 
 
 @numba.njit(cache=True)
-def _fine_min(s, cxy, k, poly, planes, res, wk, lb, fx, fy):  # pragma: no cover - jitted
+def _fine_min(s, cxy, k, poly, planes, res, lb, fx, fy):  # pragma: no cover - jitted
     """Nearest point on the grid ``numpy.arange(s[k-1], s[k+1] + 1e-9, 0.05)`` of the spline.
 
     As :func:`_first_min` over all grid points. The spline is evaluated
@@ -476,22 +521,22 @@ def _fine_min(s, cxy, k, poly, planes, res, wk, lb, fx, fy):  # pragma: no cover
     for blk in range(nb + 1):
         j = min(blk * _STRIDE, m - 1)
         u = _grid(start, delta, j)
-        i = _piece(s, u)
+        i = _piece_from(s, i0, u)
         fx[j], fy[j] = _value(cxy[0], i, u - s[i]), _value(cxy[1], i, u - s[i])
-    bound = _ends_bound(poly, planes, fx, fy, m, nb, lb, wk)
+    top = _ends_bound(poly, planes, fx, fy, m, nb, lb, res)
+    bound = res[0] + _SLACK
     for blk in range(nb):
         p0, p1 = blk * _STRIDE, min((blk + 1) * _STRIDE, m - 1)
         span = speed * (_grid(start, delta, p1) - _grid(start, delta, p0))
-        skip = 0.5 * (lb[p0] + lb[p1] - span) > bound
+        if 0.5 * (lb[p0] + lb[p1] - span) > bound:
+            lb[p0 + 1:p1] = np.inf
+            continue
         for j in range(p0 + 1, p1):
-            if skip:
-                lb[j] = np.inf
-                continue
             u = _grid(start, delta, j)
-            i = _piece(s, u)
+            i = _piece_from(s, i0, u)
             fx[j], fy[j] = _value(cxy[0], i, u - s[i]), _value(cxy[1], i, u - s[i])
             lb[j] = _lower(planes, fx[j], fy[j])
-    _pick(poly, fx, fy, lb, m, res, wk)
+    _pick(poly, fx, fy, lb, m, top, res)
 
 
 @numba.njit(cache=True)
@@ -520,29 +565,81 @@ def _rail_points(s, x, y, cxy, rail, extend, fx, fy):  # pragma: no cover - jitt
     return m
 
 
-@numba.njit(cache=True)
-def _frame_splines(s, x, y, rail):  # pragma: no cover - jitted
-    """The splines of one frame's stations: ``(ok, c (3, 4, n-1))``.
+#: frames fitted in one call of :func:`_frame_splines`, at most
+_GROUP = 8
 
-    ``c[0], c[1]`` are ``x(s), y(s)``, ``c[2]`` is ``y(s) - rail`` (with a
-    rail; its own spline, as :func:`tracking._vanes._gap_splines` fits it).
-    ``ok`` is False when the stations are not finite and strictly
+
+@numba.njit(cache=True)
+def _next_frames(s, x, y, lo, hi, r, first):  # pragma: no cover - jitted
+    """The frames of the requests from `r` on whose splines one call can fit: their count.
+
+    Request `r`'s frame and, if its positions are finite, the frames after it
+    (up to ``first.size``) with the same arc lengths ``s`` and finite
+    positions (a frame that fails :func:`_frame_splines`' tests fails
+    alone); their first stations into `first`. Requests ``lo, hi`` as in
+    :func:`_gaps`.
+    """
+    a, n = lo[r], hi[r] - lo[r]
+    first[0] = a
+    g = 1
+    if not _finite(x, y, a, n):
+        return g
+    for r2 in range(r + 1, lo.shape[0]):
+        a2 = lo[r2]
+        if a2 == first[g - 1]:
+            continue  # another request of the same frame
+        if g == first.shape[0] or hi[r2] - a2 != n:
+            break
+        for j in range(n):
+            if s[a2 + j] != s[a + j]:
+                return g
+        if not _finite(x, y, a2, n):
+            break
+        first[g] = a2
+        g += 1
+    return g
+
+
+@numba.njit(cache=True)
+def _finite(x, y, a, n):  # pragma: no cover - jitted
+    """Whether the positions ``x, y`` of stations ``a:a + n`` are all finite."""
+    for j in range(a, a + n):
+        if not (math.isfinite(x[j]) and math.isfinite(y[j])):
+            return False
+    return True
+
+
+@numba.njit(cache=True)
+def _frame_splines(s, x, y, first, n, rail):  # pragma: no cover - jitted
+    """The splines of the frames with stations ``first[q]:first[q] + n``: ``(ok, c (k g, 4, n-1))``.
+
+    The frames share the arc lengths ``s`` (:func:`_next_frames`), so one
+    elimination of the spline system serves them all and their columns'
+    substitutions interleave (20,000 frames of ~127 stations: 67 -> 34 ms
+    in groups of eight against one frame a call; each column's arithmetic
+    is its own: the same values). Frame `q`'s ``x(s), y(s)`` are ``c[k q],
+    c[k q + 1]``, with a rail ``c[k q + 2]`` is ``y(s) - rail`` (its own
+    spline, as :func:`tracking._vanes._gap_splines` fits it; ``k = 3``,
+    else 2). ``ok`` is False when the stations are not finite and strictly
     increasing in `s` or the spline system is singular (SciPy's own code
     then decides).
     """
-    n = s.shape[0]
     k = 3 if rail == rail else 2
-    v = np.empty((n, k))
-    c = np.empty((k, 4, n - 1))
+    g = first.shape[0]
+    v = np.empty((n, k * g))
+    c = np.empty((k * g, 4, n - 1))
+    a = first[0]
     for j in range(n):
-        if not (math.isfinite(s[j]) and math.isfinite(x[j]) and math.isfinite(y[j])):
+        if not math.isfinite(s[a + j]) or (j and not s[a + j] > s[a + j - 1]):
             return False, c
-        if j and not s[j] > s[j - 1]:
-            return False, c
-        v[j, 0], v[j, 1] = x[j], y[j]
-        if k == 3:
-            v[j, 2] = y[j] - rail
-    return _spline(s, v, c), c
+        for q in range(g):
+            xq, yq = x[first[q] + j], y[first[q] + j]
+            if not (math.isfinite(xq) and math.isfinite(yq)):
+                return False, c
+            v[j, k * q], v[j, k * q + 1] = xq, yq
+            if k == 3:
+                v[j, k * q + 2] = yq - rail
+    return _spline(s[a:a + n], v, c), c
 
 
 @numba.njit(cache=True, nogil=True)  # run on parts of the requests in threads
@@ -557,7 +654,8 @@ def _gaps(s, x, y, lo, hi, blade, theta, outlines, pivots, radius, rail, extend,
         position, px.
     lo, hi : int64 arrays of shape (r,)
         Stations ``lo:hi`` of each request's frame; requests of one frame are
-        consecutive (the frame's splines are computed once).
+        consecutive (the frame's splines are computed once, with those of
+        the next frames on the same arc lengths: :func:`_next_frames`).
     blade : int64 array of shape (r,)
         Row of `outlines` / `pivots` of each request.
     theta : float64 array of shape (r,)
@@ -583,9 +681,11 @@ def _gaps(s, x, y, lo, hi, blade, theta, outlines, pivots, radius, rail, extend,
     poly = np.empty((4, 2))
     res = np.empty(3)
     frame_lo, frame_hi, ok, m_rail = -1, -1, False, 0
-    cxy = np.empty((3, 4, 1))
+    kc = 3 if rail == rail else 2  # spline columns per frame
+    first, g, q = np.empty(_GROUP, np.int64), 0, 0  # the frames of the splines `c`
+    c = np.empty((3, 4, 1))
     fx, fy = np.empty(16), np.empty(16)
-    wk, lb = np.empty((5, 16)), np.empty(16)
+    lb = np.empty(16)
     planes = np.empty((4, 3))
     paths, no_blocks = np.empty(16), np.empty(0)
     nb = 0
@@ -598,12 +698,17 @@ def _gaps(s, x, y, lo, hi, blade, theta, outlines, pivots, radius, rail, extend,
         ss, xs, ys = s[a:b], x[a:b], y[a:b]
         if a != frame_lo or b != frame_hi:  # a new frame: its splines and rail points
             frame_lo, frame_hi = a, b
-            ok, cxy = _frame_splines(ss, xs, ys, rail)
+            while q < g and first[q] != a:
+                q += 1
+            if q == g:  # fitted with the next frames of the same arc lengths
+                g, q = _next_frames(s, x, y, lo, hi, r, first), 0
+                ok, c = _frame_splines(s, x, y, first[:g], b - a, rail)
+            cxy = c[kc * q:kc * q + kc]
             # the refinement grid spans two station intervals
             need = max(4 * (b - a) + 2, int((ss[-1] - ss[0]) / FINE_PX) + 4)
             if fx.shape[0] < need:
                 fx, fy = np.empty(need), np.empty(need)
-                wk, lb, paths = np.empty((5, need)), np.empty(need), np.empty(need)
+                lb, paths = np.empty(need), np.empty(need)
             nb = _paths(xs, ys, paths)
             if ok and rail == rail:
                 m_rail = _rail_points(ss, xs, ys, cxy, rail, extend, fx, fy)
@@ -617,9 +722,22 @@ def _gaps(s, x, y, lo, hi, blade, theta, outlines, pivots, radius, rail, extend,
             if m_rail == 0:
                 status[r] = GAP_NAN
                 continue
-            _first_min(poly, planes, fx[:m_rail], fy[:m_rail], no_blocks, res, wk, lb)
+            _first_min(poly, planes, fx[:m_rail], fy[:m_rail], no_blocks, res, lb)
         else:
-            k = _first_min(poly, planes, xs, ys, paths[:nb], res, wk, lb)
-            _fine_min(ss, cxy, k, poly, planes, res, wk, lb, fx, fy)
+            k = _first_min(poly, planes, xs, ys, paths[:nb], res, lb)
+            _fine_min(ss, cxy, k, poly, planes, res, lb, fx, fy)
         status[r] = GAP_OK
         out[r, 0], out[r, 1], out[r, 2] = res[0] - radius, res[1], res[2]
+
+
+def _load_gaps() -> None:
+    """Load :func:`_gaps` from numba's cache (or compile it) for the gap stage's argument types.
+
+    A call without requests. The first call of a process otherwise pays it
+    (~9 ms) inside pass 2, after the last chunk; the pipeline calls this
+    when a chunk worker has no chunk left (its core is free until the last
+    chunk is done).
+    """
+    f, i = np.zeros(0), np.zeros(0, np.int64)
+    _gaps(f, f, f, i, i, i, f, np.zeros((0, 4, 2)), np.zeros((0, 2)), 0.0, math.nan, 0.0,
+          np.zeros((0, 3)), np.zeros(0, np.int8))

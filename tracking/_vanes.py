@@ -1019,14 +1019,22 @@ def contact_state(gap_px: np.ndarray, *, band_px: float) -> np.ndarray:
     A filament riding on a vane measures ``0 +- noise``; the band keeps that
     noise from toggling the state. NaN gaps keep the previous state (False
     at the start).
+
+    On whole arrays: each finite gap maps the previous state to the next
+    one (``gap <= band_px`` from contact, ``gap <= 0`` from free). Where
+    both agree the state is set whatever it was; elsewhere it is kept
+    (between 0 and ``band_px``) or, only for ``band_px < 0`` or NaN,
+    swapped. So a frame's state is the last setting gap's, swapped once per
+    swapping gap since then.
     """
-    out = np.zeros(len(gap_px), dtype=bool)
-    state = False
-    for k, g in enumerate(np.asarray(gap_px, float)):
-        if math.isfinite(g):
-            state = g <= band_px if state else g <= 0.0
-        out[k] = state
-    return out
+    g = np.asarray(gap_px, float)
+    fin = np.isfinite(g)
+    from_contact, from_free = g <= band_px, g <= 0.0
+    swaps = np.cumsum(fin & from_free & ~from_contact)
+    last = np.maximum.accumulate(np.where(fin & (from_contact == from_free), np.arange(g.size), -1))
+    have = last >= 0  # a setting gap so far (else: False at the start)
+    at = np.where(have, last, 0)
+    return (have & from_free[at]) ^ ((swaps - np.where(have, swaps[at], 0)) % 2 == 1)
 
 
 def _keeps_falling(g: np.ndarray, ge: np.ndarray, cidx: np.ndarray, deep: np.ndarray,
@@ -1120,12 +1128,15 @@ def contact_events(vane: int, t_s: np.ndarray, gap_px: np.ndarray, gap_err_px: n
     contact = contact_state(g, band_px=band_px)
     events = []
     side = max(2, n_fit // 2)
+    # the walks below step through lists: a NumPy scalar costs ~10x more per step
+    g_at, in_contact = g.tolist(), contact.tolist()
+    sl_at = sl.tolist() if slide_px is not None else []
 
     def run(begin: int, step: int, want_free: bool, limit: int) -> np.ndarray:
         """Up to `limit` consecutive frames from `begin` whose gap is > 0 (or <= 0)."""
         out = []
         j = begin
-        while 0 <= j < t.size and len(out) < limit and (g[j] > 0) == want_free:
+        while 0 <= j < t.size and len(out) < limit and (g_at[j] > 0) == want_free:
             out.append(j)
             j += step
         return np.array(out, dtype=int)
@@ -1133,10 +1144,10 @@ def contact_events(vane: int, t_s: np.ndarray, gap_px: np.ndarray, gap_err_px: n
     def run_free(begin: int, step: int) -> np.ndarray:
         """Up to `n_fit` consecutive frames with gap > band_px, after those in (0, band_px]."""
         j = begin
-        while 0 <= j < t.size and 0 < g[j] <= band_px:
+        while 0 <= j < t.size and 0 < g_at[j] <= band_px:
             j += step
         out = []
-        while 0 <= j < t.size and len(out) < n_fit and g[j] > band_px:
+        while 0 <= j < t.size and len(out) < n_fit and g_at[j] > band_px:
             out.append(j)
             j += step
         return np.array(out, dtype=int)
@@ -1145,14 +1156,14 @@ def contact_events(vane: int, t_s: np.ndarray, gap_px: np.ndarray, gap_err_px: n
         """Up to `limit` consecutive frames in contact from `begin` (where `need` holds)."""
         out = []
         j = begin
-        while (0 <= j < t.size and len(out) < limit and contact[j]
+        while (0 <= j < t.size and len(out) < limit and in_contact[j]
                and (need is None or need(j))):
             out.append(j)
             j += step
         return np.array(out, dtype=int)
 
-    for k in np.flatnonzero(contact[1:] != contact[:-1]):
-        start = bool(contact[k + 1])
+    for k in np.flatnonzero(contact[1:] != contact[:-1]).tolist():
+        start = in_contact[k + 1]
         kind = "contact_start" if start else "contact_end"
         if start:  # entered at k + 1 with gap <= 0 from a free frame k
             lo_i, hi_i = k, k + 1
@@ -1172,11 +1183,11 @@ def contact_events(vane: int, t_s: np.ndarray, gap_px: np.ndarray, gap_err_px: n
         fit = None
         if not start and slide_px is not None:
             # frames still in contact but already past the tip, then the riding ones
-            j, past = k, bool(k + 1 < t.size and sl[k + 1] == 0.0)
-            while j >= 0 and contact[j] and sl[j] == 0.0:
+            j, past = k, k + 1 < t.size and sl_at[k + 1] == 0.0
+            while j >= 0 and in_contact[j] and sl_at[j] == 0.0:
                 past, j = True, j - 1
             sidx = run_contact(j, -1, max(n_fit, 6),
-                               need=lambda i: bool(np.isfinite(sl[i]) and sl[i] > 0))
+                               need=lambda i: math.isfinite(sl_at[i]) and sl_at[i] > 0)
             if past and sidx.size >= 2:
                 s_lo, s_hi = t[sidx[0]], t[min(sidx[0] + 1, t.size - 1)]
                 t_mid, dt = 0.5 * (s_lo + s_hi), s_hi - s_lo

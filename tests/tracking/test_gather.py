@@ -45,7 +45,7 @@ def test_station_columns_are_gathered_whole_when_later_chunks_exceed_the_estimat
     gather = _Gather(tmp_path, specs, None, dest)
     for i in (1, 0, 3, 2):  # finished out of order
         gather.advance(i)
-    frames, _, _, stations = gather.finish()
+    frames, _, stations = gather.finish()
     for c in ("s_px", "x_px", "y_px"):
         np.testing.assert_array_equal(stations[c], np.concatenate([w[c] for w in written]))
     got = pq.read_table(dest).to_pandas()
