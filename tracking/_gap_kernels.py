@@ -8,7 +8,7 @@ elimination, so the coefficients agree bit for bit), the rail crossings or the
 station nearest the blade refined on the 0.05 px grid of ``numpy.arange``,
 and the signed distance to the blade outline
 (:func:`tracking._kernels._polygon_signed_distance`, inlined point by point:
-:func:`_distance`). The rail crossings are
+:func:`tracking._kernels._polygon_distance_at`). The rail crossings are
 the one place where the arithmetic differs: SciPy takes each piece's roots
 from the eigenvalues of its companion matrix (LAPACK ``dgeev``), this kernel
 brackets them between the piece's turning points and bisects; both then take
@@ -23,6 +23,8 @@ import math
 
 import numba
 import numpy as np
+
+from ._kernels import _polygon_distance_at, _polygon_orientation
 
 __all__: list[str] = []
 
@@ -350,46 +352,6 @@ def _lower(planes, qx, qy):  # pragma: no cover - jitted
     return out
 
 
-@numba.njit(cache=True, inline="always")
-def _distance(poly, orient, qx, qy):  # pragma: no cover - jitted
-    """:func:`tracking._kernels._polygon_signed_distance` of one point: ``(d, bx, by)``.
-
-    Its operations in its order (`orient`: the sign of the outline's
-    orientation there), inlined: no arrays per call.
-    """
-    m = poly.shape[0]
-    best = np.inf
-    nx = 0.0
-    ny = 0.0
-    inside = True
-    for k in range(m):
-        ax, ay = poly[k, 0], poly[k, 1]
-        k2 = k + 1 if k + 1 < m else 0
-        ex, ey = poly[k2, 0] - ax, poly[k2, 1] - ay
-        wx, wy = qx - ax, qy - ay
-        u = (wx * ex + wy * ey) / (ex * ex + ey * ey)
-        if u < 0.0:
-            u = 0.0
-        elif u > 1.0:
-            u = 1.0
-        fx, fy = ax + u * ex, ay + u * ey
-        dist = math.hypot(qx - fx, qy - fy)
-        if dist < best:
-            best = dist
-            nx, ny = fx, fy
-        if not orient * (ex * wy - ey * wx) > 0:
-            inside = False
-    return (-best if inside else best), nx, ny
-
-
-@numba.njit(cache=True)
-def _orientation(poly):  # pragma: no cover - jitted
-    """The sign of the outline's orientation (:func:`_distance`), as the batch kernel takes it."""
-    c = ((poly[1, 0] - poly[0, 0]) * (poly[2, 1] - poly[1, 1])
-         - (poly[1, 1] - poly[0, 1]) * (poly[2, 0] - poly[1, 0]))
-    return 1.0 if c > 0 else (-1.0 if c < 0 else 0.0)
-
-
 @numba.njit(cache=True)
 def _pick(poly, x, y, lb, m, j0, res):  # pragma: no cover - jitted
     """First smallest signed distance of points ``(x, y)[:m]`` with lower bounds `lb`.
@@ -404,11 +366,11 @@ def _pick(poly, x, y, lb, m, j0, res):  # pragma: no cover - jitted
     (each bound is its point's distance or less, to rounding). Leaves the
     winner's ``(d, bx, by)`` in `res` and returns its index.
     """
-    orient = _orientation(poly)
+    orient = _polygon_orientation(poly)
     best = j0
     for j in range(m):
         if lb[j] <= res[0] + _SLACK and j != j0:
-            d, bx, by = _distance(poly, orient, x[j], y[j])
+            d, bx, by = _polygon_distance_at(poly, orient, x[j], y[j])
             if d < res[0] or (d == res[0] and j < best):
                 best = j
                 res[0], res[1], res[2] = d, bx, by
@@ -447,7 +409,7 @@ def _ends_bound(poly, planes, x, y, n, nb, lb, res):  # pragma: no cover - jitte
         lb[j] = _lower(planes, x[j], y[j])
         if lb[j] < lb[top]:
             top = j
-    res[0], res[1], res[2] = _distance(poly, _orientation(poly), x[top], y[top])
+    res[0], res[1], res[2] = _polygon_distance_at(poly, _polygon_orientation(poly), x[top], y[top])
     return top
 
 
@@ -468,7 +430,7 @@ def _first_min(poly, planes, x, y, paths, res, lb):  # pragma: no cover - jitted
     if nb == 0:
         for j in range(n):
             lb[j] = _lower(planes, x[j], y[j])
-        res[0], res[1], res[2] = _distance(poly, _orientation(poly), x[0], y[0])
+        res[0], res[1], res[2] = _polygon_distance_at(poly, _polygon_orientation(poly), x[0], y[0])
         return _pick(poly, x, y, lb, n, 0, res)
     top = _ends_bound(poly, planes, x, y, n, nb, lb, res)
     bound = res[0] + _SLACK

@@ -37,36 +37,50 @@ def _polygon_signed_distance(poly, x, y, d, bx, by):  # pragma: no cover - jitte
         Signed distance (positive outside, negative inside), px, and the
         nearest outline point, px. Every entry is written.
     """
-    m = poly.shape[0]
+    orient = _polygon_orientation(poly)
+    for i in range(x.shape[0]):
+        d[i], bx[i], by[i] = _polygon_distance_at(poly, orient, x[i], y[i])
+
+
+@numba.njit(cache=True, inline="always")
+def _polygon_orientation(poly):  # pragma: no cover - jitted
+    """The sign of a polygon's orientation from its first three vertices (0: degenerate)."""
     c = ((poly[1, 0] - poly[0, 0]) * (poly[2, 1] - poly[1, 1])
          - (poly[1, 1] - poly[0, 1]) * (poly[2, 0] - poly[1, 0]))
-    orient = 1.0 if c > 0 else (-1.0 if c < 0 else 0.0)
-    for i in range(x.shape[0]):
-        qx, qy = x[i], y[i]
-        best = np.inf
-        nx = 0.0
-        ny = 0.0
-        inside = True
-        for k in range(m):
-            ax, ay = poly[k, 0], poly[k, 1]
-            k2 = k + 1 if k + 1 < m else 0
-            ex, ey = poly[k2, 0] - ax, poly[k2, 1] - ay
-            wx, wy = qx - ax, qy - ay
-            u = (wx * ex + wy * ey) / (ex * ex + ey * ey)
-            if u < 0.0:
-                u = 0.0
-            elif u > 1.0:
-                u = 1.0
-            fx, fy = ax + u * ex, ay + u * ey
-            dist = math.hypot(qx - fx, qy - fy)
-            if dist < best:
-                best = dist
-                nx, ny = fx, fy
-            if not orient * (ex * wy - ey * wx) > 0:
-                inside = False
-        d[i] = -best if inside else best
-        bx[i] = nx
-        by[i] = ny
+    return 1.0 if c > 0 else (-1.0 if c < 0 else 0.0)
+
+
+@numba.njit(cache=True, inline="always")
+def _polygon_distance_at(poly, orient, qx, qy):  # pragma: no cover - jitted
+    """:func:`_polygon_signed_distance` of one point ``(qx, qy)``: ``(d, bx, by)``.
+
+    `orient` is :func:`_polygon_orientation` of `poly`. Inlined where it is
+    called (no arrays per point), for the batch kernel and the gap kernel's
+    bounded search alike.
+    """
+    m = poly.shape[0]
+    best = np.inf
+    nx = 0.0
+    ny = 0.0
+    inside = True
+    for k in range(m):
+        ax, ay = poly[k, 0], poly[k, 1]
+        k2 = k + 1 if k + 1 < m else 0
+        ex, ey = poly[k2, 0] - ax, poly[k2, 1] - ay
+        wx, wy = qx - ax, qy - ay
+        u = (wx * ex + wy * ey) / (ex * ex + ey * ey)
+        if u < 0.0:
+            u = 0.0
+        elif u > 1.0:
+            u = 1.0
+        fx, fy = ax + u * ex, ay + u * ey
+        dist = math.hypot(qx - fx, qy - fy)
+        if dist < best:
+            best = dist
+            nx, ny = fx, fy
+        if not orient * (ex * wy - ey * wx) > 0:
+            inside = False
+    return (-best if inside else best), nx, ny
 
 
 #: glibc's hypot constants: inputs scaled by 2^-600 above 2^511 (by 2^600 below 2^-459),

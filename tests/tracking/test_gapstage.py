@@ -114,7 +114,7 @@ def test_gap_kernel_leaves_unsorted_stations_to_numpy():
 
 
 def test_nearest_point_of_the_bounds_is_the_argmin_of_all_distances():
-    """`_distance` is the batch kernel's distance point by point, bit for bit; `_pick`
+    """`_polygon_distance_at` is the batch kernel's distance point by point, bit for bit; `_pick`
     (distances only where the bound allows) and `_first_min` (bounds only where the blocks
     allow) give ``numpy.argmin`` over all the points' distances: the first of equal ones,
     with the kernel's bounds or looser ones.
@@ -123,9 +123,9 @@ def test_nearest_point_of_the_bounds_is_the_argmin_of_all_distances():
     corners, repeated) or along an edge at a nearly constant gap (many
     distances within the bounds' slack of each other); one point.
     """
-    from tracking._gap_kernels import (_distance, _first_min, _lower, _orientation, _paths,
-                                       _pick, _planes)
-    from tracking._kernels import _polygon_signed_distance
+    from tracking._gap_kernels import _first_min, _lower, _paths, _pick, _planes
+    from tracking._kernels import (_polygon_distance_at, _polygon_orientation,
+                                   _polygon_signed_distance)
 
     rng = np.random.default_rng(71)
     for trial in range(300):
@@ -149,9 +149,9 @@ def test_nearest_point_of_the_bounds_is_the_argmin_of_all_distances():
         x[rep], y[rep] = x[rep[0]], y[rep[0]]
         d, bx, by = np.empty(n), np.empty(n), np.empty(n)
         _polygon_signed_distance(poly, x, y, d, bx, by)
-        orient = _orientation(poly)
+        orient = _polygon_orientation(poly)
         for i in range(n):
-            assert _distance(poly, orient, x[i], y[i]) == (d[i], bx[i], by[i])
+            assert _polygon_distance_at(poly, orient, x[i], y[i]) == (d[i], bx[i], by[i])
         planes = np.empty((4, 3))
         _planes(poly, planes)
         lb = np.array([_lower(planes, xi, yi) for xi, yi in zip(x, y)])
