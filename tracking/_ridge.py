@@ -677,10 +677,50 @@ def _transposed(a: np.ndarray) -> np.ndarray:
 def _band_box(lo: tuple[float, float], hi: tuple[float, float], margin_px: float,
               shape: tuple[int, int]) -> tuple[int, int, int, int]:
     """Pixel box ``(x0, y0, x1, y1)`` (end exclusive) of ``lo..hi`` (x, y) grown by `margin_px`, in `shape`."""
-    return (max(int(math.floor(float(lo[0]) - margin_px)), 0),
-            max(int(math.floor(float(lo[1]) - margin_px)), 0),
-            min(int(math.ceil(float(hi[0]) + margin_px)) + 1, shape[1]),
-            min(int(math.ceil(float(hi[1]) + margin_px)) + 1, shape[0]))
+    return (max(math.floor(lo[0] - margin_px), 0), max(math.floor(lo[1] - margin_px), 0),
+            min(math.ceil(hi[0] + margin_px) + 1, shape[1]),
+            min(math.ceil(hi[1] + margin_px) + 1, shape[0]))
+
+
+@dataclass(frozen=True)
+class _BandConstants:
+    """Arguments of :func:`tracking._band_kernels._band_ridges` for one detector and noise level.
+
+    ``sigma`` (px), ``s2 = sigma^2 + psf^2 + 1/6`` (px^2), ``reach`` (the
+    background sampling distance, px), ``kernels`` (:func:`integrated_kernels`)
+    and their radius ``rad``, ``edge`` (px kept clear of the border), ``sign``
+    (+1 bright, -1 dark), ``thr, floor`` (threshold and its floor per count
+    of the largest pixel), and the width tables ``ftab, ztab, fidx``.
+    """
+
+    noise_sigma: float | None
+    sigma: float
+    s2: float
+    reach: float
+    kernels: tuple[np.ndarray, np.ndarray, np.ndarray]
+    rad: int
+    edge: int
+    sign: float
+    thr: float
+    floor: float
+    ftab: np.ndarray
+    ztab: np.ndarray
+    fidx: np.ndarray
+
+    @classmethod
+    def of(cls, det: "RidgeDetector", noise_sigma: float | None) -> "_BandConstants":
+        """The constants of detector `det` at noise level `noise_sigma` (counts)."""
+        sigma = float(det.sigma)
+        s2 = sigma * sigma + det.psf_px * det.psf_px + 1.0 / 6.0
+        if det.threshold is None:
+            thr, floor = _noise_threshold(noise_sigma, sigma), 1e-4 / sigma**2
+        else:
+            thr, floor = float(det.threshold), 0.0
+        kernels = integrated_kernels(sigma)
+        return cls(noise_sigma, sigma, s2, 0.5 * det.width_px + 2.5 * math.sqrt(s2), kernels,
+                   kernels[0].shape[0] // 2, max(int(math.ceil(3.0 * sigma)), 1),
+                   -1.0 if det.polarity == "dark" else 1.0, thr, floor, *_width_table(),
+                   _width_index())
 
 
 class StegerDetector(RidgeDetector):
@@ -717,36 +757,36 @@ class StegerDetector(RidgeDetector):
         vx = np.ascontiguousarray(prior_x, dtype=float)
         vy = np.ascontiguousarray(prior_y, dtype=float)
         x0, y0, x1, y1 = _extent(vx, vy)
-        lo, hi = (x0, y0), (x1, y1)
-        box = _band_box(lo, hi, math.hypot(wide_px, 2.25) + 1.0, image.shape)  # the kernel's discs
+        # the box of the kernel's discs
+        box = _band_box((x0, y0), (x1, y1), math.hypot(wide_px, 2.25) + 1.0, image.shape)
         mask = mask_of(box)
-        sigma = self.sigma
-        s2 = sigma * sigma + self.psf_px * self.psf_px + 1.0 / 6.0
-        if self.threshold is None:
-            thr, floor = _noise_threshold(noise_sigma, sigma), 1e-4 / sigma**2
-        else:
-            thr, floor = float(self.threshold), 0.0
-        ftab, ztab = _width_table()
+        c = self._band_constants(noise_sigma)
         # a curve taller than wide is searched in the transposed image (long rows)
-        flip = bool(hi[1] - lo[1] > hi[0] - lo[0])
+        flip = y1 - y0 > x1 - x0
         h, w = image.shape
         scratch, owner = self._scratch((w, h) if flip else (h, w))
-        reach = 0.5 * self.width_px + 2.5 * math.sqrt(s2)
-        kernels = integrated_kernels(float(sigma))
-        if flip:  # the strip of image columns the kernel reads, transposed (contiguous rows)
-            r0, r1 = band_rows(lo[0], hi[0], band_px=wide_px, reach=reach,
-                               rad=kernels[0].shape[0] // 2, n=w)
-            src = _transposed(image[:, r0:r1])
+        if flip:  # the strip of image columns the kernel reads, transposed (contiguous rows);
+            # without a mask the band cannot widen
+            r0, r1 = band_rows(x0, x1, band_px=band_px if mask is None else wide_px,
+                               reach=c.reach, rad=c.rad, n=w)
+            src, vx, vy = _transposed(image[:, r0:r1]), vy, vx
         else:
             r0, src = 0, image
         out, thr, self.band_used = _band_ridges(
-            src, r0, flip, *((vy, vx) if flip else (vx, vy)), float(band_px), float(wide_px),
-            reach, *kernels, -1.0 if self.polarity == "dark" else 1.0, thr,
-            floor, _dtype_bound(image.dtype), _NO_MASK if mask is None else np.ascontiguousarray(mask, dtype=bool), box[0],
-            box[1], max(int(math.ceil(3.0 * sigma)), 1), s2, ftab, ztab, _width_index(), scratch,
-            owner)
+            src, r0, flip, vx, vy, float(band_px), float(wide_px), c.reach, *c.kernels, c.sign,
+            c.thr, c.floor, _dtype_bound(image.dtype),
+            _NO_MASK if mask is None else np.ascontiguousarray(mask, dtype=bool), box[0], box[1],
+            c.edge, c.s2, c.ftab, c.ztab, c.fidx, scratch, owner)
         return RidgePoints(out[0], out[1], out[2], out[3], out[4], out[5], out[6],
-                           self.polarity, float(sigma), float(thr))
+                           self.polarity, c.sigma, float(thr))
+
+    def _band_constants(self, noise_sigma: float | None) -> "_BandConstants":
+        """The arguments of :func:`tracking._band_kernels._band_ridges` fixed by the detector's
+        options and `noise_sigma` (computed once per noise level)."""
+        got = self.__dict__.get("_band_const")
+        if got is None or got.noise_sigma != noise_sigma:
+            got = self.__dict__["_band_const"] = _BandConstants.of(self, noise_sigma)
+        return got
 
     def _scratch(self, shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
         """Filter buffers (5, h, w) float32 and the pixel -> point map (h, w), kept per shape."""

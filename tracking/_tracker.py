@@ -289,6 +289,7 @@ class _FrameTracker:
         self.mask_of = mask
         x0, y0, w, h = self.roi
         sub = image[y0:y0 + h, x0:x0 + w]
+        offset = bool(x0 or y0)  # the ROI's pixel (0, 0) is not the image's
 
         def region(box: tuple[int, int, int, int]) -> np.ndarray | None:
             return mask((box[0] + x0, box[1] + y0, box[2] + x0, box[3] + y0))
@@ -304,12 +305,13 @@ class _FrameTracker:
             narrow = not wide and self.band_px < self.o.roi_margin_px
             (px, py), band = ((self.prior, self.band_px) if narrow else
                               ((self.prev.x, self.prev.y), full))
-            pts = self.detector.band(sub, px - x0, py - y0, band_px=band, mask_of=region,
+            pts = self.detector.band(sub, *((px - x0, py - y0) if offset else (px, py)),
+                                     band_px=band, mask_of=region if offset else mask,
                                      noise_sigma=self.noise_sigma, wide_px=full)
             # next to a blade (a masked pixel within the full band) the full band is searched
             self.narrow = narrow and self.detector.band_used < full
             self.searched_about = (px, py)
-        return pts.shifted(x0, y0) if x0 or y0 else pts
+        return pts.shifted(x0, y0) if offset else pts
 
     def _follow(self, image: np.ndarray, pts: RidgePoints, hidden: Callable | None,
                 active: list) -> tuple[Centreline | None, RidgePoints]:
