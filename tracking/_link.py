@@ -105,7 +105,7 @@ class LinkOptions:
             raise UserError("must be an integer >= 4", field="min_points", value=self.min_points)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, init=False)
 class Centreline:
     """The filament of one frame: ordered points and the smoothed curve.
 
@@ -137,6 +137,13 @@ class Centreline:
     strength: np.ndarray
     residual_sd: float
     n_rejected: int
+
+    def __init__(self, points: RidgePoints, fit_x: np.ndarray, fit_y: np.ndarray, s: np.ndarray,
+                 x: np.ndarray, y: np.ndarray, width: np.ndarray, strength: np.ndarray,
+                 residual_sd: float, n_rejected: int) -> None:
+        # as RidgePoints.__init__: the instance dict at once, once a frame or twice
+        self.__dict__.update(points=points, fit_x=fit_x, fit_y=fit_y, s=s, x=x, y=y, width=width,
+                             strength=strength, residual_sd=residual_sd, n_rejected=n_rejected)
 
 
 def order_chains(points: RidgePoints, *, link_px: float, max_turn_deg: float) -> list[np.ndarray]:

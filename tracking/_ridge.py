@@ -193,7 +193,7 @@ def _width_index(buckets: int = 1024) -> np.ndarray:
     return np.maximum(np.searchsorted(f, starts, "right") - 1, 0).astype(np.int64)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, init=False)
 class RidgePoints:
     """Sub-pixel line points of one image (or region), unordered.
 
@@ -232,6 +232,16 @@ class RidgePoints:
     polarity: str
     sigma: float
     threshold: float
+
+    def __init__(self, x: np.ndarray, y: np.ndarray, nx: np.ndarray, ny: np.ndarray,
+                 width: np.ndarray, strength: np.ndarray, response: np.ndarray, polarity: str,
+                 sigma: float, threshold: float) -> None:
+        # the fields in the instance dict at once: the frozen dataclass's generated
+        # __init__ sets them one by one through object.__setattr__ (~0.4 us more, a
+        # few times a frame); assignment still raises
+        self.__dict__.update(x=x, y=y, nx=nx, ny=ny, width=width, strength=strength,
+                             response=response, polarity=polarity, sigma=sigma,
+                             threshold=threshold)
 
     def __len__(self) -> int:
         return int(self.x.size)
