@@ -464,9 +464,10 @@ def link_along(points: RidgePoints, prior_x: np.ndarray, prior_y: np.ndarray, *,
     """
     if len(points) < options.min_points or prior_x.size < 2:
         return None
-    f = lambda v: np.ascontiguousarray(v, dtype=float)  # noqa: E731
+    f = np.ascontiguousarray  # as float64: no copy of the tracker's arrays (no lambda: ~70 ns each)
     status, idx, joins = _order_along(
-        f(points.x), f(points.y), f(points.nx), f(points.ny), f(prior_x), f(prior_y),
+        f(points.x, float), f(points.y, float), f(points.nx, float), f(points.ny, float),
+        f(prior_x, float), f(prior_y, float),
         float(band_px), math.sin(math.radians(options.max_turn_deg)), float(options.link_px),
         math.cos(math.radians(options.max_turn_deg)), options.min_points)
     if status or idx.size < options.min_points or not _joins_pass(joins, options, hidden):
@@ -506,12 +507,12 @@ def predict_next(previous: Centreline, current: Centreline,
         The predicted curve, px (the stations of `current`, moved, and
         ``e = ceil(extend_px / 4)`` vertices beyond each end).
     """
-    f = lambda v: np.ascontiguousarray(v, dtype=float)  # noqa: E731
+    f = np.ascontiguousarray  # as float64, as in link_along
     qx, qy = (current.x, current.y) if predicted is None else predicted
     if min(previous.x.size, current.x.size, qx.size) < 2:  # a point: no normal
-        return math.inf, f(current.x), f(current.y)
-    err, x, y = _predict_along(f(previous.x), f(previous.y), f(current.x), f(current.y), f(qx),
-                               f(qy), float(extend_px))
+        return math.inf, f(current.x, float), f(current.y, float)
+    err, x, y = _predict_along(f(previous.x, float), f(previous.y, float), f(current.x, float),
+                               f(current.y, float), f(qx, float), f(qy, float), float(extend_px))
     return (float(err) if predicted is not None else 0.0), x, y
 
 
@@ -652,10 +653,10 @@ def _smooth(points: RidgePoints, idx: np.ndarray, *, options: LinkOptions, psf_p
     twin :func:`_smooth_numpy` is the tested reference.
     """
     c = 0.5 * (points.sigma ** 2 + psf_px ** 2) if options.curvature_correction else -1.0
-    f = lambda v: np.ascontiguousarray(v, dtype=float)  # noqa: E731
+    f = np.ascontiguousarray  # as float64, as in link_along
     sel, kx, ky, fx, fy, st, sx, sy, sw, ss, sd = _smooth_chain(
-        f(points.x), f(points.y), f(points.width), f(points.strength),
-        np.ascontiguousarray(idx, dtype=np.int64), options.min_points, float(options.outlier_sd),
+        f(points.x, float), f(points.y, float), f(points.width, float), f(points.strength, float),
+        f(idx, np.int64), options.min_points, float(options.outlier_sd),
         float(options.knot_px), float(options.station_px), float(c))
     kept = RidgePoints(kx, ky, points.nx[sel], points.ny[sel], points.width[sel],
                        points.strength[sel], points.response[sel], points.polarity, points.sigma,

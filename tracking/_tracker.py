@@ -266,7 +266,9 @@ class _FrameTracker:
         """
         x0, y0, w, h = self.roi
         reach = self.o.roi_margin_px + self.pad
-        for x, y in ((self.prev.x[0], self.prev.y[0]), (self.prev.x[-1], self.prev.y[-1])):
+        px, py = self.prev.x, self.prev.y
+        # Python floats: the same arithmetic as NumPy's scalars, in half the time
+        for x, y in ((px.item(0), py.item(0)), (px.item(-1), py.item(-1))):
             if min(x - x0, x0 + w - 1 - x, y - y0, y0 + h - 1 - y) > reach:
                 return False
         return True
@@ -445,8 +447,9 @@ def _steps_covered(kept: RidgePoints, pts: RidgePoints, limit: float) -> bool:
     compiled call (:func:`tracking._kernels._steps_covered_kernel`, twin
     :func:`_steps_covered_numpy`).
     """
-    f = lambda v: np.ascontiguousarray(v, dtype=float)  # noqa: E731
-    return _steps_covered_kernel(f(kept.x), f(kept.y), f(pts.x), f(pts.y), float(limit))
+    f = np.ascontiguousarray  # as float64, as in tracking._link.link_along
+    return _steps_covered_kernel(f(kept.x, float), f(kept.y, float), f(pts.x, float),
+                                 f(pts.y, float), float(limit))
 
 
 def _steps_covered_numpy(kept: RidgePoints, pts: RidgePoints, limit: float) -> bool:
