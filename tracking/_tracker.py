@@ -266,7 +266,9 @@ class _FrameTracker:
         """
         x0, y0, w, h = self.roi
         reach = self.o.roi_margin_px + self.pad
-        for x, y in ((self.prev.x[0], self.prev.y[0]), (self.prev.x[-1], self.prev.y[-1])):
+        px, py = self.prev.x, self.prev.y
+        # Python floats: the same arithmetic as NumPy's scalars, in half the time
+        for x, y in ((px.item(0), py.item(0)), (px.item(-1), py.item(-1))):
             if min(x - x0, x0 + w - 1 - x, y - y0, y0 + h - 1 - y) > reach:
                 return False
         return True
@@ -289,6 +291,7 @@ class _FrameTracker:
         self.mask_of = mask
         x0, y0, w, h = self.roi
         sub = image[y0:y0 + h, x0:x0 + w]
+        offset = bool(x0 or y0)  # the ROI's pixel (0, 0) is not the image's
 
         def region(box: tuple[int, int, int, int]) -> np.ndarray | None:
             return mask((box[0] + x0, box[1] + y0, box[2] + x0, box[3] + y0))
@@ -304,12 +307,13 @@ class _FrameTracker:
             narrow = not wide and self.band_px < self.o.roi_margin_px
             (px, py), band = ((self.prior, self.band_px) if narrow else
                               ((self.prev.x, self.prev.y), full))
-            pts = self.detector.band(sub, px - x0, py - y0, band_px=band, mask_of=region,
+            pts = self.detector.band(sub, *((px - x0, py - y0) if offset else (px, py)),
+                                     band_px=band, mask_of=region if offset else mask,
                                      noise_sigma=self.noise_sigma, wide_px=full)
             # next to a blade (a masked pixel within the full band) the full band is searched
             self.narrow = narrow and self.detector.band_used < full
             self.searched_about = (px, py)
-        return pts.shifted(x0, y0) if x0 or y0 else pts
+        return pts.shifted(x0, y0) if offset else pts
 
     def _follow(self, image: np.ndarray, pts: RidgePoints, hidden: Callable | None,
                 active: list) -> tuple[Centreline | None, RidgePoints]:
@@ -443,8 +447,9 @@ def _steps_covered(kept: RidgePoints, pts: RidgePoints, limit: float) -> bool:
     compiled call (:func:`tracking._kernels._steps_covered_kernel`, twin
     :func:`_steps_covered_numpy`).
     """
-    f = lambda v: np.ascontiguousarray(v, dtype=float)  # noqa: E731
-    return _steps_covered_kernel(f(kept.x), f(kept.y), f(pts.x), f(pts.y), float(limit))
+    f = np.ascontiguousarray  # as float64, as in tracking._link.link_along
+    return _steps_covered_kernel(f(kept.x, float), f(kept.y, float), f(pts.x, float),
+                                 f(pts.y, float), float(limit))
 
 
 def _steps_covered_numpy(kept: RidgePoints, pts: RidgePoints, limit: float) -> bool:
