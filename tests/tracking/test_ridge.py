@@ -338,6 +338,31 @@ def test_band_search_widens_next_to_a_masked_pixel():
         assert (len(got) > 200) == (expect > 3)  # the line is 3 px off: only the wide band has it
 
 
+def test_band_search_without_a_mask_reads_a_narrower_strip_with_the_same_points():
+    """A tall curve with no mask cannot widen: the transposed strip is sized by `band_px`.
+
+    Its points are bit for bit those of the same call with an empty mask
+    (which may widen, so reads the strip of `wide_px`), for a curve across
+    the view and one 6 px from the left border (columns folded back).
+    """
+    from tracking._ridge import StegerDetector
+
+    for k, poly in enumerate((sine_curve()[:, ::-1], straight_line(y0=5.7, slope=0.03)[:, ::-1])):
+        img = render(renderer(snr=10), poly, rng=np.random.default_rng(57 + k))
+        det = StegerDetector(sigma=SIGMA, polarity="bright", threshold=None, psf_px=0.0,
+                             width_px=3.0)
+        py = np.arange(-10.0, SHAPE[0] + 10.0, 4.0)
+        px = np.interp(py, poly[:, 1], poly[:, 0]) + 0.8
+        empty = np.zeros(SHAPE, dtype=bool)
+        got = det.band(img, px, py, band_px=2.5, wide_px=12.5, mask_of=lambda box: None,
+                       noise_sigma=120.0)
+        ref = det.band(img, px, py, band_px=2.5, wide_px=12.5,
+                       mask_of=lambda box: empty[box[1]:box[3], box[0]:box[2]], noise_sigma=120.0)
+        assert det.band_used == 2.5 and len(got) > 100
+        for name in ("x", "y", "nx", "ny", "width", "strength", "response"):
+            np.testing.assert_array_equal(getattr(got, name), getattr(ref, name))
+
+
 def test_band_threshold_floor_still_applies_where_it_exceeds_the_noise_threshold():
     """The band kernel skips the image maximum only where its floor cannot matter.
 
