@@ -21,7 +21,7 @@ from ._kernels import _steps_covered_kernel
 from ._link import Centreline, link_along, link_centreline, predict_next
 from ._ridge import (_TABLE_D, _TABLE_Q, DETECTORS, RidgePoints, _edge_bias_table,
                      _kernel_radius, correct_edge_bias, noise_sigma)
-from ._vane_kernels import (_axes_in_view, _blade_outlines, _coarse_maps, _edge_correction_at,
+from ._vane_kernels import (_blade_guesses, _blade_outlines, _coarse_maps, _edge_correction_at,
                             _finite_row_medians)
 from ._vanes import (_POSE_NOT_VISIBLE, VISIBLE_FRACTION, Blade, _axis_samples, _outline_mask,
                      _outline_tables, _signed_distance_numpy, measure_blade)
@@ -77,54 +77,54 @@ class _FrameTracker:
         self.n_fast = 0  # frames linked along the previous curve
 
     # vanes ---------------------------------------------------------------------------
-    def _guess(self, image: np.ndarray, t: float) -> list[tuple[Blade, float, float, bool]]:
-        """Per blade (in order): predicted angle and contrast, and whether it is in view there.
+    def _guess(self, image: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray, list[int]]:
+        """Per blade: predicted angle and contrast (NaN: unknown); the blades in view there.
 
         Extrapolated from the last two frames, else searched about the
         kinematic guess if that is in view (else not measured). In view is
         :meth:`Blade.visible` at the predicted angle (what
-        :func:`measure_blade` checks first), for all blades in one compiled
-        call (:func:`tracking._vane_kernels._axes_in_view`: the same count);
-        a searched guess is checked again at the angle found.
+        :func:`measure_blade` checks first); both for all blades in one
+        compiled call (:func:`tracking._vane_kernels._blade_guesses`, which
+        also drops the history of the blades out of view); a searched guess
+        is checked again at the angle found. Returns ``theta, contrast``
+        (B,) and the indices of the blades in view, in order.
         """
-        theta, contrast = [], []
-        for blade in self.blades:
-            hist = self.prev_theta[blade.vane]
-            if len(hist) >= 2:
-                (t1, a1, _), (t2, a2, c2) = hist[-2], hist[-1]
-                theta.append(a2 + (a2 - a1) / (t2 - t1) * (t - t2))
-                contrast.append(c2)
-            elif hist:
-                theta.append(hist[-1][1] + blade.omega_rad_s * (t - hist[-1][0]))
-                contrast.append(hist[-1][2])
-            else:
-                theta.append(blade.predict(t))
-                contrast.append(None)  # search about the kinematic guess if in view
+        hist, n_hist, _ = self._blade_state()
         tables = self._blade_tables()
-        pivot, axis = tables[0], tables[5]
-        count = np.empty(len(theta), np.int64)
-        _axes_in_view(pivot, axis, np.array(theta, dtype=float), self.shape[1], self.shape[0],
-                      count)
-        out = []
-        n_axis = axis.shape[1]
-        for blade, guess, c, n in zip(self.blades, theta, contrast, count.tolist()):
-            seen = n / n_axis >= VISIBLE_FRACTION  # as Blade.visible's default
-            if c is not None:
-                out.append((blade, guess, c, seen))
-            elif seen:
-                guess = _coarse_angle(image, blade, guess, math.radians(self.o.vane_search_deg))
-                out.append((blade, guess, math.nan, blade.visible(guess, self.shape)))
-            else:  # out of view: no search
-                out.append((blade, guess, math.nan, False))
-        return out
+        n = len(self.blades)
+        theta, contrast, state = np.empty(n), np.empty(n), np.empty(n, np.int64)
+        if _blade_guesses(hist, n_hist, tables[7], t, tables[0], tables[5], self.shape[1],
+                          self.shape[0], VISIBLE_FRACTION, theta, contrast, state):
+            span = math.radians(self.o.vane_search_deg)
+            for b in np.flatnonzero(state == 2).tolist():
+                blade = self.blades[b]
+                theta[b] = guess = _coarse_angle(image, blade, float(theta[b]), span)
+                state[b] = blade.visible(guess, self.shape)
+        return theta, contrast, np.flatnonzero(state).tolist()
 
-    def _mask(self, angles: list[tuple]
+    def _blade_state(self) -> tuple[np.ndarray, np.ndarray, list]:
+        """``hist, n_hist, unseen``: the blades' measurement history and the poses of a frame
+        with none in view (created once).
+
+        ``hist`` (B, 2, 3) and ``n_hist`` (B,) as
+        :func:`tracking._vane_kernels._blade_guesses` reads them (the last two
+        ``t, theta, contrast`` of "ok" poses, the latest in row 1, and how many
+        hold); ``unseen``: ``(blade, not_visible pose)`` per blade, copied by
+        :meth:`step` before it places the measured poses.
+        """
+        got = self.__dict__.get("_state")
+        if got is None:
+            n = len(self.blades)
+            got = self.__dict__["_state"] = (np.zeros((n, 2, 3)), np.zeros(n, np.int64),
+                                             [(b, _POSE_NOT_VISIBLE) for b in self.blades])
+        return got
+
+    def _mask(self, theta: np.ndarray, contrast: np.ndarray
               ) -> Callable[[tuple[int, int, int, int]], np.ndarray | None]:
         """For a region ``(x0, y0, x1, y1)``: pixels whose line points are blade edges.
 
-        `angles` holds every blade of the tracker, in order: the blade, its
-        angle (NaN: none) and its contrast (NaN: unknown), first in tuples
-        that may hold more (:meth:`_guess`'s). A step edge gives
+        `theta` and `contrast` (B,) hold every blade's angle (rad; NaN: none)
+        and contrast (counts; NaN: unknown), in the tracker's order. A step edge gives
         a ridge response on its side that is brighter in the detected
         polarity, within about ``sigma + 1`` px of the edge. The mask is the
         band from ``0.5`` px on the other side to ``sigma + 1.5`` px on that
@@ -137,10 +137,8 @@ class _FrameTracker:
         """
         sign = 1.0 if self.detector.polarity == "bright" else -1.0
         h, w = self.shape
-        pivot, ends, local, pad, grow, _, _ = self._blade_tables()
-        n = len(angles)
-        theta = np.array([a[1] for a in angles], dtype=float)
-        contrast = np.array([a[2] for a in angles], dtype=float)
+        pivot, ends, local, pad, grow = self._blade_tables()[:5]
+        n = len(theta)
         polys16, box, count = np.empty((n, 2, 4, 2)), np.empty((n, 4)), np.empty(n, np.int64)
         _blade_outlines(pivot, ends, local, pad, grow, theta, contrast, sign, w, h, polys16, box,
                         count)
@@ -162,8 +160,8 @@ class _FrameTracker:
         return region
 
     def _blade_tables(self) -> tuple[np.ndarray, ...]:
-        """``pivot, ends, local, pad, grow, axis, corners``: the tracker's blade geometry
-        for :meth:`_mask`, :meth:`_guess` and :meth:`_correct` (computed once).
+        """``pivot, ends, local, pad, grow, axis, corners, kin``: the tracker's blade geometry
+        and kinematics for :meth:`_mask`, :meth:`_guess` and :meth:`_correct` (computed once).
 
         ``pivot, ends, local, pad`` of :func:`tracking._vanes._outline_tables`
         for the growths ``wide, 0.5, -wide, -0.5`` (``wide = sigma + 1.5``,
@@ -173,7 +171,8 @@ class _FrameTracker:
         and of the hole (``-g_in``, where ``g_in < half_width - 0.5``; else
         -1); ``axis`` (B, 32): :meth:`Blade.visible`'s axis radii, px;
         ``corners`` (B, 4, 2): the outlines of :meth:`Blade._corner_points`
-        at angle 0 about the origin, px.
+        at angle 0 about the origin, px; ``kin`` (B, 3): ``theta0, omega, t0``
+        of :meth:`Blade.predict` (rad, rad/s, s).
         """
         got = self.__dict__.get("_tables")
         if got is None:
@@ -187,37 +186,41 @@ class _FrameTracker:
             axis = np.array([_axis_samples(b.hub_px, b.tip_px) for b in self.blades],
                             dtype=float).reshape(-1, 32)
             corners = _outline_tables(self.blades, (0.0,))[2].reshape(-1, 4, 2)
-            got = self.__dict__["_tables"] = (*tables, grow, axis, corners)
+            kin = np.array([(b.theta0_rad, b.omega_rad_s, b.t0_s) for b in self.blades],
+                           dtype=float).reshape(-1, 3)
+            got = self.__dict__["_tables"] = (*tables, grow, axis, corners, kin)
         return got
 
     def step(self, image: np.ndarray, t: float) -> tuple[list, Centreline | None]:
         """Blade poses and filament centreline of one frame."""
         tic = time.perf_counter()
-        guesses = self._guess(image, t)
+        theta_g, contrast_g, seen = self._guess(image, t)
         self.vane_s += time.perf_counter() - tic
-        pts = self._points(image, self._mask(guesses))
+        pts = self._points(image, self._mask(theta_g, contrast_g))
         tic = time.perf_counter()
-        poses, active, moved = [], [], False
+        hist, n_hist, unseen = self._blade_state()
+        poses, active, moved = list(unseen), [], False
         avoid = (pts.x[::3], pts.y[::3])
         avoid_px = 0.5 * self.o.filament_width_px + 3.0 * self.sigma
-        for blade, theta_g, contrast_g, seen in guesses:
-            hist = self.prev_theta[blade.vane]
-            pose = _POSE_NOT_VISIBLE if not seen else measure_blade(
-                image, blade, theta_g, avoid=avoid, avoid_px=avoid_px,
-                arc_step_px=self.o.arc_step_px, refine=len(hist) < 2, visible=True)
-            if pose.status == "ok":
-                hist.append((t, pose.theta_rad, pose.contrast))
-                del hist[:-2]
-                active.append((blade, pose))
-                moved = (moved or abs(pose.theta_rad - theta_g) * blade.tip_px > 0.5
-                         or not math.isfinite(contrast_g))
-            else:
-                hist.clear()
-            poses.append((blade, pose))
+        for b in seen:  # the others keep the not_visible pose (their history dropped by _guess)
+            blade, guess = self.blades[b], float(theta_g[b])
+            pose = measure_blade(image, blade, guess, avoid=avoid, avoid_px=avoid_px,
+                                 arc_step_px=self.o.arc_step_px, refine=n_hist[b] < 2,
+                                 visible=True)
+            poses[b] = (blade, pose)
+            if pose.status != "ok":
+                n_hist[b] = 0
+                continue
+            hist[b, 0] = hist[b, 1]
+            hist[b, 1] = t, pose.theta_rad, pose.contrast
+            n_hist[b] = min(n_hist[b] + 1, 2)
+            active.append((blade, pose))
+            moved = (moved or abs(pose.theta_rad - guess) * blade.tip_px > 0.5
+                     or not math.isfinite(contrast_g[b]))
         self.vane_s += time.perf_counter() - tic
         if moved:  # the mask was drawn at a poor guess: detect again at the measured pose
-            pts = self._points(image, self._mask([(b, p.theta_rad if p.status == "ok" else math.nan,
-                                                    p.contrast) for b, p in poses]))
+            theta = np.array([p.theta_rad if p.status == "ok" else math.nan for _, p in poses])
+            pts = self._points(image, self._mask(theta, np.array([p.contrast for _, p in poses])))
         if active and self.o.edge_correction and len(pts):
             pts = self._correct(pts, active)
         line = None

@@ -897,12 +897,70 @@ def _placed(corners, px, py, c, s, scale, out):  # pragma: no cover - jitted
 
 
 @numba.njit(cache=True)
-def _axes_in_view(pivot, r, theta, w, h, count):  # pragma: no cover - jitted
-    """:func:`_axis_in_view` of many blades in one call: `count` (B,) int64, output.
+def _blade_guesses(hist, n_hist, kin, t, pivot, axis, w, h, min_fraction, theta, contrast,
+                   state):  # pragma: no cover - jitted
+    """Every blade's predicted angle and contrast at time `t` and whether it is in view there.
 
-    Blade b's axis samples ``r[b]`` ((B, k) radii, px) about ``pivot[b]``
-    ((B, 2), px) at angle ``theta[b]`` (rad; NaN counts none).
+    Compiled twin of the per-blade guesses of
+    :meth:`tracking._tracker._FrameTracker._guess` (the reference: the
+    Python expressions below, in their order, so the same bits). Blade b's
+    angle is extrapolated from its last two measurements (``n_hist[b] >=
+    2``: ``a2 + (a2 - a1) / (t2 - t1) (t - t2)``), else from its last one at
+    the kinematic rate (``a2 + omega (t - t2)``), else the kinematic guess
+    ``theta0 + omega (t - t0)`` (:meth:`tracking._vanes.Blade.predict`); its
+    contrast is the last measured one (NaN: none). In view: at least
+    `min_fraction` of its axis samples in the frame at that angle
+    (:func:`_axis_in_view`, as :meth:`tracking._vanes.Blade.visible`).
+
+    Parameters
+    ----------
+    hist : float64 array of shape (B, 2, 3)
+        Per blade its last two measurements ``t, theta, contrast`` (s, rad,
+        counts), the latest in row 1 (the older in row 0).
+    n_hist : int64 array of shape (B,)
+        How many of them hold (0, 1, 2); set to 0 for the blades out of view
+        (their pose is "not_visible").
+    kin : float64 array of shape (B, 3)
+        ``theta0, omega, t0`` of each blade (rad, rad/s, s).
+    t : float
+        Frame time, s.
+    pivot, axis : float64 arrays of shape (B, 2) and (B, k)
+        Pivots (px) and the axis sample radii (px).
+    w, h : int
+        Frame width and height, px.
+    min_fraction : float
+        Share of the axis samples that must lie in the frame.
+    theta, contrast : float64 arrays of shape (B,), output
+        Predicted angle (rad) and contrast (counts; NaN: unknown).
+    state : int64 array of shape (B,), output
+        0 out of view, 1 in view, 2 in view without a measurement (to be
+        searched about the kinematic guess).
+
+    Returns
+    -------
+    int
+        How many blades have state 2.
     """
+    n_search = 0
     for b in range(theta.shape[0]):
-        count[b] = _axis_in_view(pivot[b, 0], pivot[b, 1], math.cos(theta[b]),
-                                 math.sin(theta[b]), r[b], w, h)
+        n = n_hist[b]
+        t2, a2 = hist[b, 1, 0], hist[b, 1, 1]
+        if n >= 2:
+            t1, a1 = hist[b, 0, 0], hist[b, 0, 1]
+            theta[b] = a2 + (a2 - a1) / (t2 - t1) * (t - t2)
+        elif n == 1:
+            theta[b] = a2 + kin[b, 1] * (t - t2)
+        else:
+            theta[b] = kin[b, 0] + kin[b, 1] * (t - kin[b, 2])
+        contrast[b] = hist[b, 1, 2] if n else np.nan
+        count = _axis_in_view(pivot[b, 0], pivot[b, 1], math.cos(theta[b]), math.sin(theta[b]),
+                              axis[b], w, h)
+        if count / axis.shape[1] < min_fraction:
+            state[b] = 0
+            n_hist[b] = 0
+        elif n:
+            state[b] = 1
+        else:
+            state[b] = 2
+            n_search += 1
+    return n_search

@@ -11,7 +11,7 @@ from _track_scenes import render, renderer, straight_line
 from tracking._ridge import _TABLE_D, _TABLE_Q, _edge_bias_table, detect_ridges, sigma_for_width
 from tracking._tracker import _edge_correction_numpy
 from tracking._vane_kernels import (PASS_LOST, PASS_OK, _arc_maps, _arc_samples_t, _avoid_test,
-                                    _axes_in_view, _axis_in_view, _bilinear, _blade_outlines,
+                                    _axis_in_view, _bilinear, _blade_guesses, _blade_outlines,
                                     _edge_centroids_t, _edge_correction, _edge_scan, _extremes,
                                     _finite_row_medians, _median, _pairwise_sum, _pool_edges,
                                     _wrapped)
@@ -422,22 +422,48 @@ def test_blade_outlines_are_the_frame_outlines_and_holes_of_each_blade():
     assert 200 < n_seen < 700  # in view and out of view, often
 
 
-def test_axes_in_view_are_the_counts_of_blade_visible():
+def _guess_reference(blade, hist, t, shape):
+    """The tracker's guess of one blade from its history (list of ``(t, theta, contrast)``):
+    angle, contrast (None: unknown) and Blade.visible there."""
+    if len(hist) >= 2:
+        (t1, a1, _), (t2, a2, c2) = hist[-2], hist[-1]
+        theta, contrast = a2 + (a2 - a1) / (t2 - t1) * (t - t2), c2
+    elif hist:
+        theta, contrast = hist[-1][1] + blade.omega_rad_s * (t - hist[-1][0]), hist[-1][2]
+    else:
+        theta, contrast = blade.predict(t), None
+    return theta, contrast, blade.visible(theta, shape)
+
+
+def test_blade_guesses_are_the_extrapolations_and_blade_visible():
+    """_blade_guesses: the angles (bit for bit) and contrasts extrapolated from 0, 1 or 2
+    measurements, the state (out of view, in view, in view to be searched) and the history
+    of the blades out of view dropped."""
     rng = np.random.default_rng(76)
-    blades = (BLADE, replace(BLADE, pivot_x_px=128.0, pivot_y_px=300.0, tip_px=180.0),
-              replace(BLADE, pivot_x_px=-50.0, pivot_y_px=128.0))
+    blades = (BLADE, replace(BLADE, pivot_x_px=128.0, pivot_y_px=300.0, tip_px=180.0,
+                             theta0_rad=-1.0, omega_rad_s=-40.0, t0_s=0.01),
+              replace(BLADE, pivot_x_px=-50.0, pivot_y_px=128.0, theta0_rad=0.3))
     pivot = np.array([(b.pivot_x_px, b.pivot_y_px) for b in blades])
     axis = np.array([_axis_samples(b.hub_px, b.tip_px) for b in blades])
-    counts = []
-    for _ in range(200):
-        theta = rng.uniform(-math.pi, math.pi, 3)
-        theta[rng.uniform(size=3) < 0.1] = math.nan
-        count = np.empty(3, np.int64)
-        _axes_in_view(pivot, axis, theta, 256, 200, count)
+    kin = np.array([(b.theta0_rad, b.omega_rad_s, b.t0_s) for b in blades])
+    states = []
+    for _ in range(300):
+        t = rng.uniform(0.0, 0.2)
+        lists = [[(t - rng.uniform(2e-4, 6e-4) * (2 - k), rng.uniform(-math.pi, math.pi),
+                   rng.normal(0.0, 50.0)) for k in range(rng.integers(0, 3))] for _ in blades]
+        hist, n_hist = np.zeros((3, 2, 3)), np.array([len(h) for h in lists], dtype=np.int64)
+        for b, h in enumerate(lists):  # the latest in row 1
+            if h:
+                hist[b, 2 - len(h):] = h
+        theta, contrast, state = np.empty(3), np.empty(3), np.empty(3, np.int64)
+        n_search = _blade_guesses(hist, n_hist, kin, t, pivot, axis, 256, 200, 0.3, theta,
+                                  contrast, state)
         for b, blade in enumerate(blades):
-            ref = _axis_in_view_numpy(blade.pivot_x_px, blade.pivot_y_px, math.cos(theta[b]),
-                                      math.sin(theta[b]), axis[b], 256, 200)
-            assert count[b] == ref
-            assert (count[b] / 32 >= 0.3) == blade.visible(theta[b], (200, 256))
-            counts.append(count[b])
-    assert 0.2 < np.mean(np.array(counts) > 0) < 0.8
+            ref_theta, ref_c, seen = _guess_reference(blade, lists[b], t, (200, 256))
+            assert theta[b] == ref_theta
+            assert (math.isnan(contrast[b]) if ref_c is None else contrast[b] == ref_c)
+            assert state[b] == (0 if not seen else 1 if lists[b] else 2)
+            assert n_hist[b] == (len(lists[b]) if seen else 0)
+            states.append(state[b])
+        assert n_search == np.count_nonzero(state == 2)
+    assert all(0.05 < np.mean(np.array(states) == s) < 0.8 for s in (0, 1, 2))
