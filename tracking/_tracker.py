@@ -22,8 +22,8 @@ from ._link import Centreline, link_along, link_centreline, predict_next
 from ._ridge import (_TABLE_D, _TABLE_Q, DETECTORS, RidgePoints, _edge_bias_table,
                      _kernel_radius, correct_edge_bias, noise_sigma)
 from ._vane_kernels import (_blade_guesses, _blade_outlines, _coarse_maps, _edge_correction_at,
-                            _finite_row_medians)
-from ._vanes import (_POSE_NOT_VISIBLE, VISIBLE_FRACTION, Blade, _axis_samples, _outline_mask,
+                            _finite_row_medians, _region_vertices)
+from ._vanes import (_POSE_NOT_VISIBLE, VISIBLE_FRACTION, Blade, _axis_samples, _fill_outline,
                      _outline_tables, _signed_distance_numpy, measure_blade)
 
 if TYPE_CHECKING:
@@ -139,23 +139,22 @@ class _FrameTracker:
         h, w = self.shape
         pivot, ends, local, pad, grow = self._blade_tables()[:5]
         n = len(theta)
-        polys16, box, count = np.empty((n, 2, 4, 2)), np.empty((n, 4)), np.empty(n, np.int64)
-        _blade_outlines(pivot, ends, local, pad, grow, theta, contrast, sign, w, h, polys16, box,
-                        count)
+        polys16, boxes, count = np.empty((n, 2, 4, 2)), np.empty((n, 4)), np.empty(n, np.int64)
+        _blade_outlines(pivot, ends, local, pad, grow, theta, contrast, sign, w, h, polys16,
+                        boxes, count)
         # the outlines once per frame (x 16, as _outline_mask draws them); each region draws
-        # them (as Blade.mask would)
-        boxes = box.tolist()
-        parts = [(polys16[b, :c], *boxes[b]) for b, c in enumerate(count.tolist()) if c]
+        # those that reach it (as Blade.mask would), each into its own plane, and their union
+        verts, n_verts = np.empty((n, 2, 4, 2), np.int32), np.empty(n, np.int64)
 
         def region(box: tuple[int, int, int, int]) -> np.ndarray | None:
             x0, y0, x1, y1 = box
-            mask = None
-            for polys, lx, ly, hx, hy in parts:
-                if hx < x0 or lx > x1 or hy < y0 or ly > y1:
-                    continue
-                m = _outline_mask(polys, (y1 - y0, x1 - x0), (x0, y0))
-                mask = m if mask is None else np.bitwise_or(mask, m, out=mask)
-            return mask
+            k = _region_vertices(polys16, count, boxes, x0, y0, x1, y1, verts, n_verts)
+            if not k:
+                return None
+            planes = np.zeros((k, y1 - y0, x1 - x0), np.uint8)
+            for j, c in enumerate(n_verts[:k].tolist()):
+                _fill_outline(planes[j], verts[j, :c])
+            return (planes[0] if k == 1 else np.bitwise_or.reduce(planes)).view(bool)
 
         return region
 

@@ -882,6 +882,48 @@ def _blade_outlines(pivot, ends, local, pad, grow, theta, contrast, sign, w, h, 
         count[b] = 2
 
 
+@numba.njit(cache=True)
+def _region_vertices(polys16, count, box, x0, y0, x1, y1, verts, n_verts):  # pragma: no cover - jitted
+    """The outlines of :func:`_blade_outlines` that reach the region ``[x0, x1] x [y0, y1]``
+    (px), as vertices in it for :func:`tracking._vanes._fill_outline`.
+
+    Compiled twin of the vertices of :func:`tracking._vanes._outline_mask`
+    at ``origin = (x0, y0)`` (the reference): ``rint(polys16 - 16 origin)``
+    as int32, the same bits; blade b is drawn unless ``count[b] = 0`` or its
+    box (`box` (B, 4), px) lies beyond one side of the region.
+
+    Parameters
+    ----------
+    polys16, box, count
+        As :func:`_blade_outlines` writes them.
+    x0, y0, x1, y1 : int
+        The region, px.
+    verts : int32 array of shape (B, 2, 4, 2), output
+        ``verts[j, :n_verts[j]]``: the outline and the hole of the j-th blade
+        drawn, in the region's pixels x 16.
+    n_verts : int64 array of shape (B,), output
+        1 or 2 (the outline, and the hole).
+
+    Returns
+    -------
+    int
+        How many blades are drawn.
+    """
+    ox, oy = 16.0 * x0, 16.0 * y0
+    k = 0
+    for b in range(count.shape[0]):
+        c = count[b]
+        if c == 0 or box[b, 2] < x0 or box[b, 0] > x1 or box[b, 3] < y0 or box[b, 1] > y1:
+            continue
+        for p in range(c):
+            for i in range(4):
+                verts[k, p, i, 0] = np.int32(np.rint(polys16[b, p, i, 0] - ox))
+                verts[k, p, i, 1] = np.int32(np.rint(polys16[b, p, i, 1] - oy))
+        n_verts[k] = c
+        k += 1
+    return k
+
+
 @numba.njit(cache=True, inline="always")
 def _placed(corners, px, py, c, s, scale, out):  # pragma: no cover - jitted
     """`corners` (4, 2) rotated by ``(c, s)`` about ``(px, py)``, x `scale` into `out` (4, 2)

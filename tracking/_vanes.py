@@ -253,17 +253,25 @@ def _outline_mask(polys16: np.ndarray, shape: tuple[int, int], origin: tuple[int
     frame px times 16 (so that the vertices in the image are ``rint(polys16
     - 16 origin)``, the same as ``rint(16 (poly - origin))``: scaling by 16
     is exact). The image has `shape` (rows, columns) and its pixel (0, 0)
-    is the frame pixel ``origin = (x0, y0)``; pixels are drawn at 1/16 px
-    precision (``cv2.fillConvexPoly``, 8-connected), the hole drawn over
-    with 0.
+    is the frame pixel ``origin = (x0, y0)``; drawn by :func:`_fill_outline`.
     """
     m = np.zeros(shape, dtype=np.uint8)
-    v = np.rint(polys16 - np.array((16.0 * origin[0], 16.0 * origin[1]))).astype(np.int32)
+    _fill_outline(m, np.rint(polys16 - np.array((16.0 * origin[0], 16.0 * origin[1])))
+                  .astype(np.int32))
+    return m.view(bool)
+
+
+def _fill_outline(m: np.ndarray, v: np.ndarray) -> None:
+    """Draw the outline ``v[0]`` with 1 and the hole ``v[1]`` (if any) with 0 into `m`.
+
+    `m` (h, w) uint8; `v` (1 or 2, 4, 2) int32 vertices in pixels times 16:
+    pixels are drawn at 1/16 px precision (``cv2.fillConvexPoly``,
+    8-connected), the hole over the outline.
+    """
     # positional lineType and shift: OpenCV parses keywords by name per call (~0.2 us each)
     cv2.fillConvexPoly(m, v[0], 1, cv2.LINE_8, 4)
     if len(v) > 1:
         cv2.fillConvexPoly(m, v[1], 0, cv2.LINE_8, 4)
-    return m.view(bool)
 
 
 @lru_cache(maxsize=256)

@@ -14,7 +14,7 @@ from tracking._vane_kernels import (PASS_LOST, PASS_OK, _arc_maps, _arc_samples_
                                     _axis_in_view, _bilinear, _blade_guesses, _blade_outlines,
                                     _edge_centroids_t, _edge_correction, _edge_scan, _extremes,
                                     _finite_row_medians, _median, _pairwise_sum, _pool_edges,
-                                    _wrapped)
+                                    _region_vertices, _wrapped)
 from tracking._vanes import (_COMPILED, _NUMPY, Blade, _arc_grid, _arc_maps_numpy, _arc_samples,
                              _arc_samples_numpy, _avoid_numpy, _axis_in_view_numpy,
                              _axis_samples, _bilinear_numpy, _edge_centroids_numpy,
@@ -420,6 +420,35 @@ def test_blade_outlines_are_the_frame_outlines_and_holes_of_each_blade():
                 hole = blade._corner_points(theta[b], grows[g_hole])
                 np.testing.assert_array_equal(polys16[b, 1], np.array(hole) * 16.0)
     assert 200 < n_seen < 700  # in view and out of view, often
+
+
+def test_region_vertices_are_the_outline_masks_vertices():
+    """_region_vertices: the blades whose box reaches the region, in order, and their
+    vertices as _outline_mask computes them (rint(polys16 - 16 origin) as int32), bit for
+    bit, also at halves (rint's ties to even) and for boxes just beyond a side."""
+    rng = np.random.default_rng(77)
+    n_drawn = 0
+    for _ in range(500):
+        polys16 = rng.uniform(-3000.0, 9000.0, (4, 2, 4, 2))
+        polys16[rng.uniform(size=polys16.shape) < 0.2] = np.round(rng.uniform(-3000, 9000)) + 0.5
+        count = rng.integers(0, 3, 4)
+        lo = rng.uniform(-100, 500, (4, 2))
+        box = np.column_stack([lo, lo + rng.uniform(0, 200, (4, 2))])
+        x0, y0 = (int(v) for v in rng.integers(0, 400, 2))
+        x1, y1 = x0 + int(rng.integers(0, 200)), y0 + int(rng.integers(0, 200))
+        b = rng.integers(4)  # a box just beyond (or at) the region's side
+        box[b, 2] = rng.choice([x0, x0 - 1e-9])
+        verts, n_verts = np.empty((4, 2, 4, 2), np.int32), np.empty(4, np.int64)
+        k = _region_vertices(polys16, count, box, x0, y0, x1, y1, verts, n_verts)
+        drawn = [b for b in range(4) if count[b] and not (box[b, 2] < x0 or box[b, 0] > x1
+                                                            or box[b, 3] < y0 or box[b, 1] > y1)]
+        assert k == len(drawn)
+        for j, b in enumerate(drawn):
+            assert n_verts[j] == count[b]
+            ref = np.rint(polys16[b, :count[b]] - np.array((16.0 * x0, 16.0 * y0)))
+            np.testing.assert_array_equal(verts[j, :count[b]], ref.astype(np.int32))
+        n_drawn += k
+    assert 100 < n_drawn < 1500
 
 
 def _guess_reference(blade, hist, t, shape):
