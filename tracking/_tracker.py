@@ -154,7 +154,9 @@ class _FrameTracker:
             planes = np.zeros((k, y1 - y0, x1 - x0), np.uint8)
             for j, c in enumerate(n_verts[:k].tolist()):
                 _fill_outline(planes[j], verts[j, :c])
-            return (planes[0] if k == 1 else np.bitwise_or.reduce(planes)).view(bool)
+                if j:
+                    np.bitwise_or(planes[0], planes[j], out=planes[0])
+            return planes[0].view(bool)
 
         return region
 
