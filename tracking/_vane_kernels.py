@@ -17,7 +17,7 @@ from ._kernels import _hypot, _polygon_signed_distance
 
 __all__: list[str] = []
 
-#: status codes of a measurement pass (see :func:`tracking._vanes._blade_pass`)
+#: status codes of a measurement pass (see :func:`tracking._vanes._blade_pass_numpy`)
 PASS_OK, PASS_NOT_VISIBLE, PASS_FLAT, PASS_LOST = 0, 1, 2, 3
 
 
@@ -562,6 +562,26 @@ def _scan_pool(prof, u, r, dx, dy, aphi, theta, half_width, search_px, reach, av
     for q in range(k):
         off[q] = math.asin(min(max(hh / r[q], -1.0), 1.0))
     return _pool_edges(theta, r, up, un, off, clean_pos, clean_neg, arc_step_px, out)
+
+
+@numba.njit(cache=True)
+def _blade_pass_t(image, px, py, theta, radii, u, rc, rs, dx, dy, aphi, half_width, search_px,
+                  reach, avoid_px, arc_step_px, out):  # pragma: no cover - jitted
+    """One measurement pass in one call: :func:`_arc_samples_t`, then :func:`_scan_pool`.
+
+    Compiled twin of :func:`tracking._vanes._blade_pass_numpy` (the
+    reference; parameters and status there), on the transposed samples of
+    the arcs wholly inside the frame (their scratch maps allocated here, so
+    that threads measuring at once do not share them).
+    """
+    n, m = rc.shape
+    mx, my, rows = np.empty((n, m), np.float32), np.empty((n, m), np.float32), np.empty(n, np.int64)
+    prof = _arc_samples_t(image, px, py, theta, rc, rs, mx, my, rows)
+    k = prof.shape[1]
+    if k < 8:
+        return PASS_NOT_VISIBLE
+    return _scan_pool(prof, u, radii[rows[:k]], dx, dy, aphi, theta, half_width, search_px,
+                      reach, avoid_px, arc_step_px, out)
 
 
 @numba.njit(cache=True)

@@ -37,11 +37,9 @@ from zero).
 from __future__ import annotations
 
 import math
-import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import NamedTuple
 
 import cv2
 import numpy as np
@@ -51,8 +49,8 @@ from scipy.linalg.lapack import dgtsv
 from filwind import UserError
 
 from ._kernels import _polygon_signed_distance
-from ._vane_kernels import (PASS_FLAT, PASS_LOST, PASS_NOT_VISIBLE, PASS_OK, _arc_samples_t,
-                            _axis_in_view, _scan_pool)
+from ._vane_kernels import (PASS_FLAT, PASS_LOST, PASS_NOT_VISIBLE, PASS_OK, _axis_in_view,
+                            _blade_pass_t)
 
 __all__ = ["Blade", "BladePose", "measure_blade", "fit_angle", "AngleFit", "blade_gap",
            "contact_events", "contact_state", "ContactEvent", "EVENT_KINDS"]
@@ -470,26 +468,12 @@ def measure_blade(image: np.ndarray, blade: Blade, theta_guess: float, *,
                           visible=visible)
 
 
-class _PassSteps(NamedTuple):
-    """The steps of one measurement pass: compiled (:data:`_COMPILED`) or NumPy (:data:`_NUMPY`).
-
-    ``samples(image, px, py, theta, radii, rc, rs) -> (prof, r) | None``:
-    bilinear samples (float32 (k, m); the compiled step's transposed, (m,
-    k)) of the arcs wholly inside the frame and their radii (k,), None for
-    fewer than 8 such arcs; ``measure(...) -> status`` as
-    :func:`_scan_pool_numpy`: the edges and the angle from the samples (in
-    the layout of its set's ``samples``).
-    """
-
-    samples: Callable
-    measure: Callable
-
-
-def _measure_blade(steps: _PassSteps, image: np.ndarray, blade: Blade, theta_guess: float, *,
+def _measure_blade(blade_pass: Callable, image: np.ndarray, blade: Blade, theta_guess: float, *,
                    search_px: float, arc_step_px: float,
                    avoid: tuple[np.ndarray, np.ndarray] | None, avoid_px: float,
                    refine: bool, visible: bool | None = None) -> BladePose:
-    """:func:`measure_blade` with its passes computed by `steps` (the tests compare both sets)."""
+    """:func:`measure_blade` with its passes computed by `blade_pass` (:data:`_COMPILED` or
+    :data:`_NUMPY`, called as :func:`_blade_pass_numpy`; the tests compare both)."""
     if not (blade.visible(theta_guess, image.shape) if visible is None else visible):
         return _POSE_NOT_VISIBLE
     h = blade.half_width_px
@@ -504,9 +488,10 @@ def _measure_blade(steps: _PassSteps, image: np.ndarray, blade: Blade, theta_gue
     theta = theta_guess
     pose = _POSE_LOST
     out = np.empty(4)
+    px, py = blade.pivot_x_px, blade.pivot_y_px
     for _ in range(2 if refine else 1):
-        code = _blade_pass(steps, image, blade, theta, grid, dx, dy, aphi, search_px, reach,
-                           avoid_px, arc_step_px, out)
+        code = blade_pass(image, px, py, theta, *grid, dx, dy, aphi, h, search_px, reach,
+                          avoid_px, arc_step_px, out)
         if code == PASS_NOT_VISIBLE:
             return _POSE_NOT_VISIBLE
         if code == PASS_FLAT:  # no contrast: the previous pass stands
@@ -525,28 +510,30 @@ _POSE_NOT_VISIBLE = BladePose(math.nan, math.nan, math.nan, 0, "not_visible")
 _POSE_LOST = BladePose(math.nan, math.nan, math.nan, 0, "lost")
 
 
-def _blade_pass(steps: _PassSteps, image: np.ndarray, blade: Blade, theta: float,
-                grid: tuple[np.ndarray, ...], dx: np.ndarray, dy: np.ndarray,
-                aphi: np.ndarray, search_px: float, reach: float, avoid_px: float,
-                arc_step_px: float, out: np.ndarray) -> int:
-    """One pass of :func:`measure_blade` about `theta`.
+def _blade_pass_numpy(image: np.ndarray, px: float, py: float, theta: float, radii: np.ndarray,
+                      u: np.ndarray, rc: np.ndarray, rs: np.ndarray, dx: np.ndarray,
+                      dy: np.ndarray, aphi: np.ndarray, half_width: float, search_px: float,
+                      reach: float, avoid_px: float, arc_step_px: float, out: np.ndarray) -> int:
+    """One pass of :func:`measure_blade` about `theta`, in NumPy (the reference of
+    :func:`tracking._vane_kernels._blade_pass_t`): :func:`_arc_samples_numpy`, then
+    :func:`_scan_pool_numpy`.
 
     Parameters
     ----------
-    steps : _PassSteps
     image : ndarray, shape (h, w)
         Frame, counts.
-    blade : Blade
+    px, py : float
+        The blade's pivot, px.
     theta : float
         Axis angle about which the arcs are laid, rad.
-    grid : tuple of ndarray
-        ``radii, u, rc, rs`` of :func:`_arc_grid`.
+    radii, u, rc, rs : ndarray
+        The arcs of :func:`_arc_grid`.
     dx, dy, aphi : ndarray, shape (p,)
         Position (px) and polar angle (rad) about the pivot of the points
         whose neighbourhood spoils an edge window (may be empty).
-    search_px, reach, avoid_px, arc_step_px : float
-        Search range beyond the outline, arc half length, avoid radius, arc
-        spacing, px.
+    half_width, search_px, reach, avoid_px, arc_step_px : float
+        Blade half width, search range beyond the outline, arc half length,
+        avoid radius, arc spacing, px.
     out : ndarray, shape (4,), output
         ``theta, theta_err`` (rad), ``contrast`` (counts), ``n`` (estimates
         used): all four with ``PASS_OK``; ``contrast`` with ``PASS_FLAT`` and
@@ -559,20 +546,20 @@ def _blade_pass(steps: _PassSteps, image: np.ndarray, blade: Blade, theta: float
         ``[1, w - 2] x [1, h - 2]``); ``PASS_FLAT`` (zero contrast);
         ``PASS_LOST`` (fewer than 8 edge estimates).
     """
-    radii, u, rc, rs = grid
-    got = steps.samples(image, blade.pivot_x_px, blade.pivot_y_px, theta, radii, rc, rs)
+    got = _arc_samples_numpy(image, px, py, theta, radii, rc, rs)
     if got is None:
         return PASS_NOT_VISIBLE
     prof, r = got
-    return steps.measure(prof, u, r, dx, dy, aphi, theta, blade.half_width_px, search_px,
-                         reach, avoid_px, arc_step_px, out)
+    return _scan_pool_numpy(prof, u, r, dx, dy, aphi, theta, half_width, search_px, reach,
+                            avoid_px, arc_step_px, out)
 
 
 def _scan_pool_numpy(prof: np.ndarray, u: np.ndarray, r: np.ndarray, dx: np.ndarray,
                      dy: np.ndarray, aphi: np.ndarray, theta: float, half_width: float,
                      search_px: float, reach: float, avoid_px: float, arc_step_px: float,
                      out: np.ndarray) -> int:
-    """NumPy ``measure`` step of a pass: :func:`_edge_scan_numpy`, then :func:`_pool_edges_numpy`.
+    """The edges and the angle of a pass from its samples: :func:`_edge_scan_numpy`, then
+    :func:`_pool_edges_numpy`.
 
     Twin of :func:`tracking._vane_kernels._scan_pool` (which takes `prof`
     transposed). `prof` (k, m), `u` (m,), `r` (k,) as
@@ -580,7 +567,7 @@ def _scan_pool_numpy(prof: np.ndarray, u: np.ndarray, r: np.ndarray, dx: np.ndar
     about the pivot (px; their radius ``numpy.hypot(dx, dy)``) and their
     polar angle (rad);
     `theta` the pass's axis angle, rad; writes `out` and returns the status
-    as :func:`_blade_pass`.
+    as :func:`_blade_pass_numpy`.
     """
     z = np.exp(1j * (aphi - theta))
     wrapped = np.arctan2(z.imag, z.real)  # numpy.angle; times r: arc length from the axis
@@ -596,40 +583,10 @@ def _scan_pool_numpy(prof: np.ndarray, u: np.ndarray, r: np.ndarray, dx: np.ndar
     return _pool_edges_numpy(theta, r, up, un, off, clean_pos, clean_neg, arc_step_px, out)
 
 
-def _arc_samples(image: np.ndarray, px: float, py: float, theta: float, radii: np.ndarray,
-                 rc: np.ndarray, rs: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
-    """Compiled ``samples`` step: twin of :func:`_arc_samples_numpy`, transposed.
-
-    One call of :func:`tracking._vane_kernels._arc_samples_t`: the positions,
-    the arcs wholly inside and their bilinear samples read from the frame
-    as it is, a row per arc position (m, k): row j the samples of every arc
-    at arc position j (what the compiled pass reads a row at a time).
-    """
-    mx, my, rows = _map_buffers(*rc.shape, threading.get_ident())
-    prof = _arc_samples_t(image, px, py, theta, rc, rs, mx, my, rows)
-    k = prof.shape[1]
-    if k < 8:
-        return None
-    return prof, radii[rows[:k]]
-
-
-@lru_cache(maxsize=16)
-def _map_buffers(n: int, m: int, thread: int) -> tuple[np.ndarray, ...]:
-    """Scratch space of :func:`_arc_samples` for n arcs of m samples, reused by every pass.
-
-    The positions (float32 (n, m) each) and kept rows (int64 (n,)) that
-    :func:`tracking._vane_kernels._arc_samples_t` writes; what a pass
-    returns is computed from them (new arrays), never a view. One set per
-    `thread` (``threading.get_ident()``), so that threads measuring blades
-    at once do not share it.
-    """
-    return (np.empty((n, m), dtype=np.float32), np.empty((n, m), dtype=np.float32),
-            np.empty(n, dtype=np.int64))
-
-
 def _arc_samples_numpy(image: np.ndarray, px: float, py: float, theta: float, radii: np.ndarray,
                        rc: np.ndarray, rs: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
-    """NumPy ``samples`` step (see :class:`_PassSteps`): :func:`_bilinear_numpy` of the arcs."""
+    """Bilinear samples (float32 (k, m), :func:`_bilinear_numpy`) of the arcs wholly inside
+    the frame and their radii (k,); None for fewer than 8 such arcs."""
     mx, my, inside = _arc_maps_numpy(px, py, theta, rc, rs, image.shape[1], image.shape[0])
     if inside.sum() < 8:
         return None
@@ -751,7 +708,7 @@ def _pool_edges_numpy(theta: float, r: np.ndarray, up: np.ndarray, un: np.ndarra
     ``theta + up / r - off`` (``theta + un / r + off``) per finite clean edge
     (``off = asin(h / r)``, (k,)), the median and MAD, the mean of those
     within ``max(4 MAD, 1e-9)`` of the median and its standard error (one
-    independent edge per ~2 px). Writes `out` as :func:`_blade_pass` and
+    independent edge per ~2 px). Writes `out` as :func:`_blade_pass_numpy` and
     returns ``PASS_OK`` or ``PASS_LOST``.
     """
     est_pos = theta + up / r - off
@@ -772,8 +729,8 @@ def _pool_edges_numpy(theta: float, r: np.ndarray, up: np.ndarray, un: np.ndarra
     return PASS_OK
 
 
-_COMPILED = _PassSteps(_arc_samples, _scan_pool)
-_NUMPY = _PassSteps(_arc_samples_numpy, _scan_pool_numpy)
+#: the measurement passes: compiled (what :func:`measure_blade` runs) and its NumPy reference
+_COMPILED, _NUMPY = _blade_pass_t, _blade_pass_numpy
 
 
 @dataclass(frozen=True)

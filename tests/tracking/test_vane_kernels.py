@@ -15,7 +15,7 @@ from tracking._vane_kernels import (PASS_LOST, PASS_OK, _arc_maps, _arc_samples_
                                     _edge_centroids_t, _edge_correction, _edge_scan, _extremes,
                                     _finite_row_medians, _median, _pairwise_sum, _pool_edges,
                                     _region_vertices, _wrapped)
-from tracking._vanes import (_COMPILED, _NUMPY, Blade, _arc_grid, _arc_maps_numpy, _arc_samples,
+from tracking._vanes import (_COMPILED, _NUMPY, Blade, _arc_grid, _arc_maps_numpy,
                              _arc_samples_numpy, _avoid_numpy, _axis_in_view_numpy,
                              _axis_samples, _bilinear_numpy, _edge_centroids_numpy,
                              _edge_scan_numpy, _measure_blade, _outline_tables, _pool_edges_numpy,
@@ -85,6 +85,15 @@ def _ulp(top):
     (:func:`_bilinear`).
     """
     return float(np.spacing(np.float32(top)))
+
+
+def _arc_samples(img, px, py, theta, radii, rc, rs):
+    """The compiled pass's samples (_arc_samples_t, a row per arc position) and the radii of
+    the arcs kept, None for fewer than 8 (as _arc_samples_numpy)."""
+    mx, my, rows = np.empty(rc.shape, np.float32), np.empty(rc.shape, np.float32), np.empty(
+        rc.shape[0], np.int64)
+    prof = _arc_samples_t(img, px, py, theta, rc, rs, mx, my, rows)
+    return None if prof.shape[1] < 8 else (prof, radii[rows[:prof.shape[1]]])
 
 
 @pytest.mark.parametrize("dtype", [np.uint8, np.uint16, np.float32, np.float64])
