@@ -405,15 +405,15 @@ class _FrameTracker:
     def _correct(self, pts: RidgePoints, active: list) -> RidgePoints:
         """The points with the pull of the nearest blade edge removed (one compiled call,
         :func:`tracking._vane_kernels._edge_correction_at`: the outlines of the
-        :meth:`Blade._corner_points` at the measured angles placed in it)."""
-        tables, index = self._blade_tables(), self._blade_index
-        x, y = np.empty(len(pts)), np.empty(len(pts))
+        :meth:`Blade._corner_points` at the angles measured in this frame, which
+        :meth:`step` has just put in the history, placed in it)."""
+        tables, index, hist = self._blade_tables(), self._blade_index, self._blade_state()[0]
+        n = len(pts)
+        x, y = np.empty(n), np.empty(n)
         _edge_correction_at(
             np.ascontiguousarray(pts.x, float), np.ascontiguousarray(pts.y, float),
             np.ascontiguousarray(pts.strength, float), tables[0], tables[6],
-            np.array([index[blade.vane] for blade, _ in active], dtype=np.int64),
-            np.array([pose.theta_rad for _, pose in active], dtype=float),
-            np.array([pose.contrast for _, pose in active], dtype=float),
+            np.array([index[blade.vane] for blade, _ in active], dtype=np.int64), hist[:, 1],
             1.0 if pts.polarity == "bright" else -1.0, *self._edge_table(float(pts.sigma)), x, y)
         return RidgePoints(x, y, pts.nx, pts.ny, pts.width, pts.strength, pts.response,
                            pts.polarity, pts.sigma, pts.threshold)

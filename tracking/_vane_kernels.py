@@ -788,21 +788,26 @@ def _edge_correction(x, y, strength, outlines, contrasts, sign, reach, table, d_
 
 
 @numba.njit(cache=True)
-def _edge_correction_at(x, y, strength, pivot, local, which, theta, contrasts, sign, reach, table,
-                        d_step, q_lo, q_step, width_px, out_x, out_y):  # pragma: no cover - jitted
-    """:func:`_edge_correction` of blades ``which`` (k,) at angles ``theta`` (k,), rad.
+def _edge_correction_at(x, y, strength, pivot, local, which, latest, sign, reach, table, d_step,
+                        q_lo, q_step, width_px, out_x, out_y):  # pragma: no cover - jitted
+    """:func:`_edge_correction` of blades ``which`` (k,) at their latest measured angles.
 
     Blade ``which[j]``'s outline is its ``local`` (B, 4, 2) corners, px (at
-    angle 0 about a pivot at the origin), rotated by ``theta[j]`` about its
+    angle 0 about a pivot at the origin), rotated by its angle about its
     ``pivot`` (B, 2), px: the operations of
     :meth:`tracking._vanes.Blade._corner_points` (so the same bits), without
-    a per-frame array of Python tuples.
+    a per-frame array of Python tuples. ``latest`` (B, 3): per blade ``t,
+    theta, contrast`` (s, rad, counts) of its latest measurement (the
+    tracker's history), read for the blades ``which``.
     """
-    outlines = np.empty((which.shape[0], 4, 2))
-    for j in range(which.shape[0]):
+    k = which.shape[0]
+    outlines, contrasts = np.empty((k, 4, 2)), np.empty(k)
+    for j in range(k):
         b = which[j]
-        _placed(local[b], pivot[b, 0], pivot[b, 1], math.cos(theta[j]), math.sin(theta[j]), 1.0,
+        theta = latest[b, 1]
+        _placed(local[b], pivot[b, 0], pivot[b, 1], math.cos(theta), math.sin(theta), 1.0,
                 outlines[j])
+        contrasts[j] = latest[b, 2]
     _edge_correction(x, y, strength, outlines, contrasts, sign, reach, table, d_step, q_lo,
                      q_step, width_px, out_x, out_y)
 

@@ -33,9 +33,10 @@ def test_edge_correction_at_is_edge_correction_of_the_corner_points_bit_for_bit(
         _edge_correction(pts.x, pts.y, pts.strength, outlines, np.array(contrasts, dtype=float),
                          1.0, *table, ref_x, ref_y)
         x, y = np.empty(len(pts)), np.empty(len(pts))
+        latest = np.full((2, 2, 3), np.nan)  # the tracker's history: t, theta, contrast
+        latest[which, 1, 1], latest[which, 1, 2] = angles, contrasts
         _edge_correction_at(pts.x, pts.y, pts.strength, pivot, corners,
-                            np.array(which, dtype=np.int64), np.array(angles, dtype=float),
-                            np.array(contrasts, dtype=float), 1.0, *table, x, y)
+                            np.array(which, dtype=np.int64), latest[:, 1], 1.0, *table, x, y)
         assert np.array_equal(x, ref_x) and np.array_equal(y, ref_y)
         assert (np.hypot(x - pts.x, y - pts.y) > 0.01).any() == bool(which)  # edges near
 
