@@ -22,7 +22,7 @@ from ._link import Centreline, link_along, link_centreline, predict_next
 from ._ridge import (_TABLE_D, _TABLE_Q, DETECTORS, RidgePoints, _edge_bias_table,
                      _kernel_radius, correct_edge_bias, noise_sigma)
 from ._vane_kernels import (_blade_guesses, _blade_outlines, _coarse_maps, _edge_correction_at,
-                            _finite_row_medians, _region_vertices)
+                            _finite_row_medians, _record, _region_vertices)
 from ._vanes import (_POSE_NOT_VISIBLE, VISIBLE_FRACTION, Blade, _axis_samples, _fill_outline,
                      _outline_tables, _signed_distance_numpy, measure_blade)
 
@@ -100,7 +100,7 @@ class _FrameTracker:
                 blade = self.blades[b]
                 theta[b] = guess = _coarse_angle(image, blade, float(theta[b]), span)
                 state[b] = blade.visible(guess, self.shape)
-        return theta, contrast, np.flatnonzero(state).tolist()
+        return theta, contrast, [b for b, s in enumerate(state.tolist()) if s]
 
     def _blade_state(self) -> tuple[np.ndarray, np.ndarray, list]:
         """``hist, n_hist, unseen``: the blades' measurement history and the poses of a frame
@@ -212,9 +212,7 @@ class _FrameTracker:
             if pose.status != "ok":
                 n_hist[b] = 0
                 continue
-            hist[b, 0] = hist[b, 1]
-            hist[b, 1] = t, pose.theta_rad, pose.contrast
-            n_hist[b] = min(n_hist[b] + 1, 2)
+            _record(hist, n_hist, b, t, pose.theta_rad, pose.contrast)
             active.append((blade, pose))
             moved = (moved or abs(pose.theta_rad - guess) * blade.tip_px > 0.5
                      or not math.isfinite(contrast_g[b]))

@@ -908,6 +908,15 @@ def _blade_outlines(pivot, ends, local, pad, grow, theta, contrast, sign, w, h, 
 
 
 @numba.njit(cache=True)
+def _record(hist, n_hist, b, t, theta, contrast):  # pragma: no cover - jitted
+    """Append blade b's measurement ``t, theta, contrast`` to the history that
+    :func:`_blade_guesses` reads, keeping the last two (the older moved to row 0)."""
+    hist[b, 0, 0], hist[b, 0, 1], hist[b, 0, 2] = hist[b, 1, 0], hist[b, 1, 1], hist[b, 1, 2]
+    hist[b, 1, 0], hist[b, 1, 1], hist[b, 1, 2] = t, theta, contrast
+    n_hist[b] = min(n_hist[b] + 1, 2)
+
+
+@numba.njit(cache=True)
 def _region_vertices(polys16, count, box, x0, y0, x1, y1, verts, n_verts):  # pragma: no cover - jitted
     """The outlines of :func:`_blade_outlines` that reach the region ``[x0, x1] x [y0, y1]``
     (px), as vertices in it for :func:`tracking._vanes._fill_outline`.

@@ -14,7 +14,7 @@ from tracking._vane_kernels import (PASS_LOST, PASS_OK, _arc_maps, _arc_samples_
                                     _axis_in_view, _bilinear, _blade_guesses, _blade_outlines,
                                     _edge_centroids_t, _edge_correction, _edge_scan, _extremes,
                                     _finite_row_medians, _median, _pairwise_sum, _pool_edges,
-                                    _region_vertices, _wrapped)
+                                    _record, _region_vertices, _wrapped)
 from tracking._vanes import (_COMPILED, _NUMPY, Blade, _arc_grid, _arc_maps_numpy,
                              _arc_samples_numpy, _avoid_numpy, _axis_in_view_numpy,
                              _axis_samples, _bilinear_numpy, _edge_centroids_numpy,
@@ -429,6 +429,20 @@ def test_blade_outlines_are_the_frame_outlines_and_holes_of_each_blade():
                 hole = blade._corner_points(theta[b], grows[g_hole])
                 np.testing.assert_array_equal(polys16[b, 1], np.array(hole) * 16.0)
     assert 200 < n_seen < 700  # in view and out of view, often
+
+
+def test_record_keeps_the_last_two_measurements():
+    """_record: a blade's history as a list appended to, of which the last two are kept (the
+    latest in row 1), the other blades' untouched."""
+    hist, n_hist = np.zeros((3, 2, 3)), np.zeros(3, np.int64)
+    kept = []
+    for k in range(4):
+        row = (k * 2.5e-4, 0.1 * k - 1.0, 50.0 + k)
+        _record(hist, n_hist, 1, *row)
+        kept = (kept + [row])[-2:]
+        assert n_hist.tolist() == [0, len(kept), 0]
+        np.testing.assert_array_equal(hist[1, 2 - len(kept):], kept)
+    assert not hist[[0, 2]].any()
 
 
 def test_region_vertices_are_the_outline_masks_vertices():
