@@ -23,8 +23,8 @@ from ._ridge import (_TABLE_D, _TABLE_Q, DETECTORS, RidgePoints, _edge_bias_tabl
                      _kernel_radius, correct_edge_bias, noise_sigma)
 from ._vane_kernels import (_blade_guesses, _blade_outlines, _coarse_maps, _edge_correction_at,
                             _finite_row_medians, _record, _region_vertices)
-from ._vanes import (_POSE_NOT_VISIBLE, VISIBLE_FRACTION, Blade, _axis_samples, _fill_outline,
-                     _outline_tables, _signed_distance_numpy, measure_blade)
+from ._vanes import (_POSE_NOT_VISIBLE, VISIBLE_FRACTION, Blade, _axis_samples, _coarse_grid,
+                     _fill_outline, _outline_tables, _signed_distance_numpy, measure_blade)
 
 if TYPE_CHECKING:
     from ._pipeline import TrackOptions
@@ -498,30 +498,30 @@ def _coarse_angle(image: np.ndarray, blade: Blade, guess: float, span: float) ->
     Per candidate angle (every half a half width at the tip), 24 bilinear
     samples along the axis and along both lines ``2 h + 3`` px beside it;
     the score is the median over the samples in view of ``|axis - mean of
-    the sides|``. The positions and the box of those in view in one
+    the sides|`` (the radii and the offsets: :func:`tracking._vanes._coarse_grid`,
+    cached per blade). The positions and the box of those in view in one
     compiled call (:func:`tracking._vane_kernels._coarse_maps`, NumPy's
     arithmetic); all samples in one ``cv2.remap`` of the frame pixels they
     cover (converted to float32; the integer shift of the positions is
     exact); the medians of the rows' finite values by
     :func:`tracking._vane_kernels._finite_row_medians` (``numpy.nanmedian``).
     """
-    r = np.linspace(blade.hub_px + 2, blade.tip_px - blade.tip_bevel_px - 2, 24)
-    step = 0.5 * blade.half_width_px / blade.tip_px
-    cand = guess + np.arange(-span, span + 1e-12, step)
+    r, steps, sides = _coarse_grid(blade, span)
+    cand = guess + steps
     h, w = image.shape
-    off = 2.0 * blade.half_width_px + 3.0
-    shape = (3 * cand.size, r.size)  # the axis, then its two sides
+    n = cand.size
+    shape = (3 * n, r.size)  # the axis, then its two sides
     mx, my, ok = np.empty(shape, np.float32), np.empty(shape, np.float32), np.empty(shape, bool)
     box = np.empty(4, np.int64)
     if not _coarse_maps(blade.pivot_x_px, blade.pivot_y_px, r, np.cos(cand), np.sin(cand),
-                        np.array((0.0, off, -off)), w, h, mx, my, ok, box):
+                        sides, w, h, mx, my, ok, box):
         return guess
     x0, y0, x1, y1 = box.tolist()
     sub = np.ascontiguousarray(image[y0:y1 + 1, x0:x1 + 1], dtype=np.float32)
     v = np.where(ok, cv2.remap(sub, mx, my, cv2.INTER_LINEAR), np.nan)
-    on, left, right = np.split(v, 3)
+    on, left, right = v[:n], v[n:2 * n], v[2 * n:]
     diff = np.abs(on - 0.5 * (left + right))
-    score = np.empty(cand.size)
+    score = np.empty(n)
     _finite_row_medians(diff, score)
     if np.isnan(score).all():  # no candidate with some of the axis in view
         return guess

@@ -575,7 +575,8 @@ def _blade_pass_t(image, px, py, theta, radii, u, rc, rs, dx, dy, aphi, half_wid
     that threads measuring at once do not share them).
     """
     n, m = rc.shape
-    mx, my, rows = np.empty((n, m), np.float32), np.empty((n, m), np.float32), np.empty(n, np.int64)
+    mx, my = np.empty((n, m), np.float32), np.empty((n, m), np.float32)
+    rows = np.empty(n, np.int64)
     prof = _arc_samples_t(image, px, py, theta, rc, rs, mx, my, rows)
     k = prof.shape[1]
     if k < 8:
@@ -917,7 +918,8 @@ def _record(hist, n_hist, b, t, theta, contrast):  # pragma: no cover - jitted
 
 
 @numba.njit(cache=True)
-def _region_vertices(polys16, count, box, x0, y0, x1, y1, verts, n_verts):  # pragma: no cover - jitted
+def _region_vertices(polys16, count, box, x0, y0, x1, y1, verts,
+                     n_verts):  # pragma: no cover - jitted
     """The outlines of :func:`_blade_outlines` that reach the region ``[x0, x1] x [y0, y1]``
     (px), as vertices in it for :func:`tracking._vanes._fill_outline`.
 

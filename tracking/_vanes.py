@@ -296,6 +296,22 @@ def _axis_samples(hub_px: float, tip_px: float) -> np.ndarray:
     return r
 
 
+@lru_cache(maxsize=64)
+def _coarse_grid(blade: Blade, span: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``r, steps, sides`` of :func:`tracking._tracker._coarse_angle` for `blade` and `span`
+    (rad): 24 radii from ``hub + 2`` to ``tip - bevel - 2`` px, the candidate angles' offsets
+    from the guess (every half a half width at the tip over ``+-span``, rad) and the lines'
+    offsets from the axis (``0, +-(2 h + 3)``, px). Read-only arrays (cached).
+    """
+    r = np.linspace(blade.hub_px + 2, blade.tip_px - blade.tip_bevel_px - 2, 24)
+    steps = np.arange(-span, span + 1e-12, 0.5 * blade.half_width_px / blade.tip_px)
+    off = 2.0 * blade.half_width_px + 3.0
+    out = (r, steps, np.array((0.0, off, -off)))
+    for arr in out:
+        arr.flags.writeable = False
+    return out
+
+
 def _axis_in_view_numpy(px: float, py: float, c: float, s: float, r: np.ndarray, w: int,
                         h: int) -> int:
     """How many points ``(px + r c, py + r s)`` (`r` (n,), px) lie in ``[0, w-1] x [0, h-1]``.
