@@ -17,7 +17,7 @@ from ._kernels import _hypot, _polygon_signed_distance
 
 __all__: list[str] = []
 
-#: status codes of a measurement pass (see :func:`tracking._vanes._blade_pass`)
+#: status codes of a measurement pass (see :func:`tracking._vanes._blade_pass_numpy`)
 PASS_OK, PASS_NOT_VISIBLE, PASS_FLAT, PASS_LOST = 0, 1, 2, 3
 
 
@@ -565,6 +565,27 @@ def _scan_pool(prof, u, r, dx, dy, aphi, theta, half_width, search_px, reach, av
 
 
 @numba.njit(cache=True)
+def _blade_pass_t(image, px, py, theta, radii, u, rc, rs, dx, dy, aphi, half_width, search_px,
+                  reach, avoid_px, arc_step_px, out):  # pragma: no cover - jitted
+    """One measurement pass in one call: :func:`_arc_samples_t`, then :func:`_scan_pool`.
+
+    Compiled twin of :func:`tracking._vanes._blade_pass_numpy` (the
+    reference; parameters and status there), on the transposed samples of
+    the arcs wholly inside the frame (their scratch maps allocated here, so
+    that threads measuring at once do not share them).
+    """
+    n, m = rc.shape
+    mx, my = np.empty((n, m), np.float32), np.empty((n, m), np.float32)
+    rows = np.empty(n, np.int64)
+    prof = _arc_samples_t(image, px, py, theta, rc, rs, mx, my, rows)
+    k = prof.shape[1]
+    if k < 8:
+        return PASS_NOT_VISIBLE
+    return _scan_pool(prof, u, radii[rows[:k]], dx, dy, aphi, theta, half_width, search_px,
+                      reach, avoid_px, arc_step_px, out)
+
+
+@numba.njit(cache=True)
 def _wrapped(a):  # pragma: no cover - jitted
     """Angle `a` (rad) wrapped to ``[-pi, pi)``."""
     if -math.pi <= a < math.pi:
@@ -768,21 +789,26 @@ def _edge_correction(x, y, strength, outlines, contrasts, sign, reach, table, d_
 
 
 @numba.njit(cache=True)
-def _edge_correction_at(x, y, strength, pivot, local, which, theta, contrasts, sign, reach, table,
-                        d_step, q_lo, q_step, width_px, out_x, out_y):  # pragma: no cover - jitted
-    """:func:`_edge_correction` of blades ``which`` (k,) at angles ``theta`` (k,), rad.
+def _edge_correction_at(x, y, strength, pivot, local, which, latest, sign, reach, table, d_step,
+                        q_lo, q_step, width_px, out_x, out_y):  # pragma: no cover - jitted
+    """:func:`_edge_correction` of blades ``which`` (k,) at their latest measured angles.
 
     Blade ``which[j]``'s outline is its ``local`` (B, 4, 2) corners, px (at
-    angle 0 about a pivot at the origin), rotated by ``theta[j]`` about its
+    angle 0 about a pivot at the origin), rotated by its angle about its
     ``pivot`` (B, 2), px: the operations of
     :meth:`tracking._vanes.Blade._corner_points` (so the same bits), without
-    a per-frame array of Python tuples.
+    a per-frame array of Python tuples. ``latest`` (B, 3): per blade ``t,
+    theta, contrast`` (s, rad, counts) of its latest measurement (the
+    tracker's history), read for the blades ``which``.
     """
-    outlines = np.empty((which.shape[0], 4, 2))
-    for j in range(which.shape[0]):
+    k = which.shape[0]
+    outlines, contrasts = np.empty((k, 4, 2)), np.empty(k)
+    for j in range(k):
         b = which[j]
-        _placed(local[b], pivot[b, 0], pivot[b, 1], math.cos(theta[j]), math.sin(theta[j]), 1.0,
+        theta = latest[b, 1]
+        _placed(local[b], pivot[b, 0], pivot[b, 1], math.cos(theta), math.sin(theta), 1.0,
                 outlines[j])
+        contrasts[j] = latest[b, 2]
     _edge_correction(x, y, strength, outlines, contrasts, sign, reach, table, d_step, q_lo,
                      q_step, width_px, out_x, out_y)
 
@@ -882,6 +908,58 @@ def _blade_outlines(pivot, ends, local, pad, grow, theta, contrast, sign, w, h, 
         count[b] = 2
 
 
+@numba.njit(cache=True)
+def _record(hist, n_hist, b, t, theta, contrast):  # pragma: no cover - jitted
+    """Append blade b's measurement ``t, theta, contrast`` to the history that
+    :func:`_blade_guesses` reads, keeping the last two (the older moved to row 0)."""
+    hist[b, 0, 0], hist[b, 0, 1], hist[b, 0, 2] = hist[b, 1, 0], hist[b, 1, 1], hist[b, 1, 2]
+    hist[b, 1, 0], hist[b, 1, 1], hist[b, 1, 2] = t, theta, contrast
+    n_hist[b] = min(n_hist[b] + 1, 2)
+
+
+@numba.njit(cache=True)
+def _region_vertices(polys16, count, box, x0, y0, x1, y1, verts,
+                     n_verts):  # pragma: no cover - jitted
+    """The outlines of :func:`_blade_outlines` that reach the region ``[x0, x1] x [y0, y1]``
+    (px), as vertices in it for :func:`tracking._vanes._fill_outline`.
+
+    Compiled twin of the vertices of :func:`tracking._vanes._outline_mask`
+    at ``origin = (x0, y0)`` (the reference): ``rint(polys16 - 16 origin)``
+    as int32, the same bits; blade b is drawn unless ``count[b] = 0`` or its
+    box (`box` (B, 4), px) lies beyond one side of the region.
+
+    Parameters
+    ----------
+    polys16, box, count
+        As :func:`_blade_outlines` writes them.
+    x0, y0, x1, y1 : int
+        The region, px.
+    verts : int32 array of shape (B, 2, 4, 2), output
+        ``verts[j, :n_verts[j]]``: the outline and the hole of the j-th blade
+        drawn, in the region's pixels x 16.
+    n_verts : int64 array of shape (B,), output
+        1 or 2 (the outline, and the hole).
+
+    Returns
+    -------
+    int
+        How many blades are drawn.
+    """
+    ox, oy = 16.0 * x0, 16.0 * y0
+    k = 0
+    for b in range(count.shape[0]):
+        c = count[b]
+        if c == 0 or box[b, 2] < x0 or box[b, 0] > x1 or box[b, 3] < y0 or box[b, 1] > y1:
+            continue
+        for p in range(c):
+            for i in range(4):
+                verts[k, p, i, 0] = np.int32(np.rint(polys16[b, p, i, 0] - ox))
+                verts[k, p, i, 1] = np.int32(np.rint(polys16[b, p, i, 1] - oy))
+        n_verts[k] = c
+        k += 1
+    return k
+
+
 @numba.njit(cache=True, inline="always")
 def _placed(corners, px, py, c, s, scale, out):  # pragma: no cover - jitted
     """`corners` (4, 2) rotated by ``(c, s)`` about ``(px, py)``, x `scale` into `out` (4, 2)
@@ -897,12 +975,70 @@ def _placed(corners, px, py, c, s, scale, out):  # pragma: no cover - jitted
 
 
 @numba.njit(cache=True)
-def _axes_in_view(pivot, r, theta, w, h, count):  # pragma: no cover - jitted
-    """:func:`_axis_in_view` of many blades in one call: `count` (B,) int64, output.
+def _blade_guesses(hist, n_hist, kin, t, pivot, axis, w, h, min_fraction, theta, contrast,
+                   state):  # pragma: no cover - jitted
+    """Every blade's predicted angle and contrast at time `t` and whether it is in view there.
 
-    Blade b's axis samples ``r[b]`` ((B, k) radii, px) about ``pivot[b]``
-    ((B, 2), px) at angle ``theta[b]`` (rad; NaN counts none).
+    Compiled twin of the per-blade guesses of
+    :meth:`tracking._tracker._FrameTracker._guess` (the reference: the
+    Python expressions below, in their order, so the same bits). Blade b's
+    angle is extrapolated from its last two measurements (``n_hist[b] >=
+    2``: ``a2 + (a2 - a1) / (t2 - t1) (t - t2)``), else from its last one at
+    the kinematic rate (``a2 + omega (t - t2)``), else the kinematic guess
+    ``theta0 + omega (t - t0)`` (:meth:`tracking._vanes.Blade.predict`); its
+    contrast is the last measured one (NaN: none). In view: at least
+    `min_fraction` of its axis samples in the frame at that angle
+    (:func:`_axis_in_view`, as :meth:`tracking._vanes.Blade.visible`).
+
+    Parameters
+    ----------
+    hist : float64 array of shape (B, 2, 3)
+        Per blade its last two measurements ``t, theta, contrast`` (s, rad,
+        counts), the latest in row 1 (the older in row 0).
+    n_hist : int64 array of shape (B,)
+        How many of them hold (0, 1, 2); set to 0 for the blades out of view
+        (their pose is "not_visible").
+    kin : float64 array of shape (B, 3)
+        ``theta0, omega, t0`` of each blade (rad, rad/s, s).
+    t : float
+        Frame time, s.
+    pivot, axis : float64 arrays of shape (B, 2) and (B, k)
+        Pivots (px) and the axis sample radii (px).
+    w, h : int
+        Frame width and height, px.
+    min_fraction : float
+        Share of the axis samples that must lie in the frame.
+    theta, contrast : float64 arrays of shape (B,), output
+        Predicted angle (rad) and contrast (counts; NaN: unknown).
+    state : int64 array of shape (B,), output
+        0 out of view, 1 in view, 2 in view without a measurement (to be
+        searched about the kinematic guess).
+
+    Returns
+    -------
+    int
+        How many blades have state 2.
     """
+    n_search = 0
     for b in range(theta.shape[0]):
-        count[b] = _axis_in_view(pivot[b, 0], pivot[b, 1], math.cos(theta[b]),
-                                 math.sin(theta[b]), r[b], w, h)
+        n = n_hist[b]
+        t2, a2 = hist[b, 1, 0], hist[b, 1, 1]
+        if n >= 2:
+            t1, a1 = hist[b, 0, 0], hist[b, 0, 1]
+            theta[b] = a2 + (a2 - a1) / (t2 - t1) * (t - t2)
+        elif n == 1:
+            theta[b] = a2 + kin[b, 1] * (t - t2)
+        else:
+            theta[b] = kin[b, 0] + kin[b, 1] * (t - kin[b, 2])
+        contrast[b] = hist[b, 1, 2] if n else np.nan
+        count = _axis_in_view(pivot[b, 0], pivot[b, 1], math.cos(theta[b]), math.sin(theta[b]),
+                              axis[b], w, h)
+        if count / axis.shape[1] < min_fraction:
+            state[b] = 0
+            n_hist[b] = 0
+        elif n:
+            state[b] = 1
+        else:
+            state[b] = 2
+            n_search += 1
+    return n_search
