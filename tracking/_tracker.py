@@ -66,7 +66,6 @@ class _FrameTracker:
         self.roi = roi or (0, 0, shape[1], shape[0])
         self.blades = blades
         self.prev: Centreline | None = None
-        self.prev_theta: dict[int, list[tuple[float, float]]] = {b.vane: [] for b in blades}
         self._blade_index = {b.vane: k for k, b in enumerate(blades)}  # vane -> its tables' row
         self.pad = _kernel_radius(self.sigma) + 2
         self.vane_s = 0.0  # time spent on blade guesses and measurements
