@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import gc
 import hashlib
 import json
 import math
@@ -449,8 +450,42 @@ def track(footage: FrameSequence, *, options: TrackOptions = TrackOptions(),
     TrackResult
     """
     wall0 = time.perf_counter()
-    with _single_threaded_cv2():
-        return _track(footage, options, out_dir, progress, wall0)
+    with _single_threaded_cv2(), _collector_paused() as settle:
+        return _track(footage, options, out_dir, progress, wall0, settle)
+
+
+@contextlib.contextmanager
+def _collector_paused():
+    """The cyclic garbage collector off until the start is over, then on for a frozen heap.
+
+    Yields ``settle()``, called once the start (polarity, kernel loading) is
+    done and before any fork: it freezes every object alive then
+    (``gc.freeze``) and turns the collector back on. The start allocates
+    the compiled kernels' many long-lived objects; with the collector on,
+    full collections there traverse the whole heap (~0.1 s of a 0.3 s start
+    seen), and later ones, in each forked worker and in the gather, walk the
+    ~2 million inherited objects again (~0.11 s per worker seen) although
+    none of them is garbage. Frozen objects are skipped (and, in a forked
+    worker, not touched, so their pages stay shared). On exit the heap is
+    unfrozen (unless the caller had frozen objects itself) and the
+    collector's previous state restored: objects that died meanwhile are
+    collected as usual afterwards. No result depends on when collections
+    run.
+    """
+    enabled, frozen = gc.isenabled(), gc.get_freeze_count()
+    gc.disable()
+
+    def settle() -> None:
+        gc.freeze()
+        if enabled:
+            gc.enable()
+
+    try:
+        yield settle
+    finally:
+        if not frozen:
+            gc.unfreeze()
+        (gc.enable if enabled else gc.disable)()
 
 
 @contextlib.contextmanager
@@ -472,9 +507,10 @@ def _single_threaded_cv2():
         cv2.setNumThreads(threads)
 
 
-def _track(footage: FrameSequence, options: TrackOptions, out_dir, progress, wall0: float
-           ) -> TrackResult:
-    """:func:`track` with OpenCV single-threaded (see :func:`_single_threaded_cv2`)."""
+def _track(footage: FrameSequence, options: TrackOptions, out_dir, progress, wall0: float,
+           settle: Callable[[], None]) -> TrackResult:
+    """:func:`track` with OpenCV single-threaded (see :func:`_single_threaded_cv2`) and the
+    collector paused until `settle` (:func:`_collector_paused`)."""
     polarity = _decide_polarity(footage, options)
     vanes_on = bool(options.blades) and bool(getattr(footage, "vanes_in_view", True))
     blades = options.blades if vanes_on else ()
@@ -517,8 +553,11 @@ def _track(footage: FrameSequence, options: TrackOptions, out_dir, progress, wal
             pool = None
             if options.workers > 1 and len(todo) > 1:
                 _warm_up(footage, specs[0])
+                settle()
                 pool = stack.enter_context(
                     mp.get_context("fork").Pool(min(options.workers, len(todo))))
+            else:
+                settle()
             results = pool.imap_unordered(_safe_chunk, todo) if pool else map(_safe_chunk, todo)
             # the centreline file is written while the chunks run, in chunk order
             with atomic_path(chunk_root / "centreline.parquet") as cl_tmp:

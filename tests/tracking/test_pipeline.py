@@ -1,5 +1,6 @@
 """track(): accuracy on rendered footage, determinism, resumption, bad frames."""
 
+import gc
 import math
 
 import numpy as np
@@ -11,7 +12,7 @@ from _track_scenes import Truth, handover_scene, render, renderer, straight_line
 from tracking import schema
 from tracking._cli_track import load_blades
 from tracking._footage import open_footage
-from tracking._pipeline import TrackOptions, track
+from tracking._pipeline import TrackOptions, _collector_paused, track
 from tracking._vanes import Blade
 from tracking.synthetic import SceneGeometry
 
@@ -104,6 +105,39 @@ def test_parallel_equals_serial_and_interrupted_run_resumes(footage, tmp_path):
                                                               roi_margin_px=12.0),
                   out_dir=tmp_path / "r")
     assert other.n_chunks_resumed == 0
+
+
+def test_collector_is_off_for_the_start_then_on_for_a_frozen_heap_and_restored():
+    """`_collector_paused`: off until ``settle()``, then on with the heap frozen; on exit the
+    caller's state (on or off) comes back, and objects the caller froze stay frozen."""
+    assert gc.isenabled() and gc.get_freeze_count() == 0
+    for caller_on in (True, False):
+        (gc.enable if caller_on else gc.disable)()
+        with _collector_paused() as settle:
+            assert not gc.isenabled() and gc.get_freeze_count() == 0
+            settle()
+            assert gc.isenabled() == caller_on and gc.get_freeze_count() > 1000
+        assert gc.isenabled() == caller_on and gc.get_freeze_count() == 0
+    gc.enable()
+    gc.freeze()
+    try:
+        kept = gc.get_freeze_count()
+        with _collector_paused() as settle:
+            settle()
+        assert gc.isenabled() and gc.get_freeze_count() >= kept
+    finally:
+        gc.unfreeze()
+
+
+def test_chunks_run_with_the_heap_frozen_and_the_collector_is_restored(footage, tmp_path):
+    """While the workers run the main process's heap is frozen with the collector on (what
+    the workers inherit at the fork); afterwards nothing stays frozen."""
+    seen = []
+    opts = TrackOptions(blades=(BLADE,), chunk_frames=16, workers=2)
+    track(open_footage(footage), options=opts, out_dir=tmp_path,
+          progress=lambda done, total: seen.append((gc.isenabled(), gc.get_freeze_count())))
+    assert len(seen) == 5 and all(on and frozen > 1000 for on, frozen in seen[1:])
+    assert gc.isenabled() and gc.get_freeze_count() == 0
 
 
 def test_bad_frames_are_recorded_and_tracking_continues(tmp_path):
