@@ -156,8 +156,8 @@ def _local_fit(tau: np.ndarray, th: np.ndarray, er: np.ndarray, sel: np.ndarray,
 def _angle_tasks(poses: pa.Table, options: TrackOptions, fps_hz: float) -> list[tuple]:
     """The tasks of pass 1, one per blade of ``options.blades``: its poses in frame order.
 
-    `poses`: every blade pose of the run (the chunks' poses tables, read as
-    NumPy arrays without a DataFrame). A task is ``frames, t_s, theta_rad,
+    `poses`: the blade poses of the run (the chunks' poses tables, read as
+    NumPy arrays without a DataFrame; rows ``not_visible``, if any, skipped). A task is ``frames, t_s, theta_rad,
     theta_err_rad, ok, window_s`` of the blade's visible poses; its
     :func:`_fit_blade` may run anywhere, e.g. in a process pool (the same
     function on the same arrays: the same values).

@@ -323,8 +323,9 @@ def _run_chunk(spec: _ChunkSpec) -> dict:
         poses, line = tracker.step(fr.image, fr.t_s)
         t_det += time.perf_counter() - t0
         for blade, pose in poses:
-            po_rows.append((fr.index, fr.t_s, blade.vane, pose.theta_rad, pose.theta_err_rad,
-                            pose.contrast, pose.status))
+            if pose.status != "not_visible":  # the gap stage reads the visible poses only
+                po_rows.append((fr.index, fr.t_s, blade.vane, pose.theta_rad,
+                                pose.theta_err_rad, pose.contrast, pose.status))
         if line is None:
             fr_rows.append((fr.index, fr.t_s, "no_filament", 0, "no chain of enough line points",
                             math.nan))
@@ -613,7 +614,7 @@ def _track(footage: FrameSequence, options: TrackOptions, out_dir, progress, wal
 class _GapStage:
     """The vanes and events tables of the gathered chunks (empty without ``options.blades``).
 
-    Started with every blade pose of the run (:meth:`_Gather.poses`): the
+    Started with every visible blade pose of the run (:meth:`_Gather.poses`): the
     workers of `pool` (None: no pool), idle after the chunks, fit the blades'
     angles (pass 1, :func:`tracking._gapstage._fit_blade`) while the caller
     finishes the gather (the main process has nothing else to do then). Each
@@ -718,7 +719,7 @@ class _Gather:
         self._writer.write_table(cl)
 
     def poses(self) -> pa.Table:
-        """Every gathered chunk's blade poses (all chunks, once the pool's results are in)."""
+        """The gathered chunks' poses of blades in view (all chunks, once the pool's results are in)."""
         self.advance()
         poses = self._tables["poses"]
         return pa.concat_tables(poses) if poses else _rows_table([], _POSE_COLS)
