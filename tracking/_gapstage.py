@@ -157,10 +157,10 @@ def _angle_tasks(poses: pa.Table, options: TrackOptions, fps_hz: float) -> list[
     """The tasks of pass 1, one per blade of ``options.blades``: its poses in frame order.
 
     `poses`: the blade poses of the run (the chunks' poses tables, read as
-    NumPy arrays without a DataFrame; rows ``not_visible``, if any, skipped). A task is ``frames, t_s, theta_rad,
-    theta_err_rad, ok, window_s`` of the blade's visible poses; its
-    :func:`_fit_blade` may run anywhere, e.g. in a process pool (the same
-    function on the same arrays: the same values).
+    NumPy arrays without a DataFrame; rows ``not_visible``, if any, skipped).
+    A task is ``frames, t_s, theta_rad, theta_err_rad, ok, window_s`` of the
+    blade's visible poses; its :func:`_fit_blade` may run anywhere, e.g. in
+    a process pool (the same function on the same arrays: the same values).
     """
     col = {c: poses.column(c).to_numpy() for c in ("frame", "t_s", "vane", "theta_rad",
                                                     "theta_err_rad")}
