@@ -516,12 +516,28 @@ def _edge_bias_table(sigma: float, width_px: float, psf_px: float) -> np.ndarray
                          threshold=1e-6, known_noise=0.0, psf_px=psf_px, width_px=width_px,
                          mask=mask)
         block = np.rint(pts.x - reach).astype(int) // cols
-        shifts = np.zeros(centres.size)
-        for b in range(centres.size):
-            sel = (block == b) & (np.abs(pts.y - centres[b]) < 1.0)
-            if sel.any():
-                shifts[b] = np.median(pts.y[sel] - centres[b])
+        shift = pts.y - centres[block]
+        near = np.abs(shift) < 1.0
+        shifts = _group_medians(block[near], shift[near], centres.size)
         out[i] = shifts.reshape(_TABLE_Q.size, _PHASES.size).mean(axis=1)
+    return out
+
+
+def _group_medians(group: np.ndarray, values: np.ndarray, n: int) -> np.ndarray:
+    """``numpy.median`` of the `values` of each group ``0..n-1`` (0 for an empty group).
+
+    One sort instead of a median per group: the middle value, or the mean of
+    the two middle values (``(a + b) / 2``, as ``numpy.median``; ``(x + x) / 2
+    == x``), of each group's sorted values.
+    """
+    order = np.lexsort((values, group))
+    v = values[order]
+    count = np.bincount(group, minlength=n)
+    first = np.cumsum(count) - count
+    has = count > 0
+    lo, hi = (first + (count - 1) // 2)[has], (first + count // 2)[has]
+    out = np.zeros(n)
+    out[has] = (v[lo] + v[hi]) / 2.0
     return out
 
 

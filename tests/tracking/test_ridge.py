@@ -208,6 +208,21 @@ def test_edge_bias_table_is_the_detector_on_one_image_per_profile():
         assert table[i, j] == pytest.approx(np.mean(shifts), abs=1e-9)
 
 
+def test_group_medians_are_numpys_median_per_group():
+    """`_group_medians` (one sort) against ``numpy.median`` group by group, bit for bit:
+    groups of a few values (odd and even counts), ties, and empty groups."""
+    from tracking._ridge import _group_medians
+
+    rng = np.random.default_rng(58)
+    for _ in range(20):
+        group = rng.integers(0, 12, size=int(rng.integers(1, 40)))
+        values = np.round(rng.normal(0.0, 0.4, group.size), int(rng.integers(1, 4)))  # ties
+        got = _group_medians(group, values, 12)
+        want = np.array([np.median(values[group == g]) if np.any(group == g) else 0.0
+                         for g in range(12)])
+        np.testing.assert_array_equal(got, want)
+
+
 def test_width_estimate_with_known_psf():
     _, _, _, pts = _errors(sine_curve(), renderer(snr=10), (3,), psf_px=0.7)
     assert np.median(pts.width) == pytest.approx(3.0, abs=0.25)
