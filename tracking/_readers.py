@@ -344,7 +344,7 @@ class ImageFolderReader(FrameReader):
         path = self._slots[index]
         if path is None:
             return None, f"dropped: no file for frame number {index + self.first_number}", ""
-        if path in self._probe_fail:
+        if self._probe_fail and path in self._probe_fail:  # hashing a Path costs ~4 us
             return None, self._probe_fail[path], path.name
         image, reason = _decode_image(path, self._raw)
         return image, reason, path.name
