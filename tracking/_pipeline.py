@@ -307,7 +307,7 @@ def _run_chunk(spec: _ChunkSpec) -> dict:
                                                          fps_hz=spec.fps_hz)
     tracker = _FrameTracker(spec.options, polarity=spec.polarity, shape=seq.shape, roi=seq.roi,
                             blades=spec.blades)
-    lines: list = []  # per frame with a centreline: its smoothed line
+    lines: list = []  # per frame with a centreline: its stations (the rest of it is let go)
     fr_rows: list[tuple] = []
     po_rows: list[tuple] = []
     t_dec = t_det = 0.0
@@ -331,7 +331,7 @@ def _run_chunk(spec: _ChunkSpec) -> dict:
                             math.nan))
         else:
             fr_rows.append((fr.index, fr.t_s, "ok", line.s.size, "", line.residual_sd))
-            lines.append(line)
+            lines.append((line.s, line.x, line.y, line.width, line.strength))
         tic = time.perf_counter()
     calibration = seq.calibration
     if shared is None:
@@ -366,21 +366,21 @@ def _centreline_table(fr_rows: list[tuple], lines: list, calibration) -> pa.Tabl
     """A chunk's centreline rows in the :data:`tracking.schema.CENTRELINE` columns.
 
     `fr_rows` are the chunk's frame rows (:data:`_FRAME_COLS` order), `lines`
-    the smoothed lines of its ``ok`` frames, in order; metres from
-    `calibration` (NaN without one).
+    the stations ``s, x, y, width, strength`` of its ``ok`` frames' smoothed
+    lines, in order; metres from `calibration` (NaN without one).
     """
     ok = [r for r in fr_rows if r[2] == "ok"]
     n = np.array([r[3] for r in ok], dtype=np.int64)
-    cat = (lambda name: np.concatenate([getattr(ln, name) for ln in lines], dtype=float)
-           if lines else np.zeros(0))  # one new array each, not a copy as well
-    x, y = cat("x"), cat("y")
+    # one new array each, not a copy as well
+    s, x, y, width, strength = ([np.concatenate(c, dtype=float) for c in zip(*lines)] if lines
+                                else [np.zeros(0)] * 5)
     xm, ym = _to_metres(calibration, x, y)
     starts = np.repeat(np.cumsum(n) - n, n)
     cols = {"frame": np.repeat(np.array([r[0] for r in ok], dtype=np.int64), n),
             "t_s": np.repeat(np.array([r[1] for r in ok], dtype=float), n),
             "point": np.arange(int(n.sum()), dtype=np.int64) - starts,
-            "s_px": cat("s"), "x_px": x, "y_px": y, "x_m": xm, "y_m": ym,
-            "width_px": cat("width"), "strength": cat("strength")}
+            "s_px": s, "x_px": x, "y_px": y, "x_m": xm, "y_m": ym,
+            "width_px": width, "strength": strength}
     return pa.table({c: cols[c] for c in schema.CENTRELINE})
 
 
