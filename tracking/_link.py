@@ -464,7 +464,7 @@ def link_along(points: RidgePoints, prior_x: np.ndarray, prior_y: np.ndarray, *,
     """
     if len(points) < options.min_points or prior_x.size < 2:
         return None
-    f = np.ascontiguousarray  # as float64: no copy of the tracker's arrays (no lambda: ~70 ns each)
+    f = np.ascontiguousarray  # as float64: no copy of the tracker's arrays (no lambda: ~70 ns)
     status, idx, joins = _order_along(
         f(points.x, float), f(points.y, float), f(points.nx, float), f(points.ny, float),
         f(prior_x, float), f(prior_y, float),

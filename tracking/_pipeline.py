@@ -719,7 +719,7 @@ class _Gather:
         self._writer.write_table(cl)
 
     def poses(self) -> pa.Table:
-        """The gathered chunks' poses of blades in view (all chunks, once the pool's results are in)."""
+        """The gathered chunks' poses of blades in view (all, once the pool's results are in)."""
         self.advance()
         poses = self._tables["poses"]
         return pa.concat_tables(poses) if poses else _rows_table([], _POSE_COLS)
